@@ -1,0 +1,294 @@
+//! `configs/edge.toml`: the edge agent.
+
+use super::{in_range, load_toml, parse_toml, ConfigError, Invalid, ZenohConfig};
+use crate::keyexpr::RobotId;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole edge configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EdgeConfig {
+    /// Robot id used in every key expression.
+    pub robot_id: String,
+    /// `[control]`.
+    pub control: ControlConfig,
+    /// `[perception]`.
+    pub perception: PerceptionConfig,
+    /// `[watchdog]`.
+    pub watchdog: WatchdogConfig,
+    /// `[safety]`.
+    pub safety: SafetyConfig,
+    /// `[telemetry]`.
+    pub telemetry: TelemetryConfig,
+    /// `[zenoh]`.
+    pub zenoh: ZenohConfig,
+    /// `[backend]`.
+    pub backend: BackendConfig,
+}
+
+impl Default for EdgeConfig {
+    fn default() -> Self {
+        Self {
+            robot_id: "cell-1".into(),
+            control: ControlConfig::default(),
+            perception: PerceptionConfig::default(),
+            watchdog: WatchdogConfig::default(),
+            safety: SafetyConfig::default(),
+            telemetry: TelemetryConfig::default(),
+            zenoh: ZenohConfig::default(),
+            backend: BackendConfig::default(),
+        }
+    }
+}
+
+/// `[control]`: the servo loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Loop rate (Hz), 1..=500 (500 is the UR e-Series RTDE rate).
+    pub rate_hz: f64,
+    /// servoJ lookahead time (s), UR's range 0.03..=0.2.
+    pub servo_lookahead_s: f64,
+    /// servoJ proportional gain, UR's range 100..=2000.
+    pub servo_gain: f64,
+    /// SCHED_FIFO priority for the loop thread (1..=99), when permitted.
+    pub realtime_priority: Option<u8>,
+    /// CPU to pin the loop thread to.
+    pub cpu_affinity: Option<usize>,
+    /// Run perception and control in one loop (the ablation), instead of two streams.
+    pub synchronous: bool,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 50.0,
+            servo_lookahead_s: 0.1,
+            servo_gain: 300.0,
+            realtime_priority: None,
+            cpu_affinity: None,
+            synchronous: false,
+        }
+    }
+}
+
+/// Where inference runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ExecutionProvider {
+    /// ONNX Runtime CPU provider.
+    #[default]
+    Cpu,
+    /// CUDA (Jetson); falls back to CPU with a warning.
+    Cuda,
+    /// TensorRT (Jetson); falls back to CPU with a warning.
+    Tensorrt,
+}
+
+/// `[perception]`: the anchor model stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PerceptionConfig {
+    /// Stream rate (Hz).
+    pub rate_hz: f64,
+    /// Soft-sync tolerance ε_sync (ms).
+    pub sync_eps_ms: f64,
+    /// Detections below this confidence are "no anchor".
+    pub min_confidence: f64,
+    /// The ONNX model.
+    pub model: PathBuf,
+    /// ONNX Runtime intra-op threads.
+    pub threads: usize,
+    /// Execution provider.
+    pub execution_provider: ExecutionProvider,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 10.0,
+            sync_eps_ms: 10.0,
+            min_confidence: 0.5,
+            model: PathBuf::from("models/anchor-base.onnx"),
+            threads: 1,
+            execution_provider: ExecutionProvider::Cpu,
+        }
+    }
+}
+
+/// `[watchdog]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WatchdogConfig {
+    /// Perception older than this holds the arm (ms).
+    pub max_perception_age_ms: f64,
+}
+
+impl Default for WatchdogConfig {
+    fn default() -> Self {
+        Self {
+            max_perception_age_ms: 300.0,
+        }
+    }
+}
+
+/// `[safety]`: checks every commanded pose passes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// Workspace box lower corner `[x, y, z]` (m, base frame) the TCP must stay in.
+    pub workspace_min_m: [f64; 3],
+    /// Workspace box upper corner (m).
+    pub workspace_max_m: [f64; 3],
+    /// Maximum TCP speed (m/s).
+    pub max_tcp_speed_m_s: f64,
+    /// Minimum Yoshikawa manipulability.
+    pub min_manipulability: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            workspace_min_m: [0.15, -0.45, -0.005],
+            workspace_max_m: [0.80, 0.45, 0.60],
+            max_tcp_speed_m_s: 0.5,
+            min_manipulability: 0.005,
+        }
+    }
+}
+
+/// `[telemetry]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TelemetryConfig {
+    /// JPEG colour frames published per second (0 = none).
+    pub camera_jpeg_hz: f64,
+    /// JPEG quality 1..=100.
+    pub jpeg_quality: u8,
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        Self {
+            camera_jpeg_hz: 2.0,
+            jpeg_quality: 80,
+        }
+    }
+}
+
+/// Which hardware the agent drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// The agile-sim world.
+    #[default]
+    Sim,
+    /// A real UR arm over RTDE, Robotiq gripper, RealSense camera.
+    Real,
+}
+
+/// `[backend]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BackendConfig {
+    /// Sim or real.
+    pub kind: BackendKind,
+    /// Seed of the simulated world.
+    pub sim_seed: u64,
+    /// UR controller address (real backend).
+    pub ur_host: String,
+    /// Robotiq gripper URCap socket port (real backend).
+    pub gripper_port: u16,
+}
+
+impl Default for BackendConfig {
+    fn default() -> Self {
+        Self {
+            kind: BackendKind::Sim,
+            sim_seed: 1,
+            ur_host: "192.168.1.10".into(),
+            gripper_port: 63352,
+        }
+    }
+}
+
+impl EdgeConfig {
+    /// Loads and validates `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        load_toml(path, Self::validate)
+    }
+
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        parse_toml(text, origin, Self::validate)
+    }
+
+    /// The validated robot id.
+    pub fn robot(&self) -> Result<RobotId, Invalid> {
+        RobotId::new(self.robot_id.clone()).map_err(|e| Invalid::new("robot_id", e.to_string()))
+    }
+
+    /// Checks every value's range; the error names the key path and the value.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.robot()?;
+        let c = &self.control;
+        in_range("control.rate_hz", c.rate_hz, 1.0, 500.0)?;
+        in_range("control.servo_lookahead_s", c.servo_lookahead_s, 0.03, 0.2)?;
+        in_range("control.servo_gain", c.servo_gain, 100.0, 2000.0)?;
+        if let Some(p) = c.realtime_priority {
+            in_range("control.realtime_priority", f64::from(p), 1.0, 99.0)?;
+        }
+        let p = &self.perception;
+        in_range("perception.rate_hz", p.rate_hz, 0.1, 60.0)?;
+        if p.rate_hz > c.rate_hz {
+            return Err(Invalid::new(
+                "perception.rate_hz",
+                format!(
+                    "must not exceed control.rate_hz ({} > {})",
+                    p.rate_hz, c.rate_hz
+                ),
+            ));
+        }
+        in_range("perception.sync_eps_ms", p.sync_eps_ms, 0.1, 100.0)?;
+        in_range("perception.min_confidence", p.min_confidence, 0.0, 1.0)?;
+        in_range("perception.threads", p.threads as f64, 1.0, 64.0)?;
+        if p.model.as_os_str().is_empty() {
+            return Err(Invalid::new("perception.model", "must name an .onnx file"));
+        }
+        in_range(
+            "watchdog.max_perception_age_ms",
+            self.watchdog.max_perception_age_ms,
+            1.0,
+            10_000.0,
+        )?;
+        let s = &self.safety;
+        for i in 0..3 {
+            if !(s.workspace_min_m[i].is_finite()
+                && s.workspace_max_m[i].is_finite()
+                && s.workspace_min_m[i] < s.workspace_max_m[i])
+            {
+                return Err(Invalid::new(
+                    &format!("safety.workspace_min_m[{i}]"),
+                    format!(
+                        "must be finite and below safety.workspace_max_m[{i}] (got {} vs {})",
+                        s.workspace_min_m[i], s.workspace_max_m[i]
+                    ),
+                ));
+            }
+        }
+        in_range("safety.max_tcp_speed_m_s", s.max_tcp_speed_m_s, 0.001, 1.0)?;
+        in_range("safety.min_manipulability", s.min_manipulability, 0.0, 0.1)?;
+        in_range("telemetry.camera_jpeg_hz", self.telemetry.camera_jpeg_hz, 0.0, 30.0)?;
+        in_range(
+            "telemetry.jpeg_quality",
+            f64::from(self.telemetry.jpeg_quality),
+            1.0,
+            100.0,
+        )?;
+        if self.backend.kind == BackendKind::Real && self.backend.ur_host.is_empty() {
+            return Err(Invalid::new("backend.ur_host", "must be set for kind = \"real\""));
+        }
+        self.zenoh.validate("zenoh")
+    }
+}

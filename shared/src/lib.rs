@@ -1,0 +1,12 @@
+#![doc = include_str!("../README.md")]
+
+pub mod camera;
+pub mod config;
+pub mod keyexpr;
+pub mod kinematics;
+pub mod manifest;
+pub mod wire;
+
+pub use camera::{MountedCamera, PinholeCamera};
+pub use keyexpr::{RobotId, Topic};
+pub use wire::Face;

@@ -1,0 +1,19 @@
+//! Wire messages of the edge–station protocol, split by direction, and their one JSON codec.
+//!
+//! Every message carries a [`Header`] (`schema`, `stamp_ns`, `seq`) flattened into its JSON object,
+//! so a receiver can tell loss (a `seq` gap) from silence and refuse a schema it does not speak.
+//! Images and models travel as raw bytes; their JSON metadata ([`CameraFrameMeta`],
+//! [`ModelPushManifest`]) goes in the Zenoh attachment.
+
+mod codec;
+mod common;
+mod edge_to_station;
+mod station_to_edge;
+
+pub use codec::{decode, encode, WireError, WireMessage};
+pub use common::{Face, Header, Pose, Wrench};
+pub use edge_to_station::{
+    AnchorDetection, AnchorMsg, CameraFrameMeta, CmdReply, ControlStats, EventKind, EventMsg,
+    GripperState, Level, MetricsMsg, ModelReply, PerceptionStats, RobotMode, StateMsg,
+};
+pub use station_to_edge::{CmdRequest, Command, ModelPushManifest};

@@ -1,0 +1,53 @@
+//! Messages the station sends to a robot.
+
+use super::codec::wire_message;
+use super::common::Header;
+use crate::manifest::ModelManifest;
+use serde::{Deserialize, Serialize};
+
+/// What the station asks a robot to do.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "cmd", rename_all = "snake_case")]
+pub enum Command {
+    /// Rectify the part on the table.
+    StartTask {
+        /// Part name (from the catalog or a user's part file).
+        part: String,
+        /// Goal position on the table `[x, y]` (m), base frame.
+        goal_xy_m: [f64; 2],
+        /// Goal yaw (rad).
+        goal_yaw_rad: f64,
+    },
+    /// Finish the current motion segment and hold.
+    Stop,
+    /// Stop the servo within one control period.
+    EStop,
+    /// Clear a stop and return to idle.
+    Reset,
+}
+
+/// Request of the `cmd` queryable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CmdRequest {
+    /// Header.
+    #[serde(flatten)]
+    pub header: Header,
+    /// The command.
+    pub command: Command,
+}
+wire_message!(CmdRequest, "cmd", 1);
+
+/// Attachment of a `model` query; the payload is the ONNX file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelPushManifest {
+    /// Header.
+    #[serde(flatten)]
+    pub header: Header,
+    /// The model's manifest.
+    pub manifest: ModelManifest,
+    /// ed25519 signature over the manifest's canonical JSON, hex.
+    pub signature_hex: String,
+    /// Station public key, hex, so the edge can say which key it did not trust.
+    pub public_key_hex: String,
+}
+wire_message!(ModelPushManifest, "model", 1);

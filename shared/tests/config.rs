@@ -1,0 +1,87 @@
+//! Config files: the shipped ones load, bad ones name the key and the file.
+
+use agile_shared::config::{ConfigError, EdgeConfig, StationConfig};
+use std::path::{Path, PathBuf};
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(p)
+}
+
+#[test]
+fn shipped_configs_load() {
+    let e = EdgeConfig::load(&repo("configs/edge.toml")).unwrap();
+    assert_eq!(e.control.rate_hz, 50.0);
+    assert_eq!(e.perception.rate_hz, 10.0);
+    assert_eq!(e.perception.sync_eps_ms, 10.0);
+    assert!(!e.zenoh.multicast_scouting);
+    let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
+    assert_eq!(s.recorder.flush_ms, 1000);
+}
+
+#[test]
+fn empty_file_gives_defaults() {
+    let e = EdgeConfig::parse("", Path::new("mem.toml")).unwrap();
+    assert_eq!(e, EdgeConfig::default());
+    let s = StationConfig::parse("", Path::new("mem.toml")).unwrap();
+    assert_eq!(s, StationConfig::default());
+}
+
+fn edge_err(text: &str) -> String {
+    let err = EdgeConfig::parse(text, Path::new("configs/bad-edge.toml")).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("configs/bad-edge.toml"), "file not named: {msg}");
+    msg
+}
+
+#[test]
+fn unknown_keys_are_errors_naming_the_key() {
+    let msg = edge_err("[control]\nrate_hz = 50\nrat_hz = 10\n");
+    assert!(msg.contains("rat_hz"), "{msg}");
+    let msg = edge_err("[contrl]\n");
+    assert!(msg.contains("contrl"), "{msg}");
+}
+
+#[test]
+fn out_of_range_values_name_key_and_value() {
+    let cases = [
+        ("[control]\nrate_hz = 0.0\n", "control.rate_hz must be in 1..=500 (got 0)"),
+        ("[control]\nrate_hz = 600.0\n", "control.rate_hz must be in 1..=500 (got 600)"),
+        ("[control]\nservo_gain = 50.0\n", "control.servo_gain must be in 100..=2000 (got 50)"),
+        ("[perception]\nsync_eps_ms = 0.0\n", "perception.sync_eps_ms"),
+        ("[perception]\nrate_hz = 60.0\n[control]\nrate_hz = 20.0\n", "perception.rate_hz must not exceed"),
+        ("robot_id = \"a/b\"\n", "robot_id"),
+        ("[safety]\nworkspace_min_m = [1.0, 0.0, 0.0]\nworkspace_max_m = [0.5, 1.0, 1.0]\n", "safety.workspace_min_m[0]"),
+        ("[zenoh]\nconnect = [\"127.0.0.1:7447\"]\n", "zenoh.connect[0]"),
+        ("[zenoh]\nmode = \"client\"\n", "zenoh.connect must name at least one router"),
+    ];
+    for (text, want) in cases {
+        let msg = edge_err(text);
+        assert!(msg.contains(want), "{text:?}: {msg}");
+    }
+}
+
+#[test]
+fn wrong_types_are_parse_errors() {
+    let err = EdgeConfig::parse("[control]\nrate_hz = \"fast\"\n", Path::new("x.toml")).unwrap_err();
+    assert!(matches!(err, ConfigError::Parse { .. }));
+    assert!(err.to_string().contains("rate_hz"), "{err}");
+}
+
+#[test]
+fn station_values_are_checked() {
+    let err = StationConfig::parse("[recorder]\nflush_ms = 1\n", Path::new("s.toml")).unwrap_err();
+    assert!(err.to_string().contains("recorder.flush_ms"), "{err}");
+    let err = StationConfig::parse(
+        "[rerun]\nmode = \"grpc\"\ngrpc_url = \"http://x\"\n",
+        Path::new("s.toml"),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("rerun.grpc_url"), "{err}");
+}
+
+#[test]
+fn missing_file_is_an_io_error_naming_it() {
+    let err = EdgeConfig::load(Path::new("/nonexistent/edge.toml")).unwrap_err();
+    assert!(matches!(err, ConfigError::Io { .. }));
+    assert!(err.to_string().contains("/nonexistent/edge.toml"));
+}

@@ -1,0 +1,252 @@
+//! Every wire message round-trips; bad bytes are errors, never panics.
+
+use agile_shared::manifest::{DType, ModelManifest, Normalization, TensorSpec};
+use agile_shared::wire::*;
+use std::collections::BTreeMap;
+
+fn h(seq: u64) -> Header {
+    Header {
+        schema: 1,
+        stamp_ns: 1_700_000_000_123_456_789,
+        seq,
+    }
+}
+
+fn roundtrip<T: WireMessage + PartialEq + std::fmt::Debug>(msg: T) -> Vec<u8> {
+    let bytes = encode(&msg).expect("encodes");
+    let back: T = decode(&bytes).expect("decodes");
+    assert_eq!(back, msg);
+    bytes
+}
+
+fn state() -> StateMsg {
+    StateMsg {
+        header: h(3),
+        q_rad: [0.1, -1.2, 1.4, -1.7, -1.5, 0.3],
+        qd_rad_s: [0.0, 0.01, -0.02, 0.0, 0.0, 0.5],
+        q_cmd_rad: [0.1, -1.2, 1.4, -1.7, -1.5, 0.31],
+        tcp: Pose {
+            position_m: [0.45, 0.02, 0.2],
+            orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+        },
+        wrench: Wrench {
+            force_n: [0.1, -0.2, -3.0],
+            torque_nm: [0.0, 0.01, 0.0],
+        },
+        gripper: GripperState {
+            width_mm: 42.5,
+            force_n: 60.0,
+            object_detected: true,
+        },
+        mode: RobotMode::Running,
+    }
+}
+
+fn manifest() -> ModelManifest {
+    ModelManifest {
+        version: "anchor-base-1".into(),
+        parent_version: None,
+        sha256: "ab".repeat(32),
+        inputs: vec![TensorSpec {
+            name: "rgbd".into(),
+            shape: vec![-1, 4, 240, 320],
+            dtype: DType::F32,
+        }],
+        outputs: vec![TensorSpec {
+            name: "heatmaps".into(),
+            shape: vec![-1, 2, 60, 80],
+            dtype: DType::F32,
+        }],
+        normalization: Normalization {
+            channels: vec!["r".into(), "g".into(), "b".into(), "depth".into()],
+            scale: vec![255.0, 255.0, 255.0, 1.0],
+            mean: vec![0.5; 4],
+            std: vec![0.25; 4],
+        },
+        created_unix_s: 1_765_000_000,
+        training_seed: Some(42),
+        metrics: BTreeMap::from([("median_px".to_string(), 2.1)]),
+    }
+}
+
+#[test]
+fn state_round_trips_with_flat_header() {
+    let bytes = roundtrip(state());
+    let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(v["schema"], 1);
+    assert_eq!(v["seq"], 3);
+    assert_eq!(v["stamp_ns"], 1_700_000_000_123_456_789u64);
+    assert_eq!(v["mode"], "running");
+}
+
+#[test]
+fn anchor_round_trips_with_and_without_detection() {
+    roundtrip(AnchorMsg {
+        header: h(10),
+        detection: Some(AnchorDetection {
+            class: Face::Back,
+            anchor_px: [321.5, 200.25],
+            confidence: 0.97,
+            world_point_m: Some([0.45, 0.01, 0.003]),
+            tangent: Some([0.0, 1.0, 0.0]),
+            yaw_rad: Some(0.3),
+        }),
+        t_inf_us: 4200,
+        model_version: "anchor-base-1".into(),
+    });
+    roundtrip(AnchorMsg {
+        header: h(11),
+        detection: None,
+        t_inf_us: 4100,
+        model_version: "anchor-base-1".into(),
+    });
+}
+
+#[test]
+fn camera_event_metrics_and_replies_round_trip() {
+    roundtrip(CameraFrameMeta {
+        header: h(0),
+        width: 640,
+        height: 480,
+        encoding: "jpeg".into(),
+        intrinsics: [615.0, 615.0, 320.0, 240.0],
+    });
+    for event in [
+        EventKind::TaskStarted {
+            task_id: 1,
+            part: "did-007".into(),
+        },
+        EventKind::Phase {
+            task_id: 1,
+            primitive: "pivot_flip".into(),
+            phase: "leverage_rotation".into(),
+        },
+        EventKind::Outcome {
+            task_id: 1,
+            outcome: "success".into(),
+            duration_s: 8.2,
+        },
+        EventKind::Fault {
+            code: "ik_failure".into(),
+            detail: "pose unreachable".into(),
+        },
+        EventKind::ModelSwapped {
+            version: "b".into(),
+            previous: "a".into(),
+        },
+    ] {
+        roundtrip(EventMsg {
+            header: h(5),
+            level: Level::Info,
+            event,
+        });
+    }
+    roundtrip(MetricsMsg {
+        header: h(2),
+        control: ControlStats {
+            rate_hz: 50.0,
+            period_error_p50_us: 12.0,
+            period_error_p99_us: 60.0,
+            period_error_max_us: 300.0,
+            deadline_misses: 0,
+            cycles: 5000,
+        },
+        perception: PerceptionStats {
+            t_inf_p50_ms: 4.0,
+            t_inf_p99_ms: 6.5,
+            frames: 1000,
+            sync_rejections: 3,
+        },
+        model_version: "anchor-base-1".into(),
+        uptime_s: 100.0,
+    });
+    roundtrip(ModelReply {
+        header: h(0),
+        accepted: false,
+        running_version: "a".into(),
+        failed_check: Some("sha256".into()),
+        detail: "sha256 mismatch".into(),
+    });
+    roundtrip(CmdReply {
+        header: h(0),
+        ok: true,
+        detail: "task 4".into(),
+    });
+}
+
+#[test]
+fn station_to_edge_messages_round_trip() {
+    for command in [
+        Command::StartTask {
+            part: "did-001".into(),
+            goal_xy_m: [0.5, 0.1],
+            goal_yaw_rad: 0.0,
+        },
+        Command::Stop,
+        Command::EStop,
+        Command::Reset,
+    ] {
+        roundtrip(CmdRequest {
+            header: h(1),
+            command,
+        });
+    }
+    roundtrip(ModelPushManifest {
+        header: h(0),
+        manifest: manifest(),
+        signature_hex: "00".repeat(64),
+        public_key_hex: "11".repeat(32),
+    });
+}
+
+#[test]
+fn bad_bytes_are_errors_not_panics() {
+    let good = encode(&state()).unwrap();
+    let cases: Vec<Vec<u8>> = vec![
+        vec![],
+        b"not json".to_vec(),
+        vec![0xff, 0xfe, 0x00, 0x80],
+        good[..good.len() / 2].to_vec(),
+        [good.as_slice(), b"{}"].concat(),
+        br#"{"schema":1,"stamp_ns":-5,"seq":0}"#.to_vec(),
+        b"[1,2,3]".to_vec(),
+    ];
+    for bytes in cases {
+        let err = decode::<StateMsg>(&bytes).unwrap_err();
+        assert!(matches!(err, WireError::Malformed { name: "state", .. }), "{err}");
+    }
+    // Every prefix of a valid message fails cleanly.
+    for n in 0..good.len() {
+        assert!(decode::<StateMsg>(&good[..n]).is_err());
+    }
+}
+
+#[test]
+fn other_schema_versions_are_refused() {
+    let mut v: serde_json::Value = serde_json::from_slice(&encode(&state()).unwrap()).unwrap();
+    v["schema"] = 2.into();
+    let err = decode::<StateMsg>(&serde_json::to_vec(&v).unwrap()).unwrap_err();
+    assert!(
+        matches!(err, WireError::Schema { expected: 1, got: 2, .. }),
+        "{err}"
+    );
+}
+
+#[test]
+fn nan_is_refused_at_encode_time() {
+    let mut s = state();
+    s.q_rad[2] = f64::NAN;
+    let err = encode(&s).unwrap_err();
+    assert!(matches!(err, WireError::NotRepresentable { .. }), "{err}");
+}
+
+#[test]
+fn pose_converts_to_isometry_and_back() {
+    let iso = nalgebra::Isometry3::new(
+        nalgebra::Vector3::new(0.4, -0.1, 0.3),
+        nalgebra::Vector3::new(0.1, 0.2, -0.3),
+    );
+    let back = Pose::from(&iso).to_isometry();
+    assert!((back.translation.vector - iso.translation.vector).norm() < 1e-15);
+    assert!(back.rotation.angle_to(&iso.rotation) < 1e-12);
+}
