@@ -1,0 +1,218 @@
+//! The episode judge. Its criteria are constants fixed in code (and in sim/README.md) before any
+//! result is seen; nothing here is tuned toward a target number.
+
+use crate::pose::PartPose;
+use agile_shared::kinematics::Singularity;
+use agile_shared::Face;
+use serde::Serialize;
+
+/// The fixed criteria.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Criteria {
+    /// Final centroid within this distance of the goal (m).
+    pub position_tol_m: f64,
+    /// Final yaw within this angle of the goal, modulo the part's symmetry (rad).
+    pub yaw_tol_rad: f64,
+    /// Fingers or part deeper than this into the table is a collision (m).
+    pub penetration_tol_m: f64,
+    /// Manipulability below this is a singularity.
+    pub min_manipulability: f64,
+    /// Episodes longer than this time out (s).
+    pub timeout_s: f64,
+    /// A part let go higher than this above its rest height has been dropped (m).
+    pub drop_height_m: f64,
+}
+
+/// The criteria every reported number is judged by.
+pub const CRITERIA: Criteria = Criteria {
+    position_tol_m: 0.010,
+    yaw_tol_rad: 10.0 * std::f64::consts::PI / 180.0,
+    penetration_tol_m: 0.002,
+    min_manipulability: 0.005,
+    timeout_s: 60.0,
+    drop_height_m: 0.010,
+};
+
+/// Where the part should end.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Goal {
+    /// Goal centroid `[x, y]` (m).
+    pub xy_m: [f64; 2],
+    /// Goal yaw (rad), or `None` when any yaw is acceptable.
+    pub yaw_rad: Option<f64>,
+    /// Rotational symmetry period of the part's outline (rad): 2π for none, π for a rectangle.
+    pub yaw_period_rad: f64,
+}
+
+/// Something that happened during an episode, reported by the world as it stepped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Incident {
+    /// The contact model found slip (table pivot or fingers).
+    Slip {
+        /// Phase it happened in.
+        phase: String,
+        /// Detail.
+        detail: String,
+    },
+    /// The wrist or a joint needed more torque than rated.
+    TorqueOverload {
+        /// Torque (N·m).
+        torque_nm: f64,
+        /// Rating (N·m).
+        limit_nm: f64,
+    },
+    /// The planner found no IK solution.
+    IkFailure {
+        /// Detail.
+        detail: String,
+    },
+    /// The controller stopped the arm.
+    ProtectiveStop {
+        /// Detail.
+        detail: String,
+    },
+}
+
+/// What the world measured over an episode.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeLog {
+    /// Incidents in order.
+    pub incidents: Vec<Incident>,
+    /// Episode duration (s).
+    pub duration_s: f64,
+    /// Final resting pose of the part, `None` if it is still held or left the table.
+    pub final_pose: Option<PartPose>,
+    /// Highest point from which the part was released above its rest height (m).
+    pub max_release_height_m: f64,
+    /// Lowest fingertip height above the table during the episode (m; negative = penetration).
+    pub min_finger_clearance_m: f64,
+    /// Deepest the part was pressed into the table (m; 0 if never).
+    pub max_part_penetration_m: f64,
+    /// Lowest manipulability along the executed path, with the nearest named singularity.
+    pub min_manipulability: (f64, Option<Singularity>),
+}
+
+/// The verdict's category.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Front up within tolerance of the goal.
+    Success,
+    /// Ended back up.
+    WrongFace,
+    /// Front up but outside position or yaw tolerance.
+    Misplaced,
+    /// The part slipped (pivot or fingers).
+    Slip,
+    /// The part was dropped or lost.
+    Drop,
+    /// Fingers or part into the table.
+    Collision,
+    /// Torque above rating.
+    TorqueOverload,
+    /// Too close to a singularity.
+    Singularity,
+    /// No IK solution.
+    IkFailure,
+    /// Ran out of time.
+    Timeout,
+}
+
+/// Outcome plus an explanation a person can check.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// Category.
+    pub outcome: Outcome,
+    /// Why.
+    pub reason: String,
+}
+
+fn angle_diff(a: f64, b: f64, period: f64) -> f64 {
+    let p = if period > 0.0 { period } else { std::f64::consts::TAU };
+    let d = (a - b).rem_euclid(p);
+    d.min(p - d)
+}
+
+/// Judges an episode. Precedence (first match wins): IK failure, protective stop / torque
+/// overload, singularity, collision, slip, drop, timeout, then the final state (face, position,
+/// yaw).
+pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
+    let v = |outcome, reason: String| Verdict { outcome, reason };
+    for i in &log.incidents {
+        if let Incident::IkFailure { detail } = i {
+            return v(Outcome::IkFailure, detail.clone());
+        }
+    }
+    for i in &log.incidents {
+        match i {
+            Incident::TorqueOverload { torque_nm, limit_nm } => {
+                return v(
+                    Outcome::TorqueOverload,
+                    format!("{torque_nm:.2} N·m needed, rated {limit_nm:.2} N·m"),
+                )
+            }
+            Incident::ProtectiveStop { detail } => return v(Outcome::TorqueOverload, detail.clone()),
+            _ => {}
+        }
+    }
+    let (w, s) = log.min_manipulability;
+    if w < c.min_manipulability {
+        return v(
+            Outcome::Singularity,
+            format!("manipulability {w:.4} < {} (nearest: {s:?})", c.min_manipulability),
+        );
+    }
+    if log.min_finger_clearance_m < -c.penetration_tol_m {
+        return v(
+            Outcome::Collision,
+            format!("fingers {:.1} mm into the table", -log.min_finger_clearance_m * 1000.0),
+        );
+    }
+    if log.max_part_penetration_m > c.penetration_tol_m {
+        return v(
+            Outcome::Collision,
+            format!("part pressed {:.1} mm into the table", log.max_part_penetration_m * 1000.0),
+        );
+    }
+    for i in &log.incidents {
+        if let Incident::Slip { phase, detail } = i {
+            return v(Outcome::Slip, format!("{phase}: {detail}"));
+        }
+    }
+    if log.max_release_height_m > c.drop_height_m {
+        return v(
+            Outcome::Drop,
+            format!("released {:.1} mm above rest", log.max_release_height_m * 1000.0),
+        );
+    }
+    if log.duration_s > c.timeout_s {
+        return v(Outcome::Timeout, format!("{:.1} s > {} s", log.duration_s, c.timeout_s));
+    }
+    let Some(p) = log.final_pose else {
+        return v(Outcome::Drop, "part not resting on the table at the end".into());
+    };
+    if p.face != Face::Front {
+        return v(Outcome::WrongFace, "ended back up".into());
+    }
+    let pos_err = (p.x_m - goal.xy_m[0]).hypot(p.y_m - goal.xy_m[1]);
+    if pos_err > c.position_tol_m {
+        return v(
+            Outcome::Misplaced,
+            format!("{:.1} mm from goal (tolerance {:.1} mm)", pos_err * 1000.0, c.position_tol_m * 1000.0),
+        );
+    }
+    if let Some(yaw) = goal.yaw_rad {
+        let e = angle_diff(p.yaw_rad, yaw, goal.yaw_period_rad);
+        if e > c.yaw_tol_rad {
+            return v(
+                Outcome::Misplaced,
+                format!("yaw off by {:.1}° (tolerance {:.1}°)", e.to_degrees(), c.yaw_tol_rad.to_degrees()),
+            );
+        }
+    }
+    v(
+        Outcome::Success,
+        format!("front up, {:.1} mm from goal", pos_err * 1000.0),
+    )
+}

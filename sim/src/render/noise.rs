@@ -1,0 +1,51 @@
+//! Procedural texture noise and the stereo depth noise model.
+
+use rand::Rng;
+
+fn hash(ix: i64, iy: i64, seed: u64) -> f64 {
+    let mut h = (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ seed.wrapping_mul(0x1656_67B1_9E37_79F9);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xFF51_AFD7_ED55_8CCD);
+    h ^= h >> 33;
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Smooth value noise in 0..1 at `(x, y)` in lattice units.
+pub fn value_noise(x: f64, y: f64, seed: u64) -> f64 {
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (sx, sy) = (s(fx), s(fy));
+    let (ix, iy) = (x0 as i64, y0 as i64);
+    let a = hash(ix, iy, seed);
+    let b = hash(ix + 1, iy, seed);
+    let c = hash(ix, iy + 1, seed);
+    let d = hash(ix + 1, iy + 1, seed);
+    let top = a + (b - a) * sx;
+    let bot = c + (d - c) * sx;
+    top + (bot - top) * sy
+}
+
+/// Approximately standard normal sample: the Irwin–Hall sum of four 16-bit uniforms, rescaled to
+/// unit variance. One RNG draw per sample keeps per-pixel sensor noise cheap; its tails stop at
+/// ±3.46 σ, which sensor noise models do not need beyond.
+pub fn gaussian(rng: &mut impl Rng) -> f64 {
+    let x: u64 = rng.gen();
+    let s: f64 = (0..4)
+        .map(|k| ((x >> (16 * k)) & 0xFFFF) as f64 / 65535.0)
+        .sum();
+    (s - 2.0) * 3f64.sqrt()
+}
+
+/// Stereo baseline of the D435 (m).
+pub const STEREO_BASELINE_M: f64 = 0.050;
+/// Sub-pixel disparity noise of the D435's matcher (px), Intel's depth-quality white paper.
+pub const SUBPIXEL_STD_PX: f64 = 0.08;
+
+/// Depth noise standard deviation (m) at depth `z` for focal length `f_px`:
+/// σ_z = z² · σ_d / (f · B), the stereo error model.
+pub fn depth_std_m(z_m: f64, f_px: f64) -> f64 {
+    z_m * z_m * SUBPIXEL_STD_PX / (f_px * STEREO_BASELINE_M)
+}
