@@ -43,7 +43,11 @@ pub fn run(args: &Args) -> Result<()> {
         let cat = catalog::did127(args.catalog_seed).context("generating DID-127-sim")?;
         let n = cat.len();
         let Some(entry) = cat.into_iter().nth(args.part) else {
-            bail!("--part {} is out of range: the catalog has parts 0..={}", args.part, n - 1);
+            bail!(
+                "--part {} is out of range: the catalog has parts 0..={}",
+                args.part,
+                n - 1
+            );
         };
         (entry.part, entry.hard, Some(entry.split))
     };
@@ -65,7 +69,11 @@ pub fn run(args: &Args) -> Result<()> {
     });
     for face in [Face::Front, Face::Back] {
         let pose = PartPose { face, ..base };
-        let look = if args.randomize { Look::randomized(&mut rng) } else { Look::default() };
+        let look = if args.randomize {
+            Look::randomized(&mut rng)
+        } else {
+            Look::default()
+        };
         let t0 = std::time::Instant::now();
         let frame = renderer.render(&part, &pose, &look, &mut rng);
         let render_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -91,7 +99,10 @@ pub fn run(args: &Args) -> Result<()> {
     let rim = part.rim_candidates().first().copied().unwrap_or(0);
     let setup = PivotSetup::for_part(&part, rim, 100.0, 20f64.to_radians());
     let end = setup.balance_angle_rad() + 15f64.to_radians();
-    for (name, support) in [("pivot_on_table", Support::Table), ("aerial_flip", Support::Aerial)] {
+    for (name, support) in [
+        ("pivot_on_table", Support::Table),
+        ("aerial_flip", Support::Aerial),
+    ] {
         let r = contact::rotate(&setup, support, end, 91);
         report["flip"][name] = serde_json::json!({
             "feasible": r.feasible(),
@@ -120,11 +131,14 @@ fn finite_or_null(v: f64) -> serde_json::Value {
 fn write_frame(dir: &Path, tag: &str, f: &Frame) -> Result<()> {
     let save = |img: &RgbImage, name: &str| -> Result<()> {
         let p = dir.join(format!("{name}_{tag}.png"));
-        img.save_png(&p).with_context(|| format!("writing {}", p.display()))
+        img.save_png(&p)
+            .with_context(|| format!("writing {}", p.display()))
     };
     save(&f.color, "color")?;
     let dp = dir.join(format!("depth_{tag}.png"));
-    f.depth.save_png(&dp).with_context(|| format!("writing {}", dp.display()))?;
+    f.depth
+        .save_png(&dp)
+        .with_context(|| format!("writing {}", dp.display()))?;
     let valid: Vec<u16> = f.depth.data.iter().copied().filter(|&d| d > 0).collect();
     let near = valid.iter().copied().min().unwrap_or(0);
     let far = valid.iter().copied().max().unwrap_or(1);

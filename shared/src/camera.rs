@@ -60,8 +60,18 @@ impl PinholeCamera {
         let checks: [(&'static str, f64, bool, &'static str); 7] = [
             ("width", f64::from(self.width), self.width > 0, "> 0"),
             ("height", f64::from(self.height), self.height > 0, "> 0"),
-            ("fx", self.fx, self.fx.is_finite() && self.fx > 0.0, "finite and > 0"),
-            ("fy", self.fy, self.fy.is_finite() && self.fy > 0.0, "finite and > 0"),
+            (
+                "fx",
+                self.fx,
+                self.fx.is_finite() && self.fx > 0.0,
+                "finite and > 0",
+            ),
+            (
+                "fy",
+                self.fy,
+                self.fy.is_finite() && self.fy > 0.0,
+                "finite and > 0",
+            ),
             ("cx", self.cx, self.cx.is_finite(), "finite"),
             ("cy", self.cy, self.cy.is_finite(), "finite"),
             (

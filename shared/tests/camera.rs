@@ -1,5 +1,7 @@
 //! Pinhole projection, deprojection and extrinsics.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
 use agile_shared::camera::{MountedCamera, PinholeCamera};
 use nalgebra::{Point2, Point3, Vector3};
 

@@ -1,5 +1,7 @@
 //! Config files: the shipped ones load, bad ones name the key and the file.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
 use agile_shared::config::{ConfigError, EdgeConfig, StationConfig};
 use std::path::{Path, PathBuf};
 
@@ -29,7 +31,10 @@ fn empty_file_gives_defaults() {
 fn edge_err(text: &str) -> String {
     let err = EdgeConfig::parse(text, Path::new("configs/bad-edge.toml")).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("configs/bad-edge.toml"), "file not named: {msg}");
+    assert!(
+        msg.contains("configs/bad-edge.toml"),
+        "file not named: {msg}"
+    );
     msg
 }
 
@@ -44,15 +49,39 @@ fn unknown_keys_are_errors_naming_the_key() {
 #[test]
 fn out_of_range_values_name_key_and_value() {
     let cases = [
-        ("[control]\nrate_hz = 0.0\n", "control.rate_hz must be in 1..=500 (got 0)"),
-        ("[control]\nrate_hz = 600.0\n", "control.rate_hz must be in 1..=500 (got 600)"),
-        ("[control]\nservo_gain = 50.0\n", "control.servo_gain must be in 100..=2000 (got 50)"),
-        ("[perception]\nsync_eps_ms = 0.0\n", "perception.sync_eps_ms"),
-        ("[perception]\nrate_hz = 60.0\n[control]\nrate_hz = 20.0\n", "perception.rate_hz must not exceed"),
+        (
+            "[control]\nrate_hz = 0.0\n",
+            "control.rate_hz must be in 1..=500 (got 0)",
+        ),
+        (
+            "[control]\nrate_hz = 600.0\n",
+            "control.rate_hz must be in 1..=500 (got 600)",
+        ),
+        (
+            "[control]\nservo_gain = 50.0\n",
+            "control.servo_gain must be in 100..=2000 (got 50)",
+        ),
+        (
+            "[perception]\nsync_eps_ms = 0.0\n",
+            "perception.sync_eps_ms",
+        ),
+        (
+            "[perception]\nrate_hz = 60.0\n[control]\nrate_hz = 20.0\n",
+            "perception.rate_hz must not exceed",
+        ),
         ("robot_id = \"a/b\"\n", "robot_id"),
-        ("[safety]\nworkspace_min_m = [1.0, 0.0, 0.0]\nworkspace_max_m = [0.5, 1.0, 1.0]\n", "safety.workspace_min_m[0]"),
-        ("[zenoh]\nconnect = [\"127.0.0.1:7447\"]\n", "zenoh.connect[0]"),
-        ("[zenoh]\nmode = \"client\"\n", "zenoh.connect must name at least one router"),
+        (
+            "[safety]\nworkspace_min_m = [1.0, 0.0, 0.0]\nworkspace_max_m = [0.5, 1.0, 1.0]\n",
+            "safety.workspace_min_m[0]",
+        ),
+        (
+            "[zenoh]\nconnect = [\"127.0.0.1:7447\"]\n",
+            "zenoh.connect[0]",
+        ),
+        (
+            "[zenoh]\nmode = \"client\"\n",
+            "zenoh.connect must name at least one router",
+        ),
     ];
     for (text, want) in cases {
         let msg = edge_err(text);
@@ -62,7 +91,8 @@ fn out_of_range_values_name_key_and_value() {
 
 #[test]
 fn wrong_types_are_parse_errors() {
-    let err = EdgeConfig::parse("[control]\nrate_hz = \"fast\"\n", Path::new("x.toml")).unwrap_err();
+    let err =
+        EdgeConfig::parse("[control]\nrate_hz = \"fast\"\n", Path::new("x.toml")).unwrap_err();
     assert!(matches!(err, ConfigError::Parse { .. }));
     assert!(err.to_string().contains("rate_hz"), "{err}");
 }

@@ -1,5 +1,7 @@
 //! Key expressions and robot ids.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
 use agile_shared::keyexpr::{all_alive, all_robots, parse_key, KeyError, RobotId, Topic};
 
 #[test]
@@ -33,7 +35,10 @@ fn parse_inverts_build() {
         parse_key("agile/robot/a/nope"),
         Err(KeyError::UnknownTopic { .. })
     ));
-    assert!(matches!(parse_key("other/a/state"), Err(KeyError::NotOurs(_))));
+    assert!(matches!(
+        parse_key("other/a/state"),
+        Err(KeyError::NotOurs(_))
+    ));
 }
 
 #[test]
@@ -45,11 +50,16 @@ fn robot_ids_with_zenoh_specials_are_rejected() {
             "{bad} accepted"
         );
     }
-    assert!(matches!(RobotId::new("x".repeat(65)), Err(KeyError::TooLong(_))));
+    assert!(matches!(
+        RobotId::new("x".repeat(65)),
+        Err(KeyError::TooLong(_))
+    ));
     // Deserialising goes through the same check.
     assert!(serde_json::from_str::<RobotId>("\"a/b\"").is_err());
     assert_eq!(
-        serde_json::from_str::<RobotId>("\"ok-1\"").unwrap().as_str(),
+        serde_json::from_str::<RobotId>("\"ok-1\"")
+            .unwrap()
+            .as_str(),
         "ok-1"
     );
 }

@@ -1,6 +1,8 @@
 //! UR5e kinematics: documented FK values, FK∘IK round trips, Jacobian vs finite differences,
 //! singularities and unreachable poses.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
 use agile_shared::kinematics::{IkError, Joints, Singularity, SingularityMargins, UR5E};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -14,7 +16,11 @@ fn assert_vec_close(a: Vector3<f64>, b: Vector3<f64>, tol: f64) {
 fn fk_at_zero_pose_stretches_along_minus_x() {
     // Derived by hand from the DH table: x = a2 + a3, y = −(d4 + d6), z = d1 − d5; flange z = −y0.
     let t = UR5E.fk(&[0.0; 6]);
-    assert_vec_close(t.translation.vector, Vector3::new(-0.8172, -0.2329, 0.0628), 1e-12);
+    assert_vec_close(
+        t.translation.vector,
+        Vector3::new(-0.8172, -0.2329, 0.0628),
+        1e-12,
+    );
     assert_vec_close(t.rotation * Vector3::z(), -Vector3::y(), 1e-12);
 }
 
@@ -22,7 +28,11 @@ fn fk_at_zero_pose_stretches_along_minus_x() {
 fn fk_upright_pose_points_flange_at_minus_y() {
     // q = [0, −90°, 0, −90°, 0, 0]: arm straight up, z = d1 + |a2| + |a3| + d5.
     let t = UR5E.fk(&[0.0, -FRAC_PI_2, 0.0, -FRAC_PI_2, 0.0, 0.0]);
-    assert_vec_close(t.translation.vector, Vector3::new(0.0, -0.2329, 1.0794), 1e-12);
+    assert_vec_close(
+        t.translation.vector,
+        Vector3::new(0.0, -0.2329, 1.0794),
+        1e-12,
+    );
     assert_vec_close(t.rotation * Vector3::z(), -Vector3::y(), 1e-12);
     assert_vec_close(t.rotation * Vector3::x(), -Vector3::x(), 1e-12);
 }
@@ -31,16 +41,20 @@ fn fk_upright_pose_points_flange_at_minus_y() {
 fn fk_tool_down_pose_points_flange_at_table() {
     // q = [0, −90°, 90°, −90°, −90°, 0]: forearm horizontal, tool pointing down.
     let t = UR5E.fk(&[0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0]);
-    assert_vec_close(t.translation.vector, Vector3::new(-0.4919, -0.1333, 0.4879), 1e-12);
+    assert_vec_close(
+        t.translation.vector,
+        Vector3::new(-0.4919, -0.1333, 0.4879),
+        1e-12,
+    );
     assert_vec_close(t.rotation * Vector3::z(), -Vector3::z(), 1e-12);
     assert_vec_close(t.rotation * Vector3::x(), Vector3::y(), 1e-12);
 }
 
 fn random_q(rng: &mut impl Rng) -> Joints {
+    // ±π covers every distinct configuration; the ±2π joint range only adds 2π-equivalents.
     let mut q = [0.0; 6];
-    for (i, v) in q.iter_mut().enumerate() {
-        let lim = if i == 2 { PI } else { PI };
-        *v = rng.gen_range(-lim..lim);
+    for v in q.iter_mut() {
+        *v = rng.gen_range(-PI..PI);
     }
     q
 }
@@ -84,7 +98,10 @@ fn ik_round_trips_ten_thousand_random_poses_to_1e9() {
     }
     assert!(worst.0 < 1e-9, "worst position error {} m", worst.0);
     assert!(worst.1 < 1e-9, "worst orientation error {} rad", worst.1);
-    assert_eq!(found_original, checked, "IK must contain the configuration FK started from");
+    assert_eq!(
+        found_original, checked,
+        "IK must contain the configuration FK started from"
+    );
 }
 
 #[test]
@@ -95,7 +112,11 @@ fn ik_finds_eight_solutions_for_a_generic_pose() {
     // All distinct.
     for i in 0..8 {
         for j in (i + 1)..8 {
-            let d: f64 = sols[i].iter().zip(&sols[j]).map(|(a, b)| (a - b).abs()).sum();
+            let d: f64 = sols[i]
+                .iter()
+                .zip(&sols[j])
+                .map(|(a, b)| (a - b).abs())
+                .sum();
             assert!(d > 1e-6, "solutions {i} and {j} coincide");
         }
     }
@@ -129,7 +150,10 @@ fn ik_respects_elbow_limit() {
     arm.limits.min_rad[2] = -0.0;
     let q = [0.3, -1.2, 1.4, -1.7, -1.4, 0.5];
     let err = arm.ik_nearest(&arm.fk(&q), &q).unwrap_err();
-    assert!(matches!(err, IkError::OutsideJointLimits { count: 8 }), "{err}");
+    assert!(
+        matches!(err, IkError::OutsideJointLimits { count: 8 }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -137,12 +161,16 @@ fn ik_of_unreachable_pose_is_an_error_not_nan() {
     let far = Isometry3::from_parts(Translation3::new(2.0, 0.0, 0.3), UnitQuaternion::identity());
     let err = UR5E.ik_all(&far, 0.0).unwrap_err();
     assert!(matches!(err, IkError::Unreachable { .. }), "{err}");
-    let inside = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::identity());
+    let inside =
+        Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::identity());
     assert!(matches!(
         UR5E.ik_all(&inside, 0.0),
         Err(IkError::Unreachable { .. })
     ));
-    let nan = Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 0.3), UnitQuaternion::identity());
+    let nan = Isometry3::from_parts(
+        Translation3::new(f64::NAN, 0.0, 0.3),
+        UnitQuaternion::identity(),
+    );
     assert_eq!(UR5E.ik_all(&nan, 0.0).unwrap_err(), IkError::NonFinite);
 }
 
@@ -197,6 +225,9 @@ fn singularities_are_named() {
     // Upright arm: wrist directly above the base, shoulder distance = 0 (d5·sin(−π) ≈ 0).
     let up = [0.0, -FRAC_PI_2, 0.0, -FRAC_PI_2, 1.0, 0.0];
     let s = UR5E.singularities(&up, &m);
-    assert!(s.contains(&Singularity::Shoulder) && s.contains(&Singularity::Elbow), "{s:?}");
+    assert!(
+        s.contains(&Singularity::Shoulder) && s.contains(&Singularity::Elbow),
+        "{s:?}"
+    );
     assert!(UR5E.manipulability(&up) < 1e-12);
 }

@@ -1,5 +1,7 @@
 //! Every wire message round-trips; bad bytes are errors, never panics.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
 use agile_shared::manifest::{DType, ModelManifest, Normalization, TensorSpec};
 use agile_shared::wire::*;
 use std::collections::BTreeMap;
@@ -213,7 +215,10 @@ fn bad_bytes_are_errors_not_panics() {
     ];
     for bytes in cases {
         let err = decode::<StateMsg>(&bytes).unwrap_err();
-        assert!(matches!(err, WireError::Malformed { name: "state", .. }), "{err}");
+        assert!(
+            matches!(err, WireError::Malformed { name: "state", .. }),
+            "{err}"
+        );
     }
     // Every prefix of a valid message fails cleanly.
     for n in 0..good.len() {
@@ -227,7 +232,14 @@ fn other_schema_versions_are_refused() {
     v["schema"] = 2.into();
     let err = decode::<StateMsg>(&serde_json::to_vec(&v).unwrap()).unwrap_err();
     assert!(
-        matches!(err, WireError::Schema { expected: 1, got: 2, .. }),
+        matches!(
+            err,
+            WireError::Schema {
+                expected: 1,
+                got: 2,
+                ..
+            }
+        ),
         "{err}"
     );
 }

@@ -154,7 +154,11 @@ impl ArmSim {
             if value.is_finite() && value >= lo && value <= hi {
                 Ok(())
             } else {
-                Err(ArmFault::BadParam { param, value, range })
+                Err(ArmFault::BadParam {
+                    param,
+                    value,
+                    range,
+                })
             }
         };
         check("t", p.t_s, TICK_S, 1.0, "0.002..=1.0 s")?;

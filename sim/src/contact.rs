@@ -63,7 +63,12 @@ pub const WRIST_LIMIT_NM: f64 = 28.0;
 impl PivotSetup {
     /// The setup for grasping `part` at outline vertex `rim_vertex`, pivoting about the outline's
     /// far side along the line from the anchor through the centroid.
-    pub fn for_part(part: &Workpiece, rim_vertex: usize, grip_force_n: f64, pre_tilt_rad: f64) -> Self {
+    pub fn for_part(
+        part: &Workpiece,
+        rim_vertex: usize,
+        grip_force_n: f64,
+        pre_tilt_rad: f64,
+    ) -> Self {
         let o = &part.def.outline_mm;
         let a = o[rim_vertex % o.len()];
         let al = a[0].hypot(a[1]).max(1e-9);
@@ -206,7 +211,13 @@ pub fn sample(s: &PivotSetup, support: Support, theta: f64) -> PivotSample {
     let (fmax, mmax) = (s.grasp_force_limit_n(), s.grasp_moment_limit_nm());
     let a0 = [s.lever_m, s.grasp_height_m];
     // Flange relative to A: up and away from the part along the pre-tilted approach axis.
-    let w_rel = rot(theta, [s.tcp_offset_m * s.pre_tilt_rad.sin(), s.tcp_offset_m * s.pre_tilt_rad.cos()]);
+    let w_rel = rot(
+        theta,
+        [
+            s.tcp_offset_m * s.pre_tilt_rad.sin(),
+            s.tcp_offset_m * s.pre_tilt_rad.cos(),
+        ],
+    );
     let r_wa = [-w_rel[0], -w_rel[1]];
     match support {
         Support::Table => {
@@ -235,12 +246,19 @@ pub fn sample(s: &PivotSetup, support: Support, theta: f64) -> PivotSample {
                 friction_use,
                 grasp_force_n: f_perp.abs(),
                 grasp_moment_nm: m,
-                grasp_load: if d2 > 0.0 { tau_g.abs() / d2.sqrt() } else { f64::INFINITY },
+                grasp_load: if d2 > 0.0 {
+                    tau_g.abs() / d2.sqrt()
+                } else {
+                    f64::INFINITY
+                },
                 wrist_torque_nm: (m + cross(r_wa, f)).abs(),
             }
         }
         Support::Aerial => {
-            let rc = rot(theta, [s.com_m[0] - s.lever_m, s.com_m[1] - s.grasp_height_m]);
+            let rc = rot(
+                theta,
+                [s.com_m[0] - s.lever_m, s.com_m[1] - s.grasp_height_m],
+            );
             let f = [0.0, mg];
             let m = -cross(rc, [0.0, -mg]);
             let load = ((mg / fmax).powi(2) + (m / mmax).powi(2)).sqrt();
@@ -321,7 +339,8 @@ pub fn topple_over_pivot(pose: &PartPose, part: &Workpiece, rim_vertex: usize) -
     let c_new = Point3::new(pose.x_m, pose.y_m, 0.0) + e * (2.0 * s_c + t);
     // Orientation: a half turn about the horizontal pivot axis.
     let axis = Vector3::z().cross(&e);
-    let turn = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), std::f64::consts::PI);
+    let turn =
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), std::f64::consts::PI);
     let r = turn * pose.isometry(t).rotation;
     let x_axis = r * Vector3::x();
     let z_axis = r * Vector3::z();
@@ -329,6 +348,10 @@ pub fn topple_over_pivot(pose: &PartPose, part: &Workpiece, rim_vertex: usize) -
         x_m: c_new.x,
         y_m: c_new.y,
         yaw_rad: x_axis.y.atan2(x_axis.x),
-        face: if z_axis.z > 0.0 { Face::Front } else { Face::Back },
+        face: if z_axis.z > 0.0 {
+            Face::Front
+        } else {
+            Face::Back
+        },
     }
 }

@@ -107,7 +107,8 @@ pub fn dist_to_boundary(outer: &[P2], holes: &[Vec<P2>], p: P2) -> f64 {
 
 /// Whether two segments properly intersect (sharing an endpoint does not count).
 fn segments_cross(a: P2, b: P2, c: P2, d: P2) -> bool {
-    let orient = |p: P2, q: P2, r: P2| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+    let orient =
+        |p: P2, q: P2, r: P2| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
     let (d1, d2) = (orient(c, d, a), orient(c, d, b));
     let (d3, d4) = (orient(a, b, c), orient(a, b, d));
     d1 * d2 < 0.0 && d3 * d4 < 0.0

@@ -61,12 +61,22 @@ impl Default for GripperSim {
 
 impl GripperSim {
     /// Commands an opening, speed and force.
-    pub fn command(&mut self, width_mm: f64, speed_mm_s: f64, force_n: f64) -> Result<(), GripperError> {
+    pub fn command(
+        &mut self,
+        width_mm: f64,
+        speed_mm_s: f64,
+        force_n: f64,
+    ) -> Result<(), GripperError> {
         let check = |what, value: f64, lo: f64, hi: f64| {
             if value.is_finite() && value >= lo && value <= hi {
                 Ok(())
             } else {
-                Err(GripperError::OutOfRange { what, value, lo, hi })
+                Err(GripperError::OutOfRange {
+                    what,
+                    value,
+                    lo,
+                    hi,
+                })
             }
         };
         check("width_mm", width_mm, 0.0, STROKE_MM)?;

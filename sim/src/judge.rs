@@ -129,7 +129,11 @@ pub struct Verdict {
 }
 
 fn angle_diff(a: f64, b: f64, period: f64) -> f64 {
-    let p = if period > 0.0 { period } else { std::f64::consts::TAU };
+    let p = if period > 0.0 {
+        period
+    } else {
+        std::f64::consts::TAU
+    };
     let d = (a - b).rem_euclid(p);
     d.min(p - d)
 }
@@ -146,13 +150,18 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
     }
     for i in &log.incidents {
         match i {
-            Incident::TorqueOverload { torque_nm, limit_nm } => {
+            Incident::TorqueOverload {
+                torque_nm,
+                limit_nm,
+            } => {
                 return v(
                     Outcome::TorqueOverload,
                     format!("{torque_nm:.2} N·m needed, rated {limit_nm:.2} N·m"),
                 )
             }
-            Incident::ProtectiveStop { detail } => return v(Outcome::TorqueOverload, detail.clone()),
+            Incident::ProtectiveStop { detail } => {
+                return v(Outcome::TorqueOverload, detail.clone())
+            }
             _ => {}
         }
     }
@@ -160,19 +169,28 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
     if w < c.min_manipulability {
         return v(
             Outcome::Singularity,
-            format!("manipulability {w:.4} < {} (nearest: {s:?})", c.min_manipulability),
+            format!(
+                "manipulability {w:.4} < {} (nearest: {s:?})",
+                c.min_manipulability
+            ),
         );
     }
     if log.min_finger_clearance_m < -c.penetration_tol_m {
         return v(
             Outcome::Collision,
-            format!("fingers {:.1} mm into the table", -log.min_finger_clearance_m * 1000.0),
+            format!(
+                "fingers {:.1} mm into the table",
+                -log.min_finger_clearance_m * 1000.0
+            ),
         );
     }
     if log.max_part_penetration_m > c.penetration_tol_m {
         return v(
             Outcome::Collision,
-            format!("part pressed {:.1} mm into the table", log.max_part_penetration_m * 1000.0),
+            format!(
+                "part pressed {:.1} mm into the table",
+                log.max_part_penetration_m * 1000.0
+            ),
         );
     }
     for i in &log.incidents {
@@ -183,14 +201,23 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
     if log.max_release_height_m > c.drop_height_m {
         return v(
             Outcome::Drop,
-            format!("released {:.1} mm above rest", log.max_release_height_m * 1000.0),
+            format!(
+                "released {:.1} mm above rest",
+                log.max_release_height_m * 1000.0
+            ),
         );
     }
     if log.duration_s > c.timeout_s {
-        return v(Outcome::Timeout, format!("{:.1} s > {} s", log.duration_s, c.timeout_s));
+        return v(
+            Outcome::Timeout,
+            format!("{:.1} s > {} s", log.duration_s, c.timeout_s),
+        );
     }
     let Some(p) = log.final_pose else {
-        return v(Outcome::Drop, "part not resting on the table at the end".into());
+        return v(
+            Outcome::Drop,
+            "part not resting on the table at the end".into(),
+        );
     };
     if p.face != Face::Front {
         return v(Outcome::WrongFace, "ended back up".into());
@@ -199,7 +226,11 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
     if pos_err > c.position_tol_m {
         return v(
             Outcome::Misplaced,
-            format!("{:.1} mm from goal (tolerance {:.1} mm)", pos_err * 1000.0, c.position_tol_m * 1000.0),
+            format!(
+                "{:.1} mm from goal (tolerance {:.1} mm)",
+                pos_err * 1000.0,
+                c.position_tol_m * 1000.0
+            ),
         );
     }
     if let Some(yaw) = goal.yaw_rad {
@@ -207,7 +238,11 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
         if e > c.yaw_tol_rad {
             return v(
                 Outcome::Misplaced,
-                format!("yaw off by {:.1}° (tolerance {:.1}°)", e.to_degrees(), c.yaw_tol_rad.to_degrees()),
+                format!(
+                    "yaw off by {:.1}° (tolerance {:.1}°)",
+                    e.to_degrees(),
+                    c.yaw_tol_rad.to_degrees()
+                ),
             );
         }
     }

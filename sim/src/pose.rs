@@ -24,7 +24,9 @@ impl PartPose {
         let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw_rad);
         let rot = match self.face {
             Face::Front => yaw,
-            Face::Back => yaw * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            Face::Back => {
+                yaw * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            }
         };
         Isometry3::from_parts(
             Translation3::new(self.x_m, self.y_m, thickness_m / 2.0),
@@ -40,7 +42,11 @@ impl PartPose {
             Face::Front => v,
             Face::Back => -v,
         };
-        Point3::new(self.x_m + c * u - s * v, self.y_m + s * u + c * v, thickness_m)
+        Point3::new(
+            self.x_m + c * u - s * v,
+            self.y_m + s * u + c * v,
+            thickness_m,
+        )
     }
 
     /// A part-frame direction of the top face (unit, in-plane) in the world.

@@ -30,7 +30,11 @@ pub fn cell_renderer() -> Renderer {
 /// Draws a random rest pose inside the workspace: uniform position and yaw, either face with
 /// probability ½ (or `face` when given).
 pub fn random_pose(rng: &mut impl Rng, face: Option<Face>) -> PartPose {
-    let face = face.unwrap_or(if rng.gen_bool(0.5) { Face::Front } else { Face::Back });
+    let face = face.unwrap_or(if rng.gen_bool(0.5) {
+        Face::Front
+    } else {
+        Face::Back
+    });
     PartPose {
         x_m: WORKSPACE_CENTER_M[0] + rng.gen_range(-WORKSPACE_HALF_M[0]..WORKSPACE_HALF_M[0]),
         y_m: WORKSPACE_CENTER_M[1] + rng.gen_range(-WORKSPACE_HALF_M[1]..WORKSPACE_HALF_M[1]),
@@ -50,5 +54,8 @@ pub fn yaw_period(part: &Workpiece) -> f64 {
             crate::geometry::dist_to_boundary(&part.def.outline_mm, &[], q) < 0.5
         })
     };
-    [FRAC_PI_2, PI].into_iter().find(|a| maps(*a)).unwrap_or(TAU)
+    [FRAC_PI_2, PI]
+        .into_iter()
+        .find(|a| maps(*a))
+        .unwrap_or(TAU)
 }

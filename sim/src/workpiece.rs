@@ -76,9 +76,10 @@ pub enum FeatureKind {
     Button,
 }
 
-/// A visible feature of the front face.
+/// A visible feature of the front face. (Unknown keys are refused by [`FeatureShape`], which
+/// receives every key but `kind` and `rgb`; serde cannot deny them on a struct with a flattened
+/// field.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Feature {
     /// What it is.
     pub kind: FeatureKind,
@@ -307,7 +308,10 @@ impl Workpiece {
             if geometry::self_intersects(h) {
                 return Err(bad(&field, "crosses itself".into()));
             }
-            if !h.iter().all(|p| geometry::contains(&def.outline_mm, &[], *p)) {
+            if !h
+                .iter()
+                .all(|p| geometry::contains(&def.outline_mm, &[], *p))
+            {
                 return Err(bad(&field, "is not inside outline_mm".into()));
             }
             geometry::normalize_ring(h, false);
@@ -348,13 +352,13 @@ impl Workpiece {
                 format!("must be in 0..=1 (got {r})"),
             ));
         }
+        // A centre of mass always lies in the convex hull (for an L it may be off-material).
         let com = def.com_offset_mm;
-        if !(com[0].is_finite() && com[1].is_finite())
-            || !geometry::contains(&def.outline_mm, &[], com)
-        {
+        let hull = geometry::convex_hull(&def.outline_mm);
+        if !(com[0].is_finite() && com[1].is_finite() && geometry::contains(&hull, &[], com)) {
             return Err(bad(
                 "com_offset_mm",
-                format!("must lie inside the outline (got {com:?})"),
+                format!("must lie inside the outline's convex hull (got {com:?})"),
             ));
         }
         let min_width = geometry::min_width(&def.outline_mm);

@@ -1,1 +1,62 @@
-fn main() {}
+//! `agile-station`: the workstation. This build carries configuration checking; the recorder,
+//! visualizer, registry and deployment arrive as their issues land.
+
+use agile_shared::config::StationConfig;
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Agile-VLA workstation: session recorder, Rerun dashboard, model registry, deployment.
+#[derive(Parser)]
+#[command(
+    name = "agile-station",
+    version,
+    after_help = "Example:\n  agile-station check-config --config configs/station.toml"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Load and validate a station configuration, then print it with every default filled in.
+    #[command(after_help = "Example:\n  agile-station check-config --config configs/station.toml")]
+    CheckConfig {
+        /// The station TOML file.
+        #[arg(long)]
+        config: PathBuf,
+    },
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::CheckConfig { config } => {
+            let cfg = StationConfig::load(&config)?;
+            let text = toml::to_string_pretty(&cfg).context("rendering the effective config")?;
+            println!(
+                "# {} is valid; effective configuration:\n{text}",
+                config.display()
+            );
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -279,7 +279,12 @@ impl EdgeConfig {
         }
         in_range("safety.max_tcp_speed_m_s", s.max_tcp_speed_m_s, 0.001, 1.0)?;
         in_range("safety.min_manipulability", s.min_manipulability, 0.0, 0.1)?;
-        in_range("telemetry.camera_jpeg_hz", self.telemetry.camera_jpeg_hz, 0.0, 30.0)?;
+        in_range(
+            "telemetry.camera_jpeg_hz",
+            self.telemetry.camera_jpeg_hz,
+            0.0,
+            30.0,
+        )?;
         in_range(
             "telemetry.jpeg_quality",
             f64::from(self.telemetry.jpeg_quality),
@@ -287,7 +292,10 @@ impl EdgeConfig {
             100.0,
         )?;
         if self.backend.kind == BackendKind::Real && self.backend.ur_host.is_empty() {
-            return Err(Invalid::new("backend.ur_host", "must be set for kind = \"real\""));
+            return Err(Invalid::new(
+                "backend.ur_host",
+                "must be set for kind = \"real\"",
+            ));
         }
         self.zenoh.validate("zenoh")
     }

@@ -124,7 +124,12 @@ impl StationConfig {
         if r.dir.as_os_str().is_empty() {
             return Err(Invalid::new("recorder.dir", "must not be empty"));
         }
-        in_range("rerun.scalar_rate_hz", self.rerun.scalar_rate_hz, 0.1, 1000.0)?;
+        in_range(
+            "rerun.scalar_rate_hz",
+            self.rerun.scalar_rate_hz,
+            0.1,
+            1000.0,
+        )?;
         if matches!(self.rerun.mode, RerunMode::Grpc | RerunMode::Both)
             && !self.rerun.grpc_url.starts_with("rerun+http")
         {

@@ -47,12 +47,12 @@ impl ZenohConfig {
     pub(crate) fn validate(&self, prefix: &str) -> Result<(), Invalid> {
         for (name, list) in [("connect", &self.connect), ("listen", &self.listen)] {
             for (i, ep) in list.iter().enumerate() {
-                let ok = ep
-                    .split_once('/')
-                    .is_some_and(|(proto, addr)| {
-                        matches!(proto, "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream")
-                            && !addr.is_empty()
-                    });
+                let ok = ep.split_once('/').is_some_and(|(proto, addr)| {
+                    matches!(
+                        proto,
+                        "tcp" | "udp" | "tls" | "quic" | "ws" | "unixsock-stream"
+                    ) && !addr.is_empty()
+                });
                 if !ok {
                     return Err(Invalid::new(
                         &format!("{prefix}.{name}[{i}]"),

@@ -54,7 +54,7 @@ pub fn wrap_pi(a: f64) -> f64 {
 fn inv_rigid(m: &Matrix4<f64>) -> Matrix4<f64> {
     let r = m.fixed_view::<3, 3>(0, 0).transpose();
     let t = m.fixed_view::<3, 1>(0, 3).into_owned();
-    let ti = -(&r * t);
+    let ti = -(r * t);
     let mut out = Matrix4::identity();
     out.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
     out.fixed_view_mut::<3, 1>(0, 3).copy_from(&ti);

@@ -70,8 +70,7 @@ impl DhParams {
     /// `(sin θ3, sin θ5, shoulder distance)`; each vanishing is one named singularity.
     pub fn singularity_factors(&self, q: &Joints) -> (f64, f64, f64) {
         let (a2, a3, d5) = (self.a[1], self.a[2], self.d[4]);
-        let shoulder =
-            a2 * q[1].cos() + a3 * (q[1] + q[2]).cos() + d5 * (q[1] + q[2] + q[3]).sin();
+        let shoulder = a2 * q[1].cos() + a3 * (q[1] + q[2]).cos() + d5 * (q[1] + q[2] + q[3]).sin();
         (q[2].sin(), q[4].sin(), shoulder)
     }
 

@@ -112,7 +112,14 @@ impl RgbImage {
 
     /// Writes an 8-bit RGB PNG.
     pub fn save_png(&self, path: &Path) -> Result<(), ImageError> {
-        write_png(path, self.width, self.height, png::ColorType::Rgb, png::BitDepth::Eight, &self.data)
+        write_png(
+            path,
+            self.width,
+            self.height,
+            png::ColorType::Rgb,
+            png::BitDepth::Eight,
+            &self.data,
+        )
     }
 }
 
@@ -121,13 +128,21 @@ impl DepthImage {
     /// tools use for depth.
     pub fn save_png(&self, path: &Path) -> Result<(), ImageError> {
         let bytes: Vec<u8> = self.data.iter().flat_map(|d| d.to_be_bytes()).collect();
-        write_png(path, self.width, self.height, png::ColorType::Grayscale, png::BitDepth::Sixteen, &bytes)
+        write_png(
+            path,
+            self.width,
+            self.height,
+            png::ColorType::Grayscale,
+            png::BitDepth::Sixteen,
+            &bytes,
+        )
     }
 
     /// Reads a 16-bit grayscale PNG.
     pub fn load_png(path: &Path) -> Result<Self, ImageError> {
         let (info, buf) = read_png(path)?;
-        if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
+        if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen
+        {
             return Err(ImageError::Png {
                 path: path.display().to_string(),
                 message: format!(
@@ -136,7 +151,10 @@ impl DepthImage {
                 ),
             });
         }
-        let data = buf.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect();
+        let data = buf
+            .chunks_exact(2)
+            .map(|c| u16::from_be_bytes([c[0], c[1]]))
+            .collect();
         Ok(Self {
             width: info.width,
             height: info.height,
@@ -168,7 +186,10 @@ impl RgbImage {
         if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
             return Err(ImageError::Png {
                 path: path.display().to_string(),
-                message: format!("expected 8-bit RGB, got {:?} {:?}", info.color_type, info.bit_depth),
+                message: format!(
+                    "expected 8-bit RGB, got {:?} {:?}",
+                    info.color_type, info.bit_depth
+                ),
             });
         }
         Ok(Self {
@@ -232,7 +253,9 @@ fn read_png(path: &Path) -> Result<(png::OutputInfo, Vec<u8>), ImageError> {
     dec.set_transformations(png::Transformations::IDENTITY);
     let mut reader = dec.read_info().map_err(|e| png_err(e.to_string()))?;
     let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).map_err(|e| png_err(e.to_string()))?;
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| png_err(e.to_string()))?;
     buf.truncate(info.buffer_size());
     Ok((info, buf))
 }

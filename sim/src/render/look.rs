@@ -60,7 +60,12 @@ impl Look {
         let mut jitter = || rng.gen_range(0.92..1.08);
         let tint = [jitter(), jitter(), jitter()];
         let part_albedo_gain = [jitter(), jitter(), jitter()];
-        let tables: [[u8; 3]; 4] = [[150, 150, 145], [120, 122, 125], [170, 140, 105], [95, 100, 96]];
+        let tables: [[u8; 3]; 4] = [
+            [150, 150, 145],
+            [120, 122, 125],
+            [170, 140, 105],
+            [95, 100, 96],
+        ];
         let base = tables[rng.gen_range(0..tables.len())];
         let shift: i16 = rng.gen_range(-12..=12);
         let table_rgb = base.map(|c| (i16::from(c) + shift).clamp(0, 255) as u8);

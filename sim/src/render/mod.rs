@@ -78,7 +78,13 @@ impl Renderer {
 
     /// Renders `part` at `pose` under `look`; `rng` drives the sensor noise only, so the same
     /// scene, look and seed give the same frame.
-    pub fn render(&self, part: &Workpiece, pose: &PartPose, look: &Look, rng: &mut impl Rng) -> Frame {
+    pub fn render(
+        &self,
+        part: &Workpiece,
+        pose: &PartPose,
+        look: &Look,
+        rng: &mut impl Rng,
+    ) -> Frame {
         let intr = &self.camera.intrinsics;
         let (w, h) = (intr.width as usize, intr.height as usize);
         let thick = part.thickness_m();
@@ -195,7 +201,11 @@ impl Renderer {
                 if look.depth_dropouts && hit != Hit::Table && reflect > 0.05 {
                     // Specular metal returns no stereo texture near its edges: dropout probability
                     // grows with reflectivity and falls off over ~3 mm from the boundary.
-                    let uv = if hit == Hit::Top { part_uv } else { pose.world_to_part_mm(p.x, p.y) };
+                    let uv = if hit == Hit::Top {
+                        part_uv
+                    } else {
+                        pose.world_to_part_mm(p.x, p.y)
+                    };
                     let dist = geometry::dist_to_boundary(outline, holes, uv);
                     let p_drop = reflect * 0.9 * (-dist / 3.0).exp() + reflect * 0.03;
                     valid = rng.gen::<f64>() >= p_drop;
@@ -240,7 +250,12 @@ impl Renderer {
 
     fn pixel_box(&self, pts: impl Iterator<Item = Point3<f64>>, pad: f64) -> Option<[usize; 4]> {
         let intr = &self.camera.intrinsics;
-        let (mut u0, mut v0, mut u1, mut v1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let (mut u0, mut v0, mut u1, mut v1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
         for p in pts {
             let px = self.camera.project_world(&p)?;
             u0 = u0.min(px.x);

@@ -35,7 +35,12 @@ pub struct GroundTruth {
 }
 
 impl GroundTruth {
-    pub(crate) fn new(part: &Workpiece, pose: &PartPose, cam: &MountedCamera, mask: Vec<u8>) -> Self {
+    pub(crate) fn new(
+        part: &Workpiece,
+        pose: &PartPose,
+        cam: &MountedCamera,
+        mask: Vec<u8>,
+    ) -> Self {
         let t = part.thickness_m();
         let centroid_world = pose.top_point_world([0.0, 0.0], t);
         let rim_i = part
@@ -56,11 +61,10 @@ impl GroundTruth {
         };
         let centroid_px = px(&centroid_world);
         let rim_px = px(&rim_world);
-        let fully_visible = part
-            .def
-            .outline_mm
-            .iter()
-            .all(|p| cam.project_world(&pose.top_point_world(*p, t)).is_some_and(|q| cam.intrinsics.contains(&q)));
+        let fully_visible = part.def.outline_mm.iter().all(|p| {
+            cam.project_world(&pose.top_point_world(*p, t))
+                .is_some_and(|q| cam.intrinsics.contains(&q))
+        });
         let mask_pixels = mask.iter().filter(|&&m| m != 0).count();
         Self {
             face: pose.face,

@@ -1,0 +1,59 @@
+//! `agile-edge` answers `--help` and validates configs, naming the bad key.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use std::process::Command;
+
+fn edge() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_agile-edge"))
+}
+
+#[test]
+fn help_lists_only_existing_commands_with_an_example() {
+    let out = edge().arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("check-config") && text.contains("Example:"),
+        "{text}"
+    );
+    let commands: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(commands, ["check-config", "help"], "{text}");
+}
+
+#[test]
+fn check_config_accepts_the_shipped_file_and_names_bad_keys() {
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/edge.toml");
+    let out = edge()
+        .args(["check-config", "--config", shipped])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("rate_hz = 50.0"));
+
+    let bad = std::env::temp_dir().join(format!("agile-edge-bad-{}.toml", std::process::id()));
+    std::fs::write(&bad, "[control]\nrate_hz = 0.5\n").unwrap();
+    let out = edge()
+        .arg("check-config")
+        .arg("--config")
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("control.rate_hz") && err.contains("agile-edge-bad"),
+        "{err}"
+    );
+    std::fs::remove_file(&bad).unwrap();
+}
