@@ -2,14 +2,24 @@
 # Compiled output lives outside the work tree so clones and CI on one machine share it.
 export CARGO_TARGET_DIR ?= /var/tmp/agile-vla-target
 
-.PHONY: demo test lint
+.PHONY: demo test lint deps onnxruntime venv
 
-demo:
+demo: onnxruntime
 	cargo run -- sim-show --part 3 --out out/sim-show
 
-test:
+test: deps
 	cargo test --workspace --all-targets
 
 lint:
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
+
+deps: onnxruntime venv
+
+# ONNX Runtime 1.31.1 from the PyPI wheel into third_party/onnxruntime/ (idempotent).
+onnxruntime:
+	./scripts/fetch-onnxruntime.sh
+
+# .venv with the Python checkers the tests use (onnx), idempotent.
+venv:
+	./scripts/setup-venv.sh

@@ -1,5 +1,7 @@
-//! `agile-edge`: the edge agent. This build carries configuration checking; perception, the
-//! control loop and Zenoh I/O arrive as their issues land.
+//! `agile-edge`: the edge agent. This build carries configuration checking and one-frame
+//! perception; the control loop and Zenoh I/O arrive as their issues land.
+
+mod perceive_cmd;
 
 use agile_shared::config::EdgeConfig;
 use anyhow::{Context, Result};
@@ -28,6 +30,11 @@ enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Run one RGB-D frame through the anchor model and print the anchor as JSON.
+    #[command(
+        after_help = "Example:\n  agile-edge perceive --model models/anchor-base.onnx --color out/sim-show/color_back.png --depth out/sim-show/depth_back.png"
+    )]
+    Perceive(perceive_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -41,6 +48,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::Perceive(args) => perceive_cmd::run(&args),
     }
 }
 

@@ -1,6 +1,8 @@
 //! `agile-station`: the workstation. This build carries configuration checking; the recorder,
 //! visualizer, registry and deployment arrive as their issues land.
 
+mod train_cmd;
+
 use agile_shared::config::StationConfig;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -28,6 +30,11 @@ enum Command {
         #[arg(long)]
         config: PathBuf,
     },
+    /// Train the base anchor model on DID-127-sim training parts, export ONNX and its manifest.
+    #[command(
+        after_help = "Example:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12"
+    )]
+    TrainBase(train_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -41,6 +48,7 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::TrainBase(args) => train_cmd::run(&args),
     }
 }
 

@@ -9,7 +9,7 @@ mod truth;
 
 pub use image::{DepthImage, ImageError, RgbImage};
 pub use look::Look;
-pub use noise::{depth_std_m, value_noise};
+pub use noise::{depth_std_m, standard_normal, value_noise};
 pub use truth::GroundTruth;
 
 use crate::geometry;

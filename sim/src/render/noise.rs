@@ -49,3 +49,11 @@ pub const SUBPIXEL_STD_PX: f64 = 0.08;
 pub fn depth_std_m(z_m: f64, f_px: f64) -> f64 {
     z_m * z_m * SUBPIXEL_STD_PX / (f_px * STEREO_BASELINE_M)
 }
+
+/// Exact standard normal sample (Box–Muller), for callers that need true Gaussian tails, e.g.
+/// weight initialisation.
+pub fn standard_normal(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}

@@ -1,0 +1,108 @@
+//! Perception on DID-127-sim held-out parts (never trained on), through ONNX Runtime exactly as
+//! the edge runs it: Front/Back accuracy, anchor pixel error, miss rate (easy and hard apart),
+//! inference latency T_inf p50/p99 and the process RSS with the model loaded.
+//!
+//! ```text
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED]
+//! ```
+
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_sim::render::Look;
+use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use rand::{Rng, SeedableRng};
+
+fn rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines().find(|l| l.starts_with("VmRSS:")).and_then(|l| {
+                l.split_whitespace()
+                    .nth(1)
+                    .and_then(|v| v.parse::<f64>().ok())
+            })
+        })
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+fn q(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let model_path = args
+        .get(1)
+        .map(String::as_str)
+        .unwrap_or("models/anchor-base.onnx");
+    let frames: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
+    let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2026);
+    let rss_before = rss_mib();
+    let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
+    let rss_model = rss_mib();
+    let mut perception = Perception::new(model, cell_camera(), 0.5);
+    let catalog = did127(DID127_SEED)?;
+    let renderer = cell_renderer();
+    let mut all_t = Vec::new();
+    println!("model {model_path}; held-out parts only; {frames} frames per subset; seed {seed}");
+    println!("| subset | frames | Front/Back acc | median px | p95 px | miss rate |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for (name, hard) in [("easy", false), ("hard", true)] {
+        let parts: Vec<_> = catalog
+            .iter()
+            .filter(|c| c.split == Split::HeldOut && c.is_hard() == hard)
+            .map(|c| &c.part)
+            .collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ u64::from(hard));
+        let (mut right, mut wrong, mut misses) = (0usize, 0usize, 0usize);
+        let mut errs = Vec::new();
+        let mut n = 0;
+        while n < frames {
+            let part = parts[rng.gen_range(0..parts.len())];
+            let pose = random_pose(&mut rng, None);
+            let look = Look::randomized(&mut rng);
+            let f = renderer.render(part, &pose, &look, &mut rng);
+            if !f.truth.fully_visible {
+                continue;
+            }
+            n += 1;
+            let out = perception.perceive(&f.color.data, &f.depth.data)?;
+            all_t.push(out.t_inf_us as f64 / 1000.0);
+            match out.detection {
+                None => misses += 1,
+                Some(d) if d.class == f.truth.face => {
+                    right += 1;
+                    let gt = f.truth.anchor_px;
+                    errs.push((d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]));
+                }
+                Some(_) => wrong += 1,
+            }
+        }
+        println!(
+            "| {name} | {frames} | {:.1}% | {:.2} | {:.2} | {:.1}% |",
+            100.0 * right as f64 / (right + wrong).max(1) as f64,
+            q(&mut errs, 0.5),
+            q(&mut errs, 0.95),
+            100.0 * misses as f64 / frames as f64
+        );
+    }
+    println!(
+        "T_inf (ONNX Runtime CPU, 1 intra-op thread) over {} frames: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        all_t.len(),
+        q(&mut all_t, 0.5),
+        q(&mut all_t, 0.99),
+        q(&mut all_t, 1.0)
+    );
+    println!(
+        "RSS: {:.1} MiB before the model, {:.1} MiB with it loaded, {:.1} MiB after the run",
+        rss_before,
+        rss_model,
+        rss_mib()
+    );
+    Ok(())
+}

@@ -1,0 +1,4 @@
+//! agile-edge: the edge agent's library (perception today; anchoring, primitives, the servo loop
+//! and drivers as they land).
+
+pub mod perception;

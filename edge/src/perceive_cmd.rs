@@ -1,0 +1,61 @@
+//! `agile-edge perceive`: one frame through the model, the anchor as JSON.
+
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_shared::camera::{MountedCamera, PinholeCamera};
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+use std::path::PathBuf;
+
+/// Arguments of `perceive`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The ONNX anchor model.
+    #[arg(long, default_value = "models/anchor-base.onnx")]
+    model: PathBuf,
+    /// Colour frame: 640×480 8-bit RGB PNG.
+    #[arg(long)]
+    color: PathBuf,
+    /// Depth frame: 640×480 16-bit PNG in millimetres, aligned to colour.
+    #[arg(long)]
+    depth: PathBuf,
+    /// Camera position above the table origin `x,y,z` (m), looking straight down.
+    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [0.45, 0.0, 0.70])]
+    camera_m: Vec<f64>,
+    /// Detections below this confidence are "no anchor".
+    #[arg(long, default_value_t = 0.5)]
+    min_confidence: f64,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let color = agile_sim::render::RgbImage::load_png(&a.color)
+        .with_context(|| format!("reading colour frame {}", a.color.display()))?;
+    let depth = agile_sim::render::DepthImage::load_png(&a.depth)
+        .with_context(|| format!("reading depth frame {}", a.depth.display()))?;
+    let model = AnchorModel::load(&a.model, SessionSettings::default())
+        .with_context(|| format!("loading model {}", a.model.display()))?;
+    let cam = MountedCamera::overhead(
+        PinholeCamera::default(),
+        Vector3::new(a.camera_m[0], a.camera_m[1], a.camera_m[2]),
+    );
+    if (color.width, color.height) != (depth.width, depth.height) {
+        anyhow::bail!(
+            "colour is {}×{} but depth is {}×{}: frames must be aligned",
+            color.width,
+            color.height,
+            depth.width,
+            depth.height
+        );
+    }
+    let mut p = Perception::new(model, cam, a.min_confidence);
+    let out = p
+        .perceive(&color.data, &depth.data)
+        .context("perceiving the frame")?;
+    let json = serde_json::json!({
+        "detection": out.detection,
+        "rejected": out.rejected,
+        "raw": out.raw,
+        "t_inf_us": out.t_inf_us,
+    });
+    println!("{}", serde_json::to_string_pretty(&json)?);
+    Ok(())
+}

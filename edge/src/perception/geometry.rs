@@ -1,0 +1,247 @@
+//! Geometry from depth around a decoded anchor: segment the part above the table, then the
+//! anchor's world point, the part's yaw (principal axis), the edge tangent at a rim anchor and the
+//! surface normal. Uses only what a real cell has: the depth frame and the calibrated camera.
+
+use agile_shared::camera::MountedCamera;
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
+
+/// Heights above the table (m) at or above this count as part, after a 5×5 mean (which brings
+/// the D435's ~1.3 mm noise at 0.7 m down to ~0.3 mm).
+pub const MIN_HEIGHT_M: f64 = 0.0008;
+/// Radius (px) around the anchor searched for the part.
+const SEED_RADIUS_PX: i64 = 16;
+
+/// The part as seen in depth.
+#[derive(Debug, Clone)]
+pub struct PartGeometry {
+    /// Mask pixels (row-major indices).
+    pub mask: Vec<usize>,
+    /// Anchor deprojected onto the part's surface (world, m).
+    pub world_point: Option<Point3<f64>>,
+    /// Yaw of the part's major axis (rad, world), in (−π/2, π/2].
+    pub yaw_rad: f64,
+    /// Unit outline tangent near the anchor (world), for rim anchors.
+    pub tangent: Option<Vector3<f64>>,
+    /// Unit surface normal (world), from a plane fit over the mask.
+    pub normal: Vector3<f64>,
+}
+
+/// Heights above the table plane z = 0 of every pixel (NaN where depth is missing).
+pub fn height_map(depth: &[u16], cam: &MountedCamera) -> Vec<f64> {
+    let intr = &cam.intrinsics;
+    let w = intr.width as usize;
+    depth
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| match intr.depth_m(d) {
+            Some(z) => {
+                let px = Point2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                cam.deproject_world(&px, z).z
+            }
+            None => f64::NAN,
+        })
+        .collect()
+}
+
+/// 5×5 mean over valid samples (NaN where a window has none).
+fn smooth(h: &[f64], w: usize, hgt: usize) -> Vec<f64> {
+    let mut out = vec![f64::NAN; h.len()];
+    for y in 0..hgt {
+        for x in 0..w {
+            let (mut s, mut n) = (0.0, 0u32);
+            for yy in y.saturating_sub(2)..(y + 3).min(hgt) {
+                for xx in x.saturating_sub(2)..(x + 3).min(w) {
+                    let v = h[yy * w + xx];
+                    if v.is_finite() {
+                        s += v;
+                        n += 1;
+                    }
+                }
+            }
+            if n > 0 {
+                out[y * w + x] = s / f64::from(n);
+            }
+        }
+    }
+    out
+}
+
+/// Segments the part connected to the anchor and measures it; `None` when nothing stands above
+/// the table near the anchor.
+pub fn measure(
+    depth: &[u16],
+    cam: &MountedCamera,
+    anchor_px: [f64; 2],
+    rim: bool,
+) -> Option<PartGeometry> {
+    let intr = &cam.intrinsics;
+    let (w, h) = (intr.width as usize, intr.height as usize);
+    if depth.len() != w * h {
+        return None;
+    }
+    let heights = smooth(&height_map(depth, cam), w, h);
+    let (au, av) = (anchor_px[0].floor() as i64, anchor_px[1].floor() as i64);
+    // First pass at the noise floor, then again at half the part's height: a box-filtered step
+    // crosses half its height exactly at the edge, so the mask neither grows nor shrinks.
+    let (first, _) = flood(&heights, w, h, au, av, MIN_HEIGHT_M)?;
+    let mut hs: Vec<f64> = first.iter().map(|&i| heights[i]).collect();
+    let part_h = median(std::mem::take(&mut hs)).unwrap_or(MIN_HEIGHT_M);
+    let (mask, in_mask) = flood(&heights, w, h, au, av, (0.5 * part_h).max(MIN_HEIGHT_M))?;
+    // World points of the mask where raw depth exists.
+    let world = |i: usize| {
+        intr.depth_m(depth[i]).map(|z| {
+            cam.deproject_world(&Point2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5), z)
+        })
+    };
+    let pts: Vec<Point3<f64>> = mask.iter().filter_map(|&i| world(i)).collect();
+    if pts.len() < 10 {
+        return None;
+    }
+    let yaw_rad = principal_yaw(pts.iter().map(|p| [p.x, p.y]));
+    // Depth at the anchor: median over mask pixels within 6 px (the anchor itself may sit on an
+    // edge, where depth belongs to the table).
+    let near: Vec<f64> = mask
+        .iter()
+        .filter(|&&i| {
+            let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            (x - anchor_px[0]).hypot(y - anchor_px[1]) <= 6.0
+        })
+        .filter_map(|&i| intr.depth_m(depth[i]))
+        .collect();
+    let world_point =
+        median(near).map(|z| cam.deproject_world(&Point2::new(anchor_px[0], anchor_px[1]), z));
+    let tangent = if rim {
+        let boundary: Vec<[f64; 2]> = mask
+            .iter()
+            .filter(|&&i| {
+                let (x, y) = (i % w, i / w);
+                let edge = x == 0
+                    || y == 0
+                    || x + 1 == w
+                    || y + 1 == h
+                    || !in_mask[i - 1]
+                    || !in_mask[i + 1]
+                    || !in_mask[i - w]
+                    || !in_mask[i + w];
+                let d = ((x as f64 + 0.5) - anchor_px[0]).hypot((y as f64 + 0.5) - anchor_px[1]);
+                edge && d <= 12.0
+            })
+            .filter_map(|&i| world(i).map(|p| [p.x, p.y]))
+            .collect();
+        (boundary.len() >= 3).then(|| {
+            let a = principal_yaw(boundary.into_iter());
+            Vector3::new(a.cos(), a.sin(), 0.0)
+        })
+    } else {
+        None
+    };
+    Some(PartGeometry {
+        mask,
+        world_point,
+        yaw_rad,
+        tangent,
+        normal: plane_normal(&pts),
+    })
+}
+
+/// Pixels connected to the one nearest `(au, av)` whose height is at least `min_h`.
+fn flood(
+    heights: &[f64],
+    w: usize,
+    h: usize,
+    au: i64,
+    av: i64,
+    min_h: f64,
+) -> Option<(Vec<usize>, Vec<bool>)> {
+    let above = |i: usize| heights[i].is_finite() && heights[i] >= min_h;
+    let mut seed: Option<(i64, usize)> = None;
+    for dy in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
+        for dx in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
+            let (x, y) = (au + dx, av + dy);
+            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                continue;
+            }
+            let i = y as usize * w + x as usize;
+            let d2 = dx * dx + dy * dy;
+            if above(i) && seed.is_none_or(|(b, _)| d2 < b) {
+                seed = Some((d2, i));
+            }
+        }
+    }
+    let (_, start) = seed?;
+    let mut in_mask = vec![false; w * h];
+    let mut stack = vec![start];
+    let mut mask = Vec::new();
+    in_mask[start] = true;
+    while let Some(i) = stack.pop() {
+        mask.push(i);
+        let (x, y) = (i % w, i / w);
+        let mut visit = |j: usize| {
+            if !in_mask[j] && above(j) {
+                in_mask[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < w {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - w);
+        }
+        if y + 1 < h {
+            visit(i + w);
+        }
+    }
+    Some((mask, in_mask))
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+/// Angle of the major principal axis of 2-D points.
+pub fn principal_yaw(points: impl Iterator<Item = [f64; 2]>) -> f64 {
+    let pts: Vec<[f64; 2]> = points.collect();
+    let n = pts.len().max(1) as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p[0]).sum::<f64>() / n,
+        pts.iter().map(|p| p[1]).sum::<f64>() / n,
+    );
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for p in &pts {
+        let (dx, dy) = (p[0] - mx, p[1] - my);
+        sxx += dx * dx;
+        syy += dy * dy;
+        sxy += dx * dy;
+    }
+    0.5 * (2.0 * sxy).atan2(sxx - syy)
+}
+
+/// Least-squares plane `z = a·x + b·y + c` through the points; its upward unit normal.
+fn plane_normal(pts: &[Point3<f64>]) -> Vector3<f64> {
+    let n = pts.len() as f64;
+    let c = pts.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n;
+    let mut m = Matrix3::zeros();
+    let mut r = Vector3::zeros();
+    for p in pts {
+        let d = p.coords - c;
+        let row = Vector3::new(d.x, d.y, 1.0);
+        m += row * row.transpose();
+        r += row * d.z;
+    }
+    match m.try_inverse() {
+        Some(inv) => {
+            let s = inv * r;
+            Vector3::new(-s.x, -s.y, 1.0).normalize()
+        }
+        None => Vector3::z(),
+    }
+}

@@ -1,0 +1,107 @@
+//! Perception: RGB-D frame → anchor model (ONNX Runtime) → decoded anchor → geometry.
+//!
+//! A frame with no part, or a detection below the confidence threshold, gives "no anchor", never
+//! a guess.
+
+pub mod geometry;
+pub mod model;
+pub mod runtime;
+
+pub use model::{AnchorModel, ModelError, SessionSettings};
+
+use agile_shared::anchor::{self, DecodedAnchor, PreprocessError};
+use agile_shared::camera::MountedCamera;
+use agile_shared::wire::AnchorDetection;
+use agile_shared::Face;
+use std::time::Instant;
+
+/// Why a frame could not be perceived.
+#[derive(Debug, thiserror::Error)]
+pub enum PerceptionError {
+    /// The frame is malformed.
+    #[error("bad frame: {0}")]
+    Frame(#[from] PreprocessError),
+    /// The model failed.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The output could not be decoded.
+    #[error("decoding model output: {0}")]
+    Decode(#[from] anchor::DecodeError),
+}
+
+/// What one frame gave.
+#[derive(Debug, Clone)]
+pub struct Perceived {
+    /// The detection, or `None` ("no anchor").
+    pub detection: Option<AnchorDetection>,
+    /// The model's strongest anchor before thresholding and geometry checks.
+    pub raw: DecodedAnchor,
+    /// Why there is no detection, when there is none.
+    pub rejected: Option<&'static str>,
+    /// Inference time (µs), preprocessing excluded.
+    pub t_inf_us: u64,
+}
+
+/// The perception stage of the edge.
+pub struct Perception {
+    model: AnchorModel,
+    camera: MountedCamera,
+    min_confidence: f64,
+}
+
+impl Perception {
+    /// Wraps a loaded model for a calibrated camera.
+    pub fn new(model: AnchorModel, camera: MountedCamera, min_confidence: f64) -> Self {
+        Self {
+            model,
+            camera,
+            min_confidence,
+        }
+    }
+
+    /// Replaces the model (a hot swap happens between frames).
+    pub fn set_model(&mut self, model: AnchorModel) -> AnchorModel {
+        std::mem::replace(&mut self.model, model)
+    }
+
+    /// Runs one frame.
+    pub fn perceive(&mut self, rgb: &[u8], depth: &[u16]) -> Result<Perceived, PerceptionError> {
+        let intr = &self.camera.intrinsics;
+        let input = anchor::preprocess(
+            rgb,
+            depth,
+            intr.width as usize,
+            intr.height as usize,
+            intr.depth_unit_m,
+        )?;
+        let t0 = Instant::now();
+        let maps = self.model.run(&input)?;
+        let t_inf_us = t0.elapsed().as_micros() as u64;
+        let raw = anchor::decode(&maps)?;
+        let mut out = Perceived {
+            detection: None,
+            raw,
+            rejected: None,
+            t_inf_us,
+        };
+        if raw.confidence < self.min_confidence {
+            out.rejected = Some("confidence below threshold");
+            return Ok(out);
+        }
+        let Some(g) =
+            geometry::measure(depth, &self.camera, raw.anchor_px, raw.class == Face::Back)
+        else {
+            out.rejected = Some("no part above the table near the anchor");
+            return Ok(out);
+        };
+        out.detection = Some(AnchorDetection {
+            class: raw.class,
+            anchor_px: raw.anchor_px,
+            confidence: raw.confidence,
+            world_point_m: g.world_point.map(|p| [p.x, p.y, p.z]),
+            tangent: g.tangent.map(|t| [t.x, t.y, t.z]),
+            yaw_rad: Some(g.yaw_rad),
+        });
+        Ok(out)
+    }
+}

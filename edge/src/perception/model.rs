@@ -1,0 +1,182 @@
+//! The anchor model as an ONNX Runtime session: loading with checks, one-image inference, a
+//! self-test.
+
+use super::runtime::{self, RuntimeError};
+use agile_shared::anchor::{
+    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+};
+use agile_shared::config::ExecutionProvider;
+use ort::session::Session;
+use ort::value::Tensor;
+
+/// Why a model cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// ONNX Runtime is not available.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    /// The file could not be read.
+    #[error("reading model {path}: {source}")]
+    Io {
+        /// Path.
+        path: String,
+        /// OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// ONNX Runtime refused the bytes (corrupt, not ONNX, unsupported op).
+    #[error("ONNX Runtime refused the model: {0}")]
+    Load(String),
+    /// The graph's inputs or outputs are not the anchor contract.
+    #[error("model interface mismatch: {0}")]
+    Interface(String),
+    /// Inference failed.
+    #[error("inference failed: {0}")]
+    Run(String),
+    /// The input has the wrong length.
+    #[error("input has {got} values, expected {expected} ({IN_CH}×{INPUT_H}×{INPUT_W})")]
+    InputLength {
+        /// Given.
+        got: usize,
+        /// Expected.
+        expected: usize,
+    },
+    /// The input contains NaN or infinity.
+    #[error("input tensor contains non-finite values")]
+    NonFiniteInput,
+    /// The model produced NaN or infinity.
+    #[error("model output contains non-finite values")]
+    NonFiniteOutput,
+}
+
+/// Session settings.
+#[derive(Debug, Clone, Copy)]
+pub struct SessionSettings {
+    /// Intra-op threads.
+    pub threads: usize,
+    /// Requested execution provider.
+    pub provider: ExecutionProvider,
+}
+
+impl Default for SessionSettings {
+    fn default() -> Self {
+        Self {
+            threads: 1,
+            provider: ExecutionProvider::Cpu,
+        }
+    }
+}
+
+/// A loaded, interface-checked anchor model.
+pub struct AnchorModel {
+    session: Session,
+}
+
+fn load_err(e: impl std::fmt::Display) -> ModelError {
+    ModelError::Load(e.to_string())
+}
+
+impl AnchorModel {
+    /// Loads a model file.
+    pub fn load(path: &std::path::Path, settings: SessionSettings) -> Result<Self, ModelError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_bytes(&bytes, settings)
+    }
+
+    /// Loads a model from bytes (a deployment payload) and checks its interface.
+    pub fn from_bytes(bytes: &[u8], settings: SessionSettings) -> Result<Self, ModelError> {
+        let env = runtime::environment()?;
+        if settings.provider != ExecutionProvider::Cpu {
+            // This build registers no GPU execution provider; say so rather than fail.
+            tracing::warn!(
+                requested = ?settings.provider,
+                "execution provider not built into this binary; falling back to CPU"
+            );
+        }
+        let mut builder = Session::builder(env)
+            .map_err(load_err)?
+            .with_intra_threads(settings.threads.max(1))
+            .map_err(load_err)?;
+        let session = builder.commit_from_memory(bytes).map_err(load_err)?;
+        check_interface(&session)?;
+        Ok(Self { session })
+    }
+
+    /// Runs one image (`[4, 120, 160]` flattened) and returns `[4, 60, 80]` flattened.
+    pub fn run(&mut self, input: &[f32]) -> Result<Vec<f32>, ModelError> {
+        let expected = IN_CH * INPUT_H * INPUT_W;
+        if input.len() != expected {
+            return Err(ModelError::InputLength {
+                got: input.len(),
+                expected,
+            });
+        }
+        if input.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFiniteInput);
+        }
+        let shape = [1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64];
+        let tensor = Tensor::from_array((shape, input.to_vec()))
+            .map_err(|e| ModelError::Run(e.to_string()))?;
+        let outputs = self
+            .session
+            .run(ort::inputs![INPUT_NAME => tensor])
+            .map_err(|e| ModelError::Run(e.to_string()))?;
+        let (_, data) = outputs[OUTPUT_NAME]
+            .try_extract_tensor::<f32>()
+            .map_err(|e| ModelError::Run(e.to_string()))?;
+        if data.len() != OUT_CH * GRID_H * GRID_W {
+            return Err(ModelError::Interface(format!(
+                "output has {} values, expected {}",
+                data.len(),
+                OUT_CH * GRID_H * GRID_W
+            )));
+        }
+        if data.iter().any(|v| !v.is_finite()) {
+            return Err(ModelError::NonFiniteOutput);
+        }
+        Ok(data.to_vec())
+    }
+
+    /// Runs a neutral input (grey image on a flat table) and requires finite output: the check a
+    /// deployment does before swapping a model in.
+    pub fn self_test(&mut self) -> Result<(), ModelError> {
+        let input = vec![0f32; IN_CH * INPUT_H * INPUT_W];
+        self.run(&input).map(|_| ())
+    }
+}
+
+fn check_interface(session: &Session) -> Result<(), ModelError> {
+    let want_in = [-1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64];
+    let want_out = [-1i64, OUT_CH as i64, GRID_H as i64, GRID_W as i64];
+    for (what, outlets, name, want) in [
+        ("input", session.inputs(), INPUT_NAME, want_in),
+        ("output", session.outputs(), OUTPUT_NAME, want_out),
+    ] {
+        if outlets.len() != 1 || outlets[0].name() != name {
+            let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
+            return Err(ModelError::Interface(format!(
+                "expected one {what} named `{name}`, found {names:?}"
+            )));
+        }
+        let dtype = outlets[0].dtype();
+        if dtype.tensor_type() != Some(ort::value::TensorElementType::Float32) {
+            return Err(ModelError::Interface(format!(
+                "{what} `{name}` is {dtype:?}, expected f32"
+            )));
+        }
+        let shape: Vec<i64> = dtype
+            .tensor_shape()
+            .map(|s| s.iter().copied().collect())
+            .unwrap_or_default();
+        let ok = shape.len() == 4 && shape[1..] == want[1..] && (shape[0] == -1 || shape[0] == 1);
+        if !ok {
+            return Err(ModelError::Interface(format!(
+                "{what} `{name}` has shape {shape:?}, expected {want:?}"
+            )));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! The anchor tensor contract: preprocessing and decoding.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_shared::anchor::*;
+use agile_shared::Face;
+
+fn flat_frame(table_mm: u16) -> (Vec<u8>, Vec<u16>) {
+    (
+        vec![128; CAMERA_W * CAMERA_H * 3],
+        vec![table_mm; CAMERA_W * CAMERA_H],
+    )
+}
+
+#[test]
+fn preprocess_normalises_colour_and_height_above_the_table() {
+    let (mut rgb, mut depth) = flat_frame(700);
+    // A 40×40 px block 12 mm above the table, white, at camera (200..240, 100..140).
+    for y in 100..140 {
+        for x in 200..240 {
+            depth[y * CAMERA_W + x] = 688;
+            rgb[(y * CAMERA_W + x) * 3..(y * CAMERA_W + x) * 3 + 3]
+                .copy_from_slice(&[255, 255, 255]);
+        }
+    }
+    let t = preprocess(&rgb, &depth, CAMERA_W, CAMERA_H, 0.001).unwrap();
+    let plane = INPUT_W * INPUT_H;
+    assert_eq!(t.len(), IN_CH * plane);
+    let at = |c: usize, x: usize, y: usize| t[c * plane + y * INPUT_W + x];
+    // Grey 128: (128/255 − 0.5)/0.25 = 0.00784; white: 2.0.
+    assert!((at(0, 0, 0) - (128.0 / 255.0 - 0.5) / 0.25).abs() < 1e-6);
+    assert!((at(1, 55, 30) - 2.0).abs() < 1e-6);
+    assert_eq!(at(3, 0, 0), 0.0);
+    assert!((at(3, 55, 30) - 1.2).abs() < 1e-5, "{}", at(3, 55, 30));
+}
+
+#[test]
+fn preprocess_refuses_bad_frames() {
+    let (rgb, depth) = flat_frame(700);
+    assert!(matches!(
+        preprocess(&rgb, &depth, 320, 240, 0.001),
+        Err(PreprocessError::WrongSize { .. })
+    ));
+    assert!(matches!(
+        preprocess(&rgb[..10], &depth, CAMERA_W, CAMERA_H, 0.001),
+        Err(PreprocessError::WrongLength { what: "colour", .. })
+    ));
+    let empty = vec![0u16; CAMERA_W * CAMERA_H];
+    assert!(matches!(
+        preprocess(&rgb, &empty, CAMERA_W, CAMERA_H, 0.001),
+        Err(PreprocessError::NoDepth { valid: 0, .. })
+    ));
+    assert!(matches!(
+        preprocess(&rgb, &depth, CAMERA_W, CAMERA_H, f64::NAN),
+        Err(PreprocessError::BadDepthUnit(_))
+    ));
+}
+
+#[test]
+fn decode_inverts_encode_target() {
+    for (px, face) in [
+        ([321.3, 200.7], Face::Front),
+        ([7.9, 470.2], Face::Back),
+        ([0.0, 0.0], Face::Front),
+    ] {
+        let (gy, gx, ox, oy) = encode_target(px).unwrap();
+        let plane = GRID_W * GRID_H;
+        let mut maps = vec![-5.0f32; OUT_CH * plane];
+        let c = if face == Face::Front { 0 } else { 1 };
+        let i = gy * GRID_W + gx;
+        maps[c * plane + i] = 3.0;
+        maps[2 * plane + i] = ox;
+        maps[3 * plane + i] = oy;
+        let d = decode(&maps).unwrap();
+        assert_eq!(d.class, face);
+        assert!(
+            (d.anchor_px[0] - px[0]).abs() < 1e-4 && (d.anchor_px[1] - px[1]).abs() < 1e-4,
+            "{d:?}"
+        );
+        assert!((d.confidence - 1.0 / (1.0 + (-3.0f64).exp())).abs() < 1e-9);
+    }
+    assert!(encode_target([640.0, 10.0]).is_none());
+    assert!(encode_target([-0.1, 10.0]).is_none());
+}
+
+#[test]
+fn decode_refuses_bad_output() {
+    assert!(matches!(
+        decode(&[0.0; 7]),
+        Err(DecodeError::WrongLength { got: 7, .. })
+    ));
+    let mut maps = vec![0.0f32; OUT_CH * GRID_W * GRID_H];
+    maps[100] = f32::NAN;
+    assert_eq!(decode(&maps), Err(DecodeError::NonFinite));
+}

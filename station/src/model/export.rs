@@ -1,0 +1,275 @@
+//! ONNX export of a trained [`AnchorNet`](super::net::AnchorNet), written from Rust with prost:
+//! the same op list the candle forward pass walks, with the parameters as initializers.
+
+use super::net::{NetConfig, Op};
+use super::onnx_proto::*;
+use agile_shared::anchor::{
+    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+};
+use candle_nn::VarMap;
+
+/// ONNX opset the graph uses (Resize with `nearest_mode` needs ≥ 11).
+pub const OPSET: i64 = 17;
+/// IR version matching opset 17.
+pub const IR_VERSION: i64 = 8;
+
+/// Why a model could not be exported.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// A parameter the op list needs is missing from the variables.
+    #[error("parameter `{0}` missing from the trained variables")]
+    Missing(String),
+    /// A tensor could not be read back.
+    #[error("reading parameter `{name}`: {source}")]
+    Tensor {
+        /// Parameter.
+        name: String,
+        /// candle's error.
+        #[source]
+        source: candle_core::Error,
+    },
+}
+
+fn ints(name: &str, v: &[i64]) -> AttributeProto {
+    AttributeProto {
+        name: name.into(),
+        ints: v.to_vec(),
+        r#type: attribute_type::INTS,
+        ..Default::default()
+    }
+}
+
+fn int(name: &str, v: i64) -> AttributeProto {
+    AttributeProto {
+        name: name.into(),
+        i: v,
+        r#type: attribute_type::INT,
+        ..Default::default()
+    }
+}
+
+fn string(name: &str, v: &str) -> AttributeProto {
+    AttributeProto {
+        name: name.into(),
+        s: v.as_bytes().to_vec(),
+        r#type: attribute_type::STRING,
+        ..Default::default()
+    }
+}
+
+fn tensor_f32(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
+    TensorProto {
+        dims: dims.to_vec(),
+        data_type: data_type::FLOAT,
+        name: name.into(),
+        raw_data: data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+fn value_info(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
+    ValueInfoProto {
+        name: name.into(),
+        r#type: Some(TypeProto {
+            tensor_type: Some(TypeProtoTensor {
+                elem_type: data_type::FLOAT,
+                shape: Some(TensorShapeProto {
+                    dim: dims
+                        .iter()
+                        .map(|d| Dimension {
+                            value: Some(match d {
+                                Some(v) => dimension::Value::DimValue(*v),
+                                None => dimension::Value::DimParam("batch".into()),
+                            }),
+                        })
+                        .collect(),
+                }),
+            }),
+        }),
+    }
+}
+
+fn node(
+    op: &str,
+    name: String,
+    input: Vec<String>,
+    output: String,
+    attribute: Vec<AttributeProto>,
+) -> NodeProto {
+    NodeProto {
+        input,
+        output: vec![output],
+        name,
+        op_type: op.into(),
+        attribute,
+        domain: String::new(),
+    }
+}
+
+/// Builds the ONNX model for `cfg` with the parameters in `vars`; `metadata` goes into the
+/// model's `metadata_props`.
+pub fn export(
+    cfg: &NetConfig,
+    vars: &VarMap,
+    metadata: &[(&str, String)],
+) -> Result<ModelProto, ExportError> {
+    let data = vars
+        .data()
+        .lock()
+        .map_err(|_| ExportError::Missing("variables lock poisoned".into()))?;
+    let read = |name: String| -> Result<(Vec<i64>, Vec<f32>), ExportError> {
+        let var = data
+            .get(&name)
+            .ok_or_else(|| ExportError::Missing(name.clone()))?;
+        let t = var.as_tensor();
+        let dims = t.dims().iter().map(|&d| d as i64).collect();
+        let v = t
+            .flatten_all()
+            .and_then(|f| f.to_vec1::<f32>())
+            .map_err(|source| ExportError::Tensor {
+                name: name.clone(),
+                source,
+            })?;
+        Ok((dims, v))
+    };
+    let mut nodes = Vec::new();
+    let mut inits = vec![tensor_f32("up_scales", &[4], &[1.0, 1.0, 2.0, 2.0])];
+    let mut cur = INPUT_NAME.to_string();
+    let mut saved: [String; 2] = [String::new(), String::new()];
+    let ops = cfg.ops();
+    let last = ops.len() - 1;
+    for (i, op) in ops.into_iter().enumerate() {
+        let out = if i == last {
+            OUTPUT_NAME.to_string()
+        } else {
+            format!("t{i}")
+        };
+        match op {
+            Op::Conv {
+                name,
+                k,
+                stride,
+                relu,
+                ..
+            } => {
+                let (wd, w) = read(format!("{name}.weight"))?;
+                let (bd, b) = read(format!("{name}.bias"))?;
+                let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
+                inits.push(tensor_f32(&wn, &wd, &w));
+                inits.push(tensor_f32(&bn, &bd, &b));
+                let (k, s, p) = (k as i64, stride as i64, (k / 2) as i64);
+                let conv_out = if relu {
+                    format!("{name}_pre")
+                } else {
+                    out.clone()
+                };
+                nodes.push(node(
+                    "Conv",
+                    name.to_string(),
+                    vec![cur.clone(), wn, bn],
+                    conv_out.clone(),
+                    vec![
+                        ints("kernel_shape", &[k, k]),
+                        ints("strides", &[s, s]),
+                        ints("pads", &[p, p, p, p]),
+                        ints("dilations", &[1, 1]),
+                        int("group", 1),
+                    ],
+                ));
+                if relu {
+                    nodes.push(node(
+                        "Relu",
+                        format!("{name}_relu"),
+                        vec![conv_out],
+                        out.clone(),
+                        vec![],
+                    ));
+                }
+            }
+            Op::Save(s) => {
+                saved[s] = cur.clone();
+                continue;
+            }
+            Op::Up2 => nodes.push(node(
+                "Resize",
+                format!("up{i}"),
+                // Resize(X, roi, scales): roi unused, named empty.
+                vec![cur.clone(), String::new(), "up_scales".into()],
+                out.clone(),
+                vec![
+                    string("mode", "nearest"),
+                    string("coordinate_transformation_mode", "asymmetric"),
+                    string("nearest_mode", "floor"),
+                ],
+            )),
+            Op::Cat(s) => nodes.push(node(
+                "Concat",
+                format!("cat{i}"),
+                vec![cur.clone(), saved[s].clone()],
+                out.clone(),
+                vec![int("axis", 1)],
+            )),
+        }
+        cur = out;
+    }
+    Ok(ModelProto {
+        ir_version: IR_VERSION,
+        producer_name: "agile-station".into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        domain: "vla.agile".into(),
+        model_version: 1,
+        doc_string: "Agile-VLA anchor model: Front/Back + anchor heatmaps with in-cell offsets"
+            .into(),
+        graph: Some(GraphProto {
+            node: nodes,
+            name: "anchor_net".into(),
+            initializer: inits,
+            doc_string: String::new(),
+            input: vec![value_info(
+                INPUT_NAME,
+                &[
+                    None,
+                    Some(IN_CH as i64),
+                    Some(INPUT_H as i64),
+                    Some(INPUT_W as i64),
+                ],
+            )],
+            output: vec![value_info(
+                OUTPUT_NAME,
+                &[
+                    None,
+                    Some(OUT_CH as i64),
+                    Some(GRID_H as i64),
+                    Some(GRID_W as i64),
+                ],
+            )],
+        }),
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: OPSET,
+        }],
+        metadata_props: metadata
+            .iter()
+            .map(|(k, v)| StringStringEntryProto {
+                key: (*k).into(),
+                value: v.clone(),
+            })
+            .collect(),
+    })
+}
+
+/// Exports a freshly initialised (untrained) network: interface tests and deployment checks use
+/// it where a model's numbers do not matter.
+pub fn export_initialized(cfg: &NetConfig, seed: u64) -> Result<ModelProto, ExportError> {
+    let vars = VarMap::new();
+    super::net::init_params(cfg, &vars, seed, &candle_core::Device::Cpu).map_err(|source| {
+        ExportError::Tensor {
+            name: "<init>".into(),
+            source,
+        }
+    })?;
+    export(
+        cfg,
+        &vars,
+        &[("agile.version", format!("untrained-{seed}"))],
+    )
+}

@@ -1,0 +1,8 @@
+//! The anchor model: network, ONNX export, training data from the simulator, training.
+
+pub mod dataset;
+pub mod export;
+pub mod im2col;
+pub mod net;
+pub mod onnx_proto;
+pub mod train;

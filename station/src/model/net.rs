@@ -1,0 +1,205 @@
+//! The anchor network: a small encoder–decoder CNN, described once as a list of operations that
+//! both the candle forward pass and the ONNX exporter walk, so the two cannot drift apart.
+
+use agile_shared::anchor::{IN_CH, OUT_CH};
+use candle_core::{Result, Tensor};
+use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
+
+/// Channel widths of the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NetConfig {
+    /// Encoder widths at strides 2, 4 and 8 of the input.
+    pub widths: [usize; 3],
+    /// Width of the decoder's last stage and the head.
+    pub head: usize,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        Self {
+            widths: [8, 16, 32],
+            head: 8,
+        }
+    }
+}
+
+/// One step of the network.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Op {
+    /// 2-D convolution (padding `k/2`), optionally followed by ReLU.
+    Conv {
+        /// Parameter prefix (`<name>.weight`, `<name>.bias`).
+        name: &'static str,
+        /// Input channels.
+        cin: usize,
+        /// Output channels.
+        cout: usize,
+        /// Kernel size.
+        k: usize,
+        /// Stride.
+        stride: usize,
+        /// Apply ReLU after.
+        relu: bool,
+    },
+    /// Remember the current activation in a skip slot.
+    Save(usize),
+    /// Nearest-neighbour upsampling ×2.
+    Up2,
+    /// Concatenate a saved activation along channels (current first).
+    Cat(usize),
+}
+
+impl NetConfig {
+    /// The operations, input to output.
+    pub fn ops(&self) -> Vec<Op> {
+        let [a, b, c] = self.widths;
+        let h = self.head;
+        let conv = |name, cin, cout, k, stride, relu| Op::Conv {
+            name,
+            cin,
+            cout,
+            k,
+            stride,
+            relu,
+        };
+        vec![
+            conv("e1", IN_CH, a, 3, 2, true),
+            conv("e2", a, a, 3, 1, true),
+            Op::Save(0),
+            conv("e3", a, b, 3, 2, true),
+            conv("e4", b, b, 3, 1, true),
+            Op::Save(1),
+            conv("e5", b, c, 3, 2, true),
+            conv("e6", c, c, 3, 1, true),
+            conv("e7", c, c, 3, 1, true),
+            Op::Up2,
+            Op::Cat(1),
+            conv("d1", c + b, b, 3, 1, true),
+            Op::Up2,
+            Op::Cat(0),
+            conv("d2", b + a, h, 3, 1, true),
+            conv("h1", h, h, 3, 1, true),
+            conv("out", h, OUT_CH, 1, 1, false),
+        ]
+    }
+}
+
+/// Fills `vars` with Kaiming-normal weights and zero biases drawn from `seed` (candle's CPU
+/// initialisers cannot be seeded, so training would not repeat otherwise).
+pub fn init_params(
+    cfg: &NetConfig,
+    vars: &candle_nn::VarMap,
+    seed: u64,
+    dev: &candle_core::Device,
+) -> Result<()> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut data = vars
+        .data()
+        .lock()
+        .map_err(|_| candle_core::Error::Msg("variables lock poisoned".into()))?;
+    for op in cfg.ops() {
+        if let Op::Conv {
+            name, cin, cout, k, ..
+        } = op
+        {
+            let fan_in = (cin * k * k) as f64;
+            let std = (2.0 / fan_in).sqrt();
+            let w: Vec<f32> = (0..cout * cin * k * k)
+                .map(|_| (std * agile_sim::render::standard_normal(&mut rng)) as f32)
+                .collect();
+            let wt = Tensor::from_vec(w, (cout, cin, k, k), dev)?;
+            data.insert(
+                format!("{name}.weight"),
+                candle_core::Var::from_tensor(&wt)?,
+            );
+            let bt = Tensor::zeros(cout, candle_core::DType::F32, dev)?;
+            data.insert(format!("{name}.bias"), candle_core::Var::from_tensor(&bt)?);
+        }
+    }
+    Ok(())
+}
+
+/// One convolution's parameters.
+struct ConvParams {
+    weight: Tensor,
+    bias: Tensor,
+    k: usize,
+    stride: usize,
+}
+
+/// The network with candle parameters.
+pub struct AnchorNet {
+    cfg: NetConfig,
+    convs: Vec<ConvParams>,
+}
+
+impl AnchorNet {
+    /// Creates (or loads, depending on `vb`) the parameters.
+    pub fn new(cfg: NetConfig, vb: VarBuilder) -> Result<Self> {
+        let mut convs = Vec::new();
+        for op in cfg.ops() {
+            if let Op::Conv {
+                name,
+                cin,
+                cout,
+                k,
+                stride,
+                ..
+            } = op
+            {
+                let vb = vb.pp(name);
+                convs.push(ConvParams {
+                    weight: vb.get((cout, cin, k, k), "weight")?,
+                    bias: vb.get(cout, "bias")?,
+                    k,
+                    stride,
+                });
+            }
+        }
+        Ok(Self { cfg, convs })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> NetConfig {
+        self.cfg
+    }
+
+    /// Forward pass: `[N, 4, 120, 160]` → `[N, 4, 60, 80]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let mut x = x.clone();
+        let mut saved: [Option<Tensor>; 2] = [None, None];
+        let mut convs = self.convs.iter();
+        for op in self.cfg.ops() {
+            x = match op {
+                Op::Conv { relu, .. } => {
+                    let p = convs.next().ok_or_else(|| {
+                        candle_core::Error::Msg("conv list shorter than ops".into())
+                    })?;
+                    let y = super::im2col::conv2d(&x, &p.weight, &p.bias, p.k, p.stride)?;
+                    if relu {
+                        y.relu()?
+                    } else {
+                        y
+                    }
+                }
+                Op::Save(s) => {
+                    saved[s] = Some(x.clone());
+                    x
+                }
+                Op::Up2 => {
+                    let (_, _, h, w) = x.dims4()?;
+                    x.upsample_nearest2d(h * 2, w * 2)?
+                }
+                Op::Cat(s) => {
+                    let skip = saved[s].as_ref().ok_or_else(|| {
+                        candle_core::Error::Msg(format!("skip {s} used before saved"))
+                    })?;
+                    Tensor::cat(&[&x, skip], 1)?
+                }
+            };
+        }
+        Ok(x)
+    }
+}

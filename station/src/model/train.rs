@@ -1,0 +1,276 @@
+//! Training the anchor network on simulator frames: CenterNet-style penalty-reduced focal loss on
+//! the class heatmaps and L1 on the in-cell offsets at the true cell, AdamW, deterministic from a
+//! seed.
+
+use super::dataset::Sample;
+use super::net::{AnchorNet, NetConfig};
+use agile_shared::anchor::{self, DecodedAnchor, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH};
+use agile_shared::Face;
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use serde::Serialize;
+
+/// Training settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainConfig {
+    /// Network widths.
+    pub net: NetConfig,
+    /// Passes over the training set.
+    pub epochs: usize,
+    /// Batch size.
+    pub batch: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Gaussian σ of the heatmap targets (cells).
+    pub sigma_cells: f32,
+    /// Seed of initialisation and shuffling.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            net: NetConfig::default(),
+            epochs: 20,
+            batch: 16,
+            lr: 2e-3,
+            sigma_cells: 1.0,
+            seed: 7,
+        }
+    }
+}
+
+/// Per-epoch numbers.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochReport {
+    /// Epoch number, from 1.
+    pub epoch: usize,
+    /// Mean training loss.
+    pub loss: f64,
+    /// Validation metrics, when a validation set is given.
+    pub val: Option<Metrics>,
+}
+
+/// Anchor accuracy over a set of frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Frames.
+    pub frames: usize,
+    /// Front/Back accuracy.
+    pub class_accuracy: f64,
+    /// Median anchor error (camera px), over frames with the right class.
+    pub median_px: f64,
+    /// 95th percentile anchor error.
+    pub p95_px: f64,
+    /// Frames whose confidence was below the threshold.
+    pub misses: usize,
+}
+
+/// Errors of training.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// candle failed.
+    #[error("candle: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// No samples.
+    #[error("the training set is empty")]
+    Empty,
+    /// Decoding output failed.
+    #[error("decoding model output: {0}")]
+    Decode(#[from] anchor::DecodeError),
+}
+
+/// A batch of inputs as a tensor.
+pub fn input_tensor(samples: &[&Sample], dev: &Device) -> candle_core::Result<Tensor> {
+    let mut data = Vec::with_capacity(samples.len() * IN_CH * INPUT_H * INPUT_W);
+    for s in samples {
+        data.extend_from_slice(&s.input);
+    }
+    Tensor::from_vec(data, (samples.len(), IN_CH, INPUT_H, INPUT_W), dev)
+}
+
+struct Targets {
+    gauss: Tensor,
+    pos: Tensor,
+    offset: Tensor,
+    offset_mask: Tensor,
+}
+
+fn targets(samples: &[&Sample], sigma: f32, dev: &Device) -> candle_core::Result<Targets> {
+    let plane = GRID_H * GRID_W;
+    let n = samples.len();
+    let mut gauss = vec![0f32; n * 2 * plane];
+    let mut pos = vec![0f32; n * 2 * plane];
+    let mut off = vec![0f32; n * 2 * plane];
+    let mut mask = vec![0f32; n * plane];
+    let s2 = 2.0 * sigma * sigma;
+    for (b, s) in samples.iter().enumerate() {
+        let c = match s.class {
+            Face::Front => 0,
+            Face::Back => 1,
+        };
+        let (cy, cx) = s.cell;
+        let base = (b * 2 + c) * plane;
+        for y in 0..GRID_H {
+            for x in 0..GRID_W {
+                let d2 = (x as f32 - cx as f32).powi(2) + (y as f32 - cy as f32).powi(2);
+                gauss[base + y * GRID_W + x] = (-d2 / s2).exp();
+            }
+        }
+        let i = cy * GRID_W + cx;
+        pos[base + i] = 1.0;
+        off[b * 2 * plane + i] = s.offset.0;
+        off[(b * 2 + 1) * plane + i] = s.offset.1;
+        mask[b * plane + i] = 1.0;
+    }
+    Ok(Targets {
+        gauss: Tensor::from_vec(gauss, (n, 2, GRID_H, GRID_W), dev)?,
+        pos: Tensor::from_vec(pos, (n, 2, GRID_H, GRID_W), dev)?,
+        offset: Tensor::from_vec(off, (n, 2, GRID_H, GRID_W), dev)?,
+        offset_mask: Tensor::from_vec(mask, (n, 1, GRID_H, GRID_W), dev)?,
+    })
+}
+
+/// The loss of a batch: focal heatmap loss plus offset L1, both per image.
+fn loss(out: &Tensor, t: &Targets) -> candle_core::Result<Tensor> {
+    let n = out.dim(0)? as f64;
+    let heat = out.narrow(1, 0, 2)?;
+    let off = out.narrow(1, 2, 2)?;
+    let p = candle_nn::ops::sigmoid(&heat)?.clamp(1e-4f32, 1.0 - 1e-4)?;
+    let one_minus_p = p.affine(-1.0, 1.0)?;
+    let pos_term = (one_minus_p.sqr()? * p.log()? * &t.pos)?.sum_all()?;
+    let neg_w = t.gauss.affine(-1.0, 1.0)?.sqr()?.sqr()?;
+    let not_pos = t.pos.affine(-1.0, 1.0)?;
+    let neg_term = (neg_w * p.sqr()? * one_minus_p.log()? * not_pos)?.sum_all()?;
+    let focal = ((pos_term + neg_term)? * (-1.0 / n))?;
+    let off_l1 = ((off - &t.offset)?
+        .abs()?
+        .broadcast_mul(&t.offset_mask)?
+        .sum_all()?
+        * (1.0 / n))?;
+    focal + off_l1
+}
+
+/// Decodes a batch of outputs.
+pub fn decode_batch(out: &Tensor) -> Result<Vec<DecodedAnchor>, TrainError> {
+    let n = out.dim(0)?;
+    let flat = out.flatten_all()?.to_vec1::<f32>()?;
+    let per = OUT_CH * GRID_H * GRID_W;
+    (0..n)
+        .map(|b| Ok(anchor::decode(&flat[b * per..(b + 1) * per])?))
+        .collect()
+}
+
+/// Accuracy of predictions against samples.
+pub fn metrics(samples: &[&Sample], preds: &[DecodedAnchor], min_confidence: f64) -> Metrics {
+    let mut errs = Vec::new();
+    let (mut right, mut misses) = (0usize, 0usize);
+    for (s, p) in samples.iter().zip(preds) {
+        if p.confidence < min_confidence {
+            misses += 1;
+            continue;
+        }
+        if p.class == s.class {
+            right += 1;
+            errs.push((p.anchor_px[0] - s.anchor_px[0]).hypot(p.anchor_px[1] - s.anchor_px[1]));
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    let q = |f: f64| {
+        if errs.is_empty() {
+            f64::NAN
+        } else {
+            errs[((errs.len() - 1) as f64 * f).round() as usize]
+        }
+    };
+    Metrics {
+        frames: samples.len(),
+        class_accuracy: right as f64 / (samples.len() - misses).max(1) as f64,
+        median_px: q(0.5),
+        p95_px: q(0.95),
+        misses,
+    }
+}
+
+/// Runs the network over samples in batches.
+pub fn predict(
+    net: &AnchorNet,
+    samples: &[&Sample],
+    dev: &Device,
+) -> Result<Vec<DecodedAnchor>, TrainError> {
+    let mut out = Vec::with_capacity(samples.len());
+    for chunk in samples.chunks(32) {
+        let x = input_tensor(chunk, dev)?;
+        out.extend(decode_batch(&net.forward(&x)?)?);
+    }
+    Ok(out)
+}
+
+/// Trains a new network; `on_step` is called after each batch with the loss, `on_epoch` after
+/// each epoch.
+pub fn train(
+    cfg: &TrainConfig,
+    train_set: &[Sample],
+    val_set: &[Sample],
+    on_step: &mut dyn FnMut(f64),
+    on_epoch: &mut dyn FnMut(&EpochReport),
+) -> Result<(VarMap, AnchorNet, Vec<EpochReport>), TrainError> {
+    if train_set.is_empty() {
+        return Err(TrainError::Empty);
+    }
+    let dev = Device::Cpu;
+    let varmap = VarMap::new();
+    super::net::init_params(&cfg.net, &varmap, cfg.seed, &dev)?;
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
+    let net = AnchorNet::new(cfg.net, vb)?;
+    let vars: Vec<Var> = varmap.all_vars();
+    let mut opt = AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: cfg.lr,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut order: Vec<usize> = (0..train_set.len()).collect();
+    let steps_per_epoch = train_set.len().div_ceil(cfg.batch);
+    let total = (steps_per_epoch * cfg.epochs).max(1);
+    let mut reports = Vec::new();
+    let val: Vec<&Sample> = val_set.iter().collect();
+    let mut step = 0usize;
+    for epoch in 1..=cfg.epochs {
+        order.shuffle(&mut rng);
+        let mut sum = 0.0;
+        for chunk in order.chunks(cfg.batch) {
+            // Cosine decay to 5 % of the initial rate.
+            let frac = step as f64 / total as f64;
+            opt.set_learning_rate(
+                cfg.lr * (0.05 + 0.95 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())),
+            );
+            let batch: Vec<&Sample> = chunk.iter().map(|&i| &train_set[i]).collect();
+            let x = input_tensor(&batch, &dev)?;
+            let t = targets(&batch, cfg.sigma_cells, &dev)?;
+            let l = loss(&net.forward(&x)?, &t)?;
+            opt.backward_step(&l)?;
+            let lv = f64::from(l.to_scalar::<f32>()?);
+            sum += lv;
+            step += 1;
+            on_step(lv);
+        }
+        let report = EpochReport {
+            epoch,
+            loss: sum / steps_per_epoch as f64,
+            val: if val.is_empty() {
+                None
+            } else {
+                Some(metrics(&val, &predict(&net, &val, &dev)?, 0.0))
+            },
+        };
+        on_epoch(&report);
+        reports.push(report);
+    }
+    Ok((varmap, net, reports))
+}

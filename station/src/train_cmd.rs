@@ -1,0 +1,210 @@
+//! `agile-station train-base`: render DID-127-sim training frames, train the anchor network,
+//! export ONNX and write its manifest.
+
+use agile_shared::anchor::{
+    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+};
+use agile_shared::manifest::{DType, ModelManifest, Normalization, TensorSpec};
+use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_sim::scene::cell_renderer;
+use agile_station::model::{dataset, export, onnx_proto, train};
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Arguments of `train-base`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Where to write the model; the manifest goes beside it as `<stem>.json`.
+    #[arg(long, default_value = "models/anchor-base.onnx")]
+    out: PathBuf,
+    /// Training frames to render (from training parts only).
+    #[arg(long, default_value_t = 6000)]
+    frames: usize,
+    /// Validation frames (training parts, unseen poses and looks).
+    #[arg(long, default_value_t = 300)]
+    val_frames: usize,
+    /// Passes over the training frames.
+    #[arg(long, default_value_t = 12)]
+    epochs: usize,
+    /// Batch size.
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Learning rate.
+    #[arg(long, default_value_t = 2e-3)]
+    lr: f64,
+    /// Seed of the training data.
+    #[arg(long, default_value_t = 1)]
+    data_seed: u64,
+    /// Seed of initialisation and shuffling.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Render threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Encoder widths at strides 2, 4, 8 (comma-separated).
+    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [8usize, 16, 32])]
+    widths: Vec<usize>,
+    /// Decoder head width.
+    #[arg(long, default_value_t = 8)]
+    head: usize,
+    /// Model version to write into the manifest.
+    #[arg(long, default_value = "anchor-base-1")]
+    version: String,
+}
+
+fn bar(len: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len as u64);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{msg:>10} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb.set_message(what.to_owned());
+    pb
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let catalog = did127(DID127_SEED).context("generating DID-127-sim")?;
+    let parts: Vec<_> = catalog
+        .iter()
+        .filter(|c| c.split == Split::Train)
+        .map(|c| &c.part)
+        .collect();
+    tracing::info!(
+        parts = parts.len(),
+        frames = a.frames,
+        "rendering training frames from training parts only"
+    );
+    let renderer = cell_renderer();
+    let pb = bar(a.frames + a.val_frames, "render");
+    let tick = || pb.inc(1);
+    let train_set = dataset::render_set(&renderer, &parts, a.data_seed, a.frames, a.threads, &tick)
+        .context("rendering the training set")?;
+    let val_set = dataset::render_set(
+        &renderer,
+        &parts,
+        a.data_seed.wrapping_add(1_000_003),
+        a.val_frames,
+        a.threads,
+        &tick,
+    )
+    .context("rendering the validation set")?;
+    pb.finish();
+    let net = agile_station::model::net::NetConfig {
+        widths: [a.widths[0], a.widths[1], a.widths[2]],
+        head: a.head,
+    };
+    let cfg = train::TrainConfig {
+        net,
+        epochs: a.epochs,
+        batch: a.batch,
+        lr: a.lr,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let pb = bar(a.frames.div_ceil(a.batch) * a.epochs, "train");
+    let mut on_step = |l: f64| {
+        pb.inc(1);
+        pb.set_message(format!("loss {l:.3}"));
+    };
+    let mut on_epoch = |r: &train::EpochReport| {
+        if let Some(v) = &r.val {
+            let line = format!(
+                "epoch {:>2}: loss {:.4}  val class {:.2}%  median {:.2} px  p95 {:.2} px",
+                r.epoch,
+                r.loss,
+                v.class_accuracy * 100.0,
+                v.median_px,
+                v.p95_px
+            );
+            // A hidden bar (no terminal) would swallow the line.
+            if pb.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                pb.println(line);
+            }
+        }
+    };
+    let (vars, _net, reports) =
+        train::train(&cfg, &train_set, &val_set, &mut on_step, &mut on_epoch)?;
+    pb.finish();
+    let model = export::export(
+        &cfg.net,
+        &vars,
+        &[
+            ("agile.version", a.version.clone()),
+            ("agile.net", serde_json::to_string(&cfg.net)?),
+        ],
+    )?;
+    let bytes = onnx_proto::encode(&model);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let tmp = a.out.with_extension("onnx.part");
+    std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    let sha = hex(&Sha256::digest(&bytes));
+    let mut metrics = BTreeMap::new();
+    if let Some(v) = reports.last().and_then(|r| r.val) {
+        metrics.insert("val_class_accuracy".into(), v.class_accuracy);
+        metrics.insert("val_median_px".into(), v.median_px);
+        metrics.insert("val_p95_px".into(), v.p95_px);
+    }
+    if let Some(r) = reports.last() {
+        metrics.insert("train_loss".into(), r.loss);
+    }
+    let manifest = ModelManifest {
+        version: a.version.clone(),
+        parent_version: None,
+        sha256: sha,
+        inputs: vec![TensorSpec {
+            name: INPUT_NAME.into(),
+            shape: vec![-1, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
+            dtype: DType::F32,
+        }],
+        outputs: vec![TensorSpec {
+            name: OUTPUT_NAME.into(),
+            shape: vec![-1, OUT_CH as i64, GRID_H as i64, GRID_W as i64],
+            dtype: DType::F32,
+        }],
+        normalization: Normalization {
+            channels: vec![
+                "r".into(),
+                "g".into(),
+                "b".into(),
+                "height_above_table".into(),
+            ],
+            scale: vec![255.0, 255.0, 255.0, agile_shared::anchor::HEIGHT_SCALE_M],
+            mean: vec![0.5, 0.5, 0.5, 0.0],
+            std: vec![0.25, 0.25, 0.25, 1.0],
+        },
+        created_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0),
+        training_seed: Some(a.data_seed),
+        metrics,
+    };
+    let man_path = a.out.with_extension("json");
+    std::fs::write(&man_path, serde_json::to_vec_pretty(&manifest)?)
+        .with_context(|| format!("writing {}", man_path.display()))?;
+    std::fs::rename(&tmp, &a.out)
+        .with_context(|| format!("moving the model into {}", a.out.display()))?;
+    println!(
+        "wrote {} ({} bytes, sha256 {}) and {}",
+        a.out.display(),
+        bytes.len(),
+        manifest.sha256,
+        man_path.display()
+    );
+    Ok(())
+}
+
+/// Lowercase hex of bytes.
+pub fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}

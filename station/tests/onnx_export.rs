@@ -1,0 +1,110 @@
+//! The exported ONNX file is valid ONNX (Python `onnx.checker`) and ONNX Runtime computes what
+//! candle computes.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_shared::anchor::{
+    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+};
+use agile_station::model::{export, net, onnx_proto};
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use std::path::PathBuf;
+
+fn exported(seed: u64) -> (net::AnchorNet, Vec<u8>) {
+    let dev = Device::Cpu;
+    let cfg = net::NetConfig::default();
+    let vars = VarMap::new();
+    net::init_params(&cfg, &vars, seed, &dev).unwrap();
+    let anet = net::AnchorNet::new(cfg, VarBuilder::from_varmap(&vars, DType::F32, &dev)).unwrap();
+    let model = export::export(&cfg, &vars, &[("agile.version", "test".into())]).unwrap();
+    (anet, onnx_proto::encode(&model))
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("agile-{}-{name}", std::process::id()))
+}
+
+#[test]
+fn exported_model_passes_the_onnx_checker() {
+    let (_, bytes) = exported(1);
+    let path = temp("checker.onnx");
+    std::fs::write(&path, &bytes).unwrap();
+    let python = env!("AGILE_VENV_PYTHON");
+    assert!(
+        std::path::Path::new(python).exists(),
+        "{python} missing: run scripts/setup-venv.sh (make test does)"
+    );
+    let out = std::process::Command::new(python)
+        .args([
+            "-c",
+            "import onnx, sys; m = onnx.load(sys.argv[1]); onnx.checker.check_model(m, full_check=True); \
+             print([i.name for i in m.graph.input], [o.name for o in m.graph.output], m.opset_import[0].version)",
+        ])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "onnx.checker: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("['rgbd'] ['anchor_maps'] 17"), "{text}");
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn onnx_runtime_output_equals_candle_output() {
+    let (anet, bytes) = exported(2);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let n = IN_CH * INPUT_H * INPUT_W;
+    let input: Vec<f32> = (0..n).map(|_| rng.gen_range(-2.0f32..2.0)).collect();
+
+    let x = Tensor::from_vec(input.clone(), (1, IN_CH, INPUT_H, INPUT_W), &Device::Cpu).unwrap();
+    let want = anet
+        .forward(&x)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+
+    let lib = std::env::var("ORT_DYLIB_PATH").expect("ORT_DYLIB_PATH (set by .cargo/config.toml)");
+    assert!(
+        std::path::Path::new(&lib).is_file(),
+        "{lib} missing: run scripts/fetch-onnxruntime.sh (make test does)"
+    );
+    let env = ort::init_from(&lib)
+        .unwrap()
+        .with_telemetry(false)
+        .build()
+        .unwrap();
+    let mut session = ort::session::Session::builder(&env)
+        .unwrap()
+        .commit_from_memory(&bytes)
+        .unwrap();
+    let t = ort::value::Tensor::from_array((
+        [1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
+        input,
+    ))
+    .unwrap();
+    let outputs = session.run(ort::inputs![INPUT_NAME => t]).unwrap();
+    let (shape, got) = outputs[OUTPUT_NAME].try_extract_tensor::<f32>().unwrap();
+    assert_eq!(
+        shape.iter().copied().collect::<Vec<i64>>(),
+        [1, OUT_CH as i64, GRID_H as i64, GRID_W as i64]
+    );
+    let max_diff = want
+        .iter()
+        .zip(got)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    let scale = want.iter().map(|v| v.abs()).fold(0f32, f32::max);
+    assert!(
+        scale > 0.1,
+        "a random network's output should not be ~0 (max |y| = {scale})"
+    );
+    assert!(max_diff <= 1e-4, "max |ORT − candle| = {max_diff}");
+}
