@@ -111,3 +111,70 @@ fn nan_input_and_nan_producing_models_are_caught() {
     let mut bad = AnchorModel::from_bytes(&poisoned, SessionSettings::default()).unwrap();
     assert!(matches!(bad.self_test(), Err(ModelError::NonFiniteOutput)));
 }
+
+fn shipped() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/anchor-base.onnx")
+}
+
+#[test]
+fn the_shipped_model_matches_its_manifest() {
+    use sha2::Digest;
+    let bytes = std::fs::read(shipped()).unwrap();
+    let man: agile_shared::manifest::ModelManifest =
+        serde_json::from_slice(&std::fs::read(shipped().with_extension("json")).unwrap()).unwrap();
+    let sha: String = sha2::Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(man.sha256, sha);
+    assert!(bytes.len() <= 5 << 20, "model is {} bytes", bytes.len());
+    assert_eq!(man.inputs[0].name, "rgbd");
+    assert_eq!(man.inputs[0].shape, [-1, 4, 120, 160]);
+    assert_eq!(man.outputs[0].name, "anchor_maps");
+    assert!(man.training_seed.is_some());
+}
+
+#[test]
+fn an_empty_table_gives_no_anchor() {
+    use rand::SeedableRng;
+    let model = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
+    let mut p =
+        agile_edge::perception::Perception::new(model, agile_sim::scene::cell_camera(), 0.5);
+    let cat = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED).unwrap();
+    let pose = agile_sim::pose::PartPose {
+        x_m: 3.0,
+        y_m: 0.0,
+        yaw_rad: 0.0,
+        face: agile_shared::Face::Front,
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for _ in 0..5 {
+        let look = agile_sim::render::Look::randomized(&mut rng);
+        let f = agile_sim::scene::cell_renderer().render(&cat[0].part, &pose, &look, &mut rng);
+        let out = p.perceive(&f.color.data, &f.depth.data).unwrap();
+        assert!(
+            out.detection.is_none(),
+            "saw {:?} on an empty table",
+            out.detection
+        );
+        assert!(out.rejected.is_some());
+    }
+}
+
+#[test]
+fn malformed_frames_are_errors_and_the_stage_keeps_working() {
+    use agile_edge::perception::{Perception, PerceptionError};
+    let model = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
+    let mut p = Perception::new(model, agile_sim::scene::cell_camera(), 0.5);
+    let rgb = vec![100u8; 640 * 480 * 3];
+    let depth = vec![700u16; 640 * 480];
+    assert!(matches!(
+        p.perceive(&rgb[..1000], &depth),
+        Err(PerceptionError::Frame(_))
+    ));
+    assert!(matches!(
+        p.perceive(&rgb, &vec![0u16; 640 * 480]),
+        Err(PerceptionError::Frame(_))
+    ));
+    assert!(p.perceive(&rgb, &depth).is_ok());
+}

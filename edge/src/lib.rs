@@ -2,3 +2,6 @@
 //! and drivers as they land).
 
 pub mod perception;
+pub mod primitives;
+pub mod servo;
+pub mod spline;

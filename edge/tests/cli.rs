@@ -57,3 +57,103 @@ fn check_config_accepts_the_shipped_file_and_names_bad_keys() {
     );
     std::fs::remove_file(&bad).unwrap();
 }
+
+fn write_frame(
+    dir: &std::path::Path,
+    face: agile_shared::Face,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    use rand::SeedableRng;
+    let cat = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED).unwrap();
+    let pose = agile_sim::pose::PartPose {
+        x_m: 0.47,
+        y_m: 0.02,
+        yaw_rad: 0.3,
+        face,
+    };
+    let f = agile_sim::scene::cell_renderer().render(
+        &cat[4].part,
+        &pose,
+        &agile_sim::render::Look::default(),
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
+    );
+    std::fs::create_dir_all(dir).unwrap();
+    let (c, d) = (dir.join("color.png"), dir.join("depth.png"));
+    f.color.save_png(&c).unwrap();
+    f.depth.save_png(&d).unwrap();
+    (c, d)
+}
+
+#[test]
+fn perceive_prints_the_anchor_of_a_rendered_frame_as_json() {
+    let dir = std::env::temp_dir().join(format!("agile-edge-perceive-{}", std::process::id()));
+    let (c, d) = write_frame(&dir, agile_shared::Face::Back);
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    let out = edge()
+        .args(["perceive", "--model", model, "--color"])
+        .arg(&c)
+        .arg("--depth")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["t_inf_us"].as_u64().unwrap() > 0);
+    let raw = &v["raw"];
+    assert!(raw["class"] == "front" || raw["class"] == "back", "{v}");
+    assert_eq!(raw["anchor_px"].as_array().unwrap().len(), 2);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn perceive_names_bad_inputs() {
+    let dir = std::env::temp_dir().join(format!("agile-edge-perceive-bad-{}", std::process::id()));
+    let (c, d) = write_frame(&dir, agile_shared::Face::Front);
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    // Depth given as colour: wrong PNG format.
+    let out = edge()
+        .args(["perceive", "--model", model, "--color"])
+        .arg(&d)
+        .arg("--depth")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected 8-bit RGB"));
+    // A corrupt model file.
+    let bad = dir.join("bad.onnx");
+    std::fs::write(&bad, b"garbage").unwrap();
+    let out = edge()
+        .args(["perceive", "--model"])
+        .arg(&bad)
+        .arg("--color")
+        .arg(&c)
+        .arg("--depth")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("loading model") && err.contains("bad.onnx") && err.contains("refused"),
+        "{err}"
+    );
+    // A missing frame.
+    let out = edge()
+        .args([
+            "perceive",
+            "--model",
+            model,
+            "--color",
+            "/nonexistent.png",
+            "--depth",
+        ])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.png"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

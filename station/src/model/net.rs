@@ -104,8 +104,10 @@ pub fn init_params(
             name, cin, cout, k, ..
         } = op
         {
+            let head = name == "out";
             let fan_in = (cin * k * k) as f64;
-            let std = (2.0 / fan_in).sqrt();
+            // The output layer starts small, so its biases set the initial prediction.
+            let std = (2.0 / fan_in).sqrt() * if head { 0.05 } else { 1.0 };
             let w: Vec<f32> = (0..cout * cin * k * k)
                 .map(|_| (std * agile_sim::render::standard_normal(&mut rng)) as f32)
                 .collect();
@@ -114,7 +116,16 @@ pub fn init_params(
                 format!("{name}.weight"),
                 candle_core::Var::from_tensor(&wt)?,
             );
-            let bt = Tensor::zeros(cout, candle_core::DType::F32, dev)?;
+            // Heatmap logits start at the prior p = 0.01 (as CenterNet does): with p = 0.5 on all
+            // 9,600 cells the negative term would swamp the loss and collapse the network.
+            let bias: Vec<f32> = (0..cout)
+                .map(|c| match (head, c) {
+                    (true, 0 | 1) => -4.6,
+                    (true, _) => 0.5,
+                    _ => 0.0,
+                })
+                .collect();
+            let bt = Tensor::from_vec(bias, cout, dev)?;
             data.insert(format!("{name}.bias"), candle_core::Var::from_tensor(&bt)?);
         }
     }

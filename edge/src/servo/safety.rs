@@ -1,0 +1,148 @@
+//! The gate every commanded pose passes before it is sent: workspace box, IK (nearest solution to
+//! the current joints), joint limits, joint and TCP speed, singularity margin. A violation is a
+//! named fault; nothing is sent.
+
+use agile_shared::config::SafetyConfig;
+use agile_shared::kinematics::{DhParams, IkError, Joints, Singularity, SingularityMargins};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+
+/// Why a command was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    /// The TCP would leave the workspace box.
+    #[error("workspace: TCP {axis} = {value:.3} m outside [{min:.3}, {max:.3}]")]
+    Workspace {
+        /// Axis name.
+        axis: &'static str,
+        /// Value.
+        value: f64,
+        /// Lower bound.
+        min: f64,
+        /// Upper bound.
+        max: f64,
+    },
+    /// No IK solution within the joint limits.
+    #[error("ik_failure: {0}")]
+    Ik(#[from] IkError),
+    /// A joint would move faster than its limit.
+    #[error("joint_speed: joint {joint} needs {speed:.2} rad/s (limit {limit:.2})")]
+    JointSpeed {
+        /// Joint.
+        joint: usize,
+        /// Needed.
+        speed: f64,
+        /// Limit.
+        limit: f64,
+    },
+    /// The TCP would move faster than allowed.
+    #[error("tcp_speed: {speed:.3} m/s (limit {limit:.3})")]
+    TcpSpeed {
+        /// Needed.
+        speed: f64,
+        /// Limit.
+        limit: f64,
+    },
+    /// Too close to a singularity.
+    #[error("singularity: {kind:?} (manipulability {manipulability:.4})")]
+    Singularity {
+        /// The nearest named singularity, if inside a margin.
+        kind: Option<Singularity>,
+        /// Yoshikawa manipulability.
+        manipulability: f64,
+    },
+}
+
+impl Fault {
+    /// Short machine-readable code for events.
+    pub fn code(&self) -> &'static str {
+        match self {
+            Fault::Workspace { .. } => "workspace",
+            Fault::Ik(_) => "ik_failure",
+            Fault::JointSpeed { .. } => "joint_speed",
+            Fault::TcpSpeed { .. } => "tcp_speed",
+            Fault::Singularity { .. } => "singularity",
+        }
+    }
+}
+
+/// The safety gate of one arm and tool.
+#[derive(Debug, Clone)]
+pub struct SafetyGate {
+    arm: DhParams,
+    /// Flange-to-TCP transform.
+    tool: Isometry3<f64>,
+    cfg: SafetyConfig,
+    margins: SingularityMargins,
+}
+
+impl SafetyGate {
+    /// A gate for `arm` with a tool whose TCP is `tcp_offset_m` along the flange z axis.
+    pub fn new(arm: DhParams, tcp_offset_m: f64, cfg: SafetyConfig) -> Self {
+        Self {
+            arm,
+            tool: Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, tcp_offset_m),
+                UnitQuaternion::identity(),
+            ),
+            cfg,
+            margins: SingularityMargins::default(),
+        }
+    }
+
+    /// TCP pose for joints `q`.
+    pub fn tcp(&self, q: &Joints) -> Isometry3<f64> {
+        self.arm.fk(q) * self.tool
+    }
+
+    /// Checks a TCP target reached from `q_now` within `dt_s`, returning the joints to command.
+    pub fn check(
+        &self,
+        tcp_target: &Isometry3<f64>,
+        q_now: &Joints,
+        dt_s: f64,
+    ) -> Result<Joints, Fault> {
+        let p = tcp_target.translation.vector;
+        for (i, axis) in ["x", "y", "z"].into_iter().enumerate() {
+            let (min, max) = (self.cfg.workspace_min_m[i], self.cfg.workspace_max_m[i]);
+            if !(p[i] >= min && p[i] <= max) {
+                return Err(Fault::Workspace {
+                    axis,
+                    value: p[i],
+                    min,
+                    max,
+                });
+            }
+        }
+        let flange = tcp_target * self.tool.inverse();
+        let q = self.arm.ik_nearest(&flange, q_now)?;
+        let dt = dt_s.max(1e-6);
+        for j in 0..6 {
+            let speed = (q[j] - q_now[j]).abs() / dt;
+            let limit = self.arm.limits.max_speed_rad_s[j];
+            if speed > limit {
+                return Err(Fault::JointSpeed {
+                    joint: j,
+                    speed,
+                    limit,
+                });
+            }
+        }
+        let now = self.tcp(q_now).translation.vector;
+        let speed = (p - now).norm() / dt;
+        if speed > self.cfg.max_tcp_speed_m_s {
+            return Err(Fault::TcpSpeed {
+                speed,
+                limit: self.cfg.max_tcp_speed_m_s,
+            });
+        }
+        let w = self.arm.manipulability(&q);
+        let near = self.arm.singularities(&q, &self.margins);
+        if w < self.cfg.min_manipulability || !near.is_empty() {
+            return Err(Fault::Singularity {
+                kind: near.first().copied(),
+                manipulability: w,
+            });
+        }
+        Ok(q)
+    }
+}
