@@ -1,6 +1,8 @@
 //! The servo layer: the safety gate every command passes (the 50 Hz loop arrives with the edge
 //! agent issue).
 
+pub mod handoff;
 pub mod safety;
 
+pub use handoff::{DropOldest, Latest};
 pub use safety::{Fault, SafetyGate};
