@@ -82,7 +82,7 @@ fn ik_round_trips_ten_thousand_random_poses_to_1e9() {
         let pose = UR5E.fk(&q);
         let sols = UR5E.ik_all(&pose, 0.0).expect("pose from FK is reachable");
         assert!(!sols.is_empty() && sols.len() <= 8);
-        for s in &sols {
+        for s in sols.iter() {
             let (dp, dr) = pose_error(&UR5E.fk(s), &pose);
             worst.0 = worst.0.max(dp);
             worst.1 = worst.1.max(dr);
@@ -109,6 +109,7 @@ fn ik_finds_eight_solutions_for_a_generic_pose() {
     let q = [0.3, -1.2, 1.4, -1.7, -1.4, 0.5];
     let sols = UR5E.ik_all(&UR5E.fk(&q), 0.0).unwrap();
     assert_eq!(sols.len(), 8);
+    let sols = sols.as_slice();
     // All distinct.
     for i in 0..8 {
         for j in (i + 1)..8 {

@@ -136,10 +136,10 @@ impl SafetyGate {
             });
         }
         let w = self.arm.manipulability(&q);
-        let near = self.arm.singularities(&q, &self.margins);
-        if w < self.cfg.min_manipulability || !near.is_empty() {
+        let near = self.arm.nearest_singularity(&q, &self.margins);
+        if w < self.cfg.min_manipulability || near.is_some() {
             return Err(Fault::Singularity {
-                kind: near.first().copied(),
+                kind: near,
                 manipulability: w,
             });
         }

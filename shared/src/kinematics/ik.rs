@@ -61,12 +61,56 @@ fn inv_rigid(m: &Matrix4<f64>) -> Matrix4<f64> {
     out
 }
 
+/// Up to eight IK solutions, held inline so the control loop's IK does not allocate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkSolutions {
+    sols: [Joints; 8],
+    len: usize,
+}
+
+impl IkSolutions {
+    fn push(&mut self, q: Joints) {
+        if self.len < 8 {
+            self.sols[self.len] = q;
+            self.len += 1;
+        }
+    }
+
+    /// The solutions.
+    pub fn as_slice(&self) -> &[Joints] {
+        &self.sols[..self.len]
+    }
+
+    /// Number of solutions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Iterates over the solutions.
+    pub fn iter(&self) -> std::slice::Iter<'_, Joints> {
+        self.as_slice().iter()
+    }
+}
+
+impl<'a> IntoIterator for &'a IkSolutions {
+    type Item = &'a Joints;
+    type IntoIter = std::slice::Iter<'a, Joints>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
 impl DhParams {
     /// All closed-form solutions for a flange pose, each joint wrapped to (−π, π].
     ///
     /// `q6_free` is used for θ6 when the wrist is exactly singular (θ5 = 0 or π), where θ6 and θ4
     /// are not separately determined.
-    pub fn ik_all(&self, pose: &Isometry3<f64>, q6_free: f64) -> Result<Vec<Joints>, IkError> {
+    pub fn ik_all(&self, pose: &Isometry3<f64>, q6_free: f64) -> Result<IkSolutions, IkError> {
         let t = pose.to_homogeneous();
         if t.iter().any(|v| !v.is_finite()) {
             return Err(IkError::NonFinite);
@@ -86,7 +130,10 @@ impl DhParams {
         let phi = (d4 / r_xy).clamp(-1.0, 1.0).acos();
         let p06 = (t[(0, 3)], t[(1, 3)]);
 
-        let mut sols = Vec::with_capacity(8);
+        let mut sols = IkSolutions {
+            sols: [[0.0; 6]; 8],
+            len: 0,
+        };
         let mut reason = "wrist orientation out of reach (|cos θ5| > 1)";
         for th1 in [psi + phi + FRAC_PI_2, psi - phi + FRAC_PI_2] {
             let (s1, c1) = th1.sin_cos();
@@ -136,8 +183,8 @@ impl DhParams {
         let sols = self.ik_all(pose, seed[5])?;
         let count = sols.len();
         let mut best: Option<(f64, Joints)> = None;
-        for s in sols {
-            let Some(q) = self.nearest_equivalent(&s, seed) else {
+        for s in &sols {
+            let Some(q) = self.nearest_equivalent(s, seed) else {
                 continue;
             };
             let cost: f64 = q.iter().zip(seed).map(|(a, b)| (a - b) * (a - b)).sum();

@@ -74,6 +74,20 @@ impl DhParams {
         (q[2].sin(), q[4].sin(), shoulder)
     }
 
+    /// The most severe singularity whose margin `q` violates, without allocating.
+    pub fn nearest_singularity(&self, q: &Joints, m: &SingularityMargins) -> Option<Singularity> {
+        let (s3, s5, sh) = self.singularity_factors(q);
+        [
+            (s5.abs() / m.wrist_sin, Singularity::Wrist),
+            (s3.abs() / m.elbow_sin, Singularity::Elbow),
+            (sh.abs() / m.shoulder_m, Singularity::Shoulder),
+        ]
+        .into_iter()
+        .filter(|(r, _)| *r < 1.0)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, s)| s)
+    }
+
     /// Singularities whose margin `q` violates, most severe (smallest relative margin) first.
     pub fn singularities(&self, q: &Joints, m: &SingularityMargins) -> Vec<Singularity> {
         let (s3, s5, sh) = self.singularity_factors(q);

@@ -11,5 +11,5 @@ mod ik;
 mod jacobian;
 
 pub use dh::{DhParams, JointLimits, Joints, UR5E};
-pub use ik::{wrap_pi, IkError};
+pub use ik::{wrap_pi, IkError, IkSolutions};
 pub use jacobian::{Singularity, SingularityMargins};
