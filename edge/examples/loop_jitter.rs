@@ -52,7 +52,7 @@ impl Cycle for Body {
         let x = self.target_x.load().map(|v| *v).unwrap_or(0.0);
         let target = Translation3::from(Vector3::new(x, 0.0, 0.0)) * self.tcp0;
         // Waypoints at 10 Hz into the spline, spline samples at the loop rate.
-        if self.k % 5 == 0 {
+        if self.k.is_multiple_of(5) {
             match self.gate.check(&target, &self.spline.last_waypoint(), 0.1) {
                 Ok(q) if self.spline.admissible(&q, &[1.0; 6], &[4.0; 6]) => {
                     self.spline.set_next(q)

@@ -37,7 +37,7 @@ fn a_fast_producer_never_blocks_and_the_consumer_sees_increasing_values() {
     let producer = std::thread::spawn(move || {
         for i in 0..100_000u64 {
             qp.push(i);
-            if i % 100 == 0 {
+            if i.is_multiple_of(100) {
                 lp.publish(i);
             }
         }

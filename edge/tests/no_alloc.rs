@@ -65,7 +65,7 @@ fn a_control_cycle_allocates_nothing_after_warm_up() {
         let x = offset + 0.03 * ((k as f64) * 0.02).sin();
         let target = Translation3::from(Vector3::new(x, 0.0, 0.0)) * tcp0;
         let q = gate.check(&target, &arm.q(), 0.1).unwrap();
-        if k % 5 == 0 && spline.admissible(&q, &[3.0; 6], &[8.0; 6]) {
+        if k.is_multiple_of(5) && spline.admissible(&q, &[3.0; 6], &[8.0; 6]) {
             spline.set_next(q);
         }
         let s = spline.advance(0.02);
