@@ -18,6 +18,8 @@ pub struct PartGeometry {
     pub mask: Vec<usize>,
     /// Anchor deprojected onto the part's surface (world, m).
     pub world_point: Option<Point3<f64>>,
+    /// Centroid of the mask's surface points (world, m).
+    pub centroid: Point3<f64>,
     /// Yaw of the part's major axis (rad, world), in (−π/2, π/2].
     pub yaw_rad: f64,
     /// Unit outline tangent near the anchor (world), for rim anchors.
@@ -135,9 +137,12 @@ pub fn measure(
     } else {
         None
     };
+    let centroid =
+        Point3::from(pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64);
     Some(PartGeometry {
         mask,
         world_point,
+        centroid,
         yaw_rad,
         tangent,
         normal: plane_normal(&pts),

@@ -34,6 +34,8 @@ pub enum PerceptionError {
 pub struct Perceived {
     /// The detection, or `None` ("no anchor").
     pub detection: Option<AnchorDetection>,
+    /// What anchoring needs (world frame), with the detection.
+    pub observation: Option<crate::anchoring::AnchorObservation>,
     /// The model's strongest anchor before thresholding and geometry checks.
     pub raw: DecodedAnchor,
     /// Why there is no detection, when there is none.
@@ -80,6 +82,7 @@ impl Perception {
         let raw = anchor::decode(&maps)?;
         let mut out = Perceived {
             detection: None,
+            observation: None,
             raw,
             rejected: None,
             t_inf_us,
@@ -94,6 +97,16 @@ impl Perception {
             out.rejected = Some("no part above the table near the anchor");
             return Ok(out);
         };
+        if let Some(anchor) = g.world_point {
+            out.observation = Some(crate::anchoring::AnchorObservation {
+                class: raw.class,
+                anchor,
+                centroid: g.centroid,
+                yaw_rad: g.yaw_rad,
+                tangent: g.tangent,
+                normal: g.normal,
+            });
+        }
         out.detection = Some(AnchorDetection {
             class: raw.class,
             anchor_px: raw.anchor_px,

@@ -1,0 +1,129 @@
+//! Implicit affordance anchoring, Φ: O = {c, p} → primitive. Front → Primitive I (stable
+//! pick-and-place at the centroid anchor); Back → Primitive II (pivot flip at the rim anchor).
+//! The anchor's class *is* the choice; this module turns it and the depth geometry into the
+//! primitive's parameters.
+
+use agile_shared::Face;
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// What perception established about the part (world frame, m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnchorObservation {
+    /// Front or Back.
+    pub class: Face,
+    /// The anchor on the part's surface.
+    pub anchor: Point3<f64>,
+    /// Centroid of the visible surface.
+    pub centroid: Point3<f64>,
+    /// Part yaw (major axis).
+    pub yaw_rad: f64,
+    /// Outline tangent at the anchor (rim anchors).
+    pub tangent: Option<Vector3<f64>>,
+    /// Surface normal.
+    pub normal: Vector3<f64>,
+}
+
+/// Primitive I: approach along the surface normal, grasp across the minor axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PickPlan {
+    /// TCP pose at the grasp: z along the approach (into the part), y the closing direction.
+    pub grasp: Isometry3<f64>,
+    /// Approach direction (unit, −normal).
+    pub approach: Vector3<f64>,
+}
+
+/// Primitive II: tangential approach at a pre-tilt, pinch at the rim, rotate about the far edge.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PivotPlan {
+    /// Rim contact point where the fingers pinch.
+    pub rim: Point3<f64>,
+    /// Edge tangent at the rim (unit, horizontal): the fingers' closing axis and the rotation axis
+    /// direction.
+    pub tangent: Vector3<f64>,
+    /// From the rim through the centroid (unit, horizontal): toward the pivot edge.
+    pub inward: Vector3<f64>,
+    /// Pre-tilt of the approach from vertical, away from the part (rad).
+    pub pre_tilt_rad: f64,
+    /// TCP pose at the pinch.
+    pub grasp: Isometry3<f64>,
+}
+
+/// The primitive Φ chose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Primitive {
+    /// Front up: pick and place.
+    PickPlace(PickPlan),
+    /// Back up: pivot flip.
+    PivotFlip(PivotPlan),
+}
+
+/// Why an observation cannot be anchored.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum AnchorError {
+    /// A rim anchor without a tangent.
+    #[error("rim anchor has no edge tangent (too few boundary points near it)")]
+    NoTangent,
+    /// The rim anchor coincides with the centroid: no inward direction.
+    #[error("rim anchor lies at the centroid; no lever to pivot with")]
+    NoLever,
+    /// The surface normal points down or is not finite.
+    #[error("surface normal {0:?} is not upward")]
+    BadNormal([f64; 3]),
+}
+
+fn frame(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>, at: Point3<f64>) -> Isometry3<f64> {
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Isometry3::from_parts(
+        Translation3::from(at.coords),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// Φ: maps an observation to its primitive.
+pub fn anchor(obs: &AnchorObservation, pre_tilt_rad: f64) -> Result<Primitive, AnchorError> {
+    let n = obs.normal;
+    if !(n.iter().all(|v| v.is_finite()) && n.z > 0.5) {
+        return Err(AnchorError::BadNormal([n.x, n.y, n.z]));
+    }
+    let n = n.normalize();
+    match obs.class {
+        Face::Front => {
+            let z = -n;
+            // Close across the minor axis: x along the major axis, projected onto the surface.
+            let major = Vector3::new(obs.yaw_rad.cos(), obs.yaw_rad.sin(), 0.0);
+            let x = (major - n * major.dot(&n)).normalize();
+            let y = z.cross(&x);
+            Ok(Primitive::PickPlace(PickPlan {
+                grasp: frame(x, y, z, obs.anchor),
+                approach: z,
+            }))
+        }
+        Face::Back => {
+            let t = obs.tangent.ok_or(AnchorError::NoTangent)?;
+            let t = Vector3::new(t.x, t.y, 0.0);
+            let d = obs.centroid - obs.anchor;
+            let d = Vector3::new(d.x, d.y, 0.0);
+            if d.norm() < 1e-4 || t.norm() < 1e-9 {
+                return Err(AnchorError::NoLever);
+            }
+            let t = t.normalize();
+            // Inward: horizontal, perpendicular to the tangent, toward the centroid.
+            let mut inward = Vector3::z().cross(&t);
+            if inward.dot(&d) < 0.0 {
+                inward = -inward;
+            }
+            // Approach axis tilted from straight down away from the part by θ_pre, in the plane
+            // spanned by the inward direction and the vertical.
+            let z = (-Vector3::z() * pre_tilt_rad.cos() + inward * pre_tilt_rad.sin()).normalize();
+            let y = t;
+            let x = y.cross(&z);
+            Ok(Primitive::PivotFlip(PivotPlan {
+                rim: obs.anchor,
+                tangent: t,
+                inward,
+                pre_tilt_rad,
+                grasp: frame(x, y, z, obs.anchor),
+            }))
+        }
+    }
+}
