@@ -50,6 +50,9 @@ pub struct Args {
     /// Decoder head width.
     #[arg(long, default_value_t = 8)]
     head: usize,
+    /// Continue training from this exported model (its network widths win over --widths/--head).
+    #[arg(long)]
+    init: Option<PathBuf>,
     /// Model version to write into the manifest.
     #[arg(long, default_value = "anchor-base-1")]
     version: String,
@@ -95,9 +98,21 @@ pub fn run(a: &Args) -> Result<()> {
     )
     .context("rendering the validation set")?;
     pb.finish();
-    let net = agile_station::model::net::NetConfig {
+    let mut net = agile_station::model::net::NetConfig {
         widths: [a.widths[0], a.widths[1], a.widths[2]],
         head: a.head,
+    };
+    let mut parent_version = None;
+    let init = match &a.init {
+        Some(p) => {
+            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            let imported = agile_station::model::import::import(&bytes, &candle_core::Device::Cpu)
+                .with_context(|| format!("importing {}", p.display()))?;
+            net = imported.net;
+            parent_version = imported.version;
+            Some(imported.vars)
+        }
+        None => None,
     };
     let cfg = train::TrainConfig {
         net,
@@ -130,8 +145,14 @@ pub fn run(a: &Args) -> Result<()> {
             }
         }
     };
-    let (vars, _net, reports) =
-        train::train(&cfg, &train_set, &val_set, &mut on_step, &mut on_epoch)?;
+    let (vars, _net, reports) = train::train(
+        &cfg,
+        init,
+        &train_set,
+        &val_set,
+        &mut on_step,
+        &mut on_epoch,
+    )?;
     pb.finish();
     let model = export::export(
         &cfg.net,
@@ -159,7 +180,7 @@ pub fn run(a: &Args) -> Result<()> {
     }
     let manifest = ModelManifest {
         version: a.version.clone(),
-        parent_version: None,
+        parent_version,
         sha256: sha,
         inputs: vec![TensorSpec {
             name: INPUT_NAME.into(),

@@ -108,3 +108,40 @@ fn onnx_runtime_output_equals_candle_output() {
     );
     assert!(max_diff <= 1e-4, "max |ORT − candle| = {max_diff}");
 }
+
+#[test]
+fn an_exported_model_imports_back_to_the_same_network() {
+    use agile_station::model::import::{import, ImportError};
+    let (anet, bytes) = exported(4);
+    let imported = import(&bytes, &Device::Cpu).unwrap();
+    assert_eq!(imported.net, net::NetConfig::default());
+    assert_eq!(imported.version.as_deref(), Some("test"));
+    let back = net::AnchorNet::new(
+        imported.net,
+        VarBuilder::from_varmap(&imported.vars, DType::F32, &Device::Cpu),
+    )
+    .unwrap();
+    let x = Tensor::randn(0f32, 1.0, (1, IN_CH, INPUT_H, INPUT_W), &Device::Cpu).unwrap();
+    let a = anet
+        .forward(&x)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let b = back
+        .forward(&x)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    assert_eq!(a, b);
+    assert!(matches!(
+        import(b"junk", &Device::Cpu),
+        Err(ImportError::Decode(_))
+    ));
+    let mut truncated = bytes.clone();
+    truncated.truncate(bytes.len() - 100);
+    assert!(import(&truncated, &Device::Cpu).is_err());
+}

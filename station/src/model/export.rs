@@ -106,7 +106,7 @@ fn node(
 }
 
 /// Builds the ONNX model for `cfg` with the parameters in `vars`; `metadata` goes into the
-/// model's `metadata_props`.
+/// model's `metadata_props` after `agile.net` (the network description import needs).
 pub fn export(
     cfg: &NetConfig,
     vars: &VarMap,
@@ -247,13 +247,15 @@ pub fn export(
             domain: String::new(),
             version: OPSET,
         }],
-        metadata_props: metadata
-            .iter()
-            .map(|(k, v)| StringStringEntryProto {
-                key: (*k).into(),
-                value: v.clone(),
-            })
-            .collect(),
+        metadata_props: std::iter::once(StringStringEntryProto {
+            key: "agile.net".into(),
+            value: serde_json::to_string(cfg).unwrap_or_default(),
+        })
+        .chain(metadata.iter().map(|(k, v)| StringStringEntryProto {
+            key: (*k).into(),
+            value: v.clone(),
+        }))
+        .collect(),
     })
 }
 

@@ -208,10 +208,12 @@ pub fn predict(
     Ok(out)
 }
 
-/// Trains a new network; `on_step` is called after each batch with the loss, `on_epoch` after
+/// Trains a network, starting from `init` (for example an imported model) or, when `None`, from
+/// a seeded initialisation; `on_step` is called after each batch with the loss, `on_epoch` after
 /// each epoch.
 pub fn train(
     cfg: &TrainConfig,
+    init: Option<VarMap>,
     train_set: &[Sample],
     val_set: &[Sample],
     on_step: &mut dyn FnMut(f64),
@@ -221,8 +223,14 @@ pub fn train(
         return Err(TrainError::Empty);
     }
     let dev = Device::Cpu;
-    let varmap = VarMap::new();
-    super::net::init_params(&cfg.net, &varmap, cfg.seed, &dev)?;
+    let varmap = match init {
+        Some(v) => v,
+        None => {
+            let v = VarMap::new();
+            super::net::init_params(&cfg.net, &v, cfg.seed, &dev)?;
+            v
+        }
+    };
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let net = AnchorNet::new(cfg.net, vb)?;
     let vars: Vec<Var> = varmap.all_vars();
