@@ -139,7 +139,7 @@ fn an_empty_table_gives_no_anchor() {
     use rand::SeedableRng;
     let model = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
     let mut p =
-        agile_edge::perception::Perception::new(model, agile_sim::scene::cell_camera(), 0.5);
+        agile_edge::perception::Perception::new(model, agile_sim::scene::cell_camera(), 0.15);
     let cat = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED).unwrap();
     let pose = agile_sim::pose::PartPose {
         x_m: 3.0,
@@ -165,7 +165,7 @@ fn an_empty_table_gives_no_anchor() {
 fn malformed_frames_are_errors_and_the_stage_keeps_working() {
     use agile_edge::perception::{Perception, PerceptionError};
     let model = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
-    let mut p = Perception::new(model, agile_sim::scene::cell_camera(), 0.5);
+    let mut p = Perception::new(model, agile_sim::scene::cell_camera(), 0.15);
     let rgb = vec![100u8; 640 * 480 * 3];
     let depth = vec![700u16; 640 * 480];
     assert!(matches!(

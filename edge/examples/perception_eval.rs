@@ -3,8 +3,11 @@
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
 //! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED]
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE]
 //! ```
+//!
+//! SPLIT is `held-out` (default: the measurement) or `train` (training parts at unseen poses and
+//! looks: the calibration set for the confidence threshold).
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -42,28 +45,43 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or("models/anchor-base.onnx");
     let frames: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2026);
+    let split = match args.get(4).map(String::as_str).unwrap_or("held-out") {
+        "held-out" => Split::HeldOut,
+        "train" => Split::Train,
+        other => return Err(format!("SPLIT must be held-out or train, not {other:?}").into()),
+    };
+    let min_confidence: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(0.15);
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
-    let mut perception = Perception::new(model, cell_camera(), 0.5);
+    let mut perception = Perception::new(model, cell_camera(), min_confidence);
     let catalog = did127(DID127_SEED)?;
     let renderer = cell_renderer();
+    let cam = cell_camera();
     let mut all_t = Vec::new();
-    println!("model {model_path}; held-out parts only; {frames} frames per subset; seed {seed}");
-    println!("| subset | frames | Front/Back acc | median px | p95 px | miss rate |");
-    println!("| --- | --- | --- | --- | --- | --- |");
+    // Front/Back errors per family, to see where the model is weak.
+    let mut by_family: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    let mut rejections: std::collections::BTreeMap<&'static str, usize> = Default::default();
+    let mut confidences = Vec::new();
+    println!("model {model_path}; {split:?} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}");
+    println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {
         let parts: Vec<_> = catalog
             .iter()
-            .filter(|c| c.split == Split::HeldOut && c.is_hard() == hard)
+            .filter(|c| c.split == split && c.is_hard() == hard)
             .map(|c| &c.part)
             .collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ u64::from(hard));
         let (mut right, mut wrong, mut misses) = (0usize, 0usize, 0usize);
         let mut errs = Vec::new();
+        // Back frames: distance to the nearest of all farthest rim vertices (the tie-break among
+        // near-equal ones is a labelling convention, not physics).
+        let mut errs_any = Vec::new();
         let mut n = 0;
         while n < frames {
             let part = parts[rng.gen_range(0..parts.len())];
+            let fam = format!("{:?}", part.def.family);
             let pose = random_pose(&mut rng, None);
             let look = Look::randomized(&mut rng);
             let f = renderer.render(part, &pose, &look, &mut rng);
@@ -73,24 +91,89 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             n += 1;
             let out = perception.perceive(&f.color.data, &f.depth.data)?;
             all_t.push(out.t_inf_us as f64 / 1000.0);
+            if out.raw.class == f.truth.face {
+                confidences.push(out.raw.confidence);
+            }
+            if let Some(r) = out.rejected {
+                *rejections.entry(r).or_default() += 1;
+            }
+            let entry = by_family.entry(fam).or_default();
+            entry.1 += 1;
             match out.detection {
                 None => misses += 1,
                 Some(d) if d.class == f.truth.face => {
                     right += 1;
                     let gt = f.truth.anchor_px;
-                    errs.push((d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]));
+                    let e = (d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]);
+                    errs.push(e);
+                    let any = if f.truth.face == agile_shared::Face::Back {
+                        part.rim_candidates()
+                            .into_iter()
+                            .filter_map(|i| {
+                                let w = pose
+                                    .top_point_world(part.def.outline_mm[i], part.thickness_m());
+                                cam.project_world(&w)
+                            })
+                            .map(|p| (d.anchor_px[0] - p.x).hypot(d.anchor_px[1] - p.y))
+                            .fold(e, f64::min)
+                    } else {
+                        e
+                    };
+                    errs_any.push(any);
                 }
-                Some(_) => wrong += 1,
+                Some(_) => {
+                    wrong += 1;
+                    entry.0 += 1;
+                }
             }
         }
         println!(
-            "| {name} | {frames} | {:.1}% | {:.2} | {:.2} | {:.1}% |",
+            "| {name} | {frames} | {:.1}% | {:.2} | {:.2} | {:.2} | {:.2} | {:.1}% |",
             100.0 * right as f64 / (right + wrong).max(1) as f64,
             q(&mut errs, 0.5),
             q(&mut errs, 0.95),
+            q(&mut errs_any, 0.5),
+            q(&mut errs_any, 0.95),
             100.0 * misses as f64 / frames as f64
         );
     }
+    // Empty tables: anything reported is a false anchor.
+    let mut false_anchors = 0;
+    let mut empty_conf = Vec::new();
+    let empty_frames = 50;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xE);
+    for _ in 0..empty_frames {
+        let mut pose = random_pose(&mut rng, None);
+        pose.x_m = 5.0; // out of view
+        let look = Look::randomized(&mut rng);
+        let f = renderer.render(&catalog[0].part, &pose, &look, &mut rng);
+        let out = perception.perceive(&f.color.data, &f.depth.data)?;
+        empty_conf.push(out.raw.confidence);
+        if out.detection.is_some() {
+            false_anchors += 1;
+        }
+    }
+    println!(
+        "empty table: {false_anchors}/{empty_frames} frames gave an anchor (raw confidence p50 {:.2}, max {:.2})",
+        q(&mut empty_conf, 0.5),
+        q(&mut empty_conf, 1.0)
+    );
+    let fams: Vec<String> = by_family
+        .iter()
+        .map(|(f, (w, n))| format!("{f} {w}/{n}"))
+        .collect();
+    println!(
+        "Front/Back errors by family (wrong/frames): {}",
+        fams.join(", ")
+    );
+    println!(
+        "raw confidence of right-class frames p1 {:.3} p10 {:.2} p50 {:.2} p90 {:.2}; rejections {:?}",
+        q(&mut confidences, 0.01),
+        q(&mut confidences, 0.1),
+        q(&mut confidences, 0.5),
+        q(&mut confidences, 0.9),
+        rejections
+    );
     println!(
         "T_inf (ONNX Runtime CPU, 1 intra-op thread) over {} frames: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
         all_t.len(),

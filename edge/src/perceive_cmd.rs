@@ -21,8 +21,9 @@ pub struct Args {
     /// Camera position above the table origin `x,y,z` (m), looking straight down.
     #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [0.45, 0.0, 0.70])]
     camera_m: Vec<f64>,
-    /// Detections below this confidence are "no anchor".
-    #[arg(long, default_value_t = 0.5)]
+    /// Detections below this confidence are "no anchor" (the calibrated default of
+    /// configs/edge.toml).
+    #[arg(long, default_value_t = 0.15)]
     min_confidence: f64,
 }
 

@@ -109,6 +109,12 @@ pub fn run(a: &Args) -> Result<()> {
             let imported = agile_station::model::import::import(&bytes, &candle_core::Device::Cpu)
                 .with_context(|| format!("importing {}", p.display()))?;
             net = imported.net;
+            if imported.version.as_deref() == Some(a.version.as_str()) {
+                anyhow::bail!(
+                    "--version {} is the version of the --init model; give the continued model a new one",
+                    a.version
+                );
+            }
             parent_version = imported.version;
             Some(imported.vars)
         }

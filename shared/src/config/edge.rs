@@ -109,7 +109,7 @@ impl Default for PerceptionConfig {
         Self {
             rate_hz: 10.0,
             sync_eps_ms: 10.0,
-            min_confidence: 0.5,
+            min_confidence: 0.15,
             model: PathBuf::from("models/anchor-base.onnx"),
             threads: 1,
             execution_provider: ExecutionProvider::Cpu,
