@@ -86,8 +86,7 @@ pub fn measure(
     // First pass at the noise floor, then again at half the part's height: a box-filtered step
     // crosses half its height exactly at the edge, so the mask neither grows nor shrinks.
     let (first, _) = flood(&heights, w, h, au, av, MIN_HEIGHT_M)?;
-    let mut hs: Vec<f64> = first.iter().map(|&i| heights[i]).collect();
-    let part_h = median(std::mem::take(&mut hs)).unwrap_or(MIN_HEIGHT_M);
+    let part_h = median(first.iter().map(|&i| heights[i]).collect()).unwrap_or(MIN_HEIGHT_M);
     let (mask, in_mask) = flood(&heights, w, h, au, av, (0.5 * part_h).max(MIN_HEIGHT_M))?;
     // World points of the mask where raw depth exists.
     let world = |i: usize| {
