@@ -192,21 +192,6 @@ pub fn min_width(points: &[P2]) -> (f64, f64) {
     best
 }
 
-/// Angle (rad) of the principal (major) axis of an area distribution given by sample points.
-pub fn principal_axis(points: &[P2]) -> f64 {
-    let n = points.len().max(1) as f64;
-    let mx = points.iter().map(|p| p[0]).sum::<f64>() / n;
-    let my = points.iter().map(|p| p[1]).sum::<f64>() / n;
-    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-    for p in points {
-        let (dx, dy) = (p[0] - mx, p[1] - my);
-        sxx += dx * dx;
-        syy += dy * dy;
-        sxy += dx * dy;
-    }
-    0.5 * (2.0 * sxy).atan2(sxx - syy)
-}
-
 /// Regular polygon approximating a circle (counter-clockwise).
 pub fn circle(center: P2, radius: f64, segments: usize) -> Vec<P2> {
     (0..segments)
