@@ -21,6 +21,9 @@ pub struct AnchorObservation {
     pub tangent: Option<Vector3<f64>>,
     /// Surface normal.
     pub normal: Vector3<f64>,
+    /// For rim anchors: the far side of the part's footprint along the inward direction, on the
+    /// table (z = 0): where the part will pivot.
+    pub pivot: Option<Point3<f64>>,
 }
 
 /// Primitive I: approach along the surface normal, grasp across the minor axis.
@@ -30,6 +33,8 @@ pub struct PickPlan {
     pub grasp: Isometry3<f64>,
     /// Approach direction (unit, −normal).
     pub approach: Vector3<f64>,
+    /// Height of the part's top surface above the table (m).
+    pub part_height_m: f64,
 }
 
 /// Primitive II: tangential approach at a pre-tilt, pinch at the rim, rotate about the far edge.
@@ -46,6 +51,12 @@ pub struct PivotPlan {
     pub pre_tilt_rad: f64,
     /// TCP pose at the pinch.
     pub grasp: Isometry3<f64>,
+    /// The pivot on the table: the footprint's far side along `inward`.
+    pub pivot: Point3<f64>,
+    /// Centroid of the visible surface.
+    pub centroid: Point3<f64>,
+    /// Height of the part's top surface above the table (m).
+    pub part_height_m: f64,
 }
 
 /// The primitive Φ chose.
@@ -69,6 +80,29 @@ pub enum AnchorError {
     /// The surface normal points down or is not finite.
     #[error("surface normal {0:?} is not upward")]
     BadNormal([f64; 3]),
+    /// A rim anchor without the footprint's far side.
+    #[error("rim anchor has no pivot (the part's far side was not measured)")]
+    NoPivot,
+}
+
+/// Horizontal unit vector perpendicular to the rim tangent `t`, pointing from `anchor` toward
+/// `centroid`; `None` when the two coincide or the tangent is vertical.
+pub fn inward(
+    t: &Vector3<f64>,
+    anchor: &Point3<f64>,
+    centroid: &Point3<f64>,
+) -> Option<Vector3<f64>> {
+    let t = Vector3::new(t.x, t.y, 0.0);
+    let d = centroid - anchor;
+    let d = Vector3::new(d.x, d.y, 0.0);
+    if d.norm() < 1e-4 || t.norm() < 1e-9 {
+        return None;
+    }
+    let mut n = Vector3::z().cross(&t.normalize());
+    if n.dot(&d) < 0.0 {
+        n = -n;
+    }
+    Some(n)
 }
 
 fn frame(x: Vector3<f64>, y: Vector3<f64>, z: Vector3<f64>, at: Point3<f64>) -> Isometry3<f64> {
@@ -96,22 +130,14 @@ pub fn anchor(obs: &AnchorObservation, pre_tilt_rad: f64) -> Result<Primitive, A
             Ok(Primitive::PickPlace(PickPlan {
                 grasp: frame(x, y, z, obs.anchor),
                 approach: z,
+                part_height_m: obs.centroid.z,
             }))
         }
         Face::Back => {
             let t = obs.tangent.ok_or(AnchorError::NoTangent)?;
-            let t = Vector3::new(t.x, t.y, 0.0);
-            let d = obs.centroid - obs.anchor;
-            let d = Vector3::new(d.x, d.y, 0.0);
-            if d.norm() < 1e-4 || t.norm() < 1e-9 {
-                return Err(AnchorError::NoLever);
-            }
-            let t = t.normalize();
-            // Inward: horizontal, perpendicular to the tangent, toward the centroid.
-            let mut inward = Vector3::z().cross(&t);
-            if inward.dot(&d) < 0.0 {
-                inward = -inward;
-            }
+            let inward = inward(&t, &obs.anchor, &obs.centroid).ok_or(AnchorError::NoLever)?;
+            let pivot = obs.pivot.ok_or(AnchorError::NoPivot)?;
+            let t = Vector3::new(t.x, t.y, 0.0).normalize();
             // Approach axis tilted from straight down away from the part by θ_pre, in the plane
             // spanned by the inward direction and the vertical.
             let z = (-Vector3::z() * pre_tilt_rad.cos() + inward * pre_tilt_rad.sin()).normalize();
@@ -123,6 +149,9 @@ pub fn anchor(obs: &AnchorObservation, pre_tilt_rad: f64) -> Result<Primitive, A
                 inward,
                 pre_tilt_rad,
                 grasp: frame(x, y, z, obs.anchor),
+                pivot: Point3::new(pivot.x, pivot.y, 0.0),
+                centroid: obs.centroid,
+                part_height_m: obs.centroid.z,
             }))
         }
     }

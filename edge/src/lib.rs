@@ -1,6 +1,7 @@
 //! agile-edge: the edge agent's library (perception today; anchoring, primitives, the servo loop
 //! and drivers as they land).
 
+pub mod agent;
 pub mod anchoring;
 pub mod perception;
 pub mod primitives;

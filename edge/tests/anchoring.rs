@@ -14,6 +14,7 @@ fn obs(class: Face) -> AnchorObservation {
         yaw_rad: 0.3,
         tangent: Some(Vector3::new(0.0, 1.0, 0.0)),
         normal: Vector3::z(),
+        pivot: Some(Point3::new(0.50, 0.02, 0.0)),
     }
 }
 

@@ -56,7 +56,7 @@ pub struct PivotSetup {
 /// 2F-85 pad contact radius used for torsional friction (m): the pads are 22 mm wide.
 pub const PAD_RADIUS_M: f64 = 0.011;
 /// Flange to fingertip-centre distance of a 2F-85 on a UR coupling (m).
-pub const TCP_OFFSET_M: f64 = 0.174;
+pub const TCP_OFFSET_M: f64 = agile_shared::tool::TCP_OFFSET_M;
 /// UR5e wrist joints' rated torque (N·m).
 pub const WRIST_LIMIT_NM: f64 = 28.0;
 
@@ -72,14 +72,39 @@ impl PivotSetup {
         let o = &part.def.outline_mm;
         let a = o[rim_vertex % o.len()];
         let al = a[0].hypot(a[1]).max(1e-9);
-        let e = [-a[0] / al, -a[1] / al]; // from A toward the centroid and beyond, to B
+        // From A toward the centroid and beyond, to B.
+        Self::for_grasp(
+            part,
+            a,
+            [-a[0] / al, -a[1] / al],
+            grip_force_n,
+            pre_tilt_rad,
+        )
+    }
+
+    /// The setup for a grasp at part-frame point `grasp_mm`, pivoting about the outline's extreme
+    /// along the in-plane unit direction `toward_pivot` (the part tips about its support line
+    /// perpendicular to it).
+    pub fn for_grasp(
+        part: &Workpiece,
+        grasp_mm: [f64; 2],
+        toward_pivot: [f64; 2],
+        grip_force_n: f64,
+        pre_tilt_rad: f64,
+    ) -> Self {
+        let e = toward_pivot;
         let dot = |p: [f64; 2]| p[0] * e[0] + p[1] * e[1];
-        let b = o.iter().map(|p| dot(*p)).fold(f64::NEG_INFINITY, f64::max);
+        let b = part
+            .def
+            .outline_mm
+            .iter()
+            .map(|p| dot(*p))
+            .fold(f64::NEG_INFINITY, f64::max);
         let com = part.def.com_offset_mm;
         let t = part.thickness_m();
         Self {
             mass_kg: part.def.mass_kg,
-            lever_m: (b - dot(a)) / 1000.0,
+            lever_m: (b - dot(grasp_mm)) / 1000.0,
             com_m: [(b - dot(com)) / 1000.0, t / 2.0],
             grasp_height_m: t / 2.0,
             thickness_m: t,
@@ -353,5 +378,46 @@ pub fn topple_over_pivot(pose: &PartPose, part: &Workpiece, rim_vertex: usize) -
         } else {
             Face::Back
         },
+    }
+}
+
+/// Loads of a part carried in the air by a pinch grasp, in 3-D: gravity at the centre of mass,
+/// carried by pad friction (force ≤ `F_max`) and pad torsion about the closing axis (≤ `M_max`),
+/// combined by the same elliptical limit surface as the pivot; the wrist carries the weight's
+/// moment about the flange.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AerialLoad {
+    /// Limit-surface load of the grasp: ≤ 1 holds.
+    pub grasp_load: f64,
+    /// Moment of the weight about the flange (N·m).
+    pub wrist_torque_nm: f64,
+}
+
+/// The aerial load for a part of `mass_kg` with centre of mass `com`, grasped at `grasp` with
+/// closing axis `closing` (unit), the flange at `flange` (all world frame, m), and pad limits
+/// `force_limit_n` / `moment_limit_nm`.
+pub fn aerial_load(
+    mass_kg: f64,
+    com: &Point3<f64>,
+    grasp: &Point3<f64>,
+    closing: &Vector3<f64>,
+    flange: &Point3<f64>,
+    force_limit_n: f64,
+    moment_limit_nm: f64,
+) -> AerialLoad {
+    let w = Vector3::new(0.0, 0.0, -mass_kg * G_M_S2);
+    // Weight component along the closing axis presses one pad and is carried by normal force,
+    // not friction; the rest is in the pad plane.
+    let along = closing.dot(&w);
+    let in_plane = (w - closing * along).norm();
+    let torsion = (com - grasp).cross(&w).dot(closing);
+    let grasp_load = if force_limit_n > 0.0 && moment_limit_nm > 0.0 {
+        ((in_plane / force_limit_n).powi(2) + (torsion / moment_limit_nm).powi(2)).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    AerialLoad {
+        grasp_load,
+        wrist_torque_nm: (com - flange).cross(&w).norm(),
     }
 }

@@ -3,12 +3,7 @@
 //! The real gripper takes a position request 0–255 (0 = open), speed and force bytes; it reports
 //! the finger position and an object-detection status when the fingers stop before the request.
 
-/// Stroke (mm).
-pub const STROKE_MM: f64 = 85.0;
-/// Speed range (mm/s).
-pub const SPEED_MM_S: (f64, f64) = (20.0, 150.0);
-/// Grip force range (N).
-pub const FORCE_N: (f64, f64) = (20.0, 235.0);
+pub use agile_shared::tool::{FORCE_N, SPEED_MM_S, STROKE_MM};
 
 /// Why a gripper command was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -103,6 +98,11 @@ impl GripperSim {
             }
         }
         self.width_mm = next;
+    }
+
+    /// Whether the fingers are moving toward a smaller opening.
+    pub fn closing(&self) -> bool {
+        self.target_mm < self.width_mm && !self.object_detected
     }
 
     /// Finger opening (mm).

@@ -21,6 +21,8 @@ pub struct Criteria {
     pub timeout_s: f64,
     /// A part let go higher than this above its rest height has been dropped (m).
     pub drop_height_m: f64,
+    /// The pivot contact sliding farther than this across the table is slip (m).
+    pub pivot_slide_tol_m: f64,
 }
 
 /// The criteria every reported number is judged by.
@@ -31,6 +33,7 @@ pub const CRITERIA: Criteria = Criteria {
     min_manipulability: 0.005,
     timeout_s: 60.0,
     drop_height_m: 0.010,
+    pivot_slide_tol_m: 0.005,
 };
 
 /// Where the part should end.
@@ -67,6 +70,11 @@ pub enum Incident {
         /// Detail.
         detail: String,
     },
+    /// A finger or the wrist ran into the part or the table.
+    Collision {
+        /// Detail.
+        detail: String,
+    },
     /// The controller stopped the arm.
     ProtectiveStop {
         /// Detail.
@@ -87,8 +95,12 @@ pub struct EpisodeLog {
     pub max_release_height_m: f64,
     /// Lowest fingertip height above the table during the episode (m; negative = penetration).
     pub min_finger_clearance_m: f64,
+    /// Lowest point of the wrist (flange disc) above the table (m; negative = collision).
+    pub min_wrist_clearance_m: f64,
     /// Deepest the part was pressed into the table (m; 0 if never).
     pub max_part_penetration_m: f64,
+    /// Farthest the pivot contact slid across the table while pivoting (m).
+    pub max_pivot_slide_m: f64,
     /// Lowest manipulability along the executed path, with the nearest named singularity.
     pub min_manipulability: (f64, Option<Singularity>),
 }
@@ -139,7 +151,8 @@ fn angle_diff(a: f64, b: f64, period: f64) -> f64 {
 }
 
 /// Judges an episode. Precedence (first match wins): IK failure, protective stop / torque
-/// overload, singularity, collision, slip, drop, timeout, then the final state (face, position,
+/// overload, singularity, collision (fingers, wrist, reported contacts, part into the table),
+/// slip (reported, or the pivot sliding), drop, timeout, then the final state (face, position,
 /// yaw).
 pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
     let v = |outcome, reason: String| Verdict { outcome, reason };
@@ -184,6 +197,20 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
             ),
         );
     }
+    if log.min_wrist_clearance_m < 0.0 {
+        return v(
+            Outcome::Collision,
+            format!(
+                "wrist {:.1} mm into the table",
+                -log.min_wrist_clearance_m * 1000.0
+            ),
+        );
+    }
+    for i in &log.incidents {
+        if let Incident::Collision { detail } = i {
+            return v(Outcome::Collision, detail.clone());
+        }
+    }
     if log.max_part_penetration_m > c.penetration_tol_m {
         return v(
             Outcome::Collision,
@@ -197,6 +224,16 @@ pub fn judge(c: &Criteria, goal: &Goal, log: &EpisodeLog) -> Verdict {
         if let Incident::Slip { phase, detail } = i {
             return v(Outcome::Slip, format!("{phase}: {detail}"));
         }
+    }
+    if log.max_pivot_slide_m > c.pivot_slide_tol_m {
+        return v(
+            Outcome::Slip,
+            format!(
+                "pivot contact slid {:.1} mm across the table (tolerance {:.1} mm)",
+                log.max_pivot_slide_m * 1000.0,
+                c.pivot_slide_tol_m * 1000.0
+            ),
+        );
     }
     if log.max_release_height_m > c.drop_height_m {
         return v(

@@ -10,6 +10,7 @@ pub mod pose;
 pub mod render;
 pub mod scene;
 pub mod workpiece;
+pub mod world;
 
 /// Standard gravity (m/s²).
 pub const G_M_S2: f64 = 9.806_65;

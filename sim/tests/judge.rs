@@ -21,7 +21,9 @@ fn clean(final_pose: Option<PartPose>) -> EpisodeLog {
         final_pose,
         max_release_height_m: 0.002,
         min_finger_clearance_m: 0.001,
+        min_wrist_clearance_m: 0.05,
         max_part_penetration_m: 0.0,
+        max_pivot_slide_m: 0.0,
         min_manipulability: (0.05, None),
     }
 }
@@ -43,6 +45,7 @@ fn criteria_are_the_documented_constants() {
     assert_eq!(CRITERIA.min_manipulability, 0.005);
     assert_eq!(CRITERIA.timeout_s, 60.0);
     assert_eq!(CRITERIA.drop_height_m, 0.010);
+    assert_eq!(CRITERIA.pivot_slide_tol_m, 0.005);
 }
 
 #[test]
@@ -84,6 +87,15 @@ fn safety_measurements_become_outcomes() {
     let mut l = clean(ok);
     l.max_part_penetration_m = 0.004;
     assert_eq!(j(l), Outcome::Collision);
+    let mut l = clean(ok);
+    l.min_wrist_clearance_m = -0.001;
+    assert_eq!(j(l), Outcome::Collision);
+    let mut l = clean(ok);
+    l.max_pivot_slide_m = 0.006;
+    assert_eq!(j(l), Outcome::Slip);
+    let mut l = clean(ok);
+    l.max_pivot_slide_m = 0.004;
+    assert_eq!(j(l), Outcome::Success);
     let mut l = clean(ok);
     l.min_manipulability = (0.001, Some(Singularity::Wrist));
     assert_eq!(j(l), Outcome::Singularity);

@@ -26,6 +26,18 @@ pub struct PartGeometry {
     pub tangent: Option<Vector3<f64>>,
     /// Unit surface normal (world), from a plane fit over the mask.
     pub normal: Vector3<f64>,
+    /// World `[x, y]` of the mask's surface points.
+    pub footprint_xy: Vec<[f64; 2]>,
+}
+
+impl PartGeometry {
+    /// How far the footprint reaches from `from` along the horizontal unit `dir` (m).
+    pub fn reach(&self, from: &Point3<f64>, dir: &Vector3<f64>) -> f64 {
+        self.footprint_xy
+            .iter()
+            .map(|p| (p[0] - from.x) * dir.x + (p[1] - from.y) * dir.y)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
 }
 
 /// Heights above the table plane z = 0 of every pixel (NaN where depth is missing).
@@ -145,6 +157,7 @@ pub fn measure(
         yaw_rad,
         tangent,
         normal: plane_normal(&pts),
+        footprint_xy: pts.iter().map(|p| [p.x, p.y]).collect(),
     })
 }
 

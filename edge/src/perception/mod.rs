@@ -98,6 +98,15 @@ impl Perception {
             return Ok(out);
         };
         if let Some(anchor) = g.world_point {
+            // The pivot: the footprint's far side along the inward direction.
+            let pivot = g.tangent.and_then(|t| {
+                let n = crate::anchoring::inward(&t, &anchor, &g.centroid)?;
+                let r = g.reach(&anchor, &n);
+                r.is_finite().then(|| {
+                    let p = anchor + n * r;
+                    nalgebra::Point3::new(p.x, p.y, 0.0)
+                })
+            });
             out.observation = Some(crate::anchoring::AnchorObservation {
                 class: raw.class,
                 anchor,
@@ -105,6 +114,7 @@ impl Perception {
                 yaw_rad: g.yaw_rad,
                 tangent: g.tangent,
                 normal: g.normal,
+                pivot,
             });
         }
         out.detection = Some(AnchorDetection {

@@ -1,6 +1,9 @@
 //! `configs/edge.toml`: the edge agent.
 
-use super::{in_range, load_toml, parse_toml, ConfigError, Invalid, ZenohConfig};
+use super::{
+    in_range, load_toml, parse_toml, ConfigError, Invalid, PrimitivesConfig, TaskConfig,
+    ZenohConfig,
+};
 use crate::keyexpr::RobotId;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -19,6 +22,10 @@ pub struct EdgeConfig {
     pub watchdog: WatchdogConfig,
     /// `[safety]`.
     pub safety: SafetyConfig,
+    /// `[primitives]`.
+    pub primitives: PrimitivesConfig,
+    /// `[task]`.
+    pub task: TaskConfig,
     /// `[telemetry]`.
     pub telemetry: TelemetryConfig,
     /// `[zenoh]`.
@@ -35,6 +42,8 @@ impl Default for EdgeConfig {
             perception: PerceptionConfig::default(),
             watchdog: WatchdogConfig::default(),
             safety: SafetyConfig::default(),
+            primitives: PrimitivesConfig::default(),
+            task: TaskConfig::default(),
             telemetry: TelemetryConfig::default(),
             zenoh: ZenohConfig::default(),
             backend: BackendConfig::default(),
@@ -102,6 +111,9 @@ pub struct PerceptionConfig {
     pub threads: usize,
     /// Execution provider.
     pub execution_provider: ExecutionProvider,
+    /// In virtual time, deliver each inference this long after its capture (ms) instead of
+    /// after the measured T_inf: how a slower accelerator is emulated in the benchmark.
+    pub virtual_latency_ms: Option<f64>,
 }
 
 impl Default for PerceptionConfig {
@@ -113,6 +125,7 @@ impl Default for PerceptionConfig {
             model: PathBuf::from("models/anchor-base.onnx"),
             threads: 1,
             execution_provider: ExecutionProvider::Cpu,
+            virtual_latency_ms: None,
         }
     }
 }
@@ -253,6 +266,9 @@ impl EdgeConfig {
         in_range("perception.sync_eps_ms", p.sync_eps_ms, 0.1, 100.0)?;
         in_range("perception.min_confidence", p.min_confidence, 0.0, 1.0)?;
         in_range("perception.threads", p.threads as f64, 1.0, 64.0)?;
+        if let Some(l) = p.virtual_latency_ms {
+            in_range("perception.virtual_latency_ms", l, 0.0, 5000.0)?;
+        }
         if p.model.as_os_str().is_empty() {
             return Err(Invalid::new("perception.model", "must name an .onnx file"));
         }
@@ -279,6 +295,8 @@ impl EdgeConfig {
         }
         in_range("safety.max_tcp_speed_m_s", s.max_tcp_speed_m_s, 0.001, 1.0)?;
         in_range("safety.min_manipulability", s.min_manipulability, 0.0, 0.1)?;
+        self.primitives.validate()?;
+        self.task.validate()?;
         in_range(
             "telemetry.camera_jpeg_hz",
             self.telemetry.camera_jpeg_hz,

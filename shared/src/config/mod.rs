@@ -6,6 +6,7 @@
 
 mod edge;
 mod station;
+mod task;
 mod zenoh;
 
 pub use edge::{
@@ -13,6 +14,7 @@ pub use edge::{
     SafetyConfig, TelemetryConfig, WatchdogConfig,
 };
 pub use station::{RecorderConfig, RegistryConfig, RerunConfig, RerunMode, StationConfig};
+pub use task::{PrimitivesConfig, TaskConfig};
 pub use zenoh::{ZenohConfig, ZenohMode};
 
 use std::path::{Path, PathBuf};

@@ -1,0 +1,98 @@
+//! Closed-loop episodes in virtual time on DID-127-sim parts: the real ONNX model on rendered
+//! frames, the agent's two streams, the simulated arm, gripper and contact model, and the
+//! judge's verdict per episode.
+//!
+//! `cargo run -p agile-edge --example episodes -- [EPISODES] [SEED] [sync|async] [SPLIT]`
+//! (defaults: 20 episodes, seed 1, async, held_out). Prints one line per episode and a summary.
+
+use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::agent::virtual_time::{run_episode, Episode};
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_shared::config::EdgeConfig;
+use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_sim::judge::Outcome;
+use agile_sim::render::Look;
+use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n: usize = args.first().map_or(Ok(20), |s| s.parse())?;
+    let seed: u64 = args.get(1).map_or(Ok(1), |s| s.parse())?;
+    let sync = args.get(2).is_some_and(|s| s == "sync");
+    let split = match args.get(3).map(String::as_str) {
+        Some("train") => Split::Train,
+        _ => Split::HeldOut,
+    };
+    let mut cfg = EdgeConfig::default();
+    cfg.control.synchronous = sync;
+    let model = AnchorModel::load(&cfg.perception.model, SessionSettings::default())?;
+    let mut stage = PerceptionStage::new(Perception::new(
+        model,
+        cell_camera(),
+        cfg.perception.min_confidence,
+    ));
+    let renderer = Arc::new(cell_renderer());
+    let parts: Vec<_> = did127(DID127_SEED)?
+        .into_iter()
+        .filter(|p| p.split == split)
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut tally: BTreeMap<String, usize> = BTreeMap::new();
+    let mut ok_time = Vec::new();
+    for i in 0..n {
+        let p = &parts[rng.gen_range(0..parts.len())];
+        let pose = random_pose(&mut rng, None);
+        let look = Look::randomized(&mut rng);
+        let t0 = std::time::Instant::now();
+        let r = run_episode(
+            &Episode {
+                cfg: &cfg,
+                part: &p.part,
+                pose,
+                look,
+                seed: rng.gen(),
+            },
+            &mut stage,
+            &renderer,
+        );
+        let agent = match &r.agent {
+            Some(Ok(())) => "placed".to_string(),
+            Some(Err(e)) => e.to_string(),
+            None => "running".into(),
+        };
+        println!(
+            "{i:3} {:<8} ({:.3}, {:.3}, {:.2} rad) {:<5} {:<5} {:?}: {} | agent: {agent} | {:.1} s virtual, {} primitives, {} frames, {:.1} s wall",
+            p.part.name(),
+            pose.x_m,
+            pose.y_m,
+            pose.yaw_rad,
+            if p.is_hard() { "hard" } else { "easy" },
+            format!("{:?}", pose.face),
+            r.verdict.outcome,
+            r.verdict.reason,
+            r.log.duration_s,
+            r.primitives,
+            r.frames,
+            t0.elapsed().as_secs_f64()
+        );
+        *tally.entry(format!("{:?}", r.verdict.outcome)).or_default() += 1;
+        if r.verdict.outcome == Outcome::Success {
+            ok_time.push(r.log.duration_s);
+        }
+    }
+    println!("mode: {}", if sync { "sync" } else { "async" });
+    for (k, v) in &tally {
+        println!("{k}: {v}/{n}");
+    }
+    if !ok_time.is_empty() {
+        println!(
+            "mean time of successful episodes: {:.1} s",
+            ok_time.iter().sum::<f64>() / ok_time.len() as f64
+        );
+    }
+    Ok(())
+}

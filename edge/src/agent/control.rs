@@ -1,0 +1,229 @@
+//! The control stream's cycle: read the arm, hand the state out, read the newest observation,
+//! step the task, pass the commanded pose through the safety gate, feed the waypoint to the C²
+//! spline and stream the spline's sample with servoJ. One call per control period; it does no
+//! I/O beyond the backends, takes no lock an I/O thread holds for long, and allocates nothing in
+//! steady state (events are rare and bounded).
+
+use super::backend::{Arm, Gripper, ServoSettings};
+use super::perception_stream::Observation;
+use super::sync::StateSample;
+use super::task::{Task, TaskEvent, TaskFault};
+use crate::primitives::{GripperCmd, GripperReading};
+use crate::servo::{DropOldest, Latest, SafetyGate};
+use crate::spline::SplineStream;
+use agile_shared::config::EdgeConfig;
+use agile_shared::kinematics::{DhParams, Joints};
+use agile_shared::tool::{SPEED_MM_S, STROKE_MM};
+use nalgebra::Isometry3;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Closing speed of the fingers (mm/s): slow enough to centre a part without throwing it.
+const CLOSE_SPEED_MM_S: f64 = 50.0;
+
+/// What the control stream shares with the other threads. All lock-free.
+#[derive(Clone)]
+pub struct Channels {
+    /// Newest perception result (written by the perception stream).
+    pub observations: Arc<Latest<Observation>>,
+    /// Robot states out (read by soft sync and telemetry).
+    pub states: Arc<DropOldest<StateSample>>,
+    /// Events out, stamped (ns).
+    pub events: Arc<DropOldest<(u64, TaskEvent)>>,
+    /// Emergency stop: the next cycle stops the arm.
+    pub estop: Arc<AtomicBool>,
+}
+
+impl Channels {
+    /// Fresh channels with room for `states` states and `events` events.
+    pub fn new(states: usize, events: usize) -> Self {
+        Self {
+            observations: Arc::new(Latest::default()),
+            states: Arc::new(DropOldest::new(states)),
+            events: Arc::new(DropOldest::new(events)),
+            estop: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
+/// The control stream.
+pub struct Controller {
+    cfg: EdgeConfig,
+    gate: SafetyGate,
+    arm: DhParams,
+    spline: SplineStream,
+    servo: ServoSettings,
+    period_s: f64,
+    ch: Channels,
+    task: Option<Task>,
+    commanded: Isometry3<f64>,
+    seen_version: u64,
+    newest_capture_ns: Option<u64>,
+    stopped: bool,
+}
+
+impl Controller {
+    /// A controller for `arm` starting at joints `q0`.
+    pub fn new(cfg: &EdgeConfig, arm: DhParams, q0: Joints, ch: Channels) -> Self {
+        let period_s = 1.0 / cfg.control.rate_hz;
+        let gate = SafetyGate::new(arm, agile_shared::tool::TCP_OFFSET_M, cfg.safety.clone());
+        let commanded = gate.tcp(&q0);
+        Self {
+            cfg: cfg.clone(),
+            gate,
+            arm,
+            spline: SplineStream::new(q0, period_s),
+            servo: ServoSettings {
+                t_s: period_s,
+                lookahead_s: cfg.control.servo_lookahead_s,
+                gain: cfg.control.servo_gain,
+            },
+            period_s,
+            ch,
+            task: None,
+            commanded,
+            seen_version: 0,
+            newest_capture_ns: None,
+            stopped: false,
+        }
+    }
+
+    /// The control period (s).
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// Starts a task (replacing any finished one); frames captured from `now_ns` on count.
+    pub fn start_task(&mut self, now_ns: u64) {
+        self.task = Some(Task::new(&self.cfg.primitives, &self.cfg.task, now_ns));
+        self.stopped = false;
+    }
+
+    /// The current or last task.
+    pub fn task(&self) -> Option<&Task> {
+        self.task.as_ref()
+    }
+
+    /// Ends the running task and lets the arm come to rest on the spline.
+    pub fn stop_task(&mut self, why: &'static str, now_ns: u64) {
+        let events = &self.ch.events;
+        if let Some(t) = &mut self.task {
+            t.fail(TaskFault::Stopped(why), &mut |e| events.push((now_ns, e)));
+        }
+    }
+
+    /// One control cycle at `now_ns`.
+    pub fn cycle(&mut self, now_ns: u64, arm: &mut dyn Arm, gripper: &mut dyn Gripper) {
+        let events = self.ch.events.clone();
+        let mut emit = |e| events.push((now_ns, e));
+        let state = match arm.read() {
+            Ok(s) => s,
+            Err(e) => {
+                if let Some(t) = &mut self.task {
+                    t.fail(TaskFault::Backend(e.to_string()), &mut emit);
+                }
+                return;
+            }
+        };
+        let tcp = self.gate.tcp(&state.q);
+        let q = tcp.rotation.quaternion();
+        self.ch.states.push(StateSample {
+            stamp_ns: now_ns,
+            q: state.q,
+            qd: state.qd,
+            tcp_m: tcp.translation.vector.into(),
+            tcp_quat: [q.w, q.i, q.j, q.k],
+            wrench: state.wrench,
+        });
+        if self.ch.estop.load(Ordering::Acquire) {
+            if !self.stopped {
+                arm.stop();
+                self.stopped = true;
+                if let Some(t) = &mut self.task {
+                    t.fail(TaskFault::Stopped("e-stop"), &mut emit);
+                }
+            }
+            return;
+        }
+        let version = self.ch.observations.version();
+        let fresh = if version != self.seen_version {
+            self.seen_version = version;
+            self.ch.observations.load()
+        } else {
+            None
+        };
+        if let Some(o) = &fresh {
+            self.newest_capture_ns = Some(o.capture_ns);
+        }
+        let g = match gripper.read() {
+            Ok(g) => GripperReading {
+                width_mm: g.width_mm,
+                object: g.object,
+            },
+            Err(e) => {
+                if let Some(t) = &mut self.task {
+                    t.fail(TaskFault::Backend(e.to_string()), &mut emit);
+                }
+                GripperReading {
+                    width_mm: 0.0,
+                    object: false,
+                }
+            }
+        };
+        let max_age_ns = (self.cfg.watchdog.max_perception_age_ms * 1e6) as u64;
+        let cmd = self.task.as_mut().and_then(|t| {
+            t.step(
+                now_ns,
+                self.period_s,
+                &tcp,
+                &self.commanded,
+                g,
+                fresh.as_deref(),
+                self.newest_capture_ns,
+                max_age_ns,
+                &mut emit,
+            )
+        });
+        if let Some(gc) = cmd.and_then(|c| c.gripper) {
+            let force = self.cfg.primitives.grip_force_n;
+            let r = match gc {
+                GripperCmd::Open => gripper.command(STROKE_MM, SPEED_MM_S.1, force),
+                GripperCmd::Close { force_n } => gripper.command(0.0, CLOSE_SPEED_MM_S, force_n),
+            };
+            if let (Err(e), Some(t)) = (r, &mut self.task) {
+                t.fail(TaskFault::Backend(e.to_string()), &mut emit);
+            }
+        }
+        if let Some(target) = cmd.map(|c| c.tcp) {
+            let last = self.spline.last_waypoint();
+            match self.gate.check(&target, &last, self.period_s) {
+                Ok(q_wp) => {
+                    let lim = &self.arm.limits;
+                    if self
+                        .spline
+                        .admissible(&q_wp, &lim.max_speed_rad_s, &lim.max_accel_rad_s2)
+                    {
+                        self.spline.set_next(q_wp);
+                        self.commanded = target;
+                    } else if let Some(t) = &mut self.task {
+                        t.fail(
+                            TaskFault::Backend("joint acceleration above the limit".into()),
+                            &mut emit,
+                        );
+                    }
+                }
+                Err(f) => {
+                    if let Some(t) = &mut self.task {
+                        t.fail(TaskFault::Safety(f), &mut emit);
+                    }
+                }
+            }
+        }
+        let s = self.spline.advance(self.period_s);
+        if let Err(e) = arm.servo_j(&s.q_rad, &self.servo) {
+            if let Some(t) = &mut self.task {
+                t.fail(TaskFault::Backend(e.to_string()), &mut emit);
+            }
+        }
+    }
+}

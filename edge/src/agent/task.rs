@@ -1,0 +1,320 @@
+//! A rectification task: look, choose the primitive Φ names, run it, look again — until the
+//! agent sees the part front up on the goal, or gives up.
+//!
+//! The class is decided by a majority over three fresh observations (taken after the previous
+//! primitive ended), so one misread frame does not pick the wrong primitive. During an approach
+//! (before the grasp commits) the watchdog holds the arm when the newest frame is older than the
+//! configured age.
+
+use super::perception_stream::Observation;
+use crate::anchoring::{anchor, AnchorObservation, Primitive};
+use crate::primitives::{
+    Command, GripperReading, PickPlace, PivotFlip, PrimitiveFault, Runner, Status, Tick,
+};
+use crate::servo::Fault;
+use agile_shared::config::{PrimitivesConfig, TaskConfig};
+use agile_shared::Face;
+use nalgebra::Isometry3;
+
+/// Observations voted over before choosing a primitive.
+pub const VOTES: usize = 3;
+/// Waiting longer than this for a part to be seen ends the task (s).
+const LOOK_PATIENCE_S: f64 = 3.0;
+
+/// Why a task ended without success.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TaskFault {
+    /// A primitive stopped.
+    #[error("{0}")]
+    Primitive(#[from] PrimitiveFault),
+    /// The safety gate refused a command.
+    #[error("{0}")]
+    Safety(#[from] Fault),
+    /// The hardware refused or failed.
+    #[error("backend: {0}")]
+    Backend(String),
+    /// No part was seen.
+    #[error("part_not_found: no anchor in {LOOK_PATIENCE_S} s")]
+    PartNotFound,
+    /// Too many primitives without reaching the goal.
+    #[error("gave_up: {0} primitives without the part front up on the goal")]
+    GaveUp(u32),
+    /// The operator stopped it.
+    #[error("stopped by {0}")]
+    Stopped(&'static str),
+}
+
+impl TaskFault {
+    /// Short code for events.
+    pub fn code(&self) -> &'static str {
+        match self {
+            TaskFault::Primitive(PrimitiveFault::GraspMissed { .. }) => "grasp_missed",
+            TaskFault::Primitive(PrimitiveFault::Timeout { .. }) => "timeout",
+            TaskFault::Primitive(_) => "primitive",
+            TaskFault::Safety(f) => f.code(),
+            TaskFault::Backend(_) => "backend",
+            TaskFault::PartNotFound => "part_not_found",
+            TaskFault::GaveUp(_) => "gave_up",
+            TaskFault::Stopped(_) => "stopped",
+        }
+    }
+}
+
+/// Something a person (or the recorder) wants to know about.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskEvent {
+    /// A primitive started.
+    Primitive(&'static str),
+    /// The running primitive entered a phase.
+    Phase {
+        /// Primitive.
+        primitive: &'static str,
+        /// Phase.
+        phase: &'static str,
+    },
+    /// The watchdog holds the arm: perception is stale.
+    WatchdogHold {
+        /// Age of the newest frame (ms).
+        age_ms: f64,
+    },
+    /// Fresh perception again.
+    WatchdogResume,
+    /// Front up on the goal.
+    Succeeded,
+    /// Ended without success.
+    Failed(TaskFault),
+}
+
+#[derive(Debug, Clone)]
+enum Active {
+    Pick(Runner<PickPlace>),
+    Pivot(Runner<PivotFlip>),
+}
+
+impl Active {
+    fn step(&mut self, t: &Tick<'_>) -> (Command, Status) {
+        match self {
+            Active::Pick(r) => r.step(t),
+            Active::Pivot(r) => r.step(t),
+        }
+    }
+    fn phase(&self) -> &'static str {
+        match self {
+            Active::Pick(r) => r.phase(),
+            Active::Pivot(r) => r.phase(),
+        }
+    }
+    fn name(&self) -> &'static str {
+        match self {
+            Active::Pick(_) => "pick_place",
+            Active::Pivot(_) => "pivot_flip",
+        }
+    }
+    fn committed(&self) -> bool {
+        match self {
+            Active::Pick(r) => r.committed(),
+            Active::Pivot(r) => r.committed(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+enum State {
+    Looking {
+        after_ns: u64,
+        since_s: f64,
+        votes: Vec<AnchorObservation>,
+    },
+    Running(Box<Active>),
+    Ended,
+}
+
+/// One task.
+#[derive(Debug, Clone)]
+pub struct Task {
+    prim: PrimitivesConfig,
+    cfg: TaskConfig,
+    state: State,
+    used: u32,
+    holding: bool,
+    outcome: Option<Result<(), TaskFault>>,
+}
+
+impl Task {
+    /// A task that looks at frames captured from `now_ns` on.
+    pub fn new(prim: &PrimitivesConfig, cfg: &TaskConfig, now_ns: u64) -> Self {
+        Self {
+            prim: prim.clone(),
+            cfg: cfg.clone(),
+            state: State::Looking {
+                after_ns: now_ns,
+                since_s: 0.0,
+                votes: Vec::with_capacity(VOTES),
+            },
+            used: 0,
+            holding: false,
+            outcome: None,
+        }
+    }
+
+    /// `Some(Ok)` on success, `Some(Err)` on failure, `None` while running.
+    pub fn outcome(&self) -> Option<&Result<(), TaskFault>> {
+        self.outcome.as_ref()
+    }
+
+    /// Primitives started so far.
+    pub fn primitives_used(&self) -> u32 {
+        self.used
+    }
+
+    /// Current primitive and phase, if one runs.
+    pub fn phase(&self) -> Option<(&'static str, &'static str)> {
+        match &self.state {
+            State::Running(a) => Some((a.name(), a.phase())),
+            _ => None,
+        }
+    }
+
+    /// Ends the task with `fault`.
+    pub fn fail(&mut self, fault: TaskFault, emit: &mut impl FnMut(TaskEvent)) {
+        if self.outcome.is_none() {
+            emit(TaskEvent::Failed(fault.clone()));
+            self.outcome = Some(Err(fault));
+        }
+        self.state = State::Ended;
+    }
+
+    /// One control tick with the measured and the last commanded TCP: returns the command to
+    /// execute (none once ended or while looking).
+    #[allow(clippy::too_many_arguments)] // one tick's inputs, each named
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        dt_s: f64,
+        tcp: &Isometry3<f64>,
+        commanded: &Isometry3<f64>,
+        gripper: GripperReading,
+        fresh: Option<&Observation>,
+        newest_capture_ns: Option<u64>,
+        max_age_ns: u64,
+        emit: &mut impl FnMut(TaskEvent),
+    ) -> Option<Command> {
+        match &mut self.state {
+            State::Ended => None,
+            State::Looking {
+                after_ns,
+                since_s,
+                votes,
+            } => {
+                *since_s += dt_s;
+                if let Some(o) = fresh.filter(|o| o.capture_ns >= *after_ns) {
+                    if let Some(a) = o.anchor {
+                        votes.push(a);
+                    }
+                }
+                if votes.len() >= VOTES {
+                    let votes = std::mem::take(votes);
+                    self.decide(votes, commanded, emit);
+                } else if *since_s > LOOK_PATIENCE_S {
+                    self.fail(TaskFault::PartNotFound, emit);
+                }
+                None
+            }
+            State::Running(active) => {
+                // The watchdog guards the phases that use perception.
+                let age_ns = newest_capture_ns.map_or(u64::MAX, |c| now_ns.saturating_sub(c));
+                let stale = !active.committed() && age_ns > max_age_ns;
+                if stale != self.holding {
+                    self.holding = stale;
+                    emit(if stale {
+                        TaskEvent::WatchdogHold {
+                            age_ms: age_ns as f64 / 1e6,
+                        }
+                    } else {
+                        TaskEvent::WatchdogResume
+                    });
+                }
+                let before = active.phase();
+                let tick = Tick {
+                    dt_s: if stale { 0.0 } else { dt_s },
+                    tcp: *tcp,
+                    gripper,
+                    observation: fresh.and_then(|o| o.anchor.as_ref()),
+                };
+                let (cmd, status) = active.step(&tick);
+                let (name, after) = (active.name(), active.phase());
+                if after != before && status == Status::Running {
+                    emit(TaskEvent::Phase {
+                        primitive: name,
+                        phase: after,
+                    });
+                }
+                match status {
+                    Status::Running => {}
+                    Status::Done => {
+                        self.state = State::Looking {
+                            after_ns: now_ns,
+                            since_s: 0.0,
+                            votes: Vec::with_capacity(VOTES),
+                        };
+                    }
+                    Status::Failed(f) => self.fail(f.into(), emit),
+                }
+                Some(cmd)
+            }
+        }
+    }
+
+    fn decide(
+        &mut self,
+        votes: Vec<AnchorObservation>,
+        tcp: &Isometry3<f64>,
+        emit: &mut impl FnMut(TaskEvent),
+    ) {
+        let fronts = votes.iter().filter(|o| o.class == Face::Front).count();
+        let class = if 2 * fronts > votes.len() {
+            Face::Front
+        } else {
+            Face::Back
+        };
+        // The newest observation of the winning class.
+        let Some(obs) = votes.iter().rev().find(|o| o.class == class) else {
+            return;
+        };
+        let goal = self.cfg.goal_xy_m;
+        if class == Face::Front
+            && (obs.centroid.x - goal[0]).hypot(obs.centroid.y - goal[1])
+                <= self.cfg.place_tolerance_m
+        {
+            emit(TaskEvent::Succeeded);
+            self.outcome = Some(Ok(()));
+            self.state = State::Ended;
+            return;
+        }
+        if self.used >= self.cfg.max_primitives {
+            self.fail(TaskFault::GaveUp(self.used), emit);
+            return;
+        }
+        let active = match anchor(obs, self.prim.pre_tilt_deg.to_radians()) {
+            Ok(Primitive::PickPlace(p)) => Active::Pick(Runner::new(
+                PickPlace::new(p, &self.prim, goal, tcp.rotation),
+                *tcp,
+            )),
+            Ok(Primitive::PivotFlip(p)) => Active::Pivot(Runner::new(
+                PivotFlip::new(p, &self.prim, tcp.rotation),
+                *tcp,
+            )),
+            Err(e) => {
+                self.fail(TaskFault::Primitive(e.into()), emit);
+                return;
+            }
+        };
+        self.used += 1;
+        emit(TaskEvent::Primitive(active.name()));
+        emit(TaskEvent::Phase {
+            primitive: active.name(),
+            phase: active.phase(),
+        });
+        self.state = State::Running(Box::new(active));
+    }
+}

@@ -1,0 +1,151 @@
+//! Primitive I, stable pick-and-place at the centroid anchor: approach a hover point above the
+//! grasp (re-targeted by new anchors), descend along the surface normal, close, lift, carry to
+//! the goal, lower, open, retreat. Every path is a straight line on a trapezoidal profile.
+
+use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine};
+use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
+use crate::anchoring::{anchor, AnchorObservation, PickPlan, Primitive};
+use agile_shared::config::PrimitivesConfig;
+use agile_shared::tool::PAD_HALF_LENGTH_M;
+use agile_shared::Face;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+const PHASES: &[&str] = &[
+    "approach", "descend", "grasp", "lift", "transfer", "lower", "release", "retreat",
+];
+
+/// Time constant of the approach goal's re-target filter (s).
+pub const RETARGET_TAU_S: f64 = 0.3;
+/// A re-target farther than this from the current goal (path length: metres, or radians at
+/// 0.3 m) is not the same anchor seen again, and is ignored (m).
+pub const RETARGET_GATE_M: f64 = 0.02;
+
+/// Primitive I.
+#[derive(Debug, Clone)]
+pub struct PickPlace {
+    plan: PickPlan,
+    cfg: PrimitivesConfig,
+    goal_xy_m: [f64; 2],
+    pre_tilt_rad: f64,
+    reference: UnitQuaternion<f64>,
+}
+
+impl PickPlace {
+    /// Picks the part `plan` describes and places it centred on `goal_xy_m`, with the wrist
+    /// turned the way nearer `reference` (the TCP orientation it starts from).
+    pub fn new(
+        plan: PickPlan,
+        cfg: &PrimitivesConfig,
+        goal_xy_m: [f64; 2],
+        reference: UnitQuaternion<f64>,
+    ) -> Self {
+        Self {
+            plan,
+            cfg: cfg.clone(),
+            goal_xy_m,
+            pre_tilt_rad: cfg.pre_tilt_deg.to_radians(),
+            reference,
+        }
+    }
+
+    /// The plan as last re-targeted.
+    pub fn plan(&self) -> &PickPlan {
+        &self.plan
+    }
+
+    /// TCP at the grasp: pad tips `tip_clearance` above the table (at most half the part's
+    /// height, so the pads overlap it).
+    pub fn grasp_tcp(&self) -> Isometry3<f64> {
+        let tip_z = self.cfg.tip_clearance_m.min(self.plan.part_height_m / 2.0);
+        let mut g = self.plan.grasp;
+        g.rotation = nearest_flip(&g.rotation, &self.reference);
+        let a = self.plan.approach;
+        // Tip = TCP + h·a; the tip goes to (anchor x, y, tip_z).
+        let tip = Vector3::new(g.translation.x, g.translation.y, tip_z);
+        g.translation = Translation3::from(tip - a * PAD_HALF_LENGTH_M);
+        g
+    }
+
+    fn above(&self, p: &Isometry3<f64>) -> Isometry3<f64> {
+        Translation3::new(0.0, 0.0, self.cfg.hover_m) * p
+    }
+
+    fn place_tcp(&self) -> Isometry3<f64> {
+        let mut p = self.grasp_tcp();
+        // Set down 1 mm above where it was picked, so it is released, not pressed.
+        p.translation = Translation3::new(
+            self.goal_xy_m[0],
+            self.goal_xy_m[1],
+            p.translation.z + 0.001,
+        );
+        p
+    }
+
+    fn free(&self) -> Limits {
+        Limits {
+            speed: self.cfg.speed_m_s,
+            accel: self.cfg.accel_m_s2,
+        }
+    }
+
+    fn slow(&self) -> Limits {
+        Limits {
+            speed: self.cfg.contact_speed_m_s,
+            accel: self.cfg.accel_m_s2,
+        }
+    }
+}
+
+impl Phases for PickPlace {
+    fn name(&self) -> &'static str {
+        "pick_place"
+    }
+
+    fn phase_names(&self) -> &'static [&'static str] {
+        PHASES
+    }
+
+    fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
+        let line = |to, lim| -> Result<Action, PrimitiveFault> {
+            Ok(Action::Move(Path::Line(Line::new(*from, to, lim)?)))
+        };
+        match PHASES[i] {
+            "approach" => Ok(Action::Move(Path::Retargetable(RetargetableLine::new(
+                *from,
+                self.above(&self.grasp_tcp()),
+                self.free(),
+                RETARGET_TAU_S,
+            )?))),
+            "descend" => line(self.grasp_tcp(), self.slow()),
+            "grasp" => Ok(Action::Grip(GripperCmd::Close {
+                force_n: self.cfg.grip_force_n,
+            })),
+            "lift" => line(self.above(from), self.slow()),
+            "transfer" => line(self.above(&self.place_tcp()), self.free()),
+            "lower" => line(self.place_tcp(), self.slow()),
+            "release" => Ok(Action::Grip(GripperCmd::Open)),
+            _ => line(self.above(from), self.slow()),
+        }
+    }
+
+    fn observe(
+        &mut self,
+        i: usize,
+        obs: &AnchorObservation,
+    ) -> Result<Option<Isometry3<f64>>, PrimitiveFault> {
+        if i != 0 || obs.class != Face::Front {
+            return Ok(None);
+        }
+        let Primitive::PickPlace(plan) = anchor(obs, self.pre_tilt_rad)? else {
+            return Ok(None);
+        };
+        let before = self.above(&self.grasp_tcp());
+        let previous = std::mem::replace(&mut self.plan, plan);
+        let after = self.above(&self.grasp_tcp());
+        if path_length(&before, &after) > RETARGET_GATE_M {
+            self.plan = previous;
+            return Ok(None);
+        }
+        Ok(Some(after))
+    }
+}

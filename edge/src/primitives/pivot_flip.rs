@@ -1,0 +1,166 @@
+//! Primitive II, the pivot flip at the rim anchor, in the paper's four phases:
+//!
+//! 1. tangential approach: the fingers, closing along the edge tangent and tilted by θ_pre away
+//!    from the part, go to a point back along the approach axis (re-targeted by new anchors),
+//!    then down that axis until the pad tips sit `pivot_inset` inside the rim near the table;
+//! 2. pivoting grasp: close;
+//! 3. leverage rotation: rotate the TCP about the horizontal axis through the pivot (the
+//!    footprint's far side, on the table) parallel to the tangent, lifting the rim over the
+//!    pivot until `pivot_overshoot` past the estimated balance angle — rotating about the
+//!    contact is the no-slip constraint `v_contact ≈ 0`;
+//! 4. retract: open, letting the part go over onto its front, and back off along the approach.
+
+use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine, Rotation};
+use super::pick_place::{RETARGET_GATE_M, RETARGET_TAU_S};
+use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
+use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
+use agile_shared::config::PrimitivesConfig;
+use agile_shared::tool::{PAD_HALF_LENGTH_M, PAD_HALF_WIDTH_M};
+use agile_shared::Face;
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+const PHASES: &[&str] = &[
+    "tangential_approach",
+    "tangential_descend",
+    "pivoting_grasp",
+    "leverage_rotation",
+    "release",
+    "retract",
+];
+
+/// Distance back along the approach axis the descent starts from (m).
+const STANDOFF_M: f64 = 0.06;
+
+/// Primitive II.
+#[derive(Debug, Clone)]
+pub struct PivotFlip {
+    plan: PivotPlan,
+    cfg: PrimitivesConfig,
+    reference: UnitQuaternion<f64>,
+}
+
+impl PivotFlip {
+    /// Flips the part `plan` describes, with the wrist turned the way nearer `reference`.
+    pub fn new(plan: PivotPlan, cfg: &PrimitivesConfig, reference: UnitQuaternion<f64>) -> Self {
+        Self {
+            plan,
+            cfg: cfg.clone(),
+            reference,
+        }
+    }
+
+    /// The plan as last re-targeted.
+    pub fn plan(&self) -> &PivotPlan {
+        &self.plan
+    }
+
+    /// TCP at the pinch: pad tips `pivot_inset` inside the rim, `tip_clearance` above the table
+    /// (at most half the part's height).
+    pub fn grasp_tcp(&self) -> Isometry3<f64> {
+        let p = &self.plan;
+        let a = p.grasp.rotation * Vector3::z();
+        // The tilted pad's lowest corner sits `tip_clearance` above the table.
+        let x = p.grasp.rotation * Vector3::x();
+        let tip_z =
+            self.cfg.tip_clearance_m.min(p.part_height_m / 2.0) + PAD_HALF_WIDTH_M * x.z.abs();
+        let tip = p.rim + p.inward * self.cfg.pivot_inset_m;
+        let tip = Vector3::new(tip.x, tip.y, tip_z);
+        let mut g = p.grasp;
+        g.rotation = nearest_flip(&g.rotation, &self.reference);
+        g.translation = Translation3::from(tip - a * PAD_HALF_LENGTH_M);
+        g
+    }
+
+    fn standoff(&self) -> Isometry3<f64> {
+        let g = self.grasp_tcp();
+        let a = g.rotation * Vector3::z();
+        Translation3::from(-a * STANDOFF_M) * g
+    }
+
+    /// Rotation needed: the estimated balance angle (centre of mass over the pivot, taking the
+    /// visible centroid for it) plus the overshoot (rad).
+    pub fn rotation_rad(&self) -> f64 {
+        let p = &self.plan;
+        let s_c = (p.pivot - p.centroid).dot(&p.inward).max(0.0);
+        let balance = s_c.atan2(p.part_height_m / 2.0);
+        balance + self.cfg.pivot_overshoot_deg.to_radians()
+    }
+}
+
+impl Phases for PivotFlip {
+    fn name(&self) -> &'static str {
+        "pivot_flip"
+    }
+
+    fn phase_names(&self) -> &'static [&'static str] {
+        PHASES
+    }
+
+    fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
+        let free = Limits {
+            speed: self.cfg.speed_m_s,
+            accel: self.cfg.accel_m_s2,
+        };
+        let slow = Limits {
+            speed: self.cfg.contact_speed_m_s,
+            accel: self.cfg.accel_m_s2,
+        };
+        let line = |to, lim| -> Result<Action, PrimitiveFault> {
+            Ok(Action::Move(Path::Line(Line::new(*from, to, lim)?)))
+        };
+        match PHASES[i] {
+            "tangential_approach" => Ok(Action::Move(Path::Retargetable(RetargetableLine::new(
+                *from,
+                self.standoff(),
+                free,
+                RETARGET_TAU_S,
+            )?))),
+            "tangential_descend" => line(self.grasp_tcp(), slow),
+            "pivoting_grasp" => Ok(Action::Grip(GripperCmd::Close {
+                force_n: self.cfg.grip_force_n,
+            })),
+            "leverage_rotation" => {
+                let p = &self.plan;
+                // Lifting the rim over the pivot: rim − pivot = −L·inward rotates toward +z.
+                let axis = Unit::new_normalize(Vector3::z().cross(&p.inward));
+                Ok(Action::Move(Path::Rotation(Rotation::new(
+                    *from,
+                    p.pivot,
+                    axis,
+                    self.rotation_rad(),
+                    Limits {
+                        speed: self.cfg.pivot_speed_rad_s,
+                        accel: self.cfg.pivot_speed_rad_s * 2.0,
+                    },
+                )?)))
+            }
+            "release" => Ok(Action::Grip(GripperCmd::Open)),
+            _ => {
+                let a = from.rotation * Vector3::z();
+                let back = Translation3::from(-a * 0.04 + Vector3::z() * 0.04) * from;
+                line(back, slow)
+            }
+        }
+    }
+
+    fn observe(
+        &mut self,
+        i: usize,
+        obs: &AnchorObservation,
+    ) -> Result<Option<Isometry3<f64>>, PrimitiveFault> {
+        if i != 0 || obs.class != Face::Back {
+            return Ok(None);
+        }
+        let Primitive::PivotFlip(plan) = anchor(obs, self.plan.pre_tilt_rad)? else {
+            return Ok(None);
+        };
+        let before = self.standoff();
+        let previous = std::mem::replace(&mut self.plan, plan);
+        let after = self.standoff();
+        if path_length(&before, &after) > RETARGET_GATE_M {
+            self.plan = previous;
+            return Ok(None);
+        }
+        Ok(Some(after))
+    }
+}

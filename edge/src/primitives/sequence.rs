@@ -1,0 +1,306 @@
+//! What the primitives share: the per-tick inputs and outputs, and the runner that steps a
+//! primitive's phases — move along a timed path and wait until the arm has arrived, or command
+//! the gripper and wait until it has closed on the part or opened.
+
+use super::motion::{Line, RetargetableLine, Rotation};
+use super::profile::ProfileError;
+use crate::anchoring::{AnchorError, AnchorObservation};
+use nalgebra::Isometry3;
+
+/// The arm has arrived when the measured TCP is this close to the path's end (m).
+const ARRIVED_M: f64 = 0.002;
+/// Waiting longer than this past a path's end, or for the gripper, is a fault (s).
+const PATIENCE_S: f64 = 3.0;
+
+/// The gripper as read back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperReading {
+    /// Opening (mm).
+    pub width_mm: f64,
+    /// Whether the fingers stopped on an object.
+    pub object: bool,
+}
+
+/// What a primitive sees each control tick.
+#[derive(Debug, Clone, Copy)]
+pub struct Tick<'a> {
+    /// Time since the previous tick (s); zero while the watchdog holds.
+    pub dt_s: f64,
+    /// Measured TCP pose.
+    pub tcp: Isometry3<f64>,
+    /// The gripper.
+    pub gripper: GripperReading,
+    /// An observation newer than the previous tick's, if one arrived.
+    pub observation: Option<&'a AnchorObservation>,
+}
+
+/// A gripper request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GripperCmd {
+    /// Open fully.
+    Open,
+    /// Close with this force (N).
+    Close {
+        /// Force (N).
+        force_n: f64,
+    },
+}
+
+/// What a primitive commands this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// TCP target.
+    pub tcp: Isometry3<f64>,
+    /// A gripper request to send now (once per phase).
+    pub gripper: Option<GripperCmd>,
+}
+
+/// Why a primitive stopped.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PrimitiveFault {
+    /// The fingers closed on nothing.
+    #[error("grasp_missed: the fingers closed to {width_mm:.1} mm without an object")]
+    GraspMissed {
+        /// Where they stopped.
+        width_mm: f64,
+    },
+    /// The arm or gripper did not get there in time.
+    #[error("timeout: phase {phase} did not finish within {PATIENCE_S} s of its plan")]
+    Timeout {
+        /// The phase.
+        phase: &'static str,
+    },
+    /// A path could not be timed.
+    #[error("profile: {0}")]
+    Profile(#[from] ProfileError),
+    /// A re-target could not be anchored.
+    #[error("anchoring: {0}")]
+    Anchor(#[from] AnchorError),
+}
+
+/// Whether a primitive goes on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Status {
+    /// Still running.
+    Running,
+    /// Finished every phase.
+    Done,
+    /// Stopped with a fault.
+    Failed(PrimitiveFault),
+}
+
+/// One phase's action.
+// Kept inline rather than boxed: the control loop must not allocate when a phase begins.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Follow a path.
+    Move(Path),
+    /// Send a gripper request and wait for it.
+    Grip(GripperCmd),
+}
+
+/// The paths a phase can follow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Path {
+    /// A straight line.
+    Line(Line),
+    /// A straight line whose goal may move.
+    Retargetable(RetargetableLine),
+    /// A rotation about an axis.
+    Rotation(Rotation),
+}
+
+impl Path {
+    fn at(&self, t: f64) -> Isometry3<f64> {
+        match self {
+            Path::Line(l) => l.at(t),
+            Path::Retargetable(l) => l.at(t),
+            Path::Rotation(r) => r.at(t),
+        }
+    }
+
+    fn duration_s(&self) -> f64 {
+        match self {
+            Path::Line(l) => l.duration_s(),
+            Path::Retargetable(l) => l.duration_s(),
+            Path::Rotation(r) => r.duration_s(),
+        }
+    }
+
+    fn finished(&self, t: f64) -> bool {
+        t >= self.duration_s()
+            && match self {
+                Path::Retargetable(l) => l.caught_up(),
+                _ => true,
+            }
+    }
+}
+
+/// A primitive as a list of phases, each built when it is entered.
+pub trait Phases {
+    /// Primitive name for events.
+    fn name(&self) -> &'static str;
+    /// Phase names in order.
+    fn phase_names(&self) -> &'static [&'static str];
+    /// The action of phase `i`, entered with the TCP commanded at `from`.
+    fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault>;
+    /// A new observation during phase `i`; returns a new goal for a retargetable path.
+    fn observe(
+        &mut self,
+        i: usize,
+        obs: &AnchorObservation,
+    ) -> Result<Option<Isometry3<f64>>, PrimitiveFault>;
+}
+
+/// Steps a [`Phases`] implementation tick by tick.
+#[derive(Debug, Clone)]
+pub struct Runner<P> {
+    phases: P,
+    index: usize,
+    t_s: f64,
+    action: Option<Action>,
+    commanded: Isometry3<f64>,
+    sent_grip: bool,
+    retargets: u32,
+}
+
+impl<P: Phases> Runner<P> {
+    /// Starts `phases` with the TCP commanded at `from`.
+    pub fn new(phases: P, from: Isometry3<f64>) -> Self {
+        Self {
+            phases,
+            index: 0,
+            t_s: 0.0,
+            action: None,
+            commanded: from,
+            sent_grip: false,
+            retargets: 0,
+        }
+    }
+
+    /// The primitive.
+    pub fn phases(&self) -> &P {
+        &self.phases
+    }
+
+    /// Current phase name (the last one once done).
+    pub fn phase(&self) -> &'static str {
+        let names = self.phases.phase_names();
+        names[self.index.min(names.len() - 1)]
+    }
+
+    /// Whether the grasp has committed: only the first phase re-targets.
+    pub fn committed(&self) -> bool {
+        self.index > 0
+    }
+
+    /// How many observations re-targeted the approach.
+    pub fn retargets(&self) -> u32 {
+        self.retargets
+    }
+
+    /// One control tick.
+    pub fn step(&mut self, tick: &Tick<'_>) -> (Command, Status) {
+        match self.try_step(tick) {
+            Ok(r) => r,
+            Err(f) => (
+                Command {
+                    tcp: self.commanded,
+                    gripper: None,
+                },
+                Status::Failed(f),
+            ),
+        }
+    }
+
+    fn try_step(&mut self, tick: &Tick<'_>) -> Result<(Command, Status), PrimitiveFault> {
+        let n = self.phases.phase_names().len();
+        if self.index >= n {
+            return Ok((self.hold(), Status::Done));
+        }
+        if self.action.is_none() {
+            self.action = Some(self.phases.enter(self.index, &self.commanded)?);
+            self.t_s = 0.0;
+            self.sent_grip = false;
+        }
+        if let Some(obs) = tick.observation {
+            if let Some(goal) = self.phases.observe(self.index, obs)? {
+                if let Some(Action::Move(Path::Retargetable(l))) = &mut self.action {
+                    l.retarget(goal);
+                    self.retargets += 1;
+                }
+            }
+        }
+        self.t_s += tick.dt_s;
+        let mut grip = None;
+        let finished = match &mut self.action {
+            Some(Action::Move(path)) => {
+                if let Path::Retargetable(l) = path {
+                    l.follow(tick.dt_s);
+                }
+                self.commanded = path.at(self.t_s);
+                let arrived = (tick.tcp.translation.vector - self.commanded.translation.vector)
+                    .norm()
+                    < ARRIVED_M;
+                if path.finished(self.t_s) && !arrived && self.t_s > path.duration_s() + PATIENCE_S
+                {
+                    return Err(PrimitiveFault::Timeout {
+                        phase: self.phase(),
+                    });
+                }
+                path.finished(self.t_s) && arrived
+            }
+            Some(Action::Grip(cmd)) => {
+                if !self.sent_grip {
+                    self.sent_grip = true;
+                    grip = Some(*cmd);
+                    false
+                } else {
+                    let g = tick.gripper;
+                    let done = match cmd {
+                        GripperCmd::Close { .. } => {
+                            if !g.object && g.width_mm < 0.5 {
+                                return Err(PrimitiveFault::GraspMissed {
+                                    width_mm: g.width_mm,
+                                });
+                            }
+                            g.object
+                        }
+                        GripperCmd::Open => g.width_mm >= agile_shared::tool::STROKE_MM - 1.0,
+                    };
+                    if !done && self.t_s > PATIENCE_S {
+                        return Err(PrimitiveFault::Timeout {
+                            phase: self.phase(),
+                        });
+                    }
+                    done
+                }
+            }
+            None => false,
+        };
+        if finished {
+            self.index += 1;
+            self.action = None;
+        }
+        let status = if self.index >= n {
+            Status::Done
+        } else {
+            Status::Running
+        };
+        Ok((
+            Command {
+                tcp: self.commanded,
+                gripper: grip,
+            },
+            status,
+        ))
+    }
+
+    fn hold(&self) -> Command {
+        Command {
+            tcp: self.commanded,
+            gripper: None,
+        }
+    }
+}

@@ -1,0 +1,109 @@
+//! Closed-loop episodes in virtual time: the real ONNX model on rendered frames, both streams,
+//! the simulated arm, gripper and contact model, judged by the fixed criteria.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::agent::virtual_time::{run_episode, Episode, EpisodeReport};
+use agile_edge::agent::TaskEvent;
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_shared::config::EdgeConfig;
+use agile_shared::Face;
+use agile_sim::catalog::{did127, DID127_SEED};
+use agile_sim::judge::Outcome;
+use agile_sim::pose::PartPose;
+use agile_sim::render::Look;
+use agile_sim::scene::{cell_camera, cell_renderer};
+use std::path::Path;
+use std::sync::Arc;
+
+fn episode(part_name: &str, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
+    let model_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx");
+    let model = AnchorModel::load(&model_path, SessionSettings::default()).unwrap();
+    let mut stage = PerceptionStage::new(Perception::new(
+        model,
+        cell_camera(),
+        cfg.perception.min_confidence,
+    ));
+    let parts = did127(DID127_SEED).unwrap();
+    let part = &parts
+        .iter()
+        .find(|p| p.part.name() == part_name)
+        .unwrap()
+        .part;
+    run_episode(
+        &Episode {
+            cfg,
+            part,
+            pose,
+            look: Look::default(),
+            seed: 5,
+        },
+        &mut stage,
+        &Arc::new(cell_renderer()),
+    )
+}
+
+#[test]
+fn a_front_up_easy_part_is_picked_and_placed_on_the_goal() {
+    let cfg = EdgeConfig::default();
+    let pose = PartPose {
+        x_m: 0.363,
+        y_m: -0.033,
+        yaw_rad: 2.39,
+        face: Face::Front,
+    };
+    let r = episode("did-032", pose, &cfg);
+    assert_eq!(
+        r.verdict.outcome,
+        Outcome::Success,
+        "{} (agent: {:?})",
+        r.verdict.reason,
+        r.agent
+    );
+    assert_eq!(r.agent, Some(Ok(())));
+    assert_eq!(r.primitives, 1);
+    let fp = r.log.final_pose.unwrap();
+    assert!((fp.x_m - 0.45).hypot(fp.y_m) < 0.010);
+    // Every phase of Primitive I ran, in order.
+    let phases: Vec<&str> = r
+        .events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::Phase { phase, .. } => Some(*phase),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        phases,
+        ["approach", "descend", "grasp", "lift", "transfer", "lower", "release", "retreat"]
+    );
+    assert_eq!(r.deadline_misses, 0);
+    assert_eq!(r.sync_rejected, 0);
+    assert!(
+        r.frames > 20,
+        "perception ran at 10 Hz: {} frames",
+        r.frames
+    );
+}
+
+#[test]
+fn the_synchronous_mode_misses_deadlines_when_inference_is_slower_than_a_period() {
+    let mut cfg = EdgeConfig::default();
+    cfg.control.synchronous = true;
+    cfg.perception.virtual_latency_ms = Some(45.0);
+    let pose = PartPose {
+        x_m: 0.363,
+        y_m: -0.033,
+        yaw_rad: 2.39,
+        face: Face::Front,
+    };
+    let r = episode("did-032", pose, &cfg);
+    // Each 45 ms inference in the loop swallows two 20 ms deadlines.
+    assert!(
+        r.deadline_misses >= 2 * (r.frames - 1),
+        "{} misses, {} frames",
+        r.deadline_misses,
+        r.frames
+    );
+}

@@ -1,0 +1,135 @@
+//! `[primitives]` and `[task]` of `configs/edge.toml`: how the two primitives move, and what a
+//! task is asked to achieve.
+
+use super::{in_range, Invalid};
+use serde::{Deserialize, Serialize};
+
+/// `[primitives]`: motion parameters of Primitive I (pick-and-place) and Primitive II (pivot).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PrimitivesConfig {
+    /// Free-space TCP speed (m/s) of the trapezoidal profile.
+    pub speed_m_s: f64,
+    /// Free-space TCP acceleration (m/s²).
+    pub accel_m_s2: f64,
+    /// Speed of the last few centimetres toward a grasp or a place (m/s).
+    pub contact_speed_m_s: f64,
+    /// Height of the approach and retreat points above a grasp or a place (m).
+    pub hover_m: f64,
+    /// Grip force (N), within the 2F-85's 20..=235.
+    pub grip_force_n: f64,
+    /// Pre-tilt θ_pre of Primitive II's approach from vertical, away from the part (degrees).
+    pub pre_tilt_deg: f64,
+    /// How far inside the rim the pads pinch (m).
+    pub pivot_inset_m: f64,
+    /// Rotation beyond the estimated balance angle before letting go (degrees).
+    pub pivot_overshoot_deg: f64,
+    /// Angular speed of the leverage rotation (rad/s).
+    pub pivot_speed_rad_s: f64,
+    /// Height of the pad tips above the table at a grasp (m), capped at half the part's height.
+    pub tip_clearance_m: f64,
+}
+
+impl Default for PrimitivesConfig {
+    fn default() -> Self {
+        Self {
+            speed_m_s: 0.25,
+            accel_m_s2: 0.8,
+            contact_speed_m_s: 0.05,
+            hover_m: 0.08,
+            grip_force_n: 100.0,
+            pre_tilt_deg: 25.0,
+            pivot_inset_m: 0.008,
+            pivot_overshoot_deg: 15.0,
+            pivot_speed_rad_s: 0.6,
+            tip_clearance_m: 0.003,
+        }
+    }
+}
+
+/// `[task]`: where a rectified part goes and when the agent gives up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TaskConfig {
+    /// Goal centroid `[x, y]` on the table (m, base frame).
+    pub goal_xy_m: [f64; 2],
+    /// The agent counts the part placed when it sees it front up this close to the goal (m).
+    pub place_tolerance_m: f64,
+    /// Primitives tried before a task is given up.
+    pub max_primitives: u32,
+    /// Joint positions the arm starts from and returns to (rad).
+    pub home_q_rad: [f64; 6],
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        Self {
+            goal_xy_m: [0.45, 0.0],
+            place_tolerance_m: 0.005,
+            max_primitives: 4,
+            // Elbow up, tool pointing down, TCP at (0.40, 0, 0.30) m.
+            home_q_rad: [2.802, -1.844, 1.839, -1.566, -1.571, -1.911],
+        }
+    }
+}
+
+impl PrimitivesConfig {
+    /// Range checks, naming `[primitives]` keys.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        in_range("primitives.speed_m_s", self.speed_m_s, 0.001, 1.0)?;
+        in_range("primitives.accel_m_s2", self.accel_m_s2, 0.01, 10.0)?;
+        in_range(
+            "primitives.contact_speed_m_s",
+            self.contact_speed_m_s,
+            0.001,
+            0.25,
+        )?;
+        in_range("primitives.hover_m", self.hover_m, 0.01, 0.3)?;
+        in_range("primitives.grip_force_n", self.grip_force_n, 20.0, 235.0)?;
+        in_range("primitives.pre_tilt_deg", self.pre_tilt_deg, 0.0, 60.0)?;
+        in_range("primitives.pivot_inset_m", self.pivot_inset_m, 0.001, 0.04)?;
+        in_range(
+            "primitives.pivot_overshoot_deg",
+            self.pivot_overshoot_deg,
+            0.0,
+            45.0,
+        )?;
+        in_range(
+            "primitives.pivot_speed_rad_s",
+            self.pivot_speed_rad_s,
+            0.05,
+            3.0,
+        )?;
+        in_range(
+            "primitives.tip_clearance_m",
+            self.tip_clearance_m,
+            0.0,
+            0.02,
+        )
+    }
+}
+
+impl TaskConfig {
+    /// Range checks, naming `[task]` keys.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for (i, v) in self.goal_xy_m.iter().enumerate() {
+            in_range(&format!("task.goal_xy_m[{i}]"), *v, -1.0, 1.0)?;
+        }
+        in_range(
+            "task.place_tolerance_m",
+            self.place_tolerance_m,
+            0.0005,
+            0.05,
+        )?;
+        in_range(
+            "task.max_primitives",
+            f64::from(self.max_primitives),
+            1.0,
+            20.0,
+        )?;
+        for (i, v) in self.home_q_rad.iter().enumerate() {
+            in_range(&format!("task.home_q_rad[{i}]"), *v, -6.3, 6.3)?;
+        }
+        Ok(())
+    }
+}

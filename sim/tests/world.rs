@@ -1,0 +1,101 @@
+//! The world: grasping centres a part, a released part settles by the stated rules.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_shared::Face;
+use agile_sim::pose::PartPose;
+use agile_sim::workpiece::Workpiece;
+use agile_sim::world::fingers::{pad_contact, PadContact};
+use agile_sim::world::settle::{lowest_corner, release};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+fn bracket() -> Workpiece {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/parts/example-bracket.toml"
+    );
+    Workpiece::load(std::path::Path::new(path)).unwrap()
+}
+
+fn flat(face: Face) -> PartPose {
+    PartPose {
+        x_m: 0.45,
+        y_m: 0.0,
+        yaw_rad: 0.0,
+        face,
+    }
+}
+
+/// The part tilted by `theta` about the horizontal line through its lowest +x corner.
+fn tilted(part: &Workpiece, theta: f64) -> Isometry3<f64> {
+    let iso = flat(Face::Front).isometry(part.thickness_m());
+    let max_x = part
+        .def
+        .outline_mm
+        .iter()
+        .map(|p| p[0])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let b = Point3::new(0.45 + max_x / 1000.0, 0.0, 0.0);
+    // Lifting the −x side: a positive turn about +y through B.
+    let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(Vector3::y()), theta);
+    let c = Translation3::from(b.coords);
+    c * Isometry3::from_parts(Translation3::identity(), r) * c.inverse() * iso
+}
+
+#[test]
+fn a_part_let_go_on_its_edge_falls_back_before_the_balance_angle_and_over_after_it() {
+    let part = bracket();
+    let up = Vector3::z();
+    let back = release(&part, &tilted(&part, 30f64.to_radians()), &up);
+    assert_eq!(back.pose.face, Face::Front);
+    assert!(!back.toppled);
+    assert_eq!(back.fall_m, 0.0);
+    assert!((back.pose.x_m - 0.45).abs() < 1e-6, "{:?}", back.pose);
+    let over = release(&part, &tilted(&part, 100f64.to_radians()), &up);
+    assert!(over.toppled);
+    assert_eq!(over.pose.face, Face::Back);
+    assert!(over.pose.x_m > 0.45, "went over the pivot: {:?}", over.pose);
+}
+
+#[test]
+fn a_part_let_go_in_the_air_is_recorded_as_falling_that_far() {
+    let part = bracket();
+    let iso = Translation3::new(0.0, 0.0, 0.05) * flat(Face::Back).isometry(part.thickness_m());
+    let s = release(&part, &iso, &(iso.rotation.inverse() * Vector3::z()));
+    assert!((s.fall_m - 0.05).abs() < 1e-9);
+    assert_eq!(s.pose.face, Face::Back);
+    assert!(lowest_corner(&part, &iso).z > 0.049);
+}
+
+#[test]
+fn closing_pads_stop_at_the_material_and_open_pads_on_it_are_blocked() {
+    let part = bracket();
+    let iso = flat(Face::Front).isometry(part.thickness_m());
+    // Pads vertical over the centroid, closing along world y, tips inside the part's slab.
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let tcp = Isometry3::from_parts(
+        Translation3::new(0.45, 0.0, part.thickness_m() / 2.0 + 0.018 - 0.001),
+        down,
+    );
+    let PadContact::Material { width_m, .. } = pad_contact(&part, &iso, &tcp, 0.085, true) else {
+        panic!("expected material between the pads");
+    };
+    let ys: Vec<f64> = part.def.outline_mm.iter().map(|p| p[1]).collect();
+    let span = ys.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - ys.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(
+        width_m > 0.0 && width_m <= span / 1000.0 + 1e-9,
+        "{width_m} vs {span} mm"
+    );
+    // Opened narrower than the part and not closing: a finger is on it.
+    assert_eq!(
+        pad_contact(&part, &iso, &tcp, width_m * 0.5, false),
+        PadContact::Blocked
+    );
+    // High above the part: nothing.
+    let above = Translation3::new(0.0, 0.0, 0.1) * tcp;
+    assert_eq!(
+        pad_contact(&part, &iso, &above, 0.085, true),
+        PadContact::Nothing
+    );
+}
