@@ -115,3 +115,27 @@ fn missing_file_is_an_io_error_naming_it() {
     assert!(matches!(err, ConfigError::Io { .. }));
     assert!(err.to_string().contains("/nonexistent/edge.toml"));
 }
+
+#[test]
+fn primitive_and_task_values_are_checked_naming_the_key() {
+    let cases = [
+        (
+            "[primitives]\ngrip_force_n = 500.0\n",
+            "primitives.grip_force_n",
+        ),
+        (
+            "[primitives]\npre_tilt_deg = -5.0\n",
+            "primitives.pre_tilt_deg",
+        ),
+        ("[task]\ngoal_xy_m = [0.45, 7.0]\n", "task.goal_xy_m[1]"),
+        ("[task]\nmax_primitives = 0\n", "task.max_primitives"),
+        (
+            "[perception]\nvirtual_latency_ms = -1.0\n",
+            "perception.virtual_latency_ms",
+        ),
+    ];
+    for (text, key) in cases {
+        let msg = edge_err(text);
+        assert!(msg.contains(key), "{text}: {msg}");
+    }
+}
