@@ -114,7 +114,8 @@ impl Controller {
 
     /// One control cycle at `now_ns`.
     pub fn cycle(&mut self, now_ns: u64, arm: &mut dyn Arm, gripper: &mut dyn Gripper) {
-        let events = self.ch.events.clone();
+        // Borrowed, not cloned: no reference-count traffic on the 50 Hz path.
+        let events = &self.ch.events;
         let mut emit = |e| events.push((now_ns, e));
         let state = match arm.read() {
             Ok(s) => s,
