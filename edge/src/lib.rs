@@ -3,6 +3,7 @@
 
 pub mod agent;
 pub mod anchoring;
+pub mod net;
 pub mod perception;
 pub mod primitives;
 pub mod servo;

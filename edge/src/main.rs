@@ -1,7 +1,8 @@
-//! `agile-edge`: the edge agent. This build carries configuration checking and one-frame
-//! perception; the control loop and Zenoh I/O arrive as their issues land.
+//! `agile-edge`: the edge agent — `run` (the two streams against the simulated cell, served
+//! over Zenoh), one-frame perception, and configuration checking.
 
 mod perceive_cmd;
+mod run_cmd;
 
 use agile_shared::config::EdgeConfig;
 use anyhow::{Context, Result};
@@ -35,6 +36,12 @@ enum Command {
         after_help = "Example:\n  agile-edge perceive --model models/anchor-base.onnx --color out/sim-show/color_back.png --depth out/sim-show/depth_back.png"
     )]
     Perceive(perceive_cmd::Args),
+    /// Run the agent against the simulated cell in real time, publishing over Zenoh and
+    /// answering start/stop/e-stop on its `cmd` queryable.
+    #[command(
+        after_help = "Examples:\n  agile-edge run --config configs/edge.toml\n  agile-edge run --config configs/edge.toml --duration-s 600 --auto-task --report out/soak.json"
+    )]
+    Run(run_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -49,6 +56,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Perceive(args) => perceive_cmd::run(&args),
+        Command::Run(args) => run_cmd::run(&args),
     }
 }
 
@@ -56,7 +64,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn")),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -14,6 +14,7 @@ use crate::spline::SplineStream;
 use agile_shared::config::EdgeConfig;
 use agile_shared::kinematics::{DhParams, Joints};
 use agile_shared::tool::{SPEED_MM_S, STROKE_MM};
+use agile_shared::wire::RobotMode;
 use nalgebra::Isometry3;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -30,6 +31,9 @@ pub struct Channels {
     pub states: Arc<DropOldest<StateSample>>,
     /// Events out, stamped (ns).
     pub events: Arc<DropOldest<(u64, TaskEvent)>>,
+    /// Robot states out for telemetry (a second queue, so telemetry and soft sync do not
+    /// take each other's states).
+    pub telemetry: Arc<DropOldest<StateSample>>,
     /// Emergency stop: the next cycle stops the arm.
     pub estop: Arc<AtomicBool>,
 }
@@ -40,6 +44,7 @@ impl Channels {
         Self {
             observations: Arc::new(Latest::default()),
             states: Arc::new(DropOldest::new(states)),
+            telemetry: Arc::new(DropOldest::new(states)),
             events: Arc::new(DropOldest::new(events)),
             estop: Arc::new(AtomicBool::new(false)),
         }
@@ -106,36 +111,98 @@ impl Controller {
 
     /// Ends the running task and lets the arm come to rest on the spline.
     pub fn stop_task(&mut self, why: &'static str, now_ns: u64) {
+        self.fail(now_ns, TaskFault::Stopped(why));
+    }
+
+    /// Clears an e-stop (the caller lowers the flag): the spline restarts from the measured
+    /// joints, so the arm does not jump to where the interrupted motion would have been.
+    pub fn reset(&mut self, q_measured: Joints) {
+        self.spline = SplineStream::new(q_measured, self.period_s);
+        self.commanded = self.gate.tcp(&q_measured);
+        self.stopped = false;
+    }
+
+    /// Sets the goal of the tasks started from now on.
+    pub fn set_goal(&mut self, goal_xy_m: [f64; 2]) {
+        self.cfg.task.goal_xy_m = goal_xy_m;
+    }
+
+    /// Whether an e-stop holds the arm.
+    pub fn estopped(&self) -> bool {
+        self.stopped
+    }
+
+    fn fail(&mut self, now_ns: u64, fault: TaskFault) {
         let events = &self.ch.events;
         if let Some(t) = &mut self.task {
-            t.fail(TaskFault::Stopped(why), &mut |e| events.push((now_ns, e)));
+            t.fail(fault, &mut |e| events.push((now_ns, e)));
+        }
+    }
+
+    fn mode(&self) -> RobotMode {
+        if self.stopped {
+            RobotMode::EmergencyStop
+        } else if self.task.as_ref().is_some_and(|t| t.outcome().is_none()) {
+            RobotMode::Running
+        } else {
+            RobotMode::Idle
         }
     }
 
     /// One control cycle at `now_ns`.
     pub fn cycle(&mut self, now_ns: u64, arm: &mut dyn Arm, gripper: &mut dyn Gripper) {
-        // Borrowed, not cloned: no reference-count traffic on the 50 Hz path.
-        let events = &self.ch.events;
-        let mut emit = |e| events.push((now_ns, e));
         let state = match arm.read() {
             Ok(s) => s,
             Err(e) => {
-                if let Some(t) = &mut self.task {
-                    t.fail(TaskFault::Backend(e.to_string()), &mut emit);
-                }
+                self.fail(now_ns, TaskFault::Backend(e.to_string()));
                 return;
             }
         };
+        let g = match gripper.read() {
+            Ok(g) => GripperReading {
+                width_mm: g.width_mm,
+                object: g.object,
+            },
+            Err(e) => {
+                self.fail(now_ns, TaskFault::Backend(e.to_string()));
+                GripperReading {
+                    width_mm: 0.0,
+                    object: false,
+                }
+            }
+        };
         let tcp = self.gate.tcp(&state.q);
+        let q_cmd = self.control(now_ns, &tcp, g, arm, gripper);
         let q = tcp.rotation.quaternion();
-        self.ch.states.push(StateSample {
+        let sample = StateSample {
             stamp_ns: now_ns,
             q: state.q,
             qd: state.qd,
             tcp_m: tcp.translation.vector.into(),
             tcp_quat: [q.w, q.i, q.j, q.k],
             wrench: state.wrench,
-        });
+            q_cmd: q_cmd.unwrap_or(state.q),
+            gripper_mm: g.width_mm,
+            gripper_object: g.object,
+            mode: self.mode(),
+        };
+        self.ch.states.push(sample);
+        self.ch.telemetry.push(sample);
+    }
+
+    /// The cycle's decisions: e-stop, task step, safety gate, spline, servoJ. Returns the joint
+    /// target sent, if one was.
+    fn control(
+        &mut self,
+        now_ns: u64,
+        tcp: &Isometry3<f64>,
+        g: GripperReading,
+        arm: &mut dyn Arm,
+        gripper: &mut dyn Gripper,
+    ) -> Option<Joints> {
+        // Borrowed, not cloned: no reference-count traffic on the 50 Hz path.
+        let events = &self.ch.events;
+        let mut emit = |e| events.push((now_ns, e));
         if self.ch.estop.load(Ordering::Acquire) {
             if !self.stopped {
                 arm.stop();
@@ -144,7 +211,11 @@ impl Controller {
                     t.fail(TaskFault::Stopped("e-stop"), &mut emit);
                 }
             }
-            return;
+            return None;
+        }
+        if self.stopped {
+            // The flag was lowered without a reset: hold until a reset re-seeds the spline.
+            return None;
         }
         let version = self.ch.observations.version();
         let fresh = if version != self.seen_version {
@@ -156,27 +227,12 @@ impl Controller {
         if let Some(o) = &fresh {
             self.newest_capture_ns = Some(o.capture_ns);
         }
-        let g = match gripper.read() {
-            Ok(g) => GripperReading {
-                width_mm: g.width_mm,
-                object: g.object,
-            },
-            Err(e) => {
-                if let Some(t) = &mut self.task {
-                    t.fail(TaskFault::Backend(e.to_string()), &mut emit);
-                }
-                GripperReading {
-                    width_mm: 0.0,
-                    object: false,
-                }
-            }
-        };
         let max_age_ns = (self.cfg.watchdog.max_perception_age_ms * 1e6) as u64;
         let cmd = self.task.as_mut().and_then(|t| {
             t.step(
                 now_ns,
                 self.period_s,
-                &tcp,
+                tcp,
                 &self.commanded,
                 g,
                 fresh.as_deref(),
@@ -226,5 +282,6 @@ impl Controller {
                 t.fail(TaskFault::Backend(e.to_string()), &mut emit);
             }
         }
+        Some(s.q_rad)
     }
 }

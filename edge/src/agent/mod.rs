@@ -5,6 +5,7 @@
 pub mod backend;
 pub mod control;
 pub mod perception_stream;
+pub mod realtime;
 pub mod sim;
 pub mod sync;
 pub mod task;

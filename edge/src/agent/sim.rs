@@ -5,6 +5,7 @@
 use super::backend::{
     Arm, ArmState, BackendError, Camera, Capture, Gripper, GripperState, ServoSettings,
 };
+use crate::servo::timing::{monotonic_ns, sleep_until_ns};
 use agile_shared::kinematics::Joints;
 use agile_sim::arm::ServoParams;
 use agile_sim::render::{Look, Renderer};
@@ -12,6 +13,7 @@ use agile_sim::workpiece::Workpiece;
 use agile_sim::world::World;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 /// A world shared by the simulated backends.
@@ -31,6 +33,24 @@ impl SimCell {
     /// Locks the world (a poisoned lock is still the world: the panic was elsewhere).
     pub fn lock(&self) -> MutexGuard<'_, World> {
         self.world.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Steps the world along the wall clock every `tick_s` on absolute deadlines (the arm
+    /// controller, gripper and physics run on their own, as the hardware would) until `stop`.
+    pub fn run_clock(&self, tick_s: f64, stop: &AtomicBool) {
+        let tick_ns = (tick_s * 1e9).round().max(1.0) as u64;
+        let mut last = monotonic_ns();
+        let mut next = last + tick_ns;
+        while !stop.load(Ordering::Relaxed) {
+            sleep_until_ns(next);
+            let now = monotonic_ns();
+            self.lock().step((now - last) as f64 / 1e9);
+            last = now;
+            next += tick_ns;
+            if next < now {
+                next = now + tick_ns;
+            }
+        }
     }
 
     /// The arm.
@@ -135,7 +155,15 @@ pub struct SimCamera {
 
 impl Camera for SimCamera {
     fn capture(&mut self, now_ns: u64) -> Result<Option<Capture>, BackendError> {
-        let Some(pose) = self.cell.lock().resting_pose() else {
+        let pose = {
+            let w = self.cell.lock();
+            if w.part().name() != self.part.name() {
+                // Another part was loaded: copy it once, render outside the lock as always.
+                self.part = w.part().clone();
+            }
+            w.resting_pose()
+        };
+        let Some(pose) = pose else {
             return Ok(None);
         };
         let f = self

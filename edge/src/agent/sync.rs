@@ -2,6 +2,7 @@
 //! is used only if `|T(image) − T(state)| < ε_sync`; rejected pairs are counted.
 
 use agile_shared::kinematics::Joints;
+use agile_shared::wire::RobotMode;
 use std::collections::VecDeque;
 
 /// A robot state as the control stream hands it out.
@@ -19,6 +20,14 @@ pub struct StateSample {
     pub tcp_quat: [f64; 4],
     /// Wrist wrench (N, N·m).
     pub wrench: [f64; 6],
+    /// Joint targets sent this cycle (rad); the measured joints when nothing was sent.
+    pub q_cmd: Joints,
+    /// Gripper opening (mm).
+    pub gripper_mm: f64,
+    /// The fingers stopped on an object.
+    pub gripper_object: bool,
+    /// What the controller was doing.
+    pub mode: RobotMode,
 }
 
 /// The recent states, oldest first, bounded.

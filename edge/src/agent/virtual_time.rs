@@ -177,6 +177,10 @@ pub fn run_episode(
                     tcp_m: tcp.translation.vector.into(),
                     tcp_quat: [q.w, q.i, q.j, q.k],
                     wrench: a.wrench,
+                    q_cmd: a.q,
+                    gripper_mm: 0.0,
+                    gripper_object: false,
+                    mode: agile_shared::wire::RobotMode::Running,
                 });
             }
             if let Some((o, lat)) = perceive(next, &mut history, &mut report) {

@@ -99,6 +99,9 @@ pub struct PeriodStats {
     hist: Box<[u32; BUCKETS + 1]>,
     count: u64,
     max_us: f64,
+    /// Since start: never reset.
+    total_hist: Box<[u32; BUCKETS + 1]>,
+    total_max_us: f64,
     misses: u64,
     cycles: u64,
     rate_hz: f64,
@@ -111,6 +114,8 @@ impl PeriodStats {
             hist: Box::new([0; BUCKETS + 1]),
             count: 0,
             max_us: 0.0,
+            total_hist: Box::new([0; BUCKETS + 1]),
+            total_max_us: 0.0,
             misses: 0,
             cycles: 0,
             rate_hz,
@@ -122,9 +127,11 @@ impl PeriodStats {
         let us = error_ns as f64 / 1000.0;
         let b = (us as usize).min(BUCKETS);
         self.hist[b] += 1;
+        self.total_hist[b] += 1;
         self.count += 1;
         self.cycles += 1;
         self.max_us = self.max_us.max(us);
+        self.total_max_us = self.total_max_us.max(us);
         if missed {
             self.misses += 1;
         }
@@ -132,18 +139,29 @@ impl PeriodStats {
 
     /// Percentile (0..1) of the window, in µs (bucket upper edge).
     pub fn percentile_us(&self, p: f64) -> f64 {
-        if self.count == 0 {
-            return 0.0;
+        percentile(&self.hist[..], self.count, p, self.max_us)
+    }
+
+    /// Every cycle since start as one summary (the window is left alone).
+    pub fn total(&self) -> ControlStats {
+        ControlStats {
+            rate_hz: self.rate_hz,
+            period_error_p50_us: percentile(
+                &self.total_hist[..],
+                self.cycles,
+                0.5,
+                self.total_max_us,
+            ),
+            period_error_p99_us: percentile(
+                &self.total_hist[..],
+                self.cycles,
+                0.99,
+                self.total_max_us,
+            ),
+            period_error_max_us: self.total_max_us,
+            deadline_misses: self.misses,
+            cycles: self.cycles,
         }
-        let target = ((self.count as f64) * p).ceil().max(1.0) as u64;
-        let mut seen = 0u64;
-        for (i, &n) in self.hist.iter().enumerate() {
-            seen += u64::from(n);
-            if seen >= target {
-                return (i + 1) as f64;
-            }
-        }
-        self.max_us
     }
 
     /// The window as a wire summary; `reset` starts a new window (totals keep counting).
@@ -163,6 +181,23 @@ impl PeriodStats {
         }
         s
     }
+}
+
+/// Percentile `p` of a histogram of `count` samples: the bucket's upper edge (µs), the maximum
+/// for the overflow bucket.
+fn percentile(hist: &[u32], count: u64, p: f64, max_us: f64) -> f64 {
+    if count == 0 {
+        return 0.0;
+    }
+    let target = ((count as f64) * p).ceil().max(1.0) as u64;
+    let mut seen = 0u64;
+    for (i, &n) in hist.iter().enumerate() {
+        seen += u64::from(n);
+        if seen >= target {
+            return if i == BUCKETS { max_us } else { (i + 1) as f64 };
+        }
+    }
+    max_us
 }
 
 /// A loop body called once per period.

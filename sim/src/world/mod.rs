@@ -60,6 +60,28 @@ pub struct Wrench {
     pub torque_nm: [f64; 3],
 }
 
+/// Why a part cannot be placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum PlaceError {
+    /// The fingers hold the current part.
+    #[error("the gripper holds the current part; open it before loading another")]
+    Held,
+}
+
+fn fresh_log(pose: PartPose) -> EpisodeLog {
+    EpisodeLog {
+        incidents: Vec::new(),
+        duration_s: 0.0,
+        final_pose: Some(pose),
+        max_release_height_m: 0.0,
+        min_finger_clearance_m: f64::INFINITY,
+        min_wrist_clearance_m: f64::INFINITY,
+        max_part_penetration_m: 0.0,
+        max_pivot_slide_m: 0.0,
+        min_manipulability: (f64::INFINITY, None),
+    }
+}
+
 /// The simulated cell.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -71,6 +93,8 @@ pub struct World {
     tool: Isometry3<f64>,
     gripper: GripperSim,
     tick_acc_s: f64,
+    /// Simulated time the current episode (part) began (s).
+    episode_start_s: f64,
     /// False from a release until the fingertips are out of the part: opening fingers move away
     /// from a part they just let go, they do not run into it.
     clear_of_part: bool,
@@ -96,23 +120,30 @@ impl World {
             ),
             gripper: GripperSim::default(),
             tick_acc_s: 0.0,
+            episode_start_s: 0.0,
             clear_of_part: true,
             wrench: Wrench::default(),
-            log: EpisodeLog {
-                incidents: Vec::new(),
-                duration_s: 0.0,
-                final_pose: Some(pose),
-                max_release_height_m: 0.0,
-                min_finger_clearance_m: f64::INFINITY,
-                min_wrist_clearance_m: f64::INFINITY,
-                max_part_penetration_m: 0.0,
-                max_pivot_slide_m: 0.0,
-                min_manipulability: (f64::INFINITY, None),
-            },
+            log: fresh_log(pose),
             margins: SingularityMargins::default(),
         };
         w.observe();
         w
+    }
+
+    /// Puts `part` on the table at `pose` in place of the current one (an operator loading the
+    /// cell) and starts a new episode log. Refused while the fingers hold the part.
+    pub fn place(&mut self, part: Workpiece, pose: PartPose) -> Result<(), PlaceError> {
+        if matches!(self.state, PartState::Held(_)) {
+            return Err(PlaceError::Held);
+        }
+        self.part_iso = pose.isometry(part.thickness_m());
+        self.part = part;
+        self.state = PartState::Resting;
+        self.clear_of_part = true;
+        self.log = fresh_log(pose);
+        self.episode_start_s = self.time_s();
+        self.observe();
+        Ok(())
     }
 
     /// The part.
@@ -208,7 +239,7 @@ impl World {
     /// What the judge needs, so far.
     pub fn episode_log(&self) -> EpisodeLog {
         let mut log = self.log.clone();
-        log.duration_s = self.time_s();
+        log.duration_s = self.time_s() - self.episode_start_s;
         log.final_pose = self.resting_pose();
         log
     }

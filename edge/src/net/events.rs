@@ -1,0 +1,62 @@
+//! Task events as the wire's event messages.
+
+use crate::agent::TaskEvent;
+use agile_shared::wire::{EventKind, Level};
+
+/// The wire form of `e`, for task `task_id` started at `started_ns` (same clock as `at_ns`).
+pub fn to_wire(
+    e: &TaskEvent,
+    task_id: u64,
+    started_ns: u64,
+    at_ns: u64,
+) -> Vec<(Level, EventKind)> {
+    let duration_s = at_ns.saturating_sub(started_ns) as f64 / 1e9;
+    let outcome = |outcome: &str| EventKind::Outcome {
+        task_id,
+        outcome: outcome.to_string(),
+        duration_s,
+    };
+    match e {
+        TaskEvent::Primitive(p) => vec![(
+            Level::Info,
+            EventKind::Phase {
+                task_id,
+                primitive: (*p).to_string(),
+                phase: "start".into(),
+            },
+        )],
+        TaskEvent::Phase { primitive, phase } => vec![(
+            Level::Info,
+            EventKind::Phase {
+                task_id,
+                primitive: (*primitive).to_string(),
+                phase: (*phase).to_string(),
+            },
+        )],
+        TaskEvent::WatchdogHold { age_ms } => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "watchdog".into(),
+                detail: format!("perception is {age_ms:.0} ms old: holding the approach"),
+            },
+        )],
+        TaskEvent::WatchdogResume => vec![(
+            Level::Info,
+            EventKind::Fault {
+                code: "watchdog_cleared".into(),
+                detail: "fresh perception: the approach resumes".into(),
+            },
+        )],
+        TaskEvent::Succeeded => vec![(Level::Info, outcome("success"))],
+        TaskEvent::Failed(f) => vec![
+            (
+                Level::Error,
+                EventKind::Fault {
+                    code: f.code().into(),
+                    detail: f.to_string(),
+                },
+            ),
+            (Level::Error, outcome(f.code())),
+        ],
+    }
+}

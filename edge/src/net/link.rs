@@ -1,0 +1,449 @@
+//! The edge's side of the wire, on tokio: publishes what the agent's threads queued (state at the
+//! control rate, anchors at the perception rate, JPEG colour frames, events, 1 Hz metrics),
+//! holds the liveliness token, and answers the `cmd` queryable.
+//!
+//! It only pops the agent's drop-oldest queues: a slow network costs telemetry messages (counted
+//! as gaps by the receiver through `seq`), never a control deadline.
+
+use super::events::to_wire;
+use super::session::NetError;
+use crate::agent::realtime::{AgentHandle, Request};
+use crate::agent::sync::StateSample;
+use agile_shared::camera::MountedCamera;
+use agile_shared::config::SafetyConfig;
+use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::wire::{
+    self, AnchorMsg, CameraFrameMeta, CmdReply, CmdRequest, Command, EventMsg, GripperState,
+    Header, MetricsMsg, Pose, RobotMode, StateMsg, WireMessage, Wrench,
+};
+use agile_sim::scene::random_pose;
+use agile_sim::workpiece::Workpiece;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tokio::sync::watch;
+use zenoh::pubsub::Publisher;
+use zenoh::query::Query;
+use zenoh::Session;
+
+/// How often the queues are drained (s): one control period at 50 Hz.
+const FLUSH_S: f64 = 0.02;
+
+/// What the link needs to know besides the agent.
+pub struct LinkSettings {
+    /// This robot.
+    pub robot: RobotId,
+    /// The camera calibration, for the frames' metadata.
+    pub camera: MountedCamera,
+    /// Parts the simulated operator can load on `start_task` (the catalog).
+    pub parts: Vec<Workpiece>,
+    /// Seed of the poses the simulated operator puts parts down at.
+    pub sim_seed: u64,
+    /// Goals outside this box are refused.
+    pub safety: SafetyConfig,
+    /// The force the controller closes the gripper with (N), reported while it holds a part.
+    pub grip_force_n: f64,
+}
+
+/// Messages published, per topic suffix.
+pub type SentCounts = BTreeMap<&'static str, u64>;
+
+struct Publishers {
+    state: Publisher<'static>,
+    anchor: Publisher<'static>,
+    camera: Publisher<'static>,
+    event: Publisher<'static>,
+    metrics: Publisher<'static>,
+}
+
+struct Link {
+    pubs: Publishers,
+    handle: AgentHandle,
+    s: LinkSettings,
+    /// Added to the agent's monotonic stamps to get Unix-epoch nanoseconds.
+    epoch_offset_ns: i128,
+    seq: SentCounts,
+    task_id: u64,
+    task_started_ns: u64,
+    last_state: Option<StateSample>,
+    rng: ChaCha8Rng,
+}
+
+/// Serves the agent behind `handle` on `session` until `stop` turns true; returns what was sent.
+pub async fn serve(
+    session: &Session,
+    handle: AgentHandle,
+    s: LinkSettings,
+    mut stop: watch::Receiver<bool>,
+) -> Result<SentCounts, NetError> {
+    let declare = |what: &'static str, key: &str| {
+        let key = key.to_string();
+        move |e: zenoh::Error| NetError::Declare {
+            what,
+            key,
+            detail: e.to_string(),
+        }
+    };
+    let publisher = |t: Topic| {
+        let key = s.robot.key(t);
+        async move {
+            session
+                .declare_publisher(key.clone())
+                .await
+                .map_err(|e| NetError::Declare {
+                    what: "publisher",
+                    key,
+                    detail: e.to_string(),
+                })
+        }
+    };
+    let pubs = Publishers {
+        state: publisher(Topic::State).await?,
+        anchor: publisher(Topic::Anchor).await?,
+        camera: publisher(Topic::CameraColor).await?,
+        event: publisher(Topic::Event).await?,
+        metrics: publisher(Topic::Metrics).await?,
+    };
+    let alive = s.robot.key(Topic::Alive);
+    let _token = session
+        .liveliness()
+        .declare_token(alive.clone())
+        .await
+        .map_err(declare("liveliness token", &alive))?;
+    let cmd_key = s.robot.key(Topic::Cmd);
+    let cmd = session
+        .declare_queryable(cmd_key.clone())
+        .await
+        .map_err(declare("queryable", &cmd_key))?;
+    let epoch_offset_ns = epoch_now_ns() - i128::from(crate::servo::timing::monotonic_ns());
+    let mut link = Link {
+        pubs,
+        rng: ChaCha8Rng::seed_from_u64(s.sim_seed),
+        handle,
+        s,
+        epoch_offset_ns,
+        seq: SentCounts::new(),
+        task_id: 0,
+        task_started_ns: 0,
+        last_state: None,
+    };
+    tracing::info!("serving {} on zenoh", link.s.robot);
+    let mut flush = tokio::time::interval(Duration::from_secs_f64(FLUSH_S));
+    flush.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    // The first metrics message after the first full second, when the loop's first window closed.
+    let mut metrics = tokio::time::interval_at(
+        tokio::time::Instant::now() + Duration::from_secs(1),
+        Duration::from_secs(1),
+    );
+    metrics.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            _ = stop.changed() => break,
+            q = cmd.recv_async() => match q {
+                Ok(q) => link.answer(q).await,
+                Err(_) => break,
+            },
+            _ = flush.tick() => link.flush().await,
+            _ = metrics.tick() => link.metrics().await,
+        }
+    }
+    link.flush().await;
+    Ok(link.seq)
+}
+
+fn epoch_now_ns() -> i128 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as i128)
+}
+
+impl Link {
+    fn epoch(&self, mono_ns: u64) -> u64 {
+        (i128::from(mono_ns) + self.epoch_offset_ns).max(0) as u64
+    }
+
+    /// The next header of `topic` for content stamped `mono_ns`.
+    fn header<T: WireMessage>(&mut self, topic: Topic, mono_ns: u64) -> Header {
+        let stamp_ns = self.epoch(mono_ns);
+        let n = self.seq.entry(topic.suffix()).or_insert(0);
+        let h = Header {
+            schema: T::SCHEMA,
+            stamp_ns,
+            seq: *n,
+        };
+        *n += 1;
+        h
+    }
+
+    /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
+    /// and the message travels as the attachment.
+    async fn put<T: WireMessage>(
+        &mut self,
+        topic: Topic,
+        mono_ns: u64,
+        make: impl FnOnce(Header) -> T,
+        jpeg: Option<Vec<u8>>,
+    ) {
+        let msg = make(self.header::<T>(topic, mono_ns));
+        let bytes = match wire::encode(&msg) {
+            Ok(b) => b,
+            Err(e) => {
+                tracing::warn!("not publishing a {} message: {e}", topic.suffix());
+                return;
+            }
+        };
+        let p = match topic {
+            Topic::State => &self.pubs.state,
+            Topic::Anchor => &self.pubs.anchor,
+            Topic::CameraColor => &self.pubs.camera,
+            Topic::Event => &self.pubs.event,
+            _ => &self.pubs.metrics,
+        };
+        let r = match jpeg {
+            Some(jpeg) => p.put(jpeg).attachment(bytes).await,
+            None => p.put(bytes).await,
+        };
+        if let Err(e) = r {
+            tracing::warn!("publishing {}: {e}", topic.suffix());
+        }
+    }
+
+    async fn flush(&mut self) {
+        let shared = self.handle.shared().clone();
+        while let Some((at, e)) = shared.ch.events.pop() {
+            for (level, event) in to_wire(&e, self.task_id, self.task_started_ns, at) {
+                self.put(
+                    Topic::Event,
+                    at,
+                    |header| EventMsg {
+                        header,
+                        level,
+                        event,
+                    },
+                    None,
+                )
+                .await;
+            }
+        }
+        while let Some(st) = shared.ch.telemetry.pop() {
+            self.last_state = Some(st);
+            let force = if st.gripper_object {
+                self.s.grip_force_n
+            } else {
+                0.0
+            };
+            self.put(
+                Topic::State,
+                st.stamp_ns,
+                |header| state_msg(header, &st, force),
+                None,
+            )
+            .await;
+        }
+        let model_version = shared.model_version();
+        while let Some(a) = shared.anchors.pop() {
+            self.put(
+                Topic::Anchor,
+                a.capture_ns,
+                |header| AnchorMsg {
+                    header,
+                    detection: a.detection,
+                    t_inf_us: a.t_inf_us,
+                    model_version: model_version.clone(),
+                },
+                None,
+            )
+            .await;
+        }
+        while let Some(f) = shared.frames.pop() {
+            let c = &self.s.camera.intrinsics;
+            let intrinsics = [c.fx, c.fy, c.cx, c.cy];
+            self.put(
+                Topic::CameraColor,
+                f.capture_ns,
+                |header| CameraFrameMeta {
+                    header,
+                    width: f.width,
+                    height: f.height,
+                    encoding: "jpeg".into(),
+                    intrinsics,
+                },
+                Some(f.jpeg),
+            )
+            .await;
+        }
+    }
+
+    async fn metrics(&mut self) {
+        let shared = self.handle.shared().clone();
+        let now = crate::servo::timing::monotonic_ns();
+        let control = shared.control.load();
+        let perception = shared.take_perception_stats();
+        let model_version = shared.model_version();
+        let uptime_s = now.saturating_sub(shared.start_ns) as f64 / 1e9;
+        self.put(
+            Topic::Metrics,
+            now,
+            |header| MetricsMsg {
+                header,
+                control,
+                perception,
+                model_version,
+                uptime_s,
+            },
+            None,
+        )
+        .await;
+    }
+
+    async fn answer(&mut self, q: Query) {
+        let bytes = q.payload().map(|p| p.to_bytes().into_owned());
+        let (ok, detail) = match bytes.as_deref().map(wire::decode::<CmdRequest>) {
+            None => (
+                false,
+                "empty query: send a CmdRequest as the payload".to_string(),
+            ),
+            Some(Err(e)) => (false, format!("refused: {e}")),
+            Some(Ok(req)) => self.command(req.command).await,
+        };
+        let now = crate::servo::timing::monotonic_ns();
+        let stamp_ns = self.epoch(now);
+        let reply = CmdReply {
+            header: Header {
+                schema: CmdReply::SCHEMA,
+                stamp_ns,
+                seq: 0,
+            },
+            ok,
+            detail,
+        };
+        match wire::encode(&reply) {
+            Ok(b) => {
+                if let Err(e) = q.reply(q.key_expr().clone(), b).await {
+                    tracing::warn!("replying to a cmd query: {e}");
+                }
+            }
+            Err(e) => tracing::error!("encoding a cmd reply: {e}"),
+        }
+    }
+
+    async fn command(&mut self, c: Command) -> (bool, String) {
+        let mode = self.last_state.map(|s| s.mode);
+        match c {
+            Command::EStop => {
+                self.handle.estop();
+                tracing::warn!("e-stop from the network");
+                (true, "e-stop engaged".into())
+            }
+            Command::Reset => {
+                self.handle.reset();
+                (true, "e-stop cleared; holding".into())
+            }
+            Command::Stop => {
+                self.handle.request(Request::Stop);
+                (true, format!("stopping task {}", self.task_id))
+            }
+            Command::StartTask {
+                part, goal_xy_m, ..
+            } => {
+                if mode == Some(RobotMode::EmergencyStop) {
+                    return (false, "e-stop engaged: send reset first".into());
+                }
+                if mode == Some(RobotMode::Running) {
+                    return (
+                        false,
+                        format!("busy: task {} is running; stop it first", self.task_id),
+                    );
+                }
+                let (lo, hi) = (
+                    &self.s.safety.workspace_min_m,
+                    &self.s.safety.workspace_max_m,
+                );
+                let inside = (0..2).all(|i| {
+                    goal_xy_m[i].is_finite() && goal_xy_m[i] >= lo[i] && goal_xy_m[i] <= hi[i]
+                });
+                if !inside {
+                    return (
+                        false,
+                        format!(
+                            "goal {goal_xy_m:?} is outside the workspace x {:.2}..{:.2}, y {:.2}..{:.2} m",
+                            lo[0], hi[0], lo[1], hi[1]
+                        ),
+                    );
+                }
+                if let Err(e) = self.load(&part) {
+                    return (false, e);
+                }
+                // Events still queued belong to the previous task.
+                self.flush().await;
+                self.task_id += 1;
+                let now = crate::servo::timing::monotonic_ns();
+                self.task_started_ns = now;
+                self.handle.request(Request::Start { goal_xy_m });
+                let task_id = self.task_id;
+                let event = agile_shared::wire::EventKind::TaskStarted {
+                    task_id,
+                    part: part.clone(),
+                };
+                self.put(
+                    Topic::Event,
+                    now,
+                    |header| EventMsg {
+                        header,
+                        level: agile_shared::wire::Level::Info,
+                        event,
+                    },
+                    None,
+                )
+                .await;
+                (true, format!("task {task_id} started on {part}"))
+            }
+        }
+    }
+
+    /// Puts `part` on the table unless it is already the part there (the simulated operator).
+    fn load(&mut self, part: &str) -> Result<(), String> {
+        let on_table = self.handle.cell().lock().part().name().to_string();
+        if on_table == part {
+            return Ok(());
+        }
+        let Some(p) = self.s.parts.iter().find(|p| p.name() == part) else {
+            return Err(format!(
+                "unknown part `{part}`: the simulated cell knows did-000..did-{:03}",
+                self.s.parts.len().saturating_sub(1)
+            ));
+        };
+        let pose = random_pose(&mut self.rng, None);
+        self.handle
+            .place_part(p.clone(), pose)
+            .map_err(|e| e.to_string())
+    }
+}
+
+fn state_msg(header: Header, s: &StateSample, grip_force_n: f64) -> StateMsg {
+    let [w, x, y, z] = s.tcp_quat;
+    let [px, py, pz] = s.tcp_m;
+    let tcp = Isometry3::from_parts(
+        Translation3::new(px, py, pz),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+    );
+    StateMsg {
+        header,
+        q_rad: s.q,
+        qd_rad_s: s.qd,
+        q_cmd_rad: s.q_cmd,
+        tcp: Pose::from(&tcp),
+        wrench: Wrench {
+            force_n: [s.wrench[0], s.wrench[1], s.wrench[2]],
+            torque_nm: [s.wrench[3], s.wrench[4], s.wrench[5]],
+        },
+        gripper: GripperState {
+            width_mm: s.gripper_mm,
+            force_n: grip_force_n,
+            object_detected: s.gripper_object,
+        },
+        mode: s.mode,
+    }
+}

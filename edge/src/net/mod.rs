@@ -1,0 +1,9 @@
+//! Zenoh I/O of the edge (tokio, never on the control thread): the session, the telemetry and
+//! command link, and the wire form of task events.
+
+pub mod events;
+pub mod link;
+pub mod session;
+
+pub use link::{serve, LinkSettings, SentCounts};
+pub use session::{open, zenoh_config, NetError};

@@ -1,0 +1,68 @@
+//! Joining Zenoh from the `[zenoh]` section: mode, endpoints, multicast scouting, and an
+//! optional json5 file (TLS, ACL) applied first so the section's fields win.
+
+use agile_shared::config::{ZenohConfig, ZenohMode};
+
+/// Why Zenoh could not be joined or used.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The Zenoh configuration was refused.
+    #[error("zenoh config `{key}`: {detail}")]
+    Config {
+        /// The key that was refused.
+        key: String,
+        /// Zenoh's reason.
+        detail: String,
+    },
+    /// The session could not be opened (an endpoint in use, a router unreachable, ...).
+    #[error("opening the zenoh session: {0}")]
+    Open(String),
+    /// A publisher, queryable or token could not be declared.
+    #[error("declaring the {what} on `{key}`: {detail}")]
+    Declare {
+        /// Publisher, queryable, liveliness token.
+        what: &'static str,
+        /// Key expression.
+        key: String,
+        /// Zenoh's reason.
+        detail: String,
+    },
+}
+
+/// The Zenoh configuration `cfg` describes.
+pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, NetError> {
+    let mut z = match &cfg.config_file {
+        Some(path) => zenoh::Config::from_file(path).map_err(|e| NetError::Config {
+            key: path.display().to_string(),
+            detail: e.to_string(),
+        })?,
+        None => zenoh::Config::default(),
+    };
+    let mode = match cfg.mode {
+        ZenohMode::Peer => "peer",
+        ZenohMode::Client => "client",
+    };
+    let json = |v: serde_json::Value| v.to_string();
+    let mut set = |key: &str, value: String| {
+        z.insert_json5(key, &value).map_err(|e| NetError::Config {
+            key: key.to_string(),
+            detail: e.to_string(),
+        })
+    };
+    set("mode", json(mode.into()))?;
+    set("connect/endpoints", json(cfg.connect.clone().into()))?;
+    set("listen/endpoints", json(cfg.listen.clone().into()))?;
+    set(
+        "scouting/multicast/enabled",
+        json(cfg.multicast_scouting.into()),
+    )?;
+    Ok(z)
+}
+
+/// Opens a session as `cfg` says.
+pub async fn open(cfg: &ZenohConfig) -> Result<zenoh::Session, NetError> {
+    let z = zenoh_config(cfg)?;
+    zenoh::open(z)
+        .await
+        .map_err(|e| NetError::Open(e.to_string()))
+}

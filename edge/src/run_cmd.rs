@@ -1,0 +1,263 @@
+//! `agile-edge run`: the agent against the simulated cell in real time, served over Zenoh.
+
+use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::agent::realtime::{Agent, SimRig};
+use agile_edge::agent::sim::SimCell;
+use agile_edge::net::{self, LinkSettings};
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_shared::config::{BackendKind, EdgeConfig};
+use agile_shared::keyexpr::Topic;
+use agile_shared::kinematics::UR5E;
+use agile_shared::manifest::ModelManifest;
+use agile_shared::wire::{self, CmdRequest, Command, Header, RobotMode, StateMsg, WireMessage};
+use agile_sim::catalog::{did127, DID127_SEED};
+use agile_sim::render::Look;
+use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use agile_sim::world::World;
+use anyhow::{bail, Context, Result};
+use rand::Rng;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Arguments of `run`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The edge TOML file.
+    #[arg(long, default_value = "configs/edge.toml")]
+    config: PathBuf,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Keep the cell busy: whenever the arm is idle, start a task on a random catalog part
+    /// (through the agent's own `cmd` queryable, as a station would). For soak runs.
+    #[arg(long)]
+    auto_task: bool,
+    /// Write the whole run's control-loop statistics and message counts here as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+/// The model's version from the manifest beside it (`X.onnx` → `X.json`), or the file name.
+fn model_version(model: &Path) -> String {
+    let manifest = model.with_extension("json");
+    std::fs::read(&manifest)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<ModelManifest>(&b).ok())
+        .map(|m| m.version)
+        .unwrap_or_else(|| {
+            tracing::warn!(
+                "no readable manifest at {}: reporting the file name as the model version",
+                manifest.display()
+            );
+            model.display().to_string()
+        })
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let cfg = EdgeConfig::load(&a.config)?;
+    if cfg.backend.kind == BackendKind::Real {
+        bail!(
+            "{}: backend.kind = \"real\" needs the UR RTDE, Robotiq and RealSense drivers, which \
+             this build does not carry yet; use kind = \"sim\"",
+            a.config.display()
+        );
+    }
+    let robot = cfg
+        .robot()
+        .map_err(|e| anyhow::anyhow!("{}: {}: {}", a.config.display(), e.key, e.message))?;
+    let model_path = &cfg.perception.model;
+    let model = AnchorModel::load(
+        model_path,
+        SessionSettings {
+            threads: cfg.perception.threads,
+            provider: cfg.perception.execution_provider,
+        },
+    )
+    .with_context(|| format!("loading model {}", model_path.display()))?;
+    let version = model_version(model_path);
+    let camera = cell_camera();
+    let stage = PerceptionStage::new(Perception::new(
+        model,
+        camera,
+        cfg.perception.min_confidence,
+    ));
+
+    let parts: Vec<_> = did127(DID127_SEED)
+        .context("building the DID-127-sim catalog")?
+        .into_iter()
+        .map(|p| p.part)
+        .collect();
+    if parts.is_empty() {
+        bail!("the DID-127-sim catalog came out empty");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.backend.sim_seed);
+    let first = parts[rng.gen_range(0..parts.len())].clone();
+    let pose = random_pose(&mut rng, None);
+    tracing::info!(
+        "simulated cell: {} at ({:.3}, {:.3}) m, {:?} up",
+        first.name(),
+        pose.x_m,
+        pose.y_m,
+        pose.face
+    );
+    let cell = SimCell::new(World::new(UR5E, cfg.task.home_q_rad, first, pose));
+    let agent = Agent::spawn(
+        &cfg,
+        SimRig {
+            cell,
+            renderer: Arc::new(cell_renderer()),
+            look: Look::default(),
+            seed: cfg.backend.sim_seed,
+        },
+        stage,
+        camera,
+        version.clone(),
+    )?;
+    tracing::info!(
+        "agent running: control {} Hz, perception {} Hz, model {version}",
+        cfg.control.rate_hz,
+        cfg.perception.rate_hz
+    );
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("zenoh-io")
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let handle = agent.handle();
+    let settings = LinkSettings {
+        robot: robot.clone(),
+        camera,
+        parts: parts.clone(),
+        sim_seed: cfg.backend.sim_seed,
+        safety: cfg.safety.clone(),
+        grip_force_n: cfg.primitives.grip_force_n,
+    };
+    let sent = rt.block_on(async {
+        let session = net::open(&cfg.zenoh).await?;
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let server = {
+            let session = session.clone();
+            tokio::spawn(async move { net::serve(&session, handle, settings, stop_rx).await })
+        };
+        // Ctrl-C (SIGINT) ends the run cleanly, with or without a duration.
+        let stopper = async {
+            let timer = async {
+                match a.duration_s {
+                    Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
+                    None => std::future::pending().await,
+                }
+            };
+            tokio::select! {
+                _ = timer => {},
+                r = tokio::signal::ctrl_c() => {
+                    if let Err(e) = r {
+                        tracing::error!("waiting for Ctrl-C: {e}");
+                    }
+                    tracing::info!("interrupted: stopping");
+                }
+            }
+        };
+        if a.auto_task {
+            tokio::select! {
+                _ = stopper => {},
+                r = auto_tasks(&session, &robot, &parts, cfg.task.goal_xy_m, cfg.backend.sim_seed) => r?,
+            }
+        } else {
+            stopper.await;
+        }
+        let _ = stop_tx.send(true);
+        let sent = server.await.context("the zenoh link task")??;
+        if let Err(e) = session.close().await {
+            tracing::warn!("closing the zenoh session: {e}");
+        }
+        anyhow::Ok(sent)
+    })?;
+    let total = agent.shutdown();
+    if let Some(t) = &total {
+        println!(
+            "control loop over the run: {} cycles at {} Hz, period error p50 {:.0} µs, p99 {:.0} µs, \
+             max {:.0} µs, {} deadline misses",
+            t.cycles,
+            t.rate_hz,
+            t.period_error_p50_us,
+            t.period_error_p99_us,
+            t.period_error_max_us,
+            t.deadline_misses
+        );
+    }
+    println!("published: {sent:?}");
+    if let Some(path) = &a.report {
+        let json = serde_json::json!({ "control": total, "published": sent });
+        std::fs::write(path, serde_json::to_vec_pretty(&json)?)
+            .with_context(|| format!("writing the report {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Starts a task on a random part whenever the robot reports idle, through its `cmd` queryable.
+async fn auto_tasks(
+    session: &zenoh::Session,
+    robot: &agile_shared::keyexpr::RobotId,
+    parts: &[agile_sim::workpiece::Workpiece],
+    goal_xy_m: [f64; 2],
+    seed: u64,
+) -> Result<()> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let states = session
+        .declare_subscriber(robot.key(Topic::State))
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribing to our own state: {e}"))?;
+    let mut idle_since: Option<u64> = None;
+    loop {
+        let sample = states
+            .recv_async()
+            .await
+            .map_err(|e| anyhow::anyhow!("state subscription ended: {e}"))?;
+        let Ok(st) = wire::decode::<StateMsg>(&sample.payload().to_bytes()) else {
+            continue;
+        };
+        if st.mode != RobotMode::Idle {
+            idle_since = None;
+            continue;
+        }
+        // A second of idle lets a released part settle before the next one is loaded.
+        let since = *idle_since.get_or_insert(st.header.stamp_ns);
+        if st.header.stamp_ns.saturating_sub(since) < 1_000_000_000 {
+            continue;
+        }
+        idle_since = None;
+        let part = parts[rng.gen_range(0..parts.len())].name().to_string();
+        let req = CmdRequest {
+            header: Header {
+                schema: CmdRequest::SCHEMA,
+                stamp_ns: st.header.stamp_ns,
+                seq: 0,
+            },
+            command: Command::StartTask {
+                part: part.clone(),
+                goal_xy_m,
+                goal_yaw_rad: 0.0,
+            },
+        };
+        let replies = session
+            .get(robot.key(Topic::Cmd))
+            .payload(wire::encode(&req)?)
+            .timeout(Duration::from_secs(2))
+            .await
+            .map_err(|e| anyhow::anyhow!("querying our own cmd: {e}"))?;
+        while let Ok(r) = replies.recv_async().await {
+            match r.result() {
+                Ok(s) => match wire::decode::<wire::CmdReply>(&s.payload().to_bytes()) {
+                    Ok(reply) => tracing::info!("auto task on {part}: {}", reply.detail),
+                    Err(e) => tracing::warn!("auto task reply: {e}"),
+                },
+                Err(e) => tracing::warn!("auto task refused: {:?}", e.payload().to_bytes()),
+            }
+        }
+    }
+}

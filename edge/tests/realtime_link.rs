@@ -1,0 +1,313 @@
+//! `agile-edge run` as a separate process and Zenoh peer on loopback, seen from a second peer:
+//! the liveliness token, 50 Hz state with unbroken sequence numbers, anchors, JPEG frames,
+//! metrics, and the `cmd` queryable (bad requests refused, a task started, the e-stop acting
+//! within one control period, reset) — then a clean shutdown that withdraws the token.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::wire::{
+    self, AnchorMsg, CameraFrameMeta, CmdReply, CmdRequest, Command, EventKind, EventMsg, Header,
+    MetricsMsg, RobotMode, StateMsg, WireMessage,
+};
+use std::process::{Child, Command as Proc, Stdio};
+use std::time::{Duration, Instant};
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+const ROBOT: &str = "rt-test";
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Edge(Child);
+
+impl Drop for Edge {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start_edge(dir: &std::path::Path, port: u16) -> Edge {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    let cfg = format!(
+        r#"robot_id = "{ROBOT}"
+[perception]
+model = "{model}"
+[telemetry]
+camera_jpeg_hz = 5.0
+[zenoh]
+listen = ["tcp/127.0.0.1:{port}"]
+multicast_scouting = false
+[backend]
+sim_seed = 3
+"#
+    );
+    let path = dir.join("edge.toml");
+    std::fs::write(&path, cfg).unwrap();
+    let child = Proc::new(env!("CARGO_BIN_EXE_agile-edge"))
+        .args([
+            "run",
+            "--config",
+            path.to_str().unwrap(),
+            "--duration-s",
+            "90",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    Edge(child)
+}
+
+async fn peer(port: u16) -> Session {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", r#""peer""#).unwrap();
+    c.insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
+        .unwrap();
+    c.insert_json5("listen/endpoints", "[]").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    zenoh::open(c).await.unwrap()
+}
+
+async fn cmd(s: &Session, robot: &RobotId, command: Command) -> CmdReply {
+    let req = CmdRequest {
+        header: Header {
+            schema: CmdRequest::SCHEMA,
+            stamp_ns: 0,
+            seq: 0,
+        },
+        command,
+    };
+    raw_cmd(s, robot, wire::encode(&req).unwrap()).await
+}
+
+async fn start(s: &Session, robot: &RobotId, part: &str, goal_xy_m: [f64; 2]) -> CmdReply {
+    let command = Command::StartTask {
+        part: part.into(),
+        goal_xy_m,
+        goal_yaw_rad: 0.0,
+    };
+    cmd(s, robot, command).await
+}
+
+async fn raw_cmd(s: &Session, robot: &RobotId, payload: Vec<u8>) -> CmdReply {
+    let replies = s
+        .get(robot.key(Topic::Cmd))
+        .payload(payload)
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let r = replies.recv_async().await.expect("a reply");
+    let sample = r.into_result().expect("an ok reply");
+    wire::decode(&sample.payload().to_bytes()).unwrap()
+}
+
+/// Receives from `sub` until `done` holds of what arrived, for at most `secs`.
+async fn collect<T: WireMessage>(
+    sub: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    secs: f64,
+    mut done: impl FnMut(&[T]) -> bool,
+) -> Vec<T> {
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    let mut out = Vec::new();
+    while Instant::now() < end && !done(&out) {
+        let left = end.saturating_duration_since(Instant::now());
+        match tokio::time::timeout(left, sub.recv_async()).await {
+            Ok(Ok(s)) => out.push(wire::decode::<T>(&s.payload().to_bytes()).unwrap()),
+            _ => break,
+        }
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
+    let dir = std::env::temp_dir().join(format!("agile-rt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let port = free_port();
+    let mut edge = start_edge(&dir, port);
+    let robot = RobotId::new(ROBOT).unwrap();
+    let s = peer(port).await;
+
+    // The token appears.
+    let alive = s
+        .liveliness()
+        .declare_subscriber(agile_shared::keyexpr::all_alive())
+        .history(true)
+        .await
+        .unwrap();
+    let token = tokio::time::timeout(Duration::from_secs(30), alive.recv_async())
+        .await
+        .expect("the edge's liveliness token within 30 s")
+        .unwrap();
+    assert_eq!(token.kind(), SampleKind::Put);
+    assert_eq!(token.key_expr().as_str(), robot.key(Topic::Alive));
+
+    let states = s.declare_subscriber(robot.key(Topic::State)).await.unwrap();
+    let anchors = s
+        .declare_subscriber(robot.key(Topic::Anchor))
+        .await
+        .unwrap();
+    let frames = s
+        .declare_subscriber(robot.key(Topic::CameraColor))
+        .await
+        .unwrap();
+    let metrics = s
+        .declare_subscriber(robot.key(Topic::Metrics))
+        .await
+        .unwrap();
+    let events = s.declare_subscriber(robot.key(Topic::Event)).await.unwrap();
+
+    // State: a run of consecutive sequence numbers, stamps one control period apart.
+    let st: Vec<StateMsg> = collect(&states, 10.0, |v: &[StateMsg]| v.len() >= 50).await;
+    assert!(st.len() >= 50, "{} states", st.len());
+    for w in st.windows(2) {
+        assert_eq!(w[1].header.seq, w[0].header.seq + 1, "no state lost");
+        let dt = w[1].header.stamp_ns - w[0].header.stamp_ns;
+        assert!(
+            (5_000_000..60_000_000).contains(&dt),
+            "stamps {dt} ns apart"
+        );
+    }
+    assert!(st.iter().all(|m| m.mode == RobotMode::Idle));
+
+    // Anchors from the real model on the rendered table, with the model's version.
+    let an: Vec<AnchorMsg> = collect(&anchors, 10.0, |v: &[AnchorMsg]| v.len() >= 5).await;
+    assert!(an.len() >= 5);
+    assert!(an.iter().all(|a| a.model_version == "anchor-base-1"));
+    assert!(an.iter().any(|a| a.detection.is_some()), "the part is seen");
+
+    // A JPEG colour frame with its metadata in the attachment.
+    let f = tokio::time::timeout(Duration::from_secs(10), frames.recv_async())
+        .await
+        .unwrap()
+        .unwrap();
+    let jpeg = f.payload().to_bytes();
+    assert_eq!(&jpeg[..2], &[0xFF, 0xD8], "JPEG start-of-image");
+    let meta: CameraFrameMeta = wire::decode(&f.attachment().unwrap().to_bytes()).unwrap();
+    assert_eq!((meta.width, meta.height), (640, 480));
+    assert_eq!(meta.encoding, "jpeg");
+
+    // Metrics count control cycles.
+    let m: Vec<MetricsMsg> = collect(&metrics, 5.0, |v: &[MetricsMsg]| {
+        v.iter().any(|m| m.control.cycles > 0)
+    })
+    .await;
+    let m = m.iter().find(|m| m.control.cycles > 0).expect("metrics");
+    assert_eq!(m.control.rate_hz, 50.0);
+    assert!(m.perception.frames > 0 && m.model_version == "anchor-base-1");
+
+    // Bad requests are refused with a reason, and the agent keeps running.
+    let r = raw_cmd(&s, &robot, b"{not json".to_vec()).await;
+    assert!(!r.ok && r.detail.contains("cmd message"), "{}", r.detail);
+    let r = start(&s, &robot, "no-such-part", [0.45, 0.0]).await;
+    assert!(!r.ok && r.detail.contains("unknown part"), "{}", r.detail);
+    let r = start(&s, &robot, "did-032", [3.0, 0.0]).await;
+    assert!(
+        !r.ok && r.detail.contains("outside the workspace"),
+        "{}",
+        r.detail
+    );
+
+    // A task starts: the started event, then phases.
+    let r = start(&s, &robot, "did-032", [0.45, 0.0]).await;
+    assert!(r.ok, "{}", r.detail);
+    let ev: Vec<EventMsg> = collect(&events, 15.0, |v: &[EventMsg]| {
+        v.iter()
+            .any(|e| matches!(&e.event, EventKind::Phase { phase, .. } if phase != "start"))
+    })
+    .await;
+    assert!(
+        matches!(&ev[0].event, EventKind::TaskStarted { task_id: 1, part } if part == "did-032"),
+        "{:?}",
+        ev[0]
+    );
+    assert!(ev
+        .iter()
+        .any(|e| matches!(&e.event, EventKind::Phase { .. })));
+
+    // E-stop: every state the controller stamps after the command was handled is stopped.
+    let r = cmd(&s, &robot, Command::EStop).await;
+    assert!(r.ok);
+    let handled_ns = r.header.stamp_ns;
+    let st: Vec<StateMsg> = collect(&states, 10.0, |v: &[StateMsg]| {
+        v.iter().filter(|m| m.header.stamp_ns > handled_ns).count() >= 50
+    })
+    .await;
+    let after: Vec<&StateMsg> = st
+        .iter()
+        .filter(|m| m.header.stamp_ns > handled_ns)
+        .collect();
+    assert!(after.len() >= 50);
+    assert!(
+        after.iter().all(|m| m.mode == RobotMode::EmergencyStop),
+        "a state after the e-stop was not stopped"
+    );
+    let last = after.last().unwrap();
+    let speed = last.qd_rad_s.iter().map(|v| v * v).sum::<f64>().sqrt();
+    assert!(speed < 1e-3, "the arm came to rest: |qd| = {speed}");
+    let ev: Vec<EventMsg> = collect(&events, 5.0, |v: &[EventMsg]| {
+        v.iter()
+            .any(|e| matches!(&e.event, EventKind::Outcome { outcome, .. } if outcome == "stopped"))
+    })
+    .await;
+    assert!(
+        ev.iter().any(
+            |e| matches!(&e.event, EventKind::Fault { detail, .. } if detail.contains("e-stop"))
+        ),
+        "{ev:?}"
+    );
+
+    // No task while stopped; reset returns to idle.
+    let r = start(&s, &robot, "did-032", [0.45, 0.0]).await;
+    assert!(!r.ok && r.detail.contains("reset"), "{}", r.detail);
+    let r = cmd(&s, &robot, Command::Reset).await;
+    assert!(r.ok);
+    let st: Vec<StateMsg> = collect(&states, 5.0, |v: &[StateMsg]| {
+        v.iter().any(|m| m.mode == RobotMode::Idle)
+    })
+    .await;
+    assert!(st.iter().any(|m| m.mode == RobotMode::Idle));
+
+    // SIGINT (Ctrl-C): a clean stop that withdraws the token.
+    // SAFETY: kill(2) on our own child's pid; no memory is touched.
+    unsafe {
+        libc::kill(edge.0.id() as i32, libc::SIGINT);
+    }
+    let gone = tokio::time::timeout(Duration::from_secs(20), async {
+        loop {
+            let t = alive.recv_async().await.unwrap();
+            if t.kind() == SampleKind::Delete {
+                return t;
+            }
+        }
+    })
+    .await
+    .expect("the token is withdrawn");
+    assert_eq!(gone.key_expr().as_str(), robot.key(Topic::Alive));
+    assert!(
+        wait_exit(&mut edge.0).success(),
+        "the edge exits cleanly on SIGINT"
+    );
+    s.close().await.unwrap();
+}
+
+/// Waits (bounded) for the child to exit.
+fn wait_exit(child: &mut Child) -> std::process::ExitStatus {
+    let end = Instant::now() + Duration::from_secs(20);
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(Instant::now() < end, "the edge did not exit within 20 s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
