@@ -2,8 +2,11 @@
 //! frames, the agent's two streams, the simulated arm, gripper and contact model, and the
 //! judge's verdict per episode.
 //!
-//! `cargo run -p agile-edge --example episodes -- [EPISODES] [SEED] [sync|async] [SPLIT]`
-//! (defaults: 20 episodes, seed 1, async, held_out). Prints one line per episode and a summary.
+//! `cargo run -p agile-edge --example episodes -- [EPISODES] [SEED] [sync|async] [SPLIT] [FACE]`
+//! (defaults: 20 episodes, seed 1, async, held_out, any face; FACE = front|back forces the face
+//! up at the start). Prints one line per episode and a summary; with `EPISODE_EVENTS=1` also
+//! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
+//! (an emulated slower accelerator, `perception.virtual_latency_ms`).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -27,8 +30,18 @@ fn main() -> anyhow::Result<()> {
         Some("train") => Split::Train,
         _ => Split::HeldOut,
     };
+    let face = match args.get(4).map(String::as_str) {
+        Some("front") => Some(agile_shared::Face::Front),
+        Some("back") => Some(agile_shared::Face::Back),
+        _ => None,
+    };
+    let show_events = std::env::var_os("EPISODE_EVENTS").is_some();
     let mut cfg = EdgeConfig::default();
     cfg.control.synchronous = sync;
+    if let Some(ms) = std::env::var_os("VIRTUAL_LATENCY_MS") {
+        let ms: f64 = ms.to_string_lossy().parse()?;
+        cfg.perception.virtual_latency_ms = Some(ms);
+    }
     let model = AnchorModel::load(&cfg.perception.model, SessionSettings::default())?;
     let mut stage = PerceptionStage::new(Perception::new(
         model,
@@ -45,7 +58,7 @@ fn main() -> anyhow::Result<()> {
     let mut ok_time = Vec::new();
     for i in 0..n {
         let p = &parts[rng.gen_range(0..parts.len())];
-        let pose = random_pose(&mut rng, None);
+        let pose = random_pose(&mut rng, face);
         let look = Look::randomized(&mut rng);
         let t0 = std::time::Instant::now();
         let r = run_episode(
@@ -79,12 +92,25 @@ fn main() -> anyhow::Result<()> {
             r.frames,
             t0.elapsed().as_secs_f64()
         );
+        if show_events && r.verdict.outcome != Outcome::Success {
+            for (t, e) in &r.events {
+                println!("      {:7.3} s  {e:?}", *t as f64 / 1e9);
+            }
+        }
         *tally.entry(format!("{:?}", r.verdict.outcome)).or_default() += 1;
         if r.verdict.outcome == Outcome::Success {
             ok_time.push(r.log.duration_s);
         }
     }
-    println!("mode: {}", if sync { "sync" } else { "async" });
+    println!(
+        "mode: {}, inference latency: {}",
+        if sync { "sync" } else { "async" },
+        cfg.perception
+            .virtual_latency_ms
+            .map_or("measured T_inf".to_string(), |ms| format!(
+                "{ms} ms (virtual)"
+            ))
+    );
     for (k, v) in &tally {
         println!("{k}: {v}/{n}");
     }

@@ -5,7 +5,7 @@
 //! misses, and T_inf. Run:
 //!
 //! ```text
-//! cargo run -p agile-edge --example loop_jitter -- [SECONDS] [RATE_HZ] [MODEL]
+//! cargo run -p agile-edge --example loop_jitter -- [SECONDS] [RATE_HZ] [MODEL] [SPIN_US]
 //! ```
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
@@ -93,6 +93,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .get(3)
         .cloned()
         .unwrap_or_else(|| "models/anchor-base.onnx".into());
+    let spin_us: f64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(0.0);
     let period_ns = (1e9 / rate_hz) as u64;
     let cycles = (seconds * rate_hz) as u64;
 
@@ -211,6 +212,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut stats = PeriodStats::new(rate_hz);
         run_deadline_loop(
             period_ns,
+            (spin_us * 1000.0) as u64,
             cycles,
             u64::MAX,
             &mut body,
@@ -227,7 +229,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (sent, bytes) = telemetry_thread
         .join()
         .map_err(|_| "telemetry thread panicked")?;
-    println!("loop_jitter: {seconds} s at {rate_hz} Hz, perception 10 Hz (ONNX Runtime) + telemetry encoding on");
+    println!("loop_jitter: {seconds} s at {rate_hz} Hz, spin {spin_us} µs, perception 10 Hz (ONNX Runtime) + telemetry encoding on");
     println!(
         "real-time: SCHED_FIFO {:?}, CPU {:?}{}",
         rt.fifo_priority,

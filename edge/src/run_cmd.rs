@@ -65,6 +65,12 @@ pub fn run(a: &Args) -> Result<()> {
             a.config.display()
         );
     }
+    if cfg.control.lock_memory {
+        match agile_edge::servo::timing::lock_memory() {
+            Ok(()) => tracing::info!("memory locked (mlockall)"),
+            Err(e) => tracing::warn!("running without locked memory: {e}"),
+        }
+    }
     let robot = cfg
         .robot()
         .map_err(|e| anyhow::anyhow!("{}: {}: {}", a.config.display(), e.key, e.message))?;
@@ -213,6 +219,8 @@ async fn auto_tasks(
         .await
         .map_err(|e| anyhow::anyhow!("subscribing to our own state: {e}"))?;
     let mut idle_since: Option<u64> = None;
+    // States stamped before this (ns since the epoch) were queued before our last request.
+    let mut fresh_after = 0u64;
     loop {
         let sample = states
             .recv_async()
@@ -221,6 +229,9 @@ async fn auto_tasks(
         let Ok(st) = wire::decode::<StateMsg>(&sample.payload().to_bytes()) else {
             continue;
         };
+        if st.header.stamp_ns < fresh_after {
+            continue;
+        }
         if st.mode != RobotMode::Idle {
             idle_since = None;
             continue;
@@ -231,33 +242,57 @@ async fn auto_tasks(
             continue;
         }
         idle_since = None;
-        let part = parts[rng.gen_range(0..parts.len())].name().to_string();
-        let req = CmdRequest {
-            header: Header {
-                schema: CmdRequest::SCHEMA,
-                stamp_ns: st.header.stamp_ns,
-                seq: 0,
-            },
-            command: Command::StartTask {
-                part: part.clone(),
-                goal_xy_m,
-                goal_yaw_rad: 0.0,
-            },
-        };
-        let replies = session
-            .get(robot.key(Topic::Cmd))
-            .payload(wire::encode(&req)?)
-            .timeout(Duration::from_secs(2))
-            .await
-            .map_err(|e| anyhow::anyhow!("querying our own cmd: {e}"))?;
-        while let Ok(r) = replies.recv_async().await {
-            match r.result() {
-                Ok(s) => match wire::decode::<wire::CmdReply>(&s.payload().to_bytes()) {
-                    Ok(reply) => tracing::info!("auto task on {part}: {}", reply.detail),
-                    Err(e) => tracing::warn!("auto task reply: {e}"),
-                },
-                Err(e) => tracing::warn!("auto task refused: {:?}", e.payload().to_bytes()),
-            }
+        // The simulated operator first frees whatever a failed task left in the fingers.
+        let reply = query(session, robot, Command::OpenGripper).await?;
+        if !reply.ok {
+            tracing::warn!("auto task: open gripper refused: {}", reply.detail);
+            continue;
         }
+        // The fingers open fully in under a second; what they let go of settles meanwhile.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let part = parts[rng.gen_range(0..parts.len())].name().to_string();
+        let command = Command::StartTask {
+            part: part.clone(),
+            goal_xy_m,
+            goal_yaw_rad: 0.0,
+        };
+        let reply = query(session, robot, command).await?;
+        tracing::info!("auto task on {part}: {}", reply.detail);
+        fresh_after = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64)
+            + 100_000_000;
     }
+}
+
+/// One request to the robot's `cmd` queryable, and its reply.
+async fn query(
+    session: &zenoh::Session,
+    robot: &agile_shared::keyexpr::RobotId,
+    command: Command,
+) -> Result<wire::CmdReply> {
+    let req = CmdRequest {
+        header: Header {
+            schema: CmdRequest::SCHEMA,
+            stamp_ns: 0,
+            seq: 0,
+        },
+        command,
+    };
+    let replies = session
+        .get(robot.key(Topic::Cmd))
+        .payload(wire::encode(&req)?)
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(|e| anyhow::anyhow!("querying our own cmd: {e}"))?;
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|_| anyhow::anyhow!("no reply from our own cmd queryable within 2 s"))?;
+    let sample = reply
+        .into_result()
+        .map_err(|e| anyhow::anyhow!("cmd query failed: {:?}", e.payload().to_bytes()))?;
+    Ok(wire::decode::<wire::CmdReply>(
+        &sample.payload().to_bytes(),
+    )?)
 }

@@ -11,6 +11,20 @@
 
 use agile_shared::kinematics::Joints;
 
+/// A waypoint the spline cannot follow within the joint limits.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("joint {joint} {what} {value:.2} above the limit {limit:.2} (rad/s or rad/s²)")]
+pub struct LimitExceeded {
+    /// Joint index 0..6 (base first).
+    pub joint: usize,
+    /// `speed` or `acceleration`.
+    pub what: &'static str,
+    /// What the waypoint needs.
+    pub value: f64,
+    /// The limit.
+    pub limit: f64,
+}
+
 /// Position, velocity and acceleration of the spline at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SplineSample {
@@ -60,13 +74,34 @@ impl SplineStream {
 
     /// Whether waypoint `p` keeps every joint within speed `v_max` and acceleration `a_max`.
     pub fn admissible(&self, p: &Joints, v_max: &Joints, a_max: &Joints) -> bool {
+        self.check(p, v_max, a_max).is_ok()
+    }
+
+    /// Like [`Self::admissible`], naming the first joint and limit a waypoint would exceed.
+    pub fn check(&self, p: &Joints, v_max: &Joints, a_max: &Joints) -> Result<(), LimitExceeded> {
         let t = self.segment_s;
         let [_, _, p2, p3] = self.window;
-        (0..6).all(|j| {
-            let d1 = p[j] - p3[j];
-            let d2 = p[j] - 2.0 * p3[j] + p2[j];
-            d1.abs() / t <= v_max[j] && d2.abs() / (t * t) <= a_max[j]
-        })
+        for j in 0..6 {
+            let v = (p[j] - p3[j]).abs() / t;
+            if v > v_max[j] {
+                return Err(LimitExceeded {
+                    joint: j,
+                    what: "speed",
+                    value: v,
+                    limit: v_max[j],
+                });
+            }
+            let a = (p[j] - 2.0 * p3[j] + p2[j]).abs() / (t * t);
+            if a > a_max[j] {
+                return Err(LimitExceeded {
+                    joint: j,
+                    what: "acceleration",
+                    value: a,
+                    limit: a_max[j],
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Advances time by `dt_s`, sliding the window at every knot crossed, and returns the sample.

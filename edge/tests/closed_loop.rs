@@ -14,10 +14,50 @@ use agile_sim::judge::Outcome;
 use agile_sim::pose::PartPose;
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer};
+use agile_sim::workpiece::Workpiece;
 use std::path::Path;
 use std::sync::Arc;
 
+fn catalog_part(name: &str) -> Workpiece {
+    did127(DID127_SEED)
+        .unwrap()
+        .into_iter()
+        .find(|p| p.part.name() == name)
+        .unwrap()
+        .part
+}
+
 fn episode(part_name: &str, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
+    run(&catalog_part(part_name), pose, cfg)
+}
+
+fn assert_outcome(r: &EpisodeReport, expected: Outcome) {
+    assert_eq!(
+        r.verdict.outcome, expected,
+        "{} (agent: {:?})",
+        r.verdict.reason, r.agent
+    );
+}
+
+fn phases_of(r: &EpisodeReport) -> Vec<(&'static str, &'static str)> {
+    r.events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::Phase { primitive, phase } => Some((*primitive, *phase)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A back-up easy part the pivot flip turns over (found with the episodes example, seed 2).
+const BACK_UP: PartPose = PartPose {
+    x_m: 0.415,
+    y_m: -0.022,
+    yaw_rad: 0.89,
+    face: Face::Back,
+};
+
+fn run(part: &Workpiece, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
     let model_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx");
     let model = AnchorModel::load(&model_path, SessionSettings::default()).unwrap();
     let mut stage = PerceptionStage::new(Perception::new(
@@ -25,12 +65,6 @@ fn episode(part_name: &str, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
         cell_camera(),
         cfg.perception.min_confidence,
     ));
-    let parts = did127(DID127_SEED).unwrap();
-    let part = &parts
-        .iter()
-        .find(|p| p.part.name() == part_name)
-        .unwrap()
-        .part;
     run_episode(
         &Episode {
             cfg,
@@ -54,26 +88,13 @@ fn a_front_up_easy_part_is_picked_and_placed_on_the_goal() {
         face: Face::Front,
     };
     let r = episode("did-032", pose, &cfg);
-    assert_eq!(
-        r.verdict.outcome,
-        Outcome::Success,
-        "{} (agent: {:?})",
-        r.verdict.reason,
-        r.agent
-    );
+    assert_outcome(&r, Outcome::Success);
     assert_eq!(r.agent, Some(Ok(())));
     assert_eq!(r.primitives, 1);
     let fp = r.log.final_pose.unwrap();
     assert!((fp.x_m - 0.45).hypot(fp.y_m) < 0.010);
     // Every phase of Primitive I ran, in order.
-    let phases: Vec<&str> = r
-        .events
-        .iter()
-        .filter_map(|(_, e)| match e {
-            TaskEvent::Phase { phase, .. } => Some(*phase),
-            _ => None,
-        })
-        .collect();
+    let phases: Vec<&str> = phases_of(&r).iter().map(|p| p.1).collect();
     assert_eq!(
         phases,
         ["approach", "descend", "grasp", "lift", "transfer", "lower", "release", "retreat"]
@@ -106,4 +127,50 @@ fn the_synchronous_mode_misses_deadlines_when_inference_is_slower_than_a_period(
         r.deadline_misses,
         r.frames
     );
+}
+
+#[test]
+fn a_back_up_easy_part_is_flipped_by_the_pivot_then_placed() {
+    let cfg = EdgeConfig::default();
+    let r = episode("did-032", BACK_UP, &cfg);
+    assert_outcome(&r, Outcome::Success);
+    assert_eq!(r.agent, Some(Ok(())));
+    // Primitive II's phases in order, then Primitive I's.
+    let phases = phases_of(&r);
+    let pivot: Vec<&str> = phases
+        .iter()
+        .take_while(|p| p.0 == "pivot_flip")
+        .map(|p| p.1)
+        .collect();
+    assert_eq!(
+        pivot,
+        [
+            "tangential_approach",
+            "tangential_descend",
+            "pivoting_grasp",
+            "leverage_rotation",
+            "release",
+            "retract",
+            "clear"
+        ]
+    );
+    assert_eq!(phases[pivot.len()], ("pick_place", "approach"));
+    assert_eq!(r.primitives, 2);
+    // The pivot held its contact: it slid less than the judge's tolerance.
+    assert!(
+        r.log.max_pivot_slide_m < agile_sim::judge::CRITERIA.pivot_slide_tol_m,
+        "{} m",
+        r.log.max_pivot_slide_m
+    );
+}
+
+#[test]
+fn a_pivot_on_a_slippery_table_is_judged_slip_not_success() {
+    // The same part, pose and frames, with table friction far below what the pivot needs: the
+    // camera cannot see friction, so the agent runs the same plan and the judge must catch it.
+    let mut def = catalog_part("did-032").def.clone();
+    def.friction_table = 0.05;
+    let slippery = Workpiece::new(def).unwrap();
+    let r = run(&slippery, BACK_UP, &EdgeConfig::default());
+    assert_outcome(&r, Outcome::Slip);
 }

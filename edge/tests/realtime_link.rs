@@ -234,6 +234,10 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         .iter()
         .any(|e| matches!(&e.event, EventKind::Phase { .. })));
 
+    // The gripper is not the operator's while a task runs.
+    let r = cmd(&s, &robot, Command::OpenGripper).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
+
     // E-stop: every state the controller stamps after the command was handled is stopped.
     let r = cmd(&s, &robot, Command::EStop).await;
     assert!(r.ok);
@@ -276,6 +280,8 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     })
     .await;
     assert!(st.iter().any(|m| m.mode == RobotMode::Idle));
+    let r = cmd(&s, &robot, Command::OpenGripper).await;
+    assert!(r.ok, "{}", r.detail);
 
     // SIGINT (Ctrl-C): a clean stop that withdraws the token.
     // SAFETY: kill(2) on our own child's pid; no memory is touched.

@@ -35,7 +35,7 @@ fn the_loop_runs_until_the_body_stops_it_and_reports_windows() {
     let mut body = Count(0, 25);
     let mut stats = PeriodStats::new(500.0);
     let mut windows = Vec::new();
-    run_deadline_loop(2_000_000, 1000, 10, &mut body, &mut stats, &mut |s| {
+    run_deadline_loop(2_000_000, 0, 1000, 10, &mut body, &mut stats, &mut |s| {
         windows.push(s)
     });
     assert_eq!(body.0, 25);
@@ -54,6 +54,6 @@ impl Cycle for Slow {
 #[test]
 fn overruns_are_counted_as_misses() {
     let mut stats = PeriodStats::new(1000.0);
-    run_deadline_loop(1_000_000, 5, 100, &mut Slow, &mut stats, &mut |_| {});
+    run_deadline_loop(1_000_000, 0, 5, 100, &mut Slow, &mut stats, &mut |_| {});
     assert_eq!(stats.summary(false).deadline_misses, 5);
 }

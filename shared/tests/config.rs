@@ -139,3 +139,14 @@ fn primitive_and_task_values_are_checked_naming_the_key() {
         assert!(msg.contains(key), "{text}: {msg}");
     }
 }
+
+#[test]
+fn a_spin_that_would_take_half_a_core_is_refused() {
+    let msg = edge_err("[control]\nspin_us = 6000.0\n");
+    assert!(msg.contains("control.spin_us"), "{msg}");
+    let msg = edge_err("[control]\nrate_hz = 500.0\nspin_us = 1500.0\n");
+    assert!(
+        msg.contains("control.spin_us") && msg.contains("half a core"),
+        "{msg}"
+    );
+}

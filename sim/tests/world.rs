@@ -58,6 +58,24 @@ fn a_part_let_go_on_its_edge_falls_back_before_the_balance_angle_and_over_after_
 }
 
 #[test]
+fn a_tilted_part_let_go_just_above_the_table_lands_on_its_edge_and_goes_over() {
+    // Held 3 mm up past its balance angle, it falls onto its lowest edge, then over it — not
+    // back flat as if it had been dropped level.
+    let part = bracket();
+    let up = Vector3::z();
+    let lifted = Translation3::new(0.0, 0.0, 0.003) * tilted(&part, 100f64.to_radians());
+    let s = release(&part, &lifted, &up);
+    assert!(s.toppled);
+    assert_eq!(s.pose.face, Face::Back);
+    let gap = lowest_corner(&part, &lifted).z;
+    assert!(gap > 0.001, "{gap}");
+    assert!((s.fall_m - gap).abs() < 1e-9, "{} vs {gap}", s.fall_m);
+    let short = Translation3::new(0.0, 0.0, 0.003) * tilted(&part, 30f64.to_radians());
+    let s = release(&part, &short, &up);
+    assert!(!s.toppled && s.pose.face == Face::Front);
+}
+
+#[test]
 fn a_part_let_go_in_the_air_is_recorded_as_falling_that_far() {
     let part = bracket();
     let iso = Translation3::new(0.0, 0.0, 0.05) * flat(Face::Back).isometry(part.thickness_m());

@@ -122,6 +122,15 @@ impl Controller {
         self.stopped = false;
     }
 
+    /// Opens the gripper fully (an operator freeing a part; the caller refuses it while a task
+    /// runs). A refusal ends any task as a backend fault.
+    pub fn open_gripper(&mut self, now_ns: u64, gripper: &mut dyn Gripper) {
+        let force = self.cfg.primitives.grip_force_n;
+        if let Err(e) = gripper.command(STROKE_MM, SPEED_MM_S.1, force) {
+            self.fail(now_ns, TaskFault::Backend(e.to_string()));
+        }
+    }
+
     /// Sets the goal of the tasks started from now on.
     pub fn set_goal(&mut self, goal_xy_m: [f64; 2]) {
         self.cfg.task.goal_xy_m = goal_xy_m;
@@ -256,17 +265,19 @@ impl Controller {
             match self.gate.check(&target, &last, self.period_s) {
                 Ok(q_wp) => {
                     let lim = &self.arm.limits;
-                    if self
+                    match self
                         .spline
-                        .admissible(&q_wp, &lim.max_speed_rad_s, &lim.max_accel_rad_s2)
+                        .check(&q_wp, &lim.max_speed_rad_s, &lim.max_accel_rad_s2)
                     {
-                        self.spline.set_next(q_wp);
-                        self.commanded = target;
-                    } else if let Some(t) = &mut self.task {
-                        t.fail(
-                            TaskFault::Backend("joint acceleration above the limit".into()),
-                            &mut emit,
-                        );
+                        Ok(()) => {
+                            self.spline.set_next(q_wp);
+                            self.commanded = target;
+                        }
+                        Err(e) => {
+                            if let Some(t) = &mut self.task {
+                                t.fail(TaskFault::JointLimit(e), &mut emit);
+                            }
+                        }
                     }
                 }
                 Err(f) => {

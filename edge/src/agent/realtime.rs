@@ -9,13 +9,16 @@
 //! - the simulated hardware (arm controller, gripper, physics) on a third thread, stepped along
 //!   the wall clock as a real controller would run beside us.
 //!
+//! With `control.synchronous` (the ablation) there is no perception thread: the control cycle
+//! captures and perceives every perception period itself and waits for it, as in virtual time.
+//!
 //! Telemetry (Zenoh, tokio) only ever reads the queues here: it can stall without the control
 //! stream noticing.
 
 use super::backend::{Arm, Camera, Gripper};
 use super::perception_stream::PerceptionStage;
 use super::sim::SimCell;
-use super::sync::StateHistory;
+use super::sync::{StateHistory, StateSample};
 use super::{Channels, Controller};
 use crate::servo::timing::{
     apply_realtime, monotonic_ns, run_deadline_loop, sleep_until_ns, Cycle, PeriodStats,
@@ -47,6 +50,8 @@ pub enum Request {
     Stop,
     /// Clear an e-stop (the flag is already lowered) and hold where the arm is.
     Reset,
+    /// Open the gripper (refused by the caller while a task runs).
+    OpenGripper,
 }
 
 /// Control-loop statistics of the latest window, as f64 bits in atomics: the control thread
@@ -214,15 +219,39 @@ pub struct AgentHandle {
     cell: SimCell,
 }
 
-struct ControlBody<A, G> {
+struct ControlBody<A, G, C> {
     ctrl: Controller,
     arm: A,
     gripper: G,
     shared: Arc<Shared>,
+    /// The synchronous mode (the ablation): perception runs inside the control cycle every
+    /// `every` cycles, and the cycle waits for it.
+    inline: Option<Inline<C>>,
+    k: u64,
 }
 
-impl<A: Arm, G: Gripper> Cycle for ControlBody<A, G> {
+struct Inline<C> {
+    perception: PerceptionLoop<C>,
+    every: u64,
+}
+
+impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
     fn cycle(&mut self, _deadline_ns: u64) -> bool {
+        if let Some(inline) = &mut self.inline {
+            if self.k.is_multiple_of(inline.every) {
+                // One loop: read the arm with the frame (the state soft sync pairs it with),
+                // then perceive, then control — late by the inference.
+                let t = monotonic_ns();
+                if let Ok(a) = self.arm.read() {
+                    inline
+                        .perception
+                        .history
+                        .push(StateSample::of_reading(t, &a));
+                }
+                inline.perception.frame(t, self.k / inline.every);
+            }
+        }
+        self.k += 1;
         // Stamped when read, on the clock the camera stamps frames with.
         let now = monotonic_ns();
         while let Some(r) = self.shared.requests.pop() {
@@ -237,6 +266,7 @@ impl<A: Arm, G: Gripper> Cycle for ControlBody<A, G> {
                         self.ctrl.reset(s.q);
                     }
                 }
+                Request::OpenGripper => self.ctrl.open_gripper(now, &mut self.gripper),
             }
         }
         self.ctrl.cycle(now, &mut self.arm, &mut self.gripper);
@@ -280,17 +310,43 @@ impl Agent {
             cell.run_clock(SIM_TICK_S, &sh.shutdown)
         })?;
 
+        let perception = PerceptionLoop {
+            stage,
+            camera: rig
+                .cell
+                .camera(rig.renderer.clone(), rig.look.clone(), rig.seed),
+            history: StateHistory::new(256, cfg.perception.sync_eps_ms),
+            shared: shared.clone(),
+            period_ns: (1e9 / cfg.perception.rate_hz).round() as u64,
+            jpeg_every: jpeg_divider(cfg.perception.rate_hz, cfg.telemetry.camera_jpeg_hz),
+            jpeg_quality: cfg.telemetry.jpeg_quality,
+            size: (camera.intrinsics.width, camera.intrinsics.height),
+        };
+        let (perception, inline) = if cfg.control.synchronous {
+            let every = (cfg.control.rate_hz / cfg.perception.rate_hz)
+                .round()
+                .max(1.0) as u64;
+            tracing::warn!(
+                "control.synchronous: perception runs inside the control loop (the ablation)"
+            );
+            (None, Some(Inline { perception, every }))
+        } else {
+            (Some(perception), None)
+        };
         let ctrl = Controller::new(cfg, UR5E, q0, shared.ch.clone());
         let (rate_hz, prio, cpu) = (
             cfg.control.rate_hz,
             cfg.control.realtime_priority,
             cfg.control.cpu_affinity,
         );
+        let spin_ns = (cfg.control.spin_us * 1000.0) as u64;
         let mut body = ControlBody {
             ctrl,
             arm: rig.cell.arm(),
             gripper: rig.cell.gripper(),
             shared: shared.clone(),
+            inline,
+            k: 0,
         };
         agent.spawn_thread("control", move || {
             let rt = apply_realtime(prio, cpu);
@@ -303,6 +359,7 @@ impl Agent {
             let sh = body.shared.clone();
             run_deadline_loop(
                 period_ns,
+                spin_ns,
                 u64::MAX,
                 window,
                 &mut body,
@@ -311,20 +368,9 @@ impl Agent {
             );
             *sh.control_total.lock().unwrap_or_else(|p| p.into_inner()) = Some(stats.total());
         })?;
-
-        let mut perception = PerceptionLoop {
-            stage,
-            camera: rig
-                .cell
-                .camera(rig.renderer.clone(), rig.look.clone(), rig.seed),
-            history: StateHistory::new(256, cfg.perception.sync_eps_ms),
-            shared: shared.clone(),
-            period_ns: (1e9 / cfg.perception.rate_hz).round() as u64,
-            jpeg_every: jpeg_divider(cfg.perception.rate_hz, cfg.telemetry.camera_jpeg_hz),
-            jpeg_quality: cfg.telemetry.jpeg_quality,
-            size: (camera.intrinsics.width, camera.intrinsics.height),
-        };
-        agent.spawn_thread("perception", move || perception.run())?;
+        if let Some(mut perception) = perception {
+            agent.spawn_thread("perception", move || perception.run())?;
+        }
         Ok(agent)
     }
 

@@ -30,6 +30,28 @@ pub struct StateSample {
     pub mode: RobotMode,
 }
 
+impl StateSample {
+    /// The sample of arm reading `a` taken at `stamp_ns`, for soft sync only (the synchronous
+    /// mode reads the arm with each frame): no command, gripper or mode is known there.
+    pub fn of_reading(stamp_ns: u64, a: &super::backend::ArmState) -> Self {
+        let tool = nalgebra::Translation3::new(0.0, 0.0, agile_shared::tool::TCP_OFFSET_M);
+        let tcp = agile_shared::kinematics::UR5E.fk(&a.q) * tool;
+        let q = tcp.rotation.quaternion();
+        Self {
+            stamp_ns,
+            q: a.q,
+            qd: a.qd,
+            tcp_m: tcp.translation.vector.into(),
+            tcp_quat: [q.w, q.i, q.j, q.k],
+            wrench: a.wrench,
+            q_cmd: a.q,
+            gripper_mm: 0.0,
+            gripper_object: false,
+            mode: RobotMode::Running,
+        }
+    }
+}
+
 /// The recent states, oldest first, bounded.
 #[derive(Debug, Clone)]
 pub struct StateHistory {

@@ -30,6 +30,9 @@ pub enum TaskFault {
     /// The safety gate refused a command.
     #[error("{0}")]
     Safety(#[from] Fault),
+    /// A commanded waypoint would exceed a joint's speed or acceleration.
+    #[error("joint_limit: {0}")]
+    JointLimit(crate::spline::LimitExceeded),
     /// The hardware refused or failed.
     #[error("backend: {0}")]
     Backend(String),
@@ -52,6 +55,7 @@ impl TaskFault {
             TaskFault::Primitive(PrimitiveFault::Timeout { .. }) => "timeout",
             TaskFault::Primitive(_) => "primitive",
             TaskFault::Safety(f) => f.code(),
+            TaskFault::JointLimit(_) => "joint_limit",
             TaskFault::Backend(_) => "backend",
             TaskFault::PartNotFound => "part_not_found",
             TaskFault::GaveUp(_) => "gave_up",

@@ -88,7 +88,6 @@ pub fn run_episode(
     let period_ns = (1e9 / cfg.control.rate_hz).round() as u64;
     let cam_period_ns = (1e9 / cfg.perception.rate_hz).round() as u64;
     let sync_mode = cfg.control.synchronous;
-    let tool = nalgebra::Translation3::new(0.0, 0.0, agile_shared::tool::TCP_OFFSET_M);
     let mut history = StateHistory::new(256, cfg.perception.sync_eps_ms);
     let log = cell.lock().episode_log();
     let mut report = EpisodeReport {
@@ -168,20 +167,7 @@ pub fn run_episode(
             // with the frame is the one soft sync pairs it with.
             drain(&mut history, &mut report);
             if let Ok(a) = arm.read() {
-                let tcp = UR5E.fk(&a.q) * tool;
-                let q = tcp.rotation.quaternion();
-                history.push(StateSample {
-                    stamp_ns: next,
-                    q: a.q,
-                    qd: a.qd,
-                    tcp_m: tcp.translation.vector.into(),
-                    tcp_quat: [q.w, q.i, q.j, q.k],
-                    wrench: a.wrench,
-                    q_cmd: a.q,
-                    gripper_mm: 0.0,
-                    gripper_object: false,
-                    mode: agile_shared::wire::RobotMode::Running,
-                });
+                history.push(StateSample::of_reading(next, &a));
             }
             if let Some((o, lat)) = perceive(next, &mut history, &mut report) {
                 advance(next + lat, &mut now_ns);

@@ -28,6 +28,9 @@ use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
 use zenoh::Session;
 
+/// A metrics window whose worst wake-up is later than this is logged (µs): the goal's limit.
+const LATE_WARN_US: f64 = 1000.0;
+
 /// How often the queues are drained (s): one control period at 50 Hz.
 const FLUSH_S: f64 = 0.02;
 
@@ -280,6 +283,14 @@ impl Link {
         let shared = self.handle.shared().clone();
         let now = crate::servo::timing::monotonic_ns();
         let control = shared.control.load();
+        if control.period_error_max_us > LATE_WARN_US {
+            tracing::warn!(
+                "control loop woke up to {:.0} µs late in the last second (p99 {:.0} µs, {} misses since start)",
+                control.period_error_max_us,
+                control.period_error_p99_us,
+                control.deadline_misses
+            );
+        }
         let perception = shared.take_perception_stats();
         let model_version = shared.model_version();
         let uptime_s = now.saturating_sub(shared.start_ns) as f64 / 1e9;
@@ -340,6 +351,16 @@ impl Link {
             Command::Reset => {
                 self.handle.reset();
                 (true, "e-stop cleared; holding".into())
+            }
+            Command::OpenGripper => {
+                if mode == Some(RobotMode::Running) {
+                    return (
+                        false,
+                        format!("busy: task {} is running; stop it first", self.task_id),
+                    );
+                }
+                self.handle.request(Request::OpenGripper);
+                (true, "opening the gripper".into())
             }
             Command::Stop => {
                 self.handle.request(Request::Stop);

@@ -8,7 +8,8 @@
 //!    footprint's far side, on the table) parallel to the tangent, lifting the rim over the
 //!    pivot until `pivot_overshoot` past the estimated balance angle — rotating about the
 //!    contact is the no-slip constraint `v_contact ≈ 0`;
-//! 4. retract: open, letting the part go over onto its front, and back off along the approach.
+//! 4. retract: open, letting the part go over onto its front, lift the fingers clear, and turn
+//!    upright above the part for the next look.
 
 use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine, Rotation};
 use super::pick_place::{RETARGET_GATE_M, RETARGET_TAU_S};
@@ -26,10 +27,18 @@ const PHASES: &[&str] = &[
     "leverage_rotation",
     "release",
     "retract",
+    "clear",
 ];
 
 /// Distance back along the approach axis the descent starts from (m).
 const STANDOFF_M: f64 = 0.06;
+/// The retract lifts the open fingers this far (m).
+const RETRACT_M: f64 = 0.06;
+/// The leverage rotation turns about a point this far beyond the perceived pivot (m). The
+/// footprint's far side is measured to about a pixel (~1 mm on the table); rotating about a
+/// point just outside the true edge lifts that edge by at most this·sin θ, where an axis inside
+/// it would press the far corner into the table.
+const PIVOT_MARGIN_M: f64 = 0.002;
 
 /// Primitive II.
 #[derive(Debug, Clone)]
@@ -54,21 +63,44 @@ impl PivotFlip {
         &self.plan
     }
 
-    /// TCP at the pinch: pad tips `pivot_inset` inside the rim, `tip_clearance` above the table
-    /// (at most half the part's height).
+    /// TCP at the pinch. The tilted pad's tip edge slopes across the part's thickness: its lowest
+    /// corner sits `tip_clearance` above the table (at most half the part's height), and the
+    /// point where that edge crosses the part's mid-plane — where the pads grip a prism — lies
+    /// `pivot_inset` inside the rim.
     pub fn grasp_tcp(&self) -> Isometry3<f64> {
         let p = &self.plan;
-        let a = p.grasp.rotation * Vector3::z();
-        // The tilted pad's lowest corner sits `tip_clearance` above the table.
-        let x = p.grasp.rotation * Vector3::x();
-        let tip_z =
-            self.cfg.tip_clearance_m.min(p.part_height_m / 2.0) + PAD_HALF_WIDTH_M * x.z.abs();
-        let tip = p.rim + p.inward * self.cfg.pivot_inset_m;
-        let tip = Vector3::new(tip.x, tip.y, tip_z);
         let mut g = p.grasp;
         g.rotation = nearest_flip(&g.rotation, &self.reference);
+        let a = g.rotation * Vector3::z();
+        let x = g.rotation * Vector3::x();
+        let lowest_z = self.cfg.tip_clearance_m.min(p.part_height_m / 2.0);
+        let tip_z = lowest_z + PAD_HALF_WIDTH_M * x.z.abs();
+        // Where along the tip edge (m from its middle, along x) the mid-plane is crossed.
+        let s_mid = if x.z.abs() > 1e-6 {
+            ((p.part_height_m / 2.0 - tip_z) / x.z).clamp(-PAD_HALF_WIDTH_M, PAD_HALF_WIDTH_M)
+        } else {
+            0.0
+        };
+        let x_h = Vector3::new(x.x, x.y, 0.0);
+        let grip = p.rim + p.inward * self.cfg.pivot_inset_m;
+        let tip = Vector3::new(grip.x, grip.y, 0.0) - x_h * s_mid + Vector3::z() * tip_z;
         g.translation = Translation3::from(tip - a * PAD_HALF_LENGTH_M);
         g
+    }
+
+    /// The TCP upright (approach straight down, closing along the tangent) `hover` above the
+    /// part's visible centroid.
+    fn clear_pose(&self) -> Isometry3<f64> {
+        let g = self.grasp_tcp();
+        let a = g.rotation * Vector3::z();
+        let upright = UnitQuaternion::rotation_between(&a, &-Vector3::z())
+            .unwrap_or_else(UnitQuaternion::identity)
+            * g.rotation;
+        let c = self.plan.centroid;
+        Isometry3::from_parts(
+            Translation3::new(c.x, c.y, self.plan.part_height_m + self.cfg.hover_m),
+            upright,
+        )
     }
 
     fn standoff(&self) -> Isometry3<f64> {
@@ -125,7 +157,7 @@ impl Phases for PivotFlip {
                 let axis = Unit::new_normalize(Vector3::z().cross(&p.inward));
                 Ok(Action::Move(Path::Rotation(Rotation::new(
                     *from,
-                    p.pivot,
+                    p.pivot + p.inward * PIVOT_MARGIN_M,
                     axis,
                     self.rotation_rad(),
                     Limits {
@@ -135,10 +167,20 @@ impl Phases for PivotFlip {
                 )?)))
             }
             "release" => Ok(Action::Grip(GripperCmd::Open)),
+            "retract" => {
+                // Straight up: the part went over (or back) away from the open fingers, and
+                // backing off along the now near-horizontal approach axis can stretch the arm
+                // toward its elbow singularity.
+                line(Translation3::new(0.0, 0.0, RETRACT_M) * from, slow)
+            }
             _ => {
-                let a = from.rotation * Vector3::z();
-                let back = Translation3::from(-a * 0.04 + Vector3::z() * 0.04) * from;
-                line(back, slow)
+                // Upright again above the part, turning in free space at half the acceleration:
+                // the next primitive starts from a well-conditioned pose, as Primitive I ends.
+                let gentle = Limits {
+                    speed: self.cfg.speed_m_s,
+                    accel: self.cfg.accel_m_s2 / 2.0,
+                };
+                line(self.clear_pose(), gentle)
             }
         }
     }

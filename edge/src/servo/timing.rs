@@ -206,12 +206,39 @@ pub trait Cycle {
     fn cycle(&mut self, deadline_ns: u64) -> bool;
 }
 
-/// Runs `body` every `period_ns` on absolute deadlines until it returns `false` or `max_cycles`
-/// have run. A cycle that ends past the next deadline is a miss; the loop then skips to the next
+/// Sleeps until `spin_ns` before `t_ns`, then spins on the clock until `t_ns`: the kernel's
+/// timer wake-up latency (tens of µs on a VM) is paid before the deadline instead of after it.
+pub fn wait_until_ns(t_ns: u64, spin_ns: u64) {
+    if spin_ns > 0 {
+        sleep_until_ns(t_ns.saturating_sub(spin_ns));
+        while monotonic_ns() < t_ns {
+            std::hint::spin_loop();
+        }
+    } else {
+        sleep_until_ns(t_ns);
+    }
+}
+
+/// Locks the process's pages in memory (`mlockall`, current and future), so the control thread
+/// never waits on a page fault.
+pub fn lock_memory() -> Result<(), String> {
+    // SAFETY: mlockall takes flags only and touches no Rust-visible memory.
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("mlockall: {}", std::io::Error::last_os_error()))
+    }
+}
+
+/// Runs `body` every `period_ns` on absolute deadlines (each waited for with
+/// [`wait_until_ns`], spinning the last `spin_ns`) until it returns `false` or `max_cycles` have
+/// run. A cycle that ends past the next deadline is a miss; the loop then skips to the next
 /// deadline still ahead instead of bursting to catch up. `on_window` gets a summary every
 /// `window` cycles.
 pub fn run_deadline_loop(
     period_ns: u64,
+    spin_ns: u64,
     max_cycles: u64,
     window: u64,
     body: &mut dyn Cycle,
@@ -220,7 +247,7 @@ pub fn run_deadline_loop(
 ) {
     let mut deadline = monotonic_ns() + period_ns;
     for k in 0..max_cycles {
-        sleep_until_ns(deadline);
+        wait_until_ns(deadline, spin_ns);
         let woke = monotonic_ns();
         let go_on = body.cycle(deadline);
         let done = monotonic_ns();

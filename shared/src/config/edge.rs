@@ -65,6 +65,11 @@ pub struct ControlConfig {
     pub realtime_priority: Option<u8>,
     /// CPU to pin the loop thread to.
     pub cpu_affinity: Option<usize>,
+    /// Spin on the clock this long before each deadline instead of sleeping through it (µs),
+    /// 0..=5000: trades that much CPU per cycle for wake-ups on time.
+    pub spin_us: f64,
+    /// Lock the process's memory (`mlockall`) so the loop never waits on a page fault.
+    pub lock_memory: bool,
     /// Run perception and control in one loop (the ablation), instead of two streams.
     pub synchronous: bool,
 }
@@ -77,6 +82,8 @@ impl Default for ControlConfig {
             servo_gain: 300.0,
             realtime_priority: None,
             cpu_affinity: None,
+            spin_us: 200.0,
+            lock_memory: true,
             synchronous: false,
         }
     }
@@ -249,6 +256,16 @@ impl EdgeConfig {
         in_range("control.rate_hz", c.rate_hz, 1.0, 500.0)?;
         in_range("control.servo_lookahead_s", c.servo_lookahead_s, 0.03, 0.2)?;
         in_range("control.servo_gain", c.servo_gain, 100.0, 2000.0)?;
+        in_range("control.spin_us", c.spin_us, 0.0, 5000.0)?;
+        if c.spin_us * 1e-6 * c.rate_hz > 0.5 {
+            return Err(Invalid::new(
+                "control.spin_us",
+                format!(
+                    "spinning {} µs per cycle at {} Hz would take over half a core",
+                    c.spin_us, c.rate_hz
+                ),
+            ));
+        }
         if let Some(p) = c.realtime_priority {
             in_range("control.realtime_priority", f64::from(p), 1.0, 99.0)?;
         }

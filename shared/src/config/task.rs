@@ -40,7 +40,7 @@ impl Default for PrimitivesConfig {
             grip_force_n: 100.0,
             pre_tilt_deg: 25.0,
             pivot_inset_m: 0.008,
-            pivot_overshoot_deg: 15.0,
+            pivot_overshoot_deg: 5.0,
             pivot_speed_rad_s: 0.6,
             tip_clearance_m: 0.003,
         }

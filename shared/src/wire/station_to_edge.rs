@@ -24,6 +24,9 @@ pub enum Command {
     EStop,
     /// Clear a stop and return to idle.
     Reset,
+    /// Open the gripper, letting go of what it holds (an operator freeing a part after a failed
+    /// task). Refused while a task runs.
+    OpenGripper,
 }
 
 /// Request of the `cmd` queryable.

@@ -1,7 +1,9 @@
 //! Where a released part comes to rest.
 //!
-//! A part let go in the air falls flat under its centre of mass onto the face nearer the table
-//! (the drop height is recorded for the judge). A part let go while one edge touches the table
+//! A part let go lying (nearly) flat is set down flat. A tilted part let go in the air falls in
+//! pure translation — released from rest it has no spin — until its lowest corner meets the
+//! table (the drop height is recorded for the judge), and from then on behaves like a part let
+//! go while that edge touches the table (impact bounce is not modelled). Touching at an edge, it
 //! rotates about that edge: back onto the face it lay on when the centre of mass is on the grasp
 //! side of the edge, over onto the other face when the centre of mass has passed above the edge
 //! (then about the second edge, one thickness further, as in [`crate::contact::topple_over_pivot`]).
@@ -92,13 +94,17 @@ pub fn release(part: &Workpiece, iso: &Isometry3<f64>, up: &Vector3<f64>) -> Set
         fall_m,
         toppled,
     };
-    if low.z > CONTACT_TOL_M || up_w.z.abs() > (1.0f64).to_radians().cos() {
-        // Falls (or is set down) flat: the face nearer up stays up, centred where it was.
+    if up_w.z.abs() > (1.0f64).to_radians().cos() {
+        // Set down (or dropped) flat: the face nearer up stays up, centred where it was.
         let target = if up_w.z >= 0.0 { z } else { -z };
         let com = iso * Point3::from(com_m(part));
         let flat = turn_about(iso, &up_w, &target, &com);
         return flat_on(flat, low.z.max(0.0), false);
     }
+    let fall_m = if low.z > CONTACT_TOL_M { low.z } else { 0.0 };
+    // Falls straight down onto its lowest corner.
+    let iso = &(Translation3::new(0.0, 0.0, -fall_m) * iso);
+    let low = Point3::new(low.x, low.y, low.z - fall_m);
     // Touching at an edge: which side of it is the centre of mass?
     let e = Vector3::new(up_w.x, up_w.y, 0.0);
     let e = if e.norm() > 1e-9 {
@@ -108,11 +114,11 @@ pub fn release(part: &Workpiece, iso: &Isometry3<f64>, up: &Vector3<f64>) -> Set
     };
     let com = iso * Point3::from(com_m(part));
     if (com - low).dot(&e) <= 0.0 {
-        flat_on(turn_about(iso, &up_w, &z, &low), 0.0, false)
+        flat_on(turn_about(iso, &up_w, &z, &low), fall_m, false)
     } else {
         let over = turn_about(iso, &up_w, &(-z), &low);
         let shifted = Translation3::from(e * t) * over;
-        flat_on(shifted, 0.0, true)
+        flat_on(shifted, fall_m, true)
     }
 }
 
