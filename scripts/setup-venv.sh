@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # A project-local Python venv (.venv) with the independent checkers the tests use:
-# onnx (checker for our exported models). Idempotent.
+# onnx (checker for our exported models), mcap (reader for our session files). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}

@@ -1,4 +1,5 @@
-//! agile-station: the workstation library (anchor model training and export today; recorder,
-//! visualizer, registry and deployment as they land).
+//! agile-station: the workstation library (anchor model training and export, the MCAP session
+//! recorder; the Zenoh service, visualizer, registry and deployment as they land).
 
 pub mod model;
+pub mod recorder;

@@ -1,0 +1,405 @@
+//! One robot session as an MCAP file: every message the edge published, as it arrived.
+//!
+//! - Channels are JSON with jsonschema schemas ([`schemas`]): the wire messages on their own
+//!   channels (`agile.State`, `agile.Anchor`, `agile.Event`, `agile.Metrics`,
+//!   `agile.CameraFrameMeta`), plus Foxglove well-known views derived from them —
+//!   `foxglove.FrameTransform` (base → tcp), `foxglove.CompressedImage` (the JPEG), `foxglove.Log`
+//!   (events) — so Foxglove opens the file with a 3-D view, images and a log.
+//! - `log_time` is when the station received a message, `publish_time` the edge's `stamp_ns`;
+//!   MCAP sequence numbers count per channel from 1.
+//! - Gaps in the edge's per-topic `seq` are counted and written into the file's metadata
+//!   (`agile.session`) when it is closed.
+//! - zstd chunks close at `chunk_bytes` or every `flush_ms` of receive time, whichever comes
+//!   first, and are flushed to the OS then: a crash loses at most about `flush_ms`.
+
+pub mod schemas;
+
+use agile_shared::config::RecorderConfig;
+use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::wire::{
+    self, AnchorMsg, CameraFrameMeta, EventMsg, Level, MetricsMsg, StateMsg, WireMessage,
+};
+use base64::Engine;
+use schemas::ChannelSchema;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Name of the metadata record written when a session closes.
+pub const SESSION_METADATA: &str = "agile.session";
+
+/// How chunks are cut.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RecorderOptions {
+    /// Close a chunk after this many uncompressed bytes.
+    pub chunk_bytes: u64,
+    /// Close a chunk at least this often (ms of receive time).
+    pub flush_ms: u64,
+}
+
+impl From<&RecorderConfig> for RecorderOptions {
+    fn from(c: &RecorderConfig) -> Self {
+        Self {
+            chunk_bytes: c.chunk_bytes,
+            flush_ms: c.flush_ms,
+        }
+    }
+}
+
+/// Why a session file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The file could not be created.
+    #[error("creating session file {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed (disk full, I/O error).
+    #[error("writing session file {path}: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What the writer said.
+        source: mcap::McapError,
+    },
+}
+
+/// Why one message was not recorded (the session goes on).
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The payload is not a valid message of its topic.
+    #[error("dropping a malformed {topic} message: {detail}")]
+    Malformed {
+        /// The topic suffix.
+        topic: &'static str,
+        /// What the codec said.
+        detail: String,
+    },
+    /// Writing failed.
+    #[error(transparent)]
+    Write(#[from] RecorderError),
+}
+
+/// What a closed session holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SessionSummary {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages written, per MCAP topic.
+    pub messages: BTreeMap<String, u64>,
+    /// Messages missing from the edge's sequence, per wire topic.
+    pub gaps: BTreeMap<&'static str, u64>,
+    /// Malformed messages dropped.
+    pub rejected: u64,
+}
+
+/// The channels of one session, by role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Channel {
+    State,
+    Tcp,
+    Anchor,
+    CameraMeta,
+    CameraImage,
+    Event,
+    Log,
+    Metrics,
+}
+
+impl Channel {
+    const ALL: [Channel; 8] = [
+        Channel::State,
+        Channel::Tcp,
+        Channel::Anchor,
+        Channel::CameraMeta,
+        Channel::CameraImage,
+        Channel::Event,
+        Channel::Log,
+        Channel::Metrics,
+    ];
+
+    fn suffix(self) -> &'static str {
+        match self {
+            Channel::State => "state",
+            Channel::Tcp => "tcp",
+            Channel::Anchor => "anchor",
+            Channel::CameraMeta => "camera/meta",
+            Channel::CameraImage => "camera/color",
+            Channel::Event => "event",
+            Channel::Log => "log",
+            Channel::Metrics => "metrics",
+        }
+    }
+
+    fn schema(self) -> ChannelSchema {
+        match self {
+            Channel::State => schemas::state(),
+            Channel::Tcp => schemas::frame_transform(),
+            Channel::Anchor => schemas::anchor(),
+            Channel::CameraMeta => schemas::camera_meta(),
+            Channel::CameraImage => schemas::compressed_image(),
+            Channel::Event => schemas::event(),
+            Channel::Log => schemas::log(),
+            Channel::Metrics => schemas::metrics(),
+        }
+    }
+}
+
+/// An open session file.
+pub struct SessionWriter {
+    path: PathBuf,
+    robot: RobotId,
+    mcap: mcap::Writer<BufWriter<File>>,
+    ids: BTreeMap<Channel, u16>,
+    topics: BTreeMap<u16, String>,
+    seq: BTreeMap<u16, u32>,
+    counts: BTreeMap<String, u64>,
+    last_edge_seq: BTreeMap<&'static str, u64>,
+    gaps: BTreeMap<&'static str, u64>,
+    rejected: u64,
+    flush_ns: u64,
+    last_flush_ns: Option<u64>,
+}
+
+fn foxglove_time(ns: u64) -> serde_json::Value {
+    json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
+}
+
+impl SessionWriter {
+    /// Creates `path` for `robot`'s session (an existing file is replaced).
+    pub fn create(
+        path: &Path,
+        robot: RobotId,
+        opts: RecorderOptions,
+    ) -> Result<Self, RecorderError> {
+        let file = File::create(path).map_err(|source| RecorderError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mcap_err = |source| RecorderError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut mcap = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(opts.chunk_bytes))
+            .profile("")
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        let mut ids = BTreeMap::new();
+        let mut topics = BTreeMap::new();
+        for ch in Channel::ALL {
+            let s = ch.schema();
+            let data = s.schema.to_string();
+            let schema_id = mcap
+                .add_schema(s.name, "jsonschema", data.as_bytes())
+                .map_err(mcap_err)?;
+            let topic = format!("/robot/{robot}/{}", ch.suffix());
+            let id = mcap
+                .add_channel(schema_id, &topic, "json", &BTreeMap::new())
+                .map_err(mcap_err)?;
+            ids.insert(ch, id);
+            topics.insert(id, topic);
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            robot,
+            mcap,
+            ids,
+            topics,
+            seq: BTreeMap::new(),
+            counts: BTreeMap::new(),
+            last_edge_seq: BTreeMap::new(),
+            gaps: BTreeMap::new(),
+            rejected: 0,
+            flush_ns: opts.flush_ms * 1_000_000,
+            last_flush_ns: None,
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> RecorderError {
+        RecorderError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn write(
+        &mut self,
+        ch: Channel,
+        data: &[u8],
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), RecorderError> {
+        let id = self.ids[&ch];
+        let seq = self.seq.entry(id).or_insert(0);
+        *seq += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: *seq,
+            log_time,
+            publish_time,
+        };
+        self.mcap
+            .write_to_known_channel(&header, data)
+            .map_err(|e| self.mcap_err(e))?;
+        *self.counts.entry(self.topics[&id].clone()).or_insert(0) += 1;
+        Ok(())
+    }
+
+    fn decode<T: WireMessage>(&mut self, bytes: &[u8]) -> Result<T, RecordError> {
+        wire::decode::<T>(bytes).map_err(|e| {
+            self.rejected += 1;
+            RecordError::Malformed {
+                topic: T::NAME,
+                detail: e.to_string(),
+            }
+        })
+    }
+
+    /// Counts what is missing between the previous `seq` of `topic` and this one. A sequence
+    /// that goes back is an edge restart: counting starts again.
+    fn track(&mut self, topic: &'static str, seq: u64) {
+        if let Some(&last) = self.last_edge_seq.get(topic) {
+            if seq > last + 1 {
+                *self.gaps.entry(topic).or_insert(0) += seq - last - 1;
+            }
+        }
+        self.last_edge_seq.insert(topic, seq);
+    }
+
+    /// Records one sample of `topic` received at `log_time_ns` (ns since the epoch). Camera
+    /// frames carry the JPEG as `payload` and their metadata as `attachment`. Topics that are
+    /// not telemetry (queries, liveliness) are ignored.
+    pub fn record(
+        &mut self,
+        topic: Topic,
+        payload: &[u8],
+        attachment: Option<&[u8]>,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        match topic {
+            Topic::State => {
+                let m: StateMsg = self.decode(payload)?;
+                self.track("state", m.header.seq);
+                let t = m.header.stamp_ns;
+                self.write(Channel::State, payload, log_time_ns, t)?;
+                let [x, y, z] = m.tcp.position_m;
+                let [qx, qy, qz, qw] = m.tcp.orientation_xyzw;
+                let tf = json!({
+                    "timestamp": foxglove_time(t),
+                    "parent_frame_id": "base",
+                    "child_frame_id": "tcp",
+                    "translation": {"x": x, "y": y, "z": z},
+                    "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+                });
+                self.write(Channel::Tcp, tf.to_string().as_bytes(), log_time_ns, t)?;
+            }
+            Topic::Anchor => {
+                let m: AnchorMsg = self.decode(payload)?;
+                self.track("anchor", m.header.seq);
+                self.write(Channel::Anchor, payload, log_time_ns, m.header.stamp_ns)?;
+            }
+            Topic::CameraColor => {
+                let Some(att) = attachment else {
+                    self.rejected += 1;
+                    return Err(RecordError::Malformed {
+                        topic: CameraFrameMeta::NAME,
+                        detail: "a camera frame without its metadata attachment".into(),
+                    });
+                };
+                let m: CameraFrameMeta = self.decode(att)?;
+                self.track("camera/color", m.header.seq);
+                let t = m.header.stamp_ns;
+                self.write(Channel::CameraMeta, att, log_time_ns, t)?;
+                let img = json!({
+                    "timestamp": foxglove_time(t),
+                    "frame_id": "camera",
+                    "data": base64::engine::general_purpose::STANDARD.encode(payload),
+                    "format": m.encoding,
+                });
+                self.write(
+                    Channel::CameraImage,
+                    img.to_string().as_bytes(),
+                    log_time_ns,
+                    t,
+                )?;
+            }
+            Topic::Event => {
+                let m: EventMsg = self.decode(payload)?;
+                self.track("event", m.header.seq);
+                let t = m.header.stamp_ns;
+                self.write(Channel::Event, payload, log_time_ns, t)?;
+                let level = match m.level {
+                    Level::Info => 2,
+                    Level::Warn => 3,
+                    Level::Error => 4,
+                };
+                let message = serde_json::to_string(&m.event).unwrap_or_default();
+                let line = json!({
+                    "timestamp": foxglove_time(t),
+                    "level": level,
+                    "message": message,
+                    "name": format!("agile/robot/{}", self.robot),
+                    "file": "",
+                    "line": 0,
+                });
+                self.write(Channel::Log, line.to_string().as_bytes(), log_time_ns, t)?;
+            }
+            Topic::Metrics => {
+                let m: MetricsMsg = self.decode(payload)?;
+                self.track("metrics", m.header.seq);
+                self.write(Channel::Metrics, payload, log_time_ns, m.header.stamp_ns)?;
+            }
+            Topic::Alive | Topic::Model | Topic::Cmd => return Ok(()),
+        }
+        let due = self
+            .last_flush_ns
+            .is_none_or(|last| log_time_ns.saturating_sub(last) >= self.flush_ns);
+        if due {
+            self.mcap.flush().map_err(|e| self.mcap_err(e))?;
+            self.last_flush_ns = Some(log_time_ns);
+        }
+        Ok(())
+    }
+
+    /// Messages missing from the edge's sequences so far, per wire topic.
+    pub fn gaps(&self) -> &BTreeMap<&'static str, u64> {
+        &self.gaps
+    }
+
+    /// Writes the session metadata and the summary, and closes the file.
+    pub fn finish(mut self) -> Result<SessionSummary, RecorderError> {
+        let mut md = BTreeMap::new();
+        md.insert("robot".to_string(), self.robot.to_string());
+        md.insert("rejected".to_string(), self.rejected.to_string());
+        for t in ["state", "anchor", "camera/color", "event", "metrics"] {
+            let g = self.gaps.get(t).copied().unwrap_or(0);
+            md.insert(format!("gaps.{t}"), g.to_string());
+        }
+        let metadata = mcap::records::Metadata {
+            name: SESSION_METADATA.to_string(),
+            metadata: md,
+        };
+        self.mcap
+            .write_metadata(&metadata)
+            .map_err(|e| self.mcap_err(e))?;
+        self.mcap.finish().map_err(|e| self.mcap_err(e))?;
+        Ok(SessionSummary {
+            path: self.path.clone(),
+            messages: std::mem::take(&mut self.counts),
+            gaps: std::mem::take(&mut self.gaps),
+            rejected: self.rejected,
+        })
+    }
+}

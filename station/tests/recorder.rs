@@ -1,0 +1,309 @@
+//! The session recorder writes an MCAP file the mcap reader takes apart again: channels with
+//! jsonschema schemas (Foxglove's where they fit), every message with both times and per-channel
+//! sequence numbers, the edge's sequence gaps in the metadata — and a file whose writer died
+//! without closing it still reads up to its last flush.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::wire::{
+    self, AnchorMsg, CameraFrameMeta, ControlStats, EventKind, EventMsg, GripperState, Header,
+    Level, MetricsMsg, PerceptionStats, Pose, RobotMode, StateMsg, WireMessage, Wrench,
+};
+use agile_station::recorder::{RecordError, RecorderOptions, SessionWriter, SESSION_METADATA};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+const T0: u64 = 1_800_000_000_000_000_000;
+const MS: u64 = 1_000_000;
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("agile-rec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn header<T: WireMessage>(seq: u64, stamp_ns: u64) -> Header {
+    Header {
+        schema: T::SCHEMA,
+        stamp_ns,
+        seq,
+    }
+}
+
+fn state(seq: u64, t: u64) -> Vec<u8> {
+    wire::encode(&StateMsg {
+        header: header::<StateMsg>(seq, t),
+        q_rad: [0.1; 6],
+        qd_rad_s: [0.0; 6],
+        q_cmd_rad: [0.1; 6],
+        tcp: Pose {
+            position_m: [0.4, 0.0, 0.2],
+            orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+        },
+        wrench: Wrench::default(),
+        gripper: GripperState {
+            width_mm: 85.0,
+            force_n: 0.0,
+            object_detected: false,
+        },
+        mode: RobotMode::Running,
+    })
+    .unwrap()
+}
+
+/// Records `secs` of a session: state at 50 Hz (seq 40..=42 lost on the way), anchors at
+/// 10 Hz, a JPEG frame and an event every 500 ms, metrics at 1 Hz. Returns the messages written
+/// per wire topic.
+fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
+    let mut sent = BTreeMap::new();
+    let mut count = |t| *sent.entry(t).or_insert(0u64) += 1;
+    for k in 0..secs * 50 {
+        let t = T0 + k * 20 * MS;
+        let recv = t + 3 * MS;
+        if !(40..=42).contains(&k) {
+            w.record(Topic::State, &state(k, t), None, recv).unwrap();
+            count("state");
+        }
+        if k % 5 == 0 {
+            let a = AnchorMsg {
+                header: header::<AnchorMsg>(k / 5, t),
+                detection: None,
+                t_inf_us: 1800,
+                model_version: "anchor-base-1".into(),
+            };
+            w.record(Topic::Anchor, &wire::encode(&a).unwrap(), None, recv)
+                .unwrap();
+            count("anchor");
+        }
+        if k % 25 == 0 {
+            let meta = CameraFrameMeta {
+                header: header::<CameraFrameMeta>(k / 25, t),
+                width: 640,
+                height: 480,
+                encoding: "jpeg".into(),
+                intrinsics: [600.0, 600.0, 320.0, 240.0],
+            };
+            let jpeg = [0xFF, 0xD8, 0xFF, 0xE0, 1, 2, 3, 0xFF, 0xD9];
+            w.record(
+                Topic::CameraColor,
+                &jpeg,
+                Some(&wire::encode(&meta).unwrap()),
+                recv,
+            )
+            .unwrap();
+            count("camera/color");
+            let e = EventMsg {
+                header: header::<EventMsg>(k / 25, t),
+                level: Level::Info,
+                event: EventKind::Phase {
+                    task_id: 1,
+                    primitive: "pick_place".into(),
+                    phase: "approach".into(),
+                },
+            };
+            w.record(Topic::Event, &wire::encode(&e).unwrap(), None, recv)
+                .unwrap();
+            count("event");
+        }
+        if k % 50 == 49 {
+            let m = MetricsMsg {
+                header: header::<MetricsMsg>(k / 50, t),
+                control: ControlStats {
+                    rate_hz: 50.0,
+                    period_error_p50_us: 1.0,
+                    period_error_p99_us: 2.0,
+                    period_error_max_us: 30.0,
+                    deadline_misses: 0,
+                    cycles: k + 1,
+                },
+                perception: PerceptionStats {
+                    t_inf_p50_ms: 1.8,
+                    t_inf_p99_ms: 2.9,
+                    frames: k / 5,
+                    sync_rejections: 0,
+                },
+                model_version: "anchor-base-1".into(),
+                uptime_s: (k + 1) as f64 * 0.02,
+            };
+            w.record(Topic::Metrics, &wire::encode(&m).unwrap(), None, recv)
+                .unwrap();
+            count("metrics");
+        }
+    }
+    sent
+}
+
+fn opts() -> RecorderOptions {
+    RecorderOptions {
+        chunk_bytes: 64 * 1024,
+        flush_ms: 1000,
+    }
+}
+
+#[test]
+fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
+    let path = tmp("session.mcap");
+    let robot = RobotId::new("cell-1").unwrap();
+    let mut w = SessionWriter::create(&path, robot, opts()).unwrap();
+    let sent = record(&mut w, 3);
+    // A malformed message is refused, counted, and the session goes on.
+    let bad = w.record(Topic::State, b"{\"seq\": \"x\"}", None, T0);
+    assert!(matches!(
+        bad,
+        Err(RecordError::Malformed { topic: "state", .. })
+    ));
+    let summary = w.finish().unwrap();
+    assert_eq!(summary.rejected, 1);
+    assert_eq!(summary.gaps.get("state"), Some(&3));
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut per_topic: BTreeMap<String, Vec<mcap::Message>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        per_topic
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(m);
+    }
+    let expect = [
+        ("state", "agile.State", sent["state"]),
+        ("tcp", "foxglove.FrameTransform", sent["state"]),
+        ("anchor", "agile.Anchor", sent["anchor"]),
+        ("camera/meta", "agile.CameraFrameMeta", sent["camera/color"]),
+        (
+            "camera/color",
+            "foxglove.CompressedImage",
+            sent["camera/color"],
+        ),
+        ("event", "agile.Event", sent["event"]),
+        ("log", "foxglove.Log", sent["event"]),
+        ("metrics", "agile.Metrics", sent["metrics"]),
+    ];
+    for (suffix, schema, n) in expect {
+        let topic = format!("/robot/cell-1/{suffix}");
+        let msgs = per_topic
+            .get(&topic)
+            .unwrap_or_else(|| panic!("no {topic}"));
+        assert_eq!(msgs.len() as u64, n, "{topic}");
+        assert_eq!(summary.messages[&topic], n, "{topic}");
+        let ch = &msgs[0].channel;
+        assert_eq!(ch.message_encoding, "json");
+        let s = ch.schema.as_ref().unwrap();
+        assert_eq!(
+            (s.name.as_str(), s.encoding.as_str()),
+            (schema, "jsonschema")
+        );
+        let _: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
+        for (i, m) in msgs.iter().enumerate() {
+            assert_eq!(m.sequence, i as u32 + 1, "{topic}: per-channel sequence");
+            // Received 3 ms after the edge stamped it.
+            assert_eq!(m.log_time, m.publish_time + 3 * MS, "{topic}");
+            let _: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        }
+    }
+    // The derived Foxglove views carry what their sources said.
+    let tf: serde_json::Value =
+        serde_json::from_slice(&per_topic["/robot/cell-1/tcp"][0].data).unwrap();
+    assert_eq!(tf["parent_frame_id"], "base");
+    assert_eq!(tf["translation"]["x"], 0.4);
+    assert_eq!(tf["timestamp"]["sec"], T0 / 1_000_000_000);
+    let img: serde_json::Value =
+        serde_json::from_slice(&per_topic["/robot/cell-1/camera/color"][0].data).unwrap();
+    assert_eq!(img["format"], "jpeg");
+    assert_eq!(img["data"], "/9j/4AECA//Z");
+    let log: serde_json::Value =
+        serde_json::from_slice(&per_topic["/robot/cell-1/log"][0].data).unwrap();
+    assert_eq!(log["level"], 2);
+
+    // The session metadata.
+    let md = mcap::read::LinearReader::new(&bytes)
+        .unwrap()
+        .filter_map(|r| match r.unwrap() {
+            mcap::records::Record::Metadata(m) if m.name == SESSION_METADATA => Some(m),
+            _ => None,
+        })
+        .next()
+        .expect("the session metadata record");
+    assert_eq!(md.metadata["robot"], "cell-1");
+    assert_eq!(md.metadata["gaps.state"], "3");
+    assert_eq!(md.metadata["gaps.anchor"], "0");
+    assert_eq!(md.metadata["rejected"], "1");
+}
+
+#[test]
+fn a_session_whose_writer_died_reads_up_to_its_last_flush() {
+    let path = tmp("crashed.mcap");
+    let robot = RobotId::new("cell-1").unwrap();
+    let mut w = SessionWriter::create(&path, robot, opts()).unwrap();
+    let sent = record(&mut w, 5);
+    // The process dies here: no finish, no footer, nothing after the last flush.
+    std::mem::forget(w);
+    let bytes = std::fs::read(&path).unwrap();
+    let mut states = 0u64;
+    let mut last_log_time = 0;
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap();
+    for m in stream {
+        let Ok(m) = m else { break };
+        if m.channel.topic.ends_with("/state") {
+            states += 1;
+        }
+        last_log_time = last_log_time.max(m.log_time);
+    }
+    // At most about one second (flush_ms) of the five is lost.
+    let end = T0 + 5 * 50 * 20 * MS;
+    assert!(
+        end - last_log_time <= 1_100 * MS,
+        "lost {} ms",
+        (end - last_log_time) / MS
+    );
+    assert!(
+        states >= sent["state"] - 51,
+        "{states} of {}",
+        sent["state"]
+    );
+}
+
+#[test]
+fn the_python_mcap_reader_reads_a_session_and_its_metadata() {
+    let path = tmp("python.mcap");
+    let robot = RobotId::new("cell-1").unwrap();
+    let mut w = SessionWriter::create(&path, robot, opts()).unwrap();
+    let sent = record(&mut w, 2);
+    w.finish().unwrap();
+    let python = env!("AGILE_VENV_PYTHON");
+    assert!(
+        std::path::Path::new(python).exists(),
+        "{python} missing: run scripts/setup-venv.sh (make test does)"
+    );
+    // An independent reader: PyPI `mcap`, summary and metadata through its own code.
+    let script = "import sys, json\n\
+from mcap.reader import make_reader\n\
+r = make_reader(open(sys.argv[1], 'rb'))\n\
+s = r.get_summary()\n\
+counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}\n\
+schemas = {s.channels[c].topic: s.schemas[s.channels[c].schema_id].name for c in s.channels}\n\
+md = {m.name: dict(m.metadata) for m in r.iter_metadata()}\n\
+print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md}))\n";
+    let out = std::process::Command::new(python)
+        .args(["-c", script])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "python mcap: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["counts"]["/robot/cell-1/state"], sent["state"]);
+    assert_eq!(
+        v["counts"]["/robot/cell-1/camera/color"],
+        sent["camera/color"]
+    );
+    assert_eq!(v["schemas"]["/robot/cell-1/tcp"], "foxglove.FrameTransform");
+    assert_eq!(v["schemas"]["/robot/cell-1/log"], "foxglove.Log");
+    assert_eq!(v["md"][SESSION_METADATA]["gaps.state"], "3");
+}
