@@ -1,6 +1,8 @@
-//! `agile-station`: the workstation. This build carries configuration checking; the recorder,
-//! visualizer, registry and deployment arrive as their issues land.
+//! `agile-station`: the workstation — `serve` (fleet sessions recorded to MCAP), base-model
+//! training, configuration checking; the visualizer, registry and deployment arrive as their
+//! issues land.
 
+mod serve_cmd;
 mod train_cmd;
 
 use agile_shared::config::StationConfig;
@@ -35,6 +37,11 @@ enum Command {
         after_help = "Example:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12"
     )]
     TrainBase(train_cmd::Args),
+    /// Join Zenoh and record every robot's session to MCAP (one file per robot session).
+    #[command(
+        after_help = "Examples:\n  agile-station serve --config configs/station.toml\n  agile-station serve --config configs/station.toml --duration-s 60"
+    )]
+    Serve(serve_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -49,6 +56,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::TrainBase(args) => train_cmd::run(&args),
+        Command::Serve(args) => serve_cmd::run(&args),
     }
 }
 
@@ -56,7 +64,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
         )
         .with_writer(std::io::stderr)
         .init();

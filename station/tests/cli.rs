@@ -24,7 +24,11 @@ fn help_lists_only_existing_commands_with_an_example() {
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
         .collect();
-    assert_eq!(commands, ["check-config", "train-base", "help"], "{text}");
+    assert_eq!(
+        commands,
+        ["check-config", "train-base", "serve", "help"],
+        "{text}"
+    );
 }
 
 #[test]

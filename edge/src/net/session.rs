@@ -1,7 +1,7 @@
 //! Joining Zenoh from the `[zenoh]` section: mode, endpoints, multicast scouting, and an
 //! optional json5 file (TLS, ACL) applied first so the section's fields win.
 
-use agile_shared::config::{ZenohConfig, ZenohMode};
+use agile_shared::config::ZenohConfig;
 
 /// Why Zenoh could not be joined or used.
 #[derive(Debug, thiserror::Error)]
@@ -38,24 +38,12 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, NetError> {
         })?,
         None => zenoh::Config::default(),
     };
-    let mode = match cfg.mode {
-        ZenohMode::Peer => "peer",
-        ZenohMode::Client => "client",
-    };
-    let json = |v: serde_json::Value| v.to_string();
-    let mut set = |key: &str, value: String| {
+    for (key, value) in cfg.json5_entries() {
         z.insert_json5(key, &value).map_err(|e| NetError::Config {
             key: key.to_string(),
             detail: e.to_string(),
-        })
-    };
-    set("mode", json(mode.into()))?;
-    set("connect/endpoints", json(cfg.connect.clone().into()))?;
-    set("listen/endpoints", json(cfg.listen.clone().into()))?;
-    set(
-        "scouting/multicast/enabled",
-        json(cfg.multicast_scouting.into()),
-    )?;
+        })?;
+    }
     Ok(z)
 }
 

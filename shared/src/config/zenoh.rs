@@ -44,6 +44,25 @@ impl Default for ZenohConfig {
 }
 
 impl ZenohConfig {
+    /// The section as Zenoh json5 settings `(key, value)`, to apply over `config_file`'s (both
+    /// processes open their sessions from these).
+    pub fn json5_entries(&self) -> Vec<(&'static str, String)> {
+        let mode = match self.mode {
+            ZenohMode::Peer => "peer",
+            ZenohMode::Client => "client",
+        };
+        let j = |v: serde_json::Value| v.to_string();
+        vec![
+            ("mode", j(mode.into())),
+            ("connect/endpoints", j(self.connect.clone().into())),
+            ("listen/endpoints", j(self.listen.clone().into())),
+            (
+                "scouting/multicast/enabled",
+                j(self.multicast_scouting.into()),
+            ),
+        ]
+    }
+
     pub(crate) fn validate(&self, prefix: &str) -> Result<(), Invalid> {
         for (name, list) in [("connect", &self.connect), ("listen", &self.listen)] {
             for (i, ep) in list.iter().enumerate() {

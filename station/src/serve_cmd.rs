@@ -1,0 +1,64 @@
+//! `agile-station serve`: the recorder service until Ctrl-C or `--duration-s`.
+
+use agile_shared::config::StationConfig;
+use agile_station::serve::serve;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Arguments of `serve`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The station TOML file.
+    #[arg(long, default_value = "configs/station.toml")]
+    config: PathBuf,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    duration_s: Option<f64>,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let cfg = StationConfig::load(&a.config)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let sessions = rt.block_on(async {
+        let (tx, rx) = tokio::sync::watch::channel(false);
+        let server = tokio::spawn({
+            let cfg = cfg.clone();
+            async move { serve(&cfg.zenoh, &cfg.recorder, rx).await }
+        });
+        let timer = async {
+            match a.duration_s {
+                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
+                None => std::future::pending().await,
+            }
+        };
+        tokio::select! {
+            _ = timer => {},
+            r = tokio::signal::ctrl_c() => {
+                if let Err(e) = r {
+                    tracing::error!("waiting for Ctrl-C: {e}");
+                }
+                tracing::info!("interrupted: closing sessions");
+            }
+        }
+        let _ = tx.send(true);
+        server
+            .await
+            .context("the serve task")?
+            .map_err(anyhow::Error::from)
+    })?;
+    for s in &sessions {
+        let n: u64 = s.messages.values().sum();
+        let gaps: u64 = s.gaps.values().sum();
+        println!(
+            "{}: {n} messages, {gaps} lost on the way, {} malformed",
+            s.path.display(),
+            s.rejected
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,159 @@
+//! Edge and station as separate processes and Zenoh peers on loopback: the station records the
+//! edge's session to one MCAP file, closed when the edge's liveliness token goes, holding every
+//! message the edge says it published from the first one the station saw, with no gaps.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The agile-edge binary `cargo test --workspace` built beside this test.
+fn edge_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().unwrap().parent().unwrap().join("agile-edge");
+    assert!(
+        bin.exists(),
+        "{} missing: build it first (cargo build -p agile-edge; make test does)",
+        bin.display()
+    );
+    bin
+}
+
+fn wait_exit(p: &mut Proc, secs: u64) -> std::process::ExitStatus {
+    let end = Instant::now() + Duration::from_secs(secs);
+    loop {
+        if let Some(s) = p.0.try_wait().unwrap() {
+            return s;
+        }
+        assert!(Instant::now() < end, "process did not exit within {secs} s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn write(path: &Path, text: &str) {
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn the_station_records_the_edge_session_completely() {
+    let dir = std::env::temp_dir().join(format!("agile-serve-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let port = free_port();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    write(
+        &dir.join("edge.toml"),
+        &format!(
+            "robot_id = \"cell-9\"\n[perception]\nmodel = \"{model}\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n"
+        ),
+    );
+    let rec = dir.join("rec");
+    write(
+        &dir.join("station.toml"),
+        &format!(
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{}\"\nflush_ms = 500\n",
+            rec.display()
+        ),
+    );
+    let report = dir.join("edge.json");
+    let mut edge = Proc(
+        Command::new(edge_binary())
+            .args(["run", "--config"])
+            .arg(dir.join("edge.toml"))
+            .args(["--duration-s", "10", "--auto-task", "--report"])
+            .arg(&report)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut station = Proc(
+        Command::new(env!("CARGO_BIN_EXE_agile-station"))
+            .args(["serve", "--config"])
+            .arg(dir.join("station.toml"))
+            .args(["--duration-s", "60"])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    assert!(wait_exit(&mut edge, 60).success(), "the edge ran");
+    // The edge's token went with it; give the station a moment to close the file, then stop it.
+    std::thread::sleep(Duration::from_secs(2));
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(station.0.id() as i32, libc::SIGINT);
+    }
+    assert!(
+        wait_exit(&mut station, 20).success(),
+        "the station stopped cleanly"
+    );
+
+    let sent: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let files: Vec<PathBuf> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "one session: {files:?}");
+    let bytes = std::fs::read(&files[0]).unwrap();
+    // Per wire topic: how many messages, and the edge's first seq among them.
+    let mut seen: BTreeMap<String, (u64, u64)> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let suffix = m.channel.topic.trim_start_matches("/robot/cell-9/");
+        let wire = match suffix {
+            "state" | "anchor" | "event" | "metrics" => suffix,
+            "camera/meta" => "camera/color",
+            _ => continue,
+        };
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let seq = v["seq"].as_u64().unwrap();
+        let e = seen.entry(wire.to_string()).or_insert((0, seq));
+        e.0 += 1;
+        e.1 = e.1.min(seq);
+    }
+    for topic in ["state", "anchor", "camera/color", "event", "metrics"] {
+        let published = sent["published"][topic].as_u64().unwrap();
+        let (n, first) = seen
+            .get(topic)
+            .copied()
+            .unwrap_or_else(|| panic!("no {topic}"));
+        assert!(n > 0, "{topic}");
+        assert_eq!(
+            n,
+            published - first,
+            "{topic}: recorded everything from seq {first} on"
+        );
+    }
+    let md = mcap::read::LinearReader::new(&bytes)
+        .unwrap()
+        .find_map(|r| match r.unwrap() {
+            mcap::records::Record::Metadata(m) => Some(m),
+            _ => None,
+        })
+        .expect("the session was closed with its metadata");
+    assert_eq!(md.metadata["robot"], "cell-9");
+    for (k, v) in &md.metadata {
+        if k.starts_with("gaps.") {
+            assert_eq!(v, "0", "{k}");
+        }
+    }
+}
