@@ -53,9 +53,10 @@ fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
 }
 
-#[test]
-fn the_station_records_the_edge_session_completely() {
-    let dir = std::env::temp_dir().join(format!("agile-serve-{}", std::process::id()));
+/// An edge (publishing for `edge_s` seconds, busy with tasks) and a station recording it, each
+/// its own process and Zenoh peer; returns them with the test folder.
+fn cell(name: &str, edge_s: u32) -> (Proc, Proc, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("agile-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let port = free_port();
@@ -74,18 +75,22 @@ fn the_station_records_the_edge_session_completely() {
             rec.display()
         ),
     );
-    let report = dir.join("edge.json");
-    let mut edge = Proc(
+    let edge = Proc(
         Command::new(edge_binary())
             .args(["run", "--config"])
             .arg(dir.join("edge.toml"))
-            .args(["--duration-s", "10", "--auto-task", "--report"])
-            .arg(&report)
+            .args([
+                "--duration-s",
+                &edge_s.to_string(),
+                "--auto-task",
+                "--report",
+            ])
+            .arg(dir.join("edge.json"))
             .stdout(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    let mut station = Proc(
+    let station = Proc(
         Command::new(env!("CARGO_BIN_EXE_agile-station"))
             .args(["serve", "--config"])
             .arg(dir.join("station.toml"))
@@ -94,6 +99,23 @@ fn the_station_records_the_edge_session_completely() {
             .spawn()
             .unwrap(),
     );
+    (edge, station, dir)
+}
+
+fn sessions(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir.join("rec")) else {
+        return Vec::new(); // the station has not made it yet
+    };
+    entries
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect()
+}
+
+#[test]
+fn the_station_records_the_edge_session_completely() {
+    let (mut edge, mut station, dir) = cell("serve", 10);
+    let report = dir.join("edge.json");
     assert!(wait_exit(&mut edge, 60).success(), "the edge ran");
     // The edge's token went with it; give the station a moment to close the file, then stop it.
     std::thread::sleep(Duration::from_secs(2));
@@ -107,11 +129,7 @@ fn the_station_records_the_edge_session_completely() {
     );
 
     let sent: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-    let files: Vec<PathBuf> = std::fs::read_dir(&rec)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
+    let files = sessions(&dir);
     assert_eq!(files.len(), 1, "one session: {files:?}");
     let bytes = std::fs::read(&files[0]).unwrap();
     // Per wire topic: how many messages, and the edge's first seq among them.
@@ -156,4 +174,42 @@ fn the_station_records_the_edge_session_completely() {
             assert_eq!(v, "0", "{k}");
         }
     }
+}
+
+#[test]
+fn a_station_killed_mid_session_leaves_a_file_that_reads_to_about_a_second_before() {
+    let (_edge, mut station, dir) = cell("kill", 30);
+    // Wait until the session file has data, let it record a few seconds, then SIGKILL.
+    let end = Instant::now() + Duration::from_secs(30);
+    while sessions(&dir).is_empty() {
+        assert!(Instant::now() < end, "no session file appeared");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(4));
+    let killed_at = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    station.0.kill().unwrap();
+    let _ = station.0.wait();
+    let files = sessions(&dir);
+    assert_eq!(files.len(), 1);
+    let bytes = std::fs::read(&files[0]).unwrap();
+    let mut last = 0u64;
+    let mut n = 0u64;
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap();
+    for m in stream {
+        let Ok(m) = m else { break };
+        n += 1;
+        last = last.max(m.log_time);
+    }
+    assert!(n > 100, "{n} messages readable");
+    // flush_ms = 500: what was received more than about a second before the kill is on disk.
+    let lost_ms = killed_at.saturating_sub(last) / 1_000_000;
+    assert!(
+        lost_ms <= 1500,
+        "the readable part ends {lost_ms} ms before the kill"
+    );
 }
