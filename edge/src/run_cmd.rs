@@ -58,6 +58,16 @@ fn model_version(model: &Path) -> String {
 
 pub fn run(a: &Args) -> Result<()> {
     let cfg = EdgeConfig::load(&a.config)?;
+    // The report's folder now, not after a ten-minute run.
+    if let Some(dir) = a
+        .report
+        .as_deref()
+        .and_then(Path::parent)
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the report folder {}", dir.display()))?;
+    }
     if cfg.backend.kind == BackendKind::Real {
         bail!(
             "{}: backend.kind = \"real\" needs the UR RTDE, Robotiq and RealSense drivers, which \
