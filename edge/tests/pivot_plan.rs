@@ -35,7 +35,9 @@ fn the_tilted_pads_cross_the_parts_mid_plane_pivot_inset_inside_the_rim() {
     let x = g.rotation * Vector3::x();
     let tip = g * Point3::new(0.0, 0.0, PAD_HALF_LENGTH_M);
     // The tip edge runs tip ± x·W; its lowest corner is at the configured clearance.
-    let lowest = (tip - x * PAD_HALF_WIDTH_M).z.min((tip + x * PAD_HALF_WIDTH_M).z);
+    let lowest = (tip - x * PAD_HALF_WIDTH_M)
+        .z
+        .min((tip + x * PAD_HALF_WIDTH_M).z);
     assert!((lowest - cfg.tip_clearance_m).abs() < 1e-9, "{lowest}");
     // Where it crosses the mid-plane (6 mm up), it is pivot_inset inside the rim at x = 0.40.
     let s = (0.006 - tip.z) / x.z;
