@@ -3,6 +3,7 @@
 //! issues land.
 
 mod serve_cmd;
+mod sessions_cmd;
 mod train_cmd;
 
 use agile_shared::config::StationConfig;
@@ -42,6 +43,11 @@ enum Command {
         after_help = "Examples:\n  agile-station serve --config configs/station.toml\n  agile-station serve --config configs/station.toml --duration-s 60"
     )]
     Serve(serve_cmd::Args),
+    /// List recorded sessions: robot, duration, message count, gaps, closed or cut short.
+    #[command(
+        after_help = "Examples:\n  agile-station sessions --config configs/station.toml\n  agile-station sessions --dir recordings"
+    )]
+    Sessions(sessions_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -57,6 +63,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::TrainBase(args) => train_cmd::run(&args),
         Command::Serve(args) => serve_cmd::run(&args),
+        Command::Sessions(args) => sessions_cmd::run(&args),
     }
 }
 

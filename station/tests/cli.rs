@@ -26,7 +26,7 @@ fn help_lists_only_existing_commands_with_an_example() {
         .collect();
     assert_eq!(
         commands,
-        ["check-config", "train-base", "serve", "help"],
+        ["check-config", "train-base", "serve", "sessions", "help"],
         "{text}"
     );
 }

@@ -10,6 +10,7 @@ use agile_shared::wire::{
     self, AnchorMsg, CameraFrameMeta, ControlStats, EventKind, EventMsg, GripperState, Header,
     Level, MetricsMsg, PerceptionStats, Pose, RobotMode, StateMsg, WireMessage, Wrench,
 };
+use agile_station::recorder::inspect::inspect;
 use agile_station::recorder::{RecordError, RecorderOptions, SessionWriter, SESSION_METADATA};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -306,4 +307,48 @@ print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md}))\n";
     assert_eq!(v["schemas"]["/robot/cell-1/tcp"], "foxglove.FrameTransform");
     assert_eq!(v["schemas"]["/robot/cell-1/log"], "foxglove.Log");
     assert_eq!(v["md"][SESSION_METADATA]["gaps.state"], "3");
+}
+
+#[test]
+fn sessions_are_listed_closed_or_cut_short_with_counts_and_gaps() {
+    let dir = std::env::temp_dir().join(format!("agile-list-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let robot = RobotId::new("cell-1").unwrap();
+    let mut w = SessionWriter::create(&dir.join("a.mcap"), robot.clone(), opts()).unwrap();
+    let sent = record(&mut w, 3);
+    w.finish().unwrap();
+    let mut w = SessionWriter::create(&dir.join("b.mcap"), robot, opts()).unwrap();
+    record(&mut w, 3);
+    std::mem::forget(w); // cut short
+    std::fs::write(dir.join("c.mcap"), b"not an mcap file").unwrap();
+
+    let a = inspect(&dir.join("a.mcap")).unwrap();
+    assert!(a.complete);
+    assert_eq!(a.robot, "cell-1");
+    assert_eq!(a.messages["/robot/cell-1/state"], sent["state"]);
+    assert_eq!(a.gaps["state"], 3);
+    assert!((a.duration_s() - 2.98).abs() < 1e-6, "{}", a.duration_s());
+    let b = inspect(&dir.join("b.mcap")).unwrap();
+    assert!(!b.complete);
+    assert!(b.messages["/robot/cell-1/state"] > 0);
+    assert!(inspect(&dir.join("c.mcap")).is_err());
+
+    // The command lists all three, the bad one with its reason.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(["sessions", "--dir"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("a.mcap") && text.contains("closed"), "{text}");
+    assert!(
+        text.contains("b.mcap") && text.contains("cut short"),
+        "{text}"
+    );
+    assert!(
+        text.contains("c.mcap") && text.contains("not a readable MCAP file"),
+        "{text}"
+    );
 }

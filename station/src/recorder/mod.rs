@@ -12,6 +12,7 @@
 //! - zstd chunks close at `chunk_bytes` or every `flush_ms` of receive time, whichever comes
 //!   first, and are flushed to the OS then: a crash loses at most about `flush_ms`.
 
+pub mod inspect;
 pub mod schemas;
 
 use agile_shared::config::RecorderConfig;
