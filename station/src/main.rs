@@ -4,6 +4,7 @@
 
 mod serve_cmd;
 mod sessions_cmd;
+mod status_cmd;
 mod train_cmd;
 
 use agile_shared::config::StationConfig;
@@ -48,6 +49,9 @@ enum Command {
         after_help = "Examples:\n  agile-station sessions --config configs/station.toml\n  agile-station sessions --dir recordings"
     )]
     Sessions(sessions_cmd::Args),
+    /// List the robots alive now (liveliness tokens) with model version and loop metrics.
+    #[command(after_help = "Example:\n  agile-station status --config configs/station.toml")]
+    Status(status_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -64,6 +68,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::TrainBase(args) => train_cmd::run(&args),
         Command::Serve(args) => serve_cmd::run(&args),
         Command::Sessions(args) => sessions_cmd::run(&args),
+        Command::Status(args) => status_cmd::run(&args),
     }
 }
 

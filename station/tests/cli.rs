@@ -26,7 +26,14 @@ fn help_lists_only_existing_commands_with_an_example() {
         .collect();
     assert_eq!(
         commands,
-        ["check-config", "train-base", "serve", "sessions", "help"],
+        [
+            "check-config",
+            "train-base",
+            "serve",
+            "sessions",
+            "status",
+            "help"
+        ],
         "{text}"
     );
 }

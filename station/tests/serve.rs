@@ -213,3 +213,31 @@ fn a_station_killed_mid_session_leaves_a_file_that_reads_to_about_a_second_befor
         "the readable part ends {lost_ms} ms before the kill"
     );
 }
+
+#[test]
+fn status_lists_the_live_robot_with_its_model_and_loop_metrics() {
+    let (_edge, _station, dir) = cell("status", 30);
+    let end = Instant::now() + Duration::from_secs(40);
+    let text = loop {
+        let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+            .args(["status", "--listen-s", "2.5", "--config"])
+            .arg(dir.join("station.toml"))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        // The edge needs a few seconds to load its model and join.
+        if text.contains("anchor-base-1") || Instant::now() > end {
+            break text;
+        }
+    };
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("cell-9"))
+        .unwrap_or_else(|| panic!("cell-9 listed:\n{text}"));
+    assert!(line.contains("anchor-base-1"), "{line}");
+}

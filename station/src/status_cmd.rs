@@ -1,0 +1,56 @@
+//! `agile-station status`: the robots alive now, with model version and loop metrics.
+
+use agile_shared::config::StationConfig;
+use agile_station::fleet::status;
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Arguments of `status`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The station TOML file (its `[zenoh]` section).
+    #[arg(long, default_value = "configs/station.toml")]
+    config: PathBuf,
+    /// How long to listen for metrics (s); robots publish them every second.
+    #[arg(long, default_value_t = 2.0)]
+    listen_s: f64,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let cfg = StationConfig::load(&a.config)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let listen = Duration::from_secs_f64(a.listen_s.clamp(0.1, 60.0));
+    let robots = rt.block_on(status(&cfg.zenoh, listen))?;
+    if robots.is_empty() {
+        println!("no robots alive");
+        return Ok(());
+    }
+    println!(
+        "{:<16} {:<16} {:>10} {:>10} {:>7} {:>9} {:>9}",
+        "robot", "model", "p99 µs", "max µs", "misses", "T_inf ms", "uptime s"
+    );
+    for r in robots {
+        match &r.metrics {
+            Some(m) => println!(
+                "{:<16} {:<16} {:>10.0} {:>10.0} {:>7} {:>9.2} {:>9.0}",
+                r.robot,
+                m.model_version,
+                m.control.period_error_p99_us,
+                m.control.period_error_max_us,
+                m.control.deadline_misses,
+                m.perception.t_inf_p50_ms,
+                m.uptime_s
+            ),
+            None => println!(
+                "{:<16} (alive, no metrics heard in {} s)",
+                r.robot, a.listen_s
+            ),
+        }
+    }
+    Ok(())
+}
