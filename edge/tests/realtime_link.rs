@@ -169,14 +169,23 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     // State: a run of consecutive sequence numbers, stamps one control period apart.
     let st: Vec<StateMsg> = collect(&states, 10.0, |v: &[StateMsg]| v.len() >= 50).await;
     assert!(st.len() >= 50, "{} states", st.len());
+    let mut dts: Vec<u64> = Vec::new();
     for w in st.windows(2) {
         assert_eq!(w[1].header.seq, w[0].header.seq + 1, "no state lost");
         let dt = w[1].header.stamp_ns - w[0].header.stamp_ns;
+        // A VM can stall a cycle by tens of ms (docs/control-timing.md); none goes backwards.
         assert!(
-            (5_000_000..60_000_000).contains(&dt),
+            (1_000_000..200_000_000).contains(&dt),
             "stamps {dt} ns apart"
         );
+        dts.push(dt);
     }
+    dts.sort_unstable();
+    let median = dts[dts.len() / 2];
+    assert!(
+        (18_000_000..22_000_000).contains(&median),
+        "one control period apart: median {median} ns"
+    );
     assert!(st.iter().all(|m| m.mode == RobotMode::Idle));
 
     // Anchors from the real model on the rendered table, with the model's version.
