@@ -49,6 +49,14 @@ fn phases_of(r: &EpisodeReport) -> Vec<(&'static str, &'static str)> {
         .collect()
 }
 
+/// A front-up easy part Primitive I places.
+const FRONT_UP: PartPose = PartPose {
+    x_m: 0.363,
+    y_m: -0.033,
+    yaw_rad: 2.39,
+    face: Face::Front,
+};
+
 /// A back-up easy part the pivot flip turns over (found with the episodes example, seed 2).
 const BACK_UP: PartPose = PartPose {
     x_m: 0.415,
@@ -81,13 +89,7 @@ fn run(part: &Workpiece, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
 #[test]
 fn a_front_up_easy_part_is_picked_and_placed_on_the_goal() {
     let cfg = EdgeConfig::default();
-    let pose = PartPose {
-        x_m: 0.363,
-        y_m: -0.033,
-        yaw_rad: 2.39,
-        face: Face::Front,
-    };
-    let r = episode("did-032", pose, &cfg);
+    let r = episode("did-032", FRONT_UP, &cfg);
     assert_outcome(&r, Outcome::Success);
     assert_eq!(r.agent, Some(Ok(())));
     assert_eq!(r.primitives, 1);
@@ -113,13 +115,7 @@ fn the_synchronous_mode_misses_deadlines_when_inference_is_slower_than_a_period(
     let mut cfg = EdgeConfig::default();
     cfg.control.synchronous = true;
     cfg.perception.virtual_latency_ms = Some(45.0);
-    let pose = PartPose {
-        x_m: 0.363,
-        y_m: -0.033,
-        yaw_rad: 2.39,
-        face: Face::Front,
-    };
-    let r = episode("did-032", pose, &cfg);
+    let r = episode("did-032", FRONT_UP, &cfg);
     // Each 45 ms inference in the loop swallows two 20 ms deadlines.
     assert!(
         r.deadline_misses >= 2 * (r.frames - 1),
