@@ -5,7 +5,7 @@ export CARGO_TARGET_DIR ?= /var/tmp/agile-vla-target
 .PHONY: demo test lint deps onnxruntime venv
 
 demo: onnxruntime
-	cargo run -- sim-show --part 3 --out out/sim-show
+	cargo run --bin agile -- demo --out out/demo
 
 test: deps
 	cargo test --workspace --all-targets
@@ -20,6 +20,6 @@ deps: onnxruntime venv
 onnxruntime:
 	./scripts/fetch-onnxruntime.sh
 
-# .venv with the Python checkers the tests use (onnx), idempotent.
+# .venv with the Python checkers the tests use (onnx, mcap, rerun-sdk), idempotent.
 venv:
 	./scripts/setup-venv.sh

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A project-local Python venv (.venv) with the independent checkers the tests use:
-# onnx (checker for our exported models), mcap (reader for our session files). Idempotent.
+# onnx (checker for our exported models), mcap (reader for our session files), rerun-sdk
+# (its `rerun rrd verify/print` reads our .rrd dashboards). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}

@@ -1,6 +1,7 @@
-//! `agile`: the Agile-VLA entry point for whole-system jobs (the simulator showcase today; the
-//! demo and the benchmark as they land).
+//! `agile`: the Agile-VLA entry point for whole-system jobs: the demo (station + simulated edge
+//! on loopback, a batch of tasks, MCAP + .rrd, a summary) and the simulator showcase.
 
+mod demo;
 mod sim_show;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Bring up a station and a simulated edge as Zenoh peers on loopback, run a batch of
+    /// rectification tasks (both primitives), record MCAP + .rrd, and print a summary.
+    #[command(
+        after_help = "Examples:\n  agile demo\n  agile demo --episodes 6 --out out/demo --rerun-grpc rerun+http://127.0.0.1:9876/proxy"
+    )]
+    Demo(demo::Args),
     /// Render a DID-127-sim part front and back up, with ground-truth anchors drawn, and report
     /// what the contact model says of flipping it.
     #[command(after_help = "Example:\n  agile sim-show --part 3 --out out/sim-show --randomize")]
@@ -30,12 +37,13 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn,zenoh=warn")),
         )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo(args) => demo::run(&args),
         Command::SimShow(args) => sim_show::run(&args),
     };
     match result {

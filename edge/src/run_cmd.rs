@@ -1,25 +1,15 @@
 //! `agile-edge run`: the agent against the simulated cell in real time, served over Zenoh.
 
-use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::agent::realtime::{Agent, SimRig};
-use agile_edge::agent::sim::SimCell;
-use agile_edge::net::{self, LinkSettings};
-use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_edge::net;
+use agile_edge::sim_edge::{self, SimEdge};
 use agile_shared::config::{BackendKind, EdgeConfig};
 use agile_shared::keyexpr::Topic;
-use agile_shared::kinematics::UR5E;
-use agile_shared::manifest::ModelManifest;
-use agile_shared::wire::{self, CmdRequest, Command, Header, RobotMode, StateMsg, WireMessage};
-use agile_sim::catalog::{did127, DID127_SEED};
-use agile_sim::render::Look;
-use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
-use agile_sim::world::World;
+use agile_shared::wire::{self, Command, RobotMode, StateMsg};
 use anyhow::{bail, Context, Result};
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Duration;
 
 /// Arguments of `run`.
@@ -38,22 +28,6 @@ pub struct Args {
     /// Write the whole run's control-loop statistics and message counts here as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
-}
-
-/// The model's version from the manifest beside it (`X.onnx` → `X.json`), or the file name.
-fn model_version(model: &Path) -> String {
-    let manifest = model.with_extension("json");
-    std::fs::read(&manifest)
-        .ok()
-        .and_then(|b| serde_json::from_slice::<ModelManifest>(&b).ok())
-        .map(|m| m.version)
-        .unwrap_or_else(|| {
-            tracing::warn!(
-                "no readable manifest at {}: reporting the file name as the model version",
-                manifest.display()
-            );
-            model.display().to_string()
-        })
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -81,63 +55,13 @@ pub fn run(a: &Args) -> Result<()> {
             Err(e) => tracing::warn!("running without locked memory: {e}"),
         }
     }
-    let robot = cfg
-        .robot()
-        .map_err(|e| anyhow::anyhow!("{}: {}: {}", a.config.display(), e.key, e.message))?;
-    let model_path = &cfg.perception.model;
-    let model = AnchorModel::load(
-        model_path,
-        SessionSettings {
-            threads: cfg.perception.threads,
-            provider: cfg.perception.execution_provider,
-        },
-    )
-    .with_context(|| format!("loading model {}", model_path.display()))?;
-    let version = model_version(model_path);
-    let camera = cell_camera();
-    let stage = PerceptionStage::new(Perception::new(
-        model,
-        camera,
-        cfg.perception.min_confidence,
-    ));
-
-    let parts: Vec<_> = did127(DID127_SEED)
-        .context("building the DID-127-sim catalog")?
-        .into_iter()
-        .map(|p| p.part)
-        .collect();
-    if parts.is_empty() {
-        bail!("the DID-127-sim catalog came out empty");
-    }
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.backend.sim_seed);
-    let first = parts[rng.gen_range(0..parts.len())].clone();
-    let pose = random_pose(&mut rng, None);
-    tracing::info!(
-        "simulated cell: {} at ({:.3}, {:.3}) m, {:?} up",
-        first.name(),
-        pose.x_m,
-        pose.y_m,
-        pose.face
-    );
-    let cell = SimCell::new(World::new(UR5E, cfg.task.home_q_rad, first, pose));
-    let agent = Agent::spawn(
-        &cfg,
-        SimRig {
-            cell,
-            renderer: Arc::new(cell_renderer()),
-            look: Look::default(),
-            seed: cfg.backend.sim_seed,
-        },
-        stage,
-        camera,
-        version.clone(),
-    )?;
-    tracing::info!(
-        "agent running: control {} Hz, perception {} Hz, model {version}",
-        cfg.control.rate_hz,
-        cfg.perception.rate_hz
-    );
-
+    let SimEdge {
+        agent,
+        link: settings,
+        ..
+    } = sim_edge::start(&cfg).with_context(|| format!("starting from {}", a.config.display()))?;
+    let robot = settings.robot.clone();
+    let parts = settings.parts.clone();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("zenoh-io")
@@ -145,14 +69,6 @@ pub fn run(a: &Args) -> Result<()> {
         .build()
         .context("starting the tokio runtime")?;
     let handle = agent.handle();
-    let settings = LinkSettings {
-        robot: robot.clone(),
-        camera,
-        parts: parts.clone(),
-        sim_seed: cfg.backend.sim_seed,
-        safety: cfg.safety.clone(),
-        grip_force_n: cfg.primitives.grip_force_n,
-    };
     let sent = rt.block_on(async {
         let session = net::open(&cfg.zenoh).await?;
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -215,7 +131,8 @@ pub fn run(a: &Args) -> Result<()> {
     Ok(())
 }
 
-/// Starts a task on a random part whenever the robot reports idle, through its `cmd` queryable.
+/// Starts a task on a random part whenever the robot has been idle a second, through its `cmd`
+/// queryable — after opening the gripper and homing the arm, as an operator would.
 async fn auto_tasks(
     session: &zenoh::Session,
     robot: &agile_shared::keyexpr::RobotId,
@@ -229,6 +146,7 @@ async fn auto_tasks(
         .await
         .map_err(|e| anyhow::anyhow!("subscribing to our own state: {e}"))?;
     let mut idle_since: Option<u64> = None;
+    let mut homed = false;
     // States stamped before this (ns since the epoch) were queued before our last request.
     let mut fresh_after = 0u64;
     loop {
@@ -252,27 +170,43 @@ async fn auto_tasks(
             continue;
         }
         idle_since = None;
-        // The simulated operator first frees whatever a failed task left in the fingers.
-        let reply = query(session, robot, Command::OpenGripper).await?;
-        if !reply.ok {
-            tracing::warn!("auto task: open gripper refused: {}", reply.detail);
+        fresh_after = epoch_ns() + 100_000_000;
+        if !homed {
+            // The simulated operator first frees whatever a failed task left in the fingers,
+            // then jogs the arm home; the next idle second starts the task.
+            let reply = query(session, robot, Command::OpenGripper).await?;
+            if !reply.ok {
+                tracing::warn!("auto task: open gripper refused: {}", reply.detail);
+                continue;
+            }
+            // The fingers open fully in under a second; what they let go of settles meanwhile.
+            tokio::time::sleep(Duration::from_millis(1500)).await;
+            let reply = query(session, robot, Command::Home).await?;
+            if !reply.ok {
+                tracing::warn!("auto task: home refused: {}", reply.detail);
+            }
+            homed = true;
+            fresh_after = epoch_ns() + 100_000_000;
             continue;
         }
-        // The fingers open fully in under a second; what they let go of settles meanwhile.
-        tokio::time::sleep(Duration::from_millis(1500)).await;
+        homed = false;
         let part = parts[rng.gen_range(0..parts.len())].name().to_string();
         let command = Command::StartTask {
             part: part.clone(),
             goal_xy_m,
             goal_yaw_rad: 0.0,
+            place_face: None,
         };
         let reply = query(session, robot, command).await?;
         tracing::info!("auto task on {part}: {}", reply.detail);
-        fresh_after = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64)
-            + 100_000_000;
+        fresh_after = epoch_ns() + 100_000_000;
     }
+}
+
+fn epoch_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// One request to the robot's `cmd` queryable, and its reply.
@@ -281,28 +215,5 @@ async fn query(
     robot: &agile_shared::keyexpr::RobotId,
     command: Command,
 ) -> Result<wire::CmdReply> {
-    let req = CmdRequest {
-        header: Header {
-            schema: CmdRequest::SCHEMA,
-            stamp_ns: 0,
-            seq: 0,
-        },
-        command,
-    };
-    let replies = session
-        .get(robot.key(Topic::Cmd))
-        .payload(wire::encode(&req)?)
-        .timeout(Duration::from_secs(2))
-        .await
-        .map_err(|e| anyhow::anyhow!("querying our own cmd: {e}"))?;
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|_| anyhow::anyhow!("no reply from our own cmd queryable within 2 s"))?;
-    let sample = reply
-        .into_result()
-        .map_err(|e| anyhow::anyhow!("cmd query failed: {:?}", e.payload().to_bytes()))?;
-    Ok(wire::decode::<wire::CmdReply>(
-        &sample.payload().to_bytes(),
-    )?)
+    Ok(net::client::command(session, robot, command, Duration::from_secs(2)).await?)
 }

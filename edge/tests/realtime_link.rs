@@ -7,8 +7,8 @@
 
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, CmdReply, CmdRequest, Command, EventKind, EventMsg, Header,
-    MetricsMsg, RobotMode, StateMsg, WireMessage,
+    self, AnchorMsg, CameraFrameMeta, CmdReply, Command, EventKind, EventMsg, MetricsMsg,
+    RobotMode, StateMsg, WireMessage,
 };
 use std::process::{Child, Command as Proc, Stdio};
 use std::time::{Duration, Instant};
@@ -78,15 +78,9 @@ async fn peer(port: u16) -> Session {
 }
 
 async fn cmd(s: &Session, robot: &RobotId, command: Command) -> CmdReply {
-    let req = CmdRequest {
-        header: Header {
-            schema: CmdRequest::SCHEMA,
-            stamp_ns: 0,
-            seq: 0,
-        },
-        command,
-    };
-    raw_cmd(s, robot, wire::encode(&req).unwrap()).await
+    agile_edge::net::client::command(s, robot, command, Duration::from_secs(5))
+        .await
+        .unwrap()
 }
 
 async fn start(s: &Session, robot: &RobotId, part: &str, goal_xy_m: [f64; 2]) -> CmdReply {
@@ -94,6 +88,7 @@ async fn start(s: &Session, robot: &RobotId, part: &str, goal_xy_m: [f64; 2]) ->
         part: part.into(),
         goal_xy_m,
         goal_yaw_rad: 0.0,
+        place_face: None,
     };
     cmd(s, robot, command).await
 }
@@ -246,6 +241,8 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     // The gripper is not the operator's while a task runs.
     let r = cmd(&s, &robot, Command::OpenGripper).await;
     assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
+    let r = cmd(&s, &robot, Command::Home).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
 
     // E-stop: every state the controller stamps after the command was handled is stopped.
     let r = cmd(&s, &robot, Command::EStop).await;
@@ -279,8 +276,10 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         "{ev:?}"
     );
 
-    // No task while stopped; reset returns to idle.
+    // No task and no homing while stopped; reset returns to idle.
     let r = start(&s, &robot, "did-032", [0.45, 0.0]).await;
+    assert!(!r.ok && r.detail.contains("reset"), "{}", r.detail);
+    let r = cmd(&s, &robot, Command::Home).await;
     assert!(!r.ok && r.detail.contains("reset"), "{}", r.detail);
     let r = cmd(&s, &robot, Command::Reset).await;
     assert!(r.ok);
@@ -291,6 +290,29 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     assert!(st.iter().any(|m| m.mode == RobotMode::Idle));
     let r = cmd(&s, &robot, Command::OpenGripper).await;
     assert!(r.ok, "{}", r.detail);
+    // Homing from where the e-stop left the arm: running, then idle at the home joints.
+    let r = cmd(&s, &robot, Command::Home).await;
+    assert!(r.ok, "{}", r.detail);
+    let sent_ns = r.header.stamp_ns;
+    let st: Vec<StateMsg> = collect(&states, 30.0, |v: &[StateMsg]| {
+        v.iter()
+            .any(|m| m.header.stamp_ns > sent_ns + 200_000_000 && m.mode == RobotMode::Idle)
+    })
+    .await;
+    assert!(
+        st.iter()
+            .any(|m| m.header.stamp_ns > sent_ns && m.mode == RobotMode::Running),
+        "homing shows as running"
+    );
+    let home = agile_shared::config::TaskConfig::default().home_q_rad;
+    let at_rest = st.last().unwrap();
+    let off: f64 = at_rest
+        .q_rad
+        .iter()
+        .zip(&home)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(off < 0.01, "at home within 0.01 rad per joint: {off}");
 
     // SIGINT (Ctrl-C): a clean stop that withdraws the token.
     // SAFETY: kill(2) on our own child's pid; no memory is touched.

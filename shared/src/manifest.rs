@@ -58,3 +58,51 @@ pub struct ModelManifest {
     /// Measured metrics (name → value).
     pub metrics: BTreeMap<String, f64>,
 }
+
+/// The anchor model's interface: one `[-1, 4, 120, 160]` f32 input, one `[-1, 4, 60, 80]` f32
+/// output (see [`crate::anchor`]).
+pub fn anchor_contract() -> (TensorSpec, TensorSpec) {
+    use crate::anchor::{GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH};
+    (
+        TensorSpec {
+            name: INPUT_NAME.into(),
+            shape: vec![-1, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
+            dtype: DType::F32,
+        },
+        TensorSpec {
+            name: OUTPUT_NAME.into(),
+            shape: vec![-1, OUT_CH as i64, GRID_H as i64, GRID_W as i64],
+            dtype: DType::F32,
+        },
+    )
+}
+
+impl ModelManifest {
+    /// Checks that the manifest declares the anchor interface ([`anchor_contract`]); the error
+    /// names what differs.
+    pub fn check_anchor_contract(&self) -> Result<(), String> {
+        let (want_in, want_out) = anchor_contract();
+        for (what, got, want) in [
+            ("input", &self.inputs, want_in),
+            ("output", &self.outputs, want_out),
+        ] {
+            match got.as_slice() {
+                [one] if *one == want => {}
+                [one] => {
+                    return Err(format!(
+                        "{what} `{}` {:?} {:?}, expected `{}` {:?} {:?}",
+                        one.name, one.shape, one.dtype, want.name, want.shape, want.dtype
+                    ))
+                }
+                many => {
+                    return Err(format!(
+                        "{} {what}s declared, expected one named `{}`",
+                        many.len(),
+                        want.name
+                    ))
+                }
+            }
+        }
+        Ok(())
+    }
+}

@@ -183,10 +183,19 @@ fn station_to_edge_messages_round_trip() {
             part: "did-001".into(),
             goal_xy_m: [0.5, 0.1],
             goal_yaw_rad: 0.0,
+            place_face: None,
+        },
+        Command::StartTask {
+            part: "did-002".into(),
+            goal_xy_m: [0.5, 0.1],
+            goal_yaw_rad: 0.0,
+            place_face: Some(agile_shared::Face::Back),
         },
         Command::Stop,
         Command::EStop,
         Command::Reset,
+        Command::OpenGripper,
+        Command::RollbackModel,
     ] {
         roundtrip(CmdRequest {
             header: h(1),
@@ -195,7 +204,7 @@ fn station_to_edge_messages_round_trip() {
     }
     roundtrip(ModelPushManifest {
         header: h(0),
-        manifest: manifest(),
+        manifest_json: serde_json::to_string(&manifest()).unwrap(),
         signature_hex: "00".repeat(64),
         public_key_hex: "11".repeat(32),
     });

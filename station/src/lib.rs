@@ -1,7 +1,11 @@
-//! agile-station: the workstation library (anchor model training and export, the MCAP session
-//! recorder; the Zenoh service, visualizer, registry and deployment as they land).
+//! agile-station: the workstation library — anchor model training and export, the MCAP session
+//! recorder, the Zenoh service and fleet status, the signed model registry and remote
+//! deployment, the Rerun visualizer.
 
+pub mod deploy;
 pub mod fleet;
 pub mod model;
 pub mod recorder;
+pub mod registry;
 pub mod serve;
+pub mod viz;

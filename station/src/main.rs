@@ -1,7 +1,9 @@
-//! `agile-station`: the workstation — `serve` (fleet sessions recorded to MCAP), base-model
-//! training, configuration checking; the visualizer, registry and deployment arrive as their
-//! issues land.
+//! `agile-station`: the workstation — `serve` (fleet sessions recorded to MCAP), fleet status,
+//! the signed model registry and deployment, base-model training, configuration checking.
 
+mod deploy_cmd;
+mod registry_cmd;
+mod replay_cmd;
 mod serve_cmd;
 mod sessions_cmd;
 mod status_cmd;
@@ -52,6 +54,28 @@ enum Command {
     /// List the robots alive now (liveliness tokens) with model version and loop metrics.
     #[command(after_help = "Example:\n  agile-station status --config configs/station.toml")]
     Status(status_cmd::Args),
+    /// Draw a recorded session (MCAP) into the Rerun dashboard, saved as .rrd.
+    #[command(
+        after_help = "Example:\n  agile-station replay recordings/cell-1-1797000000000.mcap --rrd cell-1.rrd"
+    )]
+    Replay(replay_cmd::Args),
+    /// Print the station's ed25519 public key (creating the key, 0600, on first use).
+    #[command(after_help = "Example:\n  agile-station key --config configs/station.toml")]
+    Key(registry_cmd::KeyArgs),
+    /// The model registry: list entries, sign and add a model file.
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  agile-station registry add models/anchor-base.onnx\n  agile-station registry list"
+    )]
+    Registry(registry_cmd::RegistryCommand),
+    /// Push a signed model to a robot; it checks and hot-swaps it, or refuses and keeps its own.
+    #[command(
+        after_help = "Examples:\n  agile-station deploy --model anchor-base-1 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
+    )]
+    Deploy(deploy_cmd::DeployArgs),
+    /// Ask a robot to swap the model its last deployment replaced back in.
+    #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
+    Rollback(deploy_cmd::RollbackArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -69,6 +93,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Serve(args) => serve_cmd::run(&args),
         Command::Sessions(args) => sessions_cmd::run(&args),
         Command::Status(args) => status_cmd::run(&args),
+        Command::Key(args) => registry_cmd::key(&args),
+        Command::Registry(c) => registry_cmd::run(&c),
+        Command::Deploy(args) => deploy_cmd::run_deploy(&args),
+        Command::Rollback(args) => deploy_cmd::run_rollback(&args),
+        Command::Replay(args) => replay_cmd::run(&args),
     }
 }
 
@@ -76,7 +105,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn,zenoh=warn")),
         )
         .with_writer(std::io::stderr)
         .init();

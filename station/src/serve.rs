@@ -1,11 +1,16 @@
 //! `agile-station serve`: joins Zenoh, follows the fleet through liveliness tokens, and records
 //! every robot's session to its own MCAP file (a session opens when the robot's token appears,
 //! or with its first message, and closes a second after the token goes — so messages still in
-//! flight land in it — when the file rotates, or when the station stops).
+//! flight land in it — when the file rotates, or when the station stops). With
+//! `[recorder] split = "task"` each task gets its own file, from its start event to its outcome. Beside each MCAP the
+//! session's Rerun dashboard is drawn (live and/or `.rrd`, as `[rerun]` says); a failing viewer
+//! is logged and dropped, never allowed to cost the recording.
 
 use crate::recorder::{RecorderOptions, SessionSummary, SessionWriter};
-use agile_shared::config::{RecorderConfig, ZenohConfig};
+use crate::viz::{Visualizer, VizCounts};
+use agile_shared::config::{RecorderConfig, RerunConfig, SessionSplit, StationConfig, ZenohConfig};
 use agile_shared::keyexpr::{all_alive, all_robots, parse_key, RobotId, Topic};
+use agile_shared::wire::{EventKind, EventMsg};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -60,18 +65,32 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, ServeError> {
 
 struct Open {
     writer: SessionWriter,
+    viz: Option<Visualizer>,
+    rrd: Option<PathBuf>,
     opened: Instant,
     since_size_check: u64,
+}
+
+/// One recorded session.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    /// The MCAP file's summary.
+    pub mcap: SessionSummary,
+    /// The `.rrd` written beside it, if any.
+    pub rrd: Option<PathBuf>,
+    /// What the dashboard drew, if it ran to the end.
+    pub drawn: Option<VizCounts>,
 }
 
 /// The recorder side of the service: one open session per robot.
 struct Sessions {
     cfg: RecorderConfig,
+    rerun: RerunConfig,
     open: BTreeMap<RobotId, Open>,
     /// Robots whose token went: their files close after [`CLOSE_GRACE`], so messages still in
     /// flight land in the same session.
     closing: BTreeMap<RobotId, Instant>,
-    closed: Vec<SessionSummary>,
+    closed: Vec<Recorded>,
 }
 
 /// How long a session stays open after its robot's token went.
@@ -85,19 +104,44 @@ fn epoch_ns() -> u64 {
 
 impl Sessions {
     fn open(&mut self, robot: &RobotId) -> Result<(), ServeError> {
+        self.open_named(robot, None)
+    }
+
+    /// Opens `robot`'s session unless one is open; `task` names a task's own file.
+    fn open_named(&mut self, robot: &RobotId, task: Option<u64>) -> Result<(), ServeError> {
         if self.open.contains_key(robot) {
             return Ok(());
         }
-        let path = self
-            .cfg
-            .dir
-            .join(format!("{robot}-{}.mcap", epoch_ns() / 1_000_000));
+        let ms = epoch_ns() / 1_000_000;
+        let name = match task {
+            Some(id) => format!("{robot}-task{id}-{ms}"),
+            None => format!("{robot}-{ms}"),
+        };
+        let path = self.cfg.dir.join(format!("{name}.mcap"));
         let writer = SessionWriter::create(&path, robot.clone(), RecorderOptions::from(&self.cfg))?;
         tracing::info!("recording {robot} to {}", path.display());
+        let rrd = self.rerun.rrd_dir.join(format!("{name}.rrd"));
+        let viz = match Visualizer::open(
+            &name,
+            &self.rerun,
+            Some(&rrd),
+            &agile_sim::scene::cell_camera(),
+        ) {
+            Ok(v) => v,
+            Err(e) => {
+                tracing::warn!("{robot}: no Rerun dashboard for this session: {e}");
+                None
+            }
+        };
+        let rrd = viz
+            .as_ref()
+            .and_then(|v| v.rrd_path().map(|p| p.to_path_buf()));
         self.open.insert(
             robot.clone(),
             Open {
                 writer,
+                viz,
+                rrd,
                 opened: Instant::now(),
                 since_size_check: 0,
             },
@@ -121,6 +165,13 @@ impl Sessions {
     fn close(&mut self, robot: &RobotId) -> Result<(), ServeError> {
         self.closing.remove(robot);
         if let Some(o) = self.open.remove(robot) {
+            let drawn = o.viz.and_then(|v| match v.finish(Duration::from_secs(5)) {
+                Ok(c) => Some(c),
+                Err(e) => {
+                    tracing::warn!("{robot}: flushing the Rerun dashboard: {e}");
+                    None
+                }
+            });
             let s = o.writer.finish()?;
             let n: u64 = s.messages.values().sum();
             let gaps: u64 = s.gaps.values().sum();
@@ -129,7 +180,11 @@ impl Sessions {
                 s.path.display(),
                 s.rejected
             );
-            self.closed.push(s);
+            self.closed.push(Recorded {
+                mcap: s,
+                rrd: o.rrd,
+                drawn,
+            });
         }
         Ok(())
     }
@@ -141,17 +196,34 @@ impl Sessions {
         payload: &[u8],
         attachment: Option<&[u8]>,
     ) -> Result<(), ServeError> {
+        let task_edge = match (self.cfg.split, topic) {
+            (SessionSplit::Task, Topic::Event) => task_boundary(payload),
+            _ => None,
+        };
+        if let Some(TaskBoundary::Start(id)) = task_edge {
+            // The task gets a file of its own from its first message.
+            self.close(robot)?;
+            self.open_named(robot, Some(id))?;
+        }
         self.open(robot)?;
         let rotate_after = Duration::from_secs(self.cfg.rotate_minutes * 60);
         let rotate_bytes = self.cfg.rotate_mib * 1024 * 1024;
         let Some(o) = self.open.get_mut(robot) else {
             return Ok(());
         };
-        if let Err(e) = o.writer.record(topic, payload, attachment, epoch_ns()) {
-            match e {
-                crate::recorder::RecordError::Malformed { .. } => tracing::warn!("{robot}: {e}"),
-                crate::recorder::RecordError::Write(w) => return Err(w.into()),
+        match o.writer.record(topic, payload, attachment, epoch_ns()) {
+            Ok(()) => {
+                if let Some(v) = &mut o.viz {
+                    if let Err(e) = v.on_wire(topic, payload, attachment) {
+                        tracing::warn!("{robot}: Rerun dashboard dropped for this session: {e}");
+                        o.viz = None;
+                    }
+                }
             }
+            Err(crate::recorder::RecordError::Malformed { topic, detail }) => {
+                tracing::warn!("{robot}: dropping a malformed {topic} message: {detail}")
+            }
+            Err(crate::recorder::RecordError::Write(w)) => return Err(w.into()),
         }
         o.since_size_check += 1;
         let mut rotate = self.cfg.rotate_minutes > 0 && o.opened.elapsed() >= rotate_after;
@@ -163,16 +235,34 @@ impl Sessions {
             self.close(robot)?;
             self.open(robot)?;
         }
+        if let Some(TaskBoundary::End) = task_edge {
+            // The outcome is the task file's last message; what follows opens the next file.
+            self.close(robot)?;
+        }
         Ok(())
+    }
+}
+
+enum TaskBoundary {
+    Start(u64),
+    End,
+}
+
+/// Whether an event message starts or ends a task.
+fn task_boundary(payload: &[u8]) -> Option<TaskBoundary> {
+    match agile_shared::wire::decode::<EventMsg>(payload).ok()?.event {
+        EventKind::TaskStarted { task_id, .. } => Some(TaskBoundary::Start(task_id)),
+        EventKind::Outcome { .. } => Some(TaskBoundary::End),
+        _ => None,
     }
 }
 
 /// Serves until `stop` turns true; returns the sessions recorded (all closed).
 pub async fn serve(
-    zenoh_cfg: &ZenohConfig,
-    recorder: &RecorderConfig,
+    cfg: &StationConfig,
     mut stop: watch::Receiver<bool>,
-) -> Result<Vec<SessionSummary>, ServeError> {
+) -> Result<Vec<Recorded>, ServeError> {
+    let (zenoh_cfg, recorder) = (&cfg.zenoh, &cfg.recorder);
     std::fs::create_dir_all(&recorder.dir).map_err(|source| ServeError::Dir {
         path: recorder.dir.clone(),
         source,
@@ -188,6 +278,7 @@ pub async fn serve(
     let samples = session.declare_subscriber(all_robots()).await.map_err(z)?;
     let mut sessions = Sessions {
         cfg: recorder.clone(),
+        rerun: cfg.rerun.clone(),
         open: BTreeMap::new(),
         closing: BTreeMap::new(),
         closed: Vec::new(),

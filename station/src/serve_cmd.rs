@@ -28,7 +28,7 @@ pub fn run(a: &Args) -> Result<()> {
         let (tx, rx) = tokio::sync::watch::channel(false);
         let server = tokio::spawn({
             let cfg = cfg.clone();
-            async move { serve(&cfg.zenoh, &cfg.recorder, rx).await }
+            async move { serve(&cfg, rx).await }
         });
         let timer = async {
             match a.duration_s {
@@ -51,13 +51,17 @@ pub fn run(a: &Args) -> Result<()> {
             .context("the serve task")?
             .map_err(anyhow::Error::from)
     })?;
-    for s in &sessions {
+    for r in &sessions {
+        let s = &r.mcap;
         let n: u64 = s.messages.values().sum();
         let gaps: u64 = s.gaps.values().sum();
         println!(
-            "{}: {n} messages, {gaps} lost on the way, {} malformed",
+            "{}: {n} messages, {gaps} lost on the way, {} malformed{}",
             s.path.display(),
-            s.rejected
+            s.rejected,
+            r.rrd
+                .as_ref()
+                .map_or(String::new(), |p| format!("; dashboard {}", p.display()))
         );
     }
     Ok(())

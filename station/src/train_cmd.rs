@@ -1,16 +1,13 @@
 //! `agile-station train-base`: render DID-127-sim training frames, train the anchor network,
 //! export ONNX and write its manifest.
 
-use agile_shared::anchor::{
-    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
-};
-use agile_shared::manifest::{DType, ModelManifest, Normalization, TensorSpec};
+use agile_shared::manifest::{anchor_contract, ModelManifest, Normalization};
+use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_renderer;
 use agile_station::model::{dataset, export, onnx_proto, train};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -174,7 +171,7 @@ pub fn run(a: &Args) -> Result<()> {
     }
     let tmp = a.out.with_extension("onnx.part");
     std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    let sha = hex(&Sha256::digest(&bytes));
+    let sha = sha256_hex(&bytes);
     let mut metrics = BTreeMap::new();
     if let Some(v) = reports.last().and_then(|r| r.val) {
         metrics.insert("val_class_accuracy".into(), v.class_accuracy);
@@ -184,20 +181,13 @@ pub fn run(a: &Args) -> Result<()> {
     if let Some(r) = reports.last() {
         metrics.insert("train_loss".into(), r.loss);
     }
+    let (contract_in, contract_out) = anchor_contract();
     let manifest = ModelManifest {
         version: a.version.clone(),
         parent_version,
         sha256: sha,
-        inputs: vec![TensorSpec {
-            name: INPUT_NAME.into(),
-            shape: vec![-1, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
-            dtype: DType::F32,
-        }],
-        outputs: vec![TensorSpec {
-            name: OUTPUT_NAME.into(),
-            shape: vec![-1, OUT_CH as i64, GRID_H as i64, GRID_W as i64],
-            dtype: DType::F32,
-        }],
+        inputs: vec![contract_in],
+        outputs: vec![contract_out],
         normalization: Normalization {
             channels: vec![
                 "r".into(),
@@ -229,9 +219,4 @@ pub fn run(a: &Args) -> Result<()> {
         man_path.display()
     );
     Ok(())
-}
-
-/// Lowercase hex of bytes.
-pub fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
 }

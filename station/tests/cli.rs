@@ -32,10 +32,23 @@ fn help_lists_only_existing_commands_with_an_example() {
             "serve",
             "sessions",
             "status",
+            "replay",
+            "key",
+            "registry",
+            "deploy",
+            "rollback",
             "help"
         ],
         "{text}"
     );
+    for c in &commands[..commands.len() - 1] {
+        let out = station().args([c, "--help"]).output().unwrap();
+        let help = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            help.contains("Example"),
+            "{c} --help has an example:\n{help}"
+        );
+    }
 }
 
 #[test]

@@ -4,61 +4,23 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
+mod common;
+
+use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// The agile-edge binary `cargo test --workspace` built beside this test.
-fn edge_binary() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().unwrap().parent().unwrap().join("agile-edge");
-    assert!(
-        bin.exists(),
-        "{} missing: build it first (cargo build -p agile-edge; make test does)",
-        bin.display()
-    );
-    bin
-}
-
-fn wait_exit(p: &mut Proc, secs: u64) -> std::process::ExitStatus {
-    let end = Instant::now() + Duration::from_secs(secs);
-    loop {
-        if let Some(s) = p.0.try_wait().unwrap() {
-            return s;
-        }
-        assert!(Instant::now() < end, "process did not exit within {secs} s");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-fn write(path: &Path, text: &str) {
-    std::fs::write(path, text).unwrap();
-}
 
 /// An edge (publishing for `edge_s` seconds, busy with tasks) and a station recording it, each
 /// its own process and Zenoh peer; returns them with the test folder.
 fn cell(name: &str, edge_s: u32) -> (Proc, Proc, PathBuf) {
-    let dir = std::env::temp_dir().join(format!("agile-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    cell_with(name, edge_s, "")
+}
+
+/// [`cell`] with extra `[recorder]` lines.
+fn cell_with(name: &str, edge_s: u32, recorder_extra: &str) -> (Proc, Proc, PathBuf) {
+    let dir = test_dir(name);
     let port = free_port();
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
     write(
@@ -71,7 +33,7 @@ fn cell(name: &str, edge_s: u32) -> (Proc, Proc, PathBuf) {
     write(
         &dir.join("station.toml"),
         &format!(
-            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{}\"\nflush_ms = 500\n",
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{0}\"\nflush_ms = 500\n{recorder_extra}[rerun]\nmode = \"save\"\nrrd_dir = \"{0}\"\n",
             rec.display()
         ),
     );
@@ -119,10 +81,7 @@ fn the_station_records_the_edge_session_completely() {
     assert!(wait_exit(&mut edge, 60).success(), "the edge ran");
     // The edge's token went with it; give the station a moment to close the file, then stop it.
     std::thread::sleep(Duration::from_secs(2));
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe {
-        libc::kill(station.0.id() as i32, libc::SIGINT);
-    }
+    interrupt(&station);
     assert!(
         wait_exit(&mut station, 20).success(),
         "the station stopped cleanly"
@@ -174,6 +133,78 @@ fn the_station_records_the_edge_session_completely() {
             assert_eq!(v, "0", "{k}");
         }
     }
+    // The session's Rerun dashboard beside it, readable by Rerun's own tools.
+    let rrd = files[0].with_extension("rrd");
+    assert!(rrd.is_file(), "{} written", rrd.display());
+    common::check_rrd(
+        &rrd,
+        &[
+            "/world/tcp@Transform3D:translation",
+            "/world/tcp_trail@LineStrips3D:strips",
+            "/world/table@Boxes3D:half_sizes",
+            "/world/camera/image@EncodedImage:blob",
+            "/world/camera/image@Pinhole:image_from_camera",
+            "/world/camera/image/anchor@Points2D:positions",
+            "/world/anchor/point@Points3D:positions",
+            "/plots/joints/q0@Scalars:scalars",
+            "/plots/wrench/wrist_torque@Scalars:scalars",
+            "/plots/timing/period_error_max_us@Scalars:scalars",
+            "/plots/timing/t_inf_ms@Scalars:scalars",
+            "/events@TextLog:text",
+        ],
+    );
+}
+
+#[test]
+fn with_task_split_each_task_gets_its_own_file_from_start_to_outcome() {
+    let (mut edge, mut station, dir) = cell_with("split", 40, "split = \"task\"\n");
+    assert!(wait_exit(&mut edge, 90).success(), "the edge ran");
+    std::thread::sleep(Duration::from_secs(2));
+    interrupt(&station);
+    assert!(wait_exit(&mut station, 20).success());
+    let mut task_files = 0;
+    for f in sessions(&dir) {
+        let bytes = std::fs::read(&f).unwrap();
+        let mut kinds = Vec::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic.ends_with("/event") {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                kinds.push(v["event"]["kind"].as_str().unwrap_or("?").to_string());
+            }
+        }
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        if name.contains("-task") {
+            task_files += 1;
+            assert_eq!(
+                kinds.first().map(String::as_str),
+                Some("task_started"),
+                "{name}: {kinds:?}"
+            );
+            // The last task may still be running when the edge stops.
+            if kinds.iter().any(|k| k == "outcome") {
+                assert_eq!(
+                    kinds.last().map(String::as_str),
+                    Some("outcome"),
+                    "{name}: {kinds:?}"
+                );
+            }
+            assert_eq!(
+                kinds.iter().filter(|k| *k == "task_started").count(),
+                1,
+                "{name}"
+            );
+        } else {
+            assert!(
+                !kinds.iter().any(|k| k == "task_started"),
+                "{name}: {kinds:?}"
+            );
+        }
+    }
+    assert!(
+        task_files >= 2,
+        "at least two tasks ran in 40 s: {task_files}"
+    );
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! steady state (events are rare and bounded).
 
 use super::backend::{Arm, Gripper, ServoSettings};
+use super::homing::{Homing, HomingError, HomingStep};
 use super::perception_stream::Observation;
 use super::sync::StateSample;
 use super::task::{Task, TaskEvent, TaskFault};
@@ -65,6 +66,7 @@ pub struct Controller {
     seen_version: u64,
     newest_capture_ns: Option<u64>,
     stopped: bool,
+    homing: Option<Homing>,
 }
 
 impl Controller {
@@ -90,6 +92,7 @@ impl Controller {
             seen_version: 0,
             newest_capture_ns: None,
             stopped: false,
+            homing: None,
         }
     }
 
@@ -109,9 +112,30 @@ impl Controller {
         self.task.as_ref()
     }
 
-    /// Ends the running task and lets the arm come to rest on the spline.
+    /// Ends the running task (or homing) and lets the arm come to rest on the spline.
     pub fn stop_task(&mut self, why: &'static str, now_ns: u64) {
+        self.homing = None;
         self.fail(now_ns, TaskFault::Stopped(why));
+    }
+
+    /// Moves the arm home ([`super::homing`]): up to the home height, then to the home joints.
+    /// Ignored while a task runs or the e-stop holds (the caller refuses those).
+    pub fn home(&mut self, now_ns: u64) {
+        if self.stopped || self.mode() == RobotMode::Running {
+            return;
+        }
+        match Homing::new(
+            &self.gate,
+            &self.arm,
+            self.spline.last_waypoint(),
+            self.cfg.task.home_q_rad,
+        ) {
+            Ok(h) => self.homing = Some(h),
+            Err(e) => self
+                .ch
+                .events
+                .push((now_ns, TaskEvent::HomingFailed(e.to_string()))),
+        }
     }
 
     /// Clears an e-stop (the caller lowers the flag): the spline restarts from the measured
@@ -151,7 +175,8 @@ impl Controller {
     fn mode(&self) -> RobotMode {
         if self.stopped {
             RobotMode::EmergencyStop
-        } else if self.task.as_ref().is_some_and(|t| t.outcome().is_none()) {
+        } else if self.homing.is_some() || self.task.as_ref().is_some_and(|t| t.outcome().is_none())
+        {
             RobotMode::Running
         } else {
             RobotMode::Idle
@@ -216,6 +241,7 @@ impl Controller {
             if !self.stopped {
                 arm.stop();
                 self.stopped = true;
+                self.homing = None;
                 if let Some(t) = &mut self.task {
                     t.fail(TaskFault::Stopped("e-stop"), &mut emit);
                 }
@@ -287,12 +313,65 @@ impl Controller {
                 }
             }
         }
+        let homing_event = if cmd.is_none() {
+            step_homing(
+                &mut self.homing,
+                &mut self.spline,
+                &mut self.commanded,
+                &self.gate,
+                &self.arm,
+                self.period_s,
+            )
+        } else {
+            None
+        };
         let s = self.spline.advance(self.period_s);
         if let Err(e) = arm.servo_j(&s.q_rad, &self.servo) {
             if let Some(t) = &mut self.task {
                 t.fail(TaskFault::Backend(e.to_string()), &mut emit);
             }
         }
+        if let Some(e) = homing_event {
+            self.ch.events.push((now_ns, e));
+        }
         Some(s.q_rad)
+    }
+}
+
+/// One homing waypoint into the spline, if homing; a refused waypoint ends homing (the
+/// returned event says why) and the arm comes to rest. Fields apart from the controller, so the
+/// cycle's borrow of the event queue stays a borrow.
+fn step_homing(
+    homing: &mut Option<Homing>,
+    spline: &mut SplineStream,
+    commanded: &mut Isometry3<f64>,
+    gate: &SafetyGate,
+    arm: &DhParams,
+    period_s: f64,
+) -> Option<TaskEvent> {
+    let h = homing.as_mut()?;
+    let last = spline.last_waypoint();
+    let lim = &arm.limits;
+    let step = h.step(period_s, gate, &last).and_then(|s| match s {
+        HomingStep::Waypoint(q) => spline
+            .check(&q, &lim.max_speed_rad_s, &lim.max_accel_rad_s2)
+            .map(|()| Some(q))
+            .map_err(HomingError::JointLimit),
+        HomingStep::Done => Ok(None),
+    });
+    match step {
+        Ok(Some(q)) => {
+            spline.set_next(q);
+            *commanded = gate.tcp(&q);
+            None
+        }
+        Ok(None) => {
+            *homing = None;
+            None
+        }
+        Err(e) => {
+            *homing = None;
+            Some(TaskEvent::HomingFailed(e.to_string()))
+        }
     }
 }

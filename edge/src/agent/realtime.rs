@@ -20,6 +20,7 @@ use super::perception_stream::PerceptionStage;
 use super::sim::SimCell;
 use super::sync::{StateHistory, StateSample};
 use super::{Channels, Controller};
+use crate::deploy::slot::ModelSlot;
 use crate::servo::timing::{
     apply_realtime, monotonic_ns, run_deadline_loop, sleep_until_ns, Cycle, PeriodStats,
 };
@@ -52,6 +53,8 @@ pub enum Request {
     Reset,
     /// Open the gripper (refused by the caller while a task runs).
     OpenGripper,
+    /// Move home (refused by the caller while a task runs).
+    Home,
 }
 
 /// Control-loop statistics of the latest window, as f64 bits in atomics: the control thread
@@ -102,6 +105,8 @@ pub struct AnchorOut {
     pub detection: Option<AnchorDetection>,
     /// Inference time (µs).
     pub t_inf_us: u64,
+    /// Version of the model that perceived it.
+    pub model_version: Arc<String>,
 }
 
 /// One colour frame, JPEG-encoded on the perception thread.
@@ -140,8 +145,8 @@ pub struct Shared {
     window: Mutex<PerceptionWindow>,
     /// Every control cycle since start, written when the control thread ends.
     control_total: Mutex<Option<ControlStats>>,
-    /// Version of the model perception runs.
-    pub model_version: Mutex<String>,
+    /// The perception model and its hot-swap handoff.
+    pub models: Arc<ModelSlot>,
     /// Set to end every thread.
     pub shutdown: AtomicBool,
     /// Agent start (ns, monotonic).
@@ -151,10 +156,7 @@ pub struct Shared {
 impl Shared {
     /// The model version now running.
     pub fn model_version(&self) -> String {
-        self.model_version
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .clone()
+        self.models.running().to_string()
     }
 
     /// Perception statistics since the last call (inference times) and since start (counts).
@@ -267,6 +269,7 @@ impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
                     }
                 }
                 Request::OpenGripper => self.ctrl.open_gripper(now, &mut self.gripper),
+                Request::Home => self.ctrl.home(now),
             }
         }
         self.ctrl.cycle(now, &mut self.arm, &mut self.gripper);
@@ -293,7 +296,7 @@ impl Agent {
             frames: DropOldest::new(4),
             window: Mutex::new(PerceptionWindow::default()),
             control_total: Mutex::new(None),
-            model_version: Mutex::new(model_version),
+            models: Arc::new(ModelSlot::new(model_version)),
             shutdown: AtomicBool::new(false),
             start_ns: monotonic_ns(),
         });
@@ -502,6 +505,8 @@ impl<C: Camera> PerceptionLoop<C> {
     }
 
     fn frame(&mut self, t_ns: u64, k: u64) {
+        // A deployed model goes in between frames: a pointer swap, nothing that waits.
+        self.shared.models.apply(self.stage.perception_mut());
         let frame = match self.camera.capture(t_ns) {
             Ok(Some(f)) => f,
             // The part is in the fingers: nothing to see.
@@ -526,6 +531,7 @@ impl<C: Camera> PerceptionLoop<C> {
                     capture_ns: frame.stamp_ns,
                     detection: r.perceived.detection.clone(),
                     t_inf_us: r.perceived.t_inf_us,
+                    model_version: self.shared.models.running(),
                 });
                 self.shared.ch.observations.publish(r.observation);
             }

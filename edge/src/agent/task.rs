@@ -87,6 +87,16 @@ pub enum TaskEvent {
     Succeeded,
     /// Ended without success.
     Failed(TaskFault),
+    /// Homing between tasks stopped short (the arm rests where it was).
+    HomingFailed(String),
+    /// A deployment or rollback swapped the perception model (not a task's event; it shares
+    /// the queue so the recorder sees it in order).
+    ModelSwapped {
+        /// Version now running.
+        version: String,
+        /// Version replaced.
+        previous: String,
+    },
 }
 
 #[derive(Debug, Clone)]

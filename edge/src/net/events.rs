@@ -47,6 +47,20 @@ pub fn to_wire(
                 detail: "fresh perception: the approach resumes".into(),
             },
         )],
+        TaskEvent::HomingFailed(why) => vec![(
+            Level::Error,
+            EventKind::Fault {
+                code: "homing".into(),
+                detail: why.clone(),
+            },
+        )],
+        TaskEvent::ModelSwapped { version, previous } => vec![(
+            Level::Info,
+            EventKind::ModelSwapped {
+                version: version.clone(),
+                previous: previous.clone(),
+            },
+        )],
         TaskEvent::Succeeded => vec![(Level::Info, outcome("success"))],
         TaskEvent::Failed(f) => vec![
             (

@@ -9,6 +9,7 @@ use super::events::to_wire;
 use super::session::NetError;
 use crate::agent::realtime::{AgentHandle, Request};
 use crate::agent::sync::StateSample;
+use crate::deploy::Deployer;
 use agile_shared::camera::MountedCamera;
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
@@ -22,6 +23,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
@@ -48,6 +50,8 @@ pub struct LinkSettings {
     pub safety: SafetyConfig,
     /// The force the controller closes the gripper with (N), reported while it holds a part.
     pub grip_force_n: f64,
+    /// Checks and swaps deployed models.
+    pub deployer: Arc<Deployer>,
 }
 
 /// Messages published, per topic suffix.
@@ -120,6 +124,11 @@ pub async fn serve(
         .declare_queryable(cmd_key.clone())
         .await
         .map_err(declare("queryable", &cmd_key))?;
+    let model_key = s.robot.key(Topic::Model);
+    let model = session
+        .declare_queryable(model_key.clone())
+        .await
+        .map_err(declare("queryable", &model_key))?;
     let epoch_offset_ns = epoch_now_ns() - i128::from(crate::servo::timing::monotonic_ns());
     let mut link = Link {
         pubs,
@@ -148,6 +157,12 @@ pub async fn serve(
                 Ok(q) => link.answer(q).await,
                 Err(_) => break,
             },
+            q = model.recv_async() => match q {
+                Ok(q) => {
+                    tokio::spawn(super::model_query::answer_deploy(q, link.s.deployer.clone()));
+                }
+                Err(_) => break,
+            },
             _ = flush.tick() => link.flush().await,
             _ = metrics.tick() => link.metrics().await,
         }
@@ -156,7 +171,8 @@ pub async fn serve(
     Ok(link.seq)
 }
 
-fn epoch_now_ns() -> i128 {
+/// Now, Unix-epoch nanoseconds.
+pub(crate) fn epoch_now_ns() -> i128 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0, |d| d.as_nanos() as i128)
@@ -245,7 +261,6 @@ impl Link {
             )
             .await;
         }
-        let model_version = shared.model_version();
         while let Some(a) = shared.anchors.pop() {
             self.put(
                 Topic::Anchor,
@@ -254,7 +269,7 @@ impl Link {
                     header,
                     detection: a.detection,
                     t_inf_us: a.t_inf_us,
-                    model_version: model_version.clone(),
+                    model_version: a.model_version.to_string(),
                 },
                 None,
             )
@@ -311,7 +326,20 @@ impl Link {
 
     async fn answer(&mut self, q: Query) {
         let bytes = q.payload().map(|p| p.to_bytes().into_owned());
-        let (ok, detail) = match bytes.as_deref().map(wire::decode::<CmdRequest>) {
+        let req = bytes.as_deref().map(wire::decode::<CmdRequest>);
+        if let Some(Ok(CmdRequest {
+            command: Command::RollbackModel,
+            ..
+        })) = req
+        {
+            // Waits for the perception stream: answered beside the link, not in it.
+            tokio::spawn(super::model_query::answer_rollback(
+                q,
+                self.s.deployer.clone(),
+            ));
+            return;
+        }
+        let (ok, detail) = match req {
             None => (
                 false,
                 "empty query: send a CmdRequest as the payload".to_string(),
@@ -340,9 +368,25 @@ impl Link {
         }
     }
 
+    /// The refusal of a command not accepted in the robot's current `mode`, if it is one of
+    /// `not_in`.
+    fn refuse_if(&self, mode: Option<RobotMode>, not_in: &[RobotMode]) -> Option<(bool, String)> {
+        match mode.filter(|m| not_in.contains(m))? {
+            RobotMode::EmergencyStop => Some((false, "e-stop engaged: send reset first".into())),
+            _ => Some((
+                false,
+                format!(
+                    "busy: the arm is moving (task {} or homing); stop it first",
+                    self.task_id
+                ),
+            )),
+        }
+    }
+
     async fn command(&mut self, c: Command) -> (bool, String) {
         let mode = self.last_state.map(|s| s.mode);
         match c {
+            Command::RollbackModel => (false, "rollback is answered by the deployer".into()),
             Command::EStop => {
                 self.handle.estop();
                 tracing::warn!("e-stop from the network");
@@ -353,30 +397,33 @@ impl Link {
                 (true, "e-stop cleared; holding".into())
             }
             Command::OpenGripper => {
-                if mode == Some(RobotMode::Running) {
-                    return (
-                        false,
-                        format!("busy: task {} is running; stop it first", self.task_id),
-                    );
+                if let Some(refusal) = self.refuse_if(mode, &[RobotMode::Running]) {
+                    return refusal;
                 }
                 self.handle.request(Request::OpenGripper);
                 (true, "opening the gripper".into())
+            }
+            Command::Home => {
+                let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
+                if let Some(refusal) = self.refuse_if(mode, &not_now) {
+                    return refusal;
+                }
+                self.handle.request(Request::Home);
+                (true, "moving home".into())
             }
             Command::Stop => {
                 self.handle.request(Request::Stop);
                 (true, format!("stopping task {}", self.task_id))
             }
             Command::StartTask {
-                part, goal_xy_m, ..
+                part,
+                goal_xy_m,
+                place_face,
+                ..
             } => {
-                if mode == Some(RobotMode::EmergencyStop) {
-                    return (false, "e-stop engaged: send reset first".into());
-                }
-                if mode == Some(RobotMode::Running) {
-                    return (
-                        false,
-                        format!("busy: task {} is running; stop it first", self.task_id),
-                    );
+                let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
+                if let Some(refusal) = self.refuse_if(mode, &not_now) {
+                    return refusal;
                 }
                 let (lo, hi) = (
                     &self.s.safety.workspace_min_m,
@@ -394,7 +441,7 @@ impl Link {
                         ),
                     );
                 }
-                if let Err(e) = self.load(&part) {
+                if let Err(e) = self.load(&part, place_face) {
                     return (false, e);
                 }
                 // Events still queued belong to the previous task.
@@ -424,10 +471,11 @@ impl Link {
         }
     }
 
-    /// Puts `part` on the table unless it is already the part there (the simulated operator).
-    fn load(&mut self, part: &str) -> Result<(), String> {
+    /// Puts `part` on the table (with `face` up when given) unless it is already the part there
+    /// and no face is asked for (the simulated operator).
+    fn load(&mut self, part: &str, face: Option<agile_shared::Face>) -> Result<(), String> {
         let on_table = self.handle.cell().lock().part().name().to_string();
-        if on_table == part {
+        if on_table == part && face.is_none() {
             return Ok(());
         }
         let Some(p) = self.s.parts.iter().find(|p| p.name() == part) else {
@@ -436,7 +484,7 @@ impl Link {
                 self.s.parts.len().saturating_sub(1)
             ));
         };
-        let pose = random_pose(&mut self.rng, None);
+        let pose = random_pose(&mut self.rng, face);
         self.handle
             .place_part(p.clone(), pose)
             .map_err(|e| e.to_string())

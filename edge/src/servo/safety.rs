@@ -101,7 +101,45 @@ impl SafetyGate {
         q_now: &Joints,
         dt_s: f64,
     ) -> Result<Joints, Fault> {
+        let q = self.check_without_margin(tcp_target, q_now, dt_s)?;
+        let w = self.arm.manipulability(&q);
+        let near = self.arm.nearest_singularity(&q, &self.margins);
+        if w < self.cfg.min_manipulability || near.is_some() {
+            return Err(Fault::Singularity {
+                kind: near,
+                manipulability: w,
+            });
+        }
+        Ok(q)
+    }
+
+    /// Like [`Self::check`] without the singularity margin, for slow moves away from a poorly
+    /// conditioned pose (homing's lift): near a singularity IK asks for fast joints, which the
+    /// speed checks here and the spline's limits still refuse.
+    pub fn check_without_margin(
+        &self,
+        tcp_target: &Isometry3<f64>,
+        q_now: &Joints,
+        dt_s: f64,
+    ) -> Result<Joints, Fault> {
         let p = tcp_target.translation.vector;
+        self.in_workspace(&p)?;
+        let flange = tcp_target * self.tool.inverse();
+        let q = self.arm.ik_nearest(&flange, q_now)?;
+        self.speeds(&q, &p, q_now, dt_s)?;
+        Ok(q)
+    }
+
+    /// Checks a joint-space waypoint `q` reached from `q_now` within `dt_s`: its TCP inside the
+    /// workspace box, joint and TCP speeds. No IK and no singularity margin: a joint-space move
+    /// commands joints directly, and a singular configuration only hurts Cartesian tracking.
+    pub fn check_joints(&self, q: &Joints, q_now: &Joints, dt_s: f64) -> Result<(), Fault> {
+        let p = self.tcp(q).translation.vector;
+        self.in_workspace(&p)?;
+        self.speeds(q, &p, q_now, dt_s)
+    }
+
+    fn in_workspace(&self, p: &nalgebra::Vector3<f64>) -> Result<(), Fault> {
         for (i, axis) in ["x", "y", "z"].into_iter().enumerate() {
             let (min, max) = (self.cfg.workspace_min_m[i], self.cfg.workspace_max_m[i]);
             if !(p[i] >= min && p[i] <= max) {
@@ -113,8 +151,17 @@ impl SafetyGate {
                 });
             }
         }
-        let flange = tcp_target * self.tool.inverse();
-        let q = self.arm.ik_nearest(&flange, q_now)?;
+        Ok(())
+    }
+
+    /// Joint speeds from `q_now` to `q`, and the TCP's to `p`, over `dt_s`.
+    fn speeds(
+        &self,
+        q: &Joints,
+        p: &nalgebra::Vector3<f64>,
+        q_now: &Joints,
+        dt_s: f64,
+    ) -> Result<(), Fault> {
         let dt = dt_s.max(1e-6);
         for j in 0..6 {
             let speed = (q[j] - q_now[j]).abs() / dt;
@@ -135,14 +182,6 @@ impl SafetyGate {
                 limit: self.cfg.max_tcp_speed_m_s,
             });
         }
-        let w = self.arm.manipulability(&q);
-        let near = self.arm.nearest_singularity(&q, &self.margins);
-        if w < self.cfg.min_manipulability || near.is_some() {
-            return Err(Fault::Singularity {
-                kind: near,
-                manipulability: w,
-            });
-        }
-        Ok(q)
+        Ok(())
     }
 }

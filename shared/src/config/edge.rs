@@ -32,6 +32,8 @@ pub struct EdgeConfig {
     pub zenoh: ZenohConfig,
     /// `[backend]`.
     pub backend: BackendConfig,
+    /// `[deploy]`.
+    pub deploy: DeployConfig,
 }
 
 impl Default for EdgeConfig {
@@ -47,6 +49,7 @@ impl Default for EdgeConfig {
             telemetry: TelemetryConfig::default(),
             zenoh: ZenohConfig::default(),
             backend: BackendConfig::default(),
+            deploy: DeployConfig::default(),
         }
     }
 }
@@ -197,6 +200,44 @@ impl Default for TelemetryConfig {
     }
 }
 
+/// `[deploy]`: which models this robot accepts over its `model` queryable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DeployConfig {
+    /// ed25519 public keys (64 hex digits) of the stations whose signed models this robot runs
+    /// (`agile-station key` prints a station's). Empty: every deployment is refused.
+    pub trusted_station_keys: Vec<String>,
+    /// Largest model file accepted (MiB).
+    pub max_model_mib: f64,
+    /// How long a deployment waits for the perception stream to take the new model (ms).
+    pub swap_timeout_ms: u64,
+}
+
+impl Default for DeployConfig {
+    fn default() -> Self {
+        Self {
+            trusted_station_keys: Vec::new(),
+            max_model_mib: 64.0,
+            swap_timeout_ms: 3000,
+        }
+    }
+}
+
+impl DeployConfig {
+    /// The trusted keys, parsed.
+    pub fn trusted_keys(&self) -> Result<Vec<crate::signing::PublicKey>, Invalid> {
+        self.trusted_station_keys
+            .iter()
+            .enumerate()
+            .map(|(i, k)| {
+                crate::signing::PublicKey::from_hex(k).map_err(|e| {
+                    Invalid::new(&format!("deploy.trusted_station_keys[{i}]"), e.to_string())
+                })
+            })
+            .collect()
+    }
+}
+
 /// Which hardware the agent drives.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -325,6 +366,19 @@ impl EdgeConfig {
             f64::from(self.telemetry.jpeg_quality),
             1.0,
             100.0,
+        )?;
+        self.deploy.trusted_keys()?;
+        in_range(
+            "deploy.max_model_mib",
+            self.deploy.max_model_mib,
+            0.01,
+            4096.0,
+        )?;
+        in_range(
+            "deploy.swap_timeout_ms",
+            self.deploy.swap_timeout_ms as f64,
+            10.0,
+            60_000.0,
         )?;
         if self.backend.kind == BackendKind::Real && self.backend.ur_host.is_empty() {
             return Err(Invalid::new(

@@ -10,10 +10,12 @@ mod task;
 mod zenoh;
 
 pub use edge::{
-    BackendConfig, BackendKind, ControlConfig, EdgeConfig, ExecutionProvider, PerceptionConfig,
-    SafetyConfig, TelemetryConfig, WatchdogConfig,
+    BackendConfig, BackendKind, ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider,
+    PerceptionConfig, SafetyConfig, TelemetryConfig, WatchdogConfig,
 };
-pub use station::{RecorderConfig, RegistryConfig, RerunConfig, RerunMode, StationConfig};
+pub use station::{
+    RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
+};
 pub use task::{PrimitivesConfig, TaskConfig};
 pub use zenoh::{ZenohConfig, ZenohMode};
 

@@ -32,6 +32,20 @@ pub struct RecorderConfig {
     pub rotate_mib: u64,
     /// Start a new file past this age (minutes, 0 = never).
     pub rotate_minutes: u64,
+    /// What one file holds: a robot's whole presence, or one task each.
+    pub split: SessionSplit,
+}
+
+/// Where one session file ends and the next begins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SessionSplit {
+    /// From the robot's liveliness token appearing to its going.
+    #[default]
+    Robot,
+    /// From a task's start to its outcome, one file each; what comes between tasks goes to a
+    /// file of its own, so nothing is dropped.
+    Task,
 }
 
 impl Default for RecorderConfig {
@@ -42,6 +56,7 @@ impl Default for RecorderConfig {
             flush_ms: 1000,
             rotate_mib: 1024,
             rotate_minutes: 60,
+            split: SessionSplit::Robot,
         }
     }
 }

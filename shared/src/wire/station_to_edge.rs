@@ -1,8 +1,7 @@
 //! Messages the station sends to a robot.
 
 use super::codec::wire_message;
-use super::common::Header;
-use crate::manifest::ModelManifest;
+use super::common::{Face, Header};
 use serde::{Deserialize, Serialize};
 
 /// What the station asks a robot to do.
@@ -17,6 +16,10 @@ pub enum Command {
         goal_xy_m: [f64; 2],
         /// Goal yaw (rad).
         goal_yaw_rad: f64,
+        /// Simulated cells only: put the part down with this face up (a real cell takes the
+        /// part as it lies and ignores this).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        place_face: Option<Face>,
     },
     /// Finish the current motion segment and hold.
     Stop,
@@ -27,6 +30,11 @@ pub enum Command {
     /// Open the gripper, letting go of what it holds (an operator freeing a part after a failed
     /// task). Refused while a task runs.
     OpenGripper,
+    /// Move the arm home (straight up to the home height, then in joint space), as an operator
+    /// does between tasks. Refused while a task runs or the e-stop holds.
+    Home,
+    /// Swap the model the last deployment replaced back in (the running one is kept in turn).
+    RollbackModel,
 }
 
 /// Request of the `cmd` queryable.
@@ -46,9 +54,10 @@ pub struct ModelPushManifest {
     /// Header.
     #[serde(flatten)]
     pub header: Header,
-    /// The model's manifest.
-    pub manifest: ModelManifest,
-    /// ed25519 signature over the manifest's canonical JSON, hex.
+    /// The model's manifest as JSON, exactly the bytes the station signed
+    /// ([`crate::signing::verify_manifest`] checks them before parsing).
+    pub manifest_json: String,
+    /// ed25519 signature over `manifest_json`, hex.
     pub signature_hex: String,
     /// Station public key, hex, so the edge can say which key it did not trust.
     pub public_key_hex: String,

@@ -57,7 +57,8 @@ fn string(name: &str, v: &str) -> AttributeProto {
     }
 }
 
-fn tensor_f32(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
+/// A float tensor initializer.
+pub fn tensor_f32(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
     TensorProto {
         dims: dims.to_vec(),
         data_type: data_type::FLOAT,
@@ -66,7 +67,8 @@ fn tensor_f32(name: &str, dims: &[i64], data: &[f32]) -> TensorProto {
     }
 }
 
-fn value_info(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
+/// A float tensor's name and shape (`None`: the dynamic batch dimension).
+pub fn value_info(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
     ValueInfoProto {
         name: name.into(),
         r#type: Some(TypeProto {
@@ -88,7 +90,8 @@ fn value_info(name: &str, dims: &[Option<i64>]) -> ValueInfoProto {
     }
 }
 
-fn node(
+/// One graph node with a single output.
+pub fn node(
     op: &str,
     name: String,
     input: Vec<String>,

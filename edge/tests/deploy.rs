@@ -1,0 +1,246 @@
+//! Model hot-swap on the edge, each check on its own: a signed, well-formed model goes in
+//! between perception frames and the replaced one comes back for rollback; a model that fails
+//! a check (size, signature, trusted key, manifest, interface, sha256, ONNX load, version) is
+//! refused with that check's name and the running model keeps running.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use agile_edge::agent::TaskEvent;
+use agile_edge::deploy::slot::ModelSlot;
+use agile_edge::deploy::{Check, Deployer};
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_edge::servo::DropOldest;
+use agile_shared::config::DeployConfig;
+use agile_shared::manifest::ModelManifest;
+use agile_shared::signing::{sha256_hex, to_hex, PublicKey};
+use agile_shared::wire::{Header, ModelPushManifest};
+use ring::rand::SystemRandom;
+use ring::signature::{Ed25519KeyPair, KeyPair};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+fn base() -> (Vec<u8>, ModelManifest) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let onnx = std::fs::read(dir.join("anchor-base.onnx")).unwrap();
+    let m = serde_json::from_slice(&std::fs::read(dir.join("anchor-base.json")).unwrap()).unwrap();
+    (onnx, m)
+}
+
+fn keypair() -> Ed25519KeyPair {
+    let doc = Ed25519KeyPair::generate_pkcs8(&SystemRandom::new()).unwrap();
+    Ed25519KeyPair::from_pkcs8(doc.as_ref()).unwrap()
+}
+
+fn public(k: &Ed25519KeyPair) -> PublicKey {
+    PublicKey::from_hex(&to_hex(k.public_key().as_ref())).unwrap()
+}
+
+fn push(m: &ModelManifest, k: &Ed25519KeyPair) -> ModelPushManifest {
+    let json = serde_json::to_string_pretty(m).unwrap();
+    ModelPushManifest {
+        header: Header {
+            schema: 1,
+            stamp_ns: 1,
+            seq: 0,
+        },
+        signature_hex: to_hex(k.sign(json.as_bytes()).as_ref()),
+        public_key_hex: to_hex(k.public_key().as_ref()),
+        manifest_json: json,
+    }
+}
+
+/// A perception stream stand-in: applies swaps between "frames" on its own thread, with the
+/// real model loaded.
+struct Stream {
+    slot: Arc<ModelSlot>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Stream {
+    fn start(version: &str, onnx: &[u8]) -> Self {
+        let model = AnchorModel::from_bytes(onnx, SessionSettings::default()).unwrap();
+        let mut perception = Perception::new(model, agile_sim::scene::cell_camera(), 0.15);
+        let slot = Arc::new(ModelSlot::new(version));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (s, st) = (slot.clone(), stop.clone());
+        let thread = std::thread::spawn(move || {
+            while !st.load(Ordering::Relaxed) {
+                s.apply(&mut perception);
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        Self {
+            slot,
+            stop,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for Stream {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+    }
+}
+
+fn deployer(
+    slot: &Arc<ModelSlot>,
+    trusted: Vec<PublicKey>,
+) -> (Deployer, Arc<DropOldest<(u64, TaskEvent)>>) {
+    let events = Arc::new(DropOldest::new(16));
+    let cfg = DeployConfig {
+        swap_timeout_ms: 2000,
+        ..DeployConfig::default()
+    };
+    (
+        Deployer::new(
+            &cfg,
+            trusted,
+            SessionSettings::default(),
+            slot.clone(),
+            events.clone(),
+        ),
+        events,
+    )
+}
+
+fn next_version(m: &ModelManifest, v: &str) -> ModelManifest {
+    let mut n = m.clone();
+    n.parent_version = Some(m.version.clone());
+    n.version = v.into();
+    n
+}
+
+#[test]
+fn a_signed_model_is_swapped_in_between_frames_and_rolled_back() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let (d, events) = deployer(&stream.slot, vec![public(&key)]);
+    let next = next_version(&m, "anchor-base-2");
+
+    let s = d.deploy(&onnx, &push(&next, &key)).unwrap();
+    assert_eq!(s.version, "anchor-base-2");
+    assert_eq!(s.previous, m.version);
+    assert_eq!(*stream.slot.running(), "anchor-base-2");
+    let (_, e) = events.pop().expect("a ModelSwapped event");
+    assert_eq!(
+        e,
+        TaskEvent::ModelSwapped {
+            version: "anchor-base-2".into(),
+            previous: m.version.clone()
+        }
+    );
+
+    let r = d.rollback().unwrap();
+    assert_eq!(
+        (r.version.as_str(), r.previous.as_str()),
+        (m.version.as_str(), "anchor-base-2")
+    );
+    assert_eq!(*stream.slot.running(), m.version);
+    // The rolled-back-from model is kept in turn: rolling back again returns to it.
+    assert_eq!(d.rollback().unwrap().version, "anchor-base-2");
+}
+
+#[test]
+fn each_failed_check_is_named_and_the_running_model_stays() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let stranger = keypair();
+    let (d, _) = deployer(&stream.slot, vec![public(&key)]);
+    let next = next_version(&m, "anchor-base-2");
+    let good = push(&next, &key);
+
+    let refused = |onnx: &[u8], p: &ModelPushManifest| d.deploy(onnx, p).unwrap_err().check;
+
+    assert_eq!(refused(&[], &good), Check::Size);
+    // Signed by a key this robot does not trust.
+    assert_eq!(refused(&onnx, &push(&next, &stranger)), Check::Signature);
+    // A trusted key, but the manifest was edited after signing.
+    let mut tampered = good.clone();
+    tampered.manifest_json = tampered
+        .manifest_json
+        .replace("anchor-base-2", "anchor-base-3");
+    assert_eq!(refused(&onnx, &tampered), Check::Signature);
+    // A signature that is not hex.
+    let mut garbled = good.clone();
+    garbled.signature_hex = "zz".repeat(64);
+    assert_eq!(refused(&onnx, &garbled), Check::Signature);
+    // Signed, but not a manifest.
+    let mut not_manifest = good.clone();
+    not_manifest.manifest_json = "{\"version\": 3}".into();
+    not_manifest.signature_hex = to_hex(key.sign(not_manifest.manifest_json.as_bytes()).as_ref());
+    assert_eq!(refused(&onnx, &not_manifest), Check::Manifest);
+    // A manifest declaring another output shape.
+    let mut wrong_shape = next.clone();
+    wrong_shape.outputs[0].shape = vec![-1, 4, 30, 40];
+    assert_eq!(refused(&onnx, &push(&wrong_shape, &key)), Check::Shape);
+    // Bytes other than the ones the manifest names.
+    let mut other = onnx.clone();
+    other[onnx.len() / 2] ^= 0xff;
+    assert_eq!(refused(&other, &good), Check::Sha256);
+    // Truncated bytes whose manifest names them: ONNX Runtime refuses to load them.
+    let cut = &onnx[..onnx.len() / 2];
+    let mut corrupt = next.clone();
+    corrupt.sha256 = sha256_hex(cut);
+    assert_eq!(refused(cut, &push(&corrupt, &key)), Check::Load);
+    // The version already running.
+    assert_eq!(refused(&onnx, &push(&m, &key)), Check::Version);
+    // Nothing to roll back to yet.
+    assert_eq!(d.rollback().unwrap_err().check, Check::NoPrevious);
+
+    assert_eq!(
+        *stream.slot.running(),
+        m.version,
+        "the base model still runs"
+    );
+}
+
+#[test]
+fn with_no_trusted_key_every_deployment_is_refused() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let (d, _) = deployer(&stream.slot, Vec::new());
+    let e = d
+        .deploy(&onnx, &push(&next_version(&m, "x-2"), &key))
+        .unwrap_err();
+    assert_eq!(e.check, Check::Signature);
+    assert!(e.detail.contains("trusted_station_keys"), "{}", e.detail);
+}
+
+#[test]
+fn a_stream_that_takes_no_model_times_out_and_keeps_the_old_one() {
+    let (onnx, m) = base();
+    // A slot nobody applies: the perception stream is not running.
+    let slot = Arc::new(ModelSlot::new(m.version.clone()));
+    let key = keypair();
+    let events = Arc::new(DropOldest::new(4));
+    let cfg = DeployConfig {
+        swap_timeout_ms: 100,
+        ..DeployConfig::default()
+    };
+    let d = Deployer::new(
+        &cfg,
+        vec![public(&key)],
+        SessionSettings::default(),
+        slot.clone(),
+        events,
+    );
+    let e = d
+        .deploy(&onnx, &push(&next_version(&m, "x-2"), &key))
+        .unwrap_err();
+    assert_eq!(e.check, Check::Swap);
+    assert_eq!(*slot.running(), m.version);
+    // The offer was withdrawn: a later stream does not pick up the refused model.
+    let model = AnchorModel::from_bytes(&onnx, SessionSettings::default()).unwrap();
+    let mut p = Perception::new(model, agile_sim::scene::cell_camera(), 0.15);
+    assert!(!slot.apply(&mut p));
+}

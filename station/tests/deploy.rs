@@ -1,0 +1,340 @@
+//! Remote deployment end to end, edge and station as separate processes and Zenoh peers: a
+//! signed model is hot-swapped in and reported, rolled back; a corrupt file, a model signed by
+//! an untrusted station, a wrong-shape graph and a NaN-producing graph are each refused with
+//! the check that failed while the old model keeps running; and the control loop does not miss
+//! deadlines because of the swaps.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+mod common;
+
+use agile_shared::manifest::ModelManifest;
+use agile_shared::signing::sha256_hex;
+use agile_shared::wire::{EventKind, EventMsg, MetricsMsg};
+use agile_station::model::export::{node, tensor_f32, value_info, IR_VERSION, OPSET};
+use agile_station::model::onnx_proto::{
+    self, attribute_type, AttributeProto, GraphProto, ModelProto, OperatorSetIdProto,
+};
+use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const ROBOT: &str = "cell-7";
+
+fn station(args: &[&str], config: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(args)
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn base() -> (Vec<u8>, ModelManifest) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let onnx = std::fs::read(dir.join("anchor-base.onnx")).unwrap();
+    let m = serde_json::from_slice(&std::fs::read(dir.join("anchor-base.json")).unwrap()).unwrap();
+    (onnx, m)
+}
+
+/// Writes `X.onnx` and its manifest `X.json` (the base's, with a new version and sha256).
+fn model_file(dir: &Path, version: &str, onnx: &[u8], base: &ModelManifest) -> PathBuf {
+    let mut m = base.clone();
+    m.parent_version = Some(base.version.clone());
+    m.version = version.into();
+    m.sha256 = sha256_hex(onnx);
+    let p = dir.join(format!("{version}.onnx"));
+    std::fs::write(&p, onnx).unwrap();
+    std::fs::write(p.with_extension("json"), serde_json::to_vec(&m).unwrap()).unwrap();
+    p
+}
+
+/// `rgbd` max-pooled by `k` (so `[N, 4, 120/k, 160/k]`), times `scale`, as `anchor_maps`.
+fn probe_graph(k: i64, scale: f32) -> Vec<u8> {
+    let ints = |name: &str, v: &[i64]| AttributeProto {
+        name: name.into(),
+        ints: v.to_vec(),
+        r#type: attribute_type::INTS,
+        ..AttributeProto::default()
+    };
+    let graph = GraphProto {
+        node: vec![
+            node(
+                "MaxPool",
+                "pool".into(),
+                vec!["rgbd".into()],
+                "pooled".into(),
+                vec![ints("kernel_shape", &[k, k]), ints("strides", &[k, k])],
+            ),
+            node(
+                "Mul",
+                "scale".into(),
+                vec!["pooled".into(), "s".into()],
+                "anchor_maps".into(),
+                vec![],
+            ),
+        ],
+        name: "probe".into(),
+        initializer: vec![tensor_f32("s", &[1], &[scale])],
+        doc_string: String::new(),
+        input: vec![value_info("rgbd", &[None, Some(4), Some(120), Some(160)])],
+        output: vec![value_info(
+            "anchor_maps",
+            &[None, Some(4), Some(120 / k), Some(160 / k)],
+        )],
+    };
+    onnx_proto::encode(&ModelProto {
+        ir_version: IR_VERSION,
+        producer_name: "deploy-test".into(),
+        graph: Some(graph),
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: OPSET,
+        }],
+        ..ModelProto::default()
+    })
+}
+
+/// Waits until `status` lists the robot running `version`.
+fn wait_for_version(cfg: &Path, version: &str, secs: u64) {
+    let end = Instant::now() + Duration::from_secs(secs);
+    loop {
+        let o = station(&["status", "--listen-s", "1.5"], cfg);
+        let t = text(&o);
+        if t.lines()
+            .any(|l| l.starts_with(ROBOT) && l.contains(version))
+        {
+            return;
+        }
+        assert!(
+            Instant::now() < end,
+            "{ROBOT} never reported {version}:\n{t}"
+        );
+    }
+}
+
+fn refused(cfg: &Path, model: &Path, check: &str) {
+    let o = station(
+        &[
+            "deploy",
+            "--model",
+            model.to_str().unwrap(),
+            "--robot",
+            ROBOT,
+        ],
+        cfg,
+    );
+    let t = text(&o);
+    assert!(
+        !o.status.success(),
+        "{} was accepted:\n{t}",
+        model.display()
+    );
+    assert!(
+        t.contains(&format!("{check} check failed")),
+        "{}: expected the {check} check to fail:\n{t}",
+        model.display()
+    );
+    assert!(
+        t.contains("anchor-base-1 keeps running"),
+        "the old model keeps running:\n{t}"
+    );
+}
+
+#[test]
+fn models_are_checked_swapped_reported_and_rolled_back() {
+    let dir = test_dir("deploy");
+    let port = free_port();
+    let rec = dir.join("rec");
+    let station_toml = |name: &str, key: &str| {
+        let p = dir.join(name);
+        write(
+            &p,
+            &format!(
+                "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{r}\"\n\
+                 [rerun]\nmode = \"off\"\n[registry]\ndir = \"{reg}\"\nkey_path = \"{k}\"\n",
+                r = rec.display(),
+                reg = dir.join(format!("registry-{name}")).display(),
+                k = dir.join("keys").join(key).display()
+            ),
+        );
+        p
+    };
+    let cfg = station_toml("station.toml", "station.ed25519");
+    let stranger = station_toml("stranger.toml", "stranger.ed25519");
+
+    // The key is made on first use, readable by its owner only, and printed.
+    let o = station(&["key"], &cfg);
+    assert!(o.status.success(), "{}", text(&o));
+    let public = String::from_utf8(o.stdout).unwrap().trim().to_string();
+    assert_eq!(public.len(), 64, "{public}");
+    let mode = std::fs::metadata(dir.join("keys/station.ed25519"))
+        .unwrap()
+        .permissions()
+        .mode();
+    assert_eq!(mode & 0o777, 0o600);
+    // Asking again gives the same key.
+    let again = station(&["key"], &cfg);
+    assert_eq!(String::from_utf8(again.stdout).unwrap().trim(), public);
+
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    write(
+        &dir.join("edge.toml"),
+        &format!(
+            "robot_id = \"{ROBOT}\"\n[perception]\nmodel = \"{model}\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
+             [deploy]\ntrusted_station_keys = [\"{public}\"]\n"
+        ),
+    );
+    let mut edge = Proc(
+        Command::new(edge_binary())
+            .args(["run", "--config"])
+            .arg(dir.join("edge.toml"))
+            .args(["--duration-s", "240", "--auto-task", "--report"])
+            .arg(dir.join("edge.json"))
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let mut recorder = Proc(
+        Command::new(env!("CARGO_BIN_EXE_agile-station"))
+            .args(["serve", "--config"])
+            .arg(&cfg)
+            .args(["--duration-s", "240"])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    wait_for_version(&cfg, "anchor-base-1", 60);
+
+    let (onnx, m) = base();
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    refused(
+        &cfg,
+        &model_file(&models, "corrupt-1", &onnx[..onnx.len() / 2], &m),
+        "load",
+    );
+    refused(
+        &cfg,
+        &model_file(&models, "shape-1", &probe_graph(4, 1.0), &m),
+        "shape",
+    );
+    refused(
+        &cfg,
+        &model_file(&models, "nan-1", &probe_graph(2, f32::NAN), &m),
+        "self_test",
+    );
+    let good = model_file(&models, "anchor-base-1b", &onnx, &m);
+    refused(&stranger, &good, "signature");
+
+    // Three deploy/rollback pairs: six swaps.
+    for round in 0..3 {
+        let o = station(
+            &[
+                "deploy",
+                "--model",
+                good.to_str().unwrap(),
+                "--robot",
+                ROBOT,
+            ],
+            &cfg,
+        );
+        assert!(o.status.success(), "round {round}: {}", text(&o));
+        assert!(text(&o).contains("accepted"), "{}", text(&o));
+        if round == 0 {
+            wait_for_version(&cfg, "anchor-base-1b", 10);
+        }
+        let o = station(&["rollback", "--robot", ROBOT], &cfg);
+        assert!(o.status.success(), "round {round}: {}", text(&o));
+        assert!(
+            text(&o).contains("rolled back to anchor-base-1 "),
+            "{}",
+            text(&o)
+        );
+    }
+    // The registry holds what was pushed, verified.
+    let list = text(&station(&["registry", "list"], &cfg));
+    assert!(list.contains("anchor-base-1b"), "{list}");
+    wait_for_version(&cfg, "anchor-base-1", 10);
+
+    interrupt(&edge);
+    assert!(
+        wait_exit(&mut edge, 30).success(),
+        "the edge stopped cleanly"
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    interrupt(&recorder);
+    assert!(wait_exit(&mut recorder, 30).success());
+
+    // The recorded session: the swaps as events, the version in the metrics, and the loop's
+    // deadline misses around each swap.
+    let file = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .expect("a session file");
+    let bytes = std::fs::read(&file).unwrap();
+    let mut swaps = Vec::new();
+    let mut metrics: Vec<MetricsMsg> = Vec::new();
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let msg = msg.unwrap();
+        if msg.channel.topic.ends_with("/event") {
+            let e: EventMsg = serde_json::from_slice(&msg.data).unwrap();
+            if let EventKind::ModelSwapped { version, previous } = e.event {
+                swaps.push((e.header.stamp_ns, version, previous));
+            }
+        } else if msg.channel.topic.ends_with("/metrics") {
+            metrics.push(serde_json::from_slice(&msg.data).unwrap());
+        }
+    }
+    let order: Vec<(&str, &str)> = swaps
+        .iter()
+        .map(|(_, v, p)| (v.as_str(), p.as_str()))
+        .collect();
+    assert_eq!(
+        order,
+        [
+            ("anchor-base-1b", "anchor-base-1"),
+            ("anchor-base-1", "anchor-base-1b")
+        ]
+        .repeat(3)
+    );
+    assert!(metrics.iter().any(|m| m.model_version == "anchor-base-1b"));
+    // Misses (cumulative in metrics) from the window before a swap's load to the one after it.
+    let cum_at = |t: u64| {
+        metrics
+            .iter()
+            .filter(|m| m.header.stamp_ns <= t)
+            .map(|m| m.control.deadline_misses)
+            .max()
+            .unwrap_or(0)
+    };
+    let mut around_swaps = 0;
+    for (t, ..) in &swaps {
+        around_swaps += cum_at(t + 1_000_000_000) - cum_at(t.saturating_sub(1_000_000_000));
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("edge.json")).unwrap()).unwrap();
+    println!(
+        "deadline misses within ±1 s of the {} swaps: {around_swaps}; over the whole run: {}",
+        swaps.len(),
+        report["control"]["deadline_misses"]
+    );
+    // A stall caused by swapping would repeat at every swap; at most one miss in these six
+    // windows is what this VM's hypervisor stalls (≈ 1 per 2 minutes) can explain.
+    assert!(
+        around_swaps <= 1,
+        "{around_swaps} deadline misses around {} swaps",
+        swaps.len()
+    );
+}
