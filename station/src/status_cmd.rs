@@ -31,20 +31,27 @@ pub fn run(a: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<16} {:<16} {:>10} {:>10} {:>7} {:>9} {:>9}",
-        "robot", "model", "p99 µs", "max µs", "misses", "T_inf ms", "uptime s"
+        "{:<16} {:<16} {:>10} {:>10} {:>7} {:>9} {:>9} {:>11}",
+        "robot", "model", "p99 µs", "max µs", "misses", "T_inf ms", "uptime s", "last seen"
     );
+    let now_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64);
     for r in robots {
+        let seen = r.last_seen_ns.map_or("-".to_string(), |t| {
+            format!("{:.1} s ago", now_ns.saturating_sub(t) as f64 / 1e9)
+        });
         match &r.metrics {
             Some(m) => println!(
-                "{:<16} {:<16} {:>10.0} {:>10.0} {:>7} {:>9.2} {:>9.0}",
+                "{:<16} {:<16} {:>10.0} {:>10.0} {:>7} {:>9.2} {:>9.0} {:>11}",
                 r.robot,
                 m.model_version,
                 m.control.period_error_p99_us,
                 m.control.period_error_max_us,
                 m.control.deadline_misses,
                 m.perception.t_inf_p50_ms,
-                m.uptime_s
+                m.uptime_s,
+                seen
             ),
             None => println!(
                 "{:<16} (alive, no metrics heard in {} s)",

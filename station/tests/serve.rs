@@ -15,11 +15,16 @@ use std::time::{Duration, Instant};
 /// An edge (publishing for `edge_s` seconds, busy with tasks) and a station recording it, each
 /// its own process and Zenoh peer; returns them with the test folder.
 fn cell(name: &str, edge_s: u32) -> (Proc, Proc, PathBuf) {
-    cell_with(name, edge_s, "")
+    cell_with(name, edge_s, "", "mode = \"save\"\n")
 }
 
-/// [`cell`] with extra `[recorder]` lines.
-fn cell_with(name: &str, edge_s: u32, recorder_extra: &str) -> (Proc, Proc, PathBuf) {
+/// [`cell`] with extra `[recorder]` lines and the `[rerun]` section's mode lines.
+fn cell_with(
+    name: &str,
+    edge_s: u32,
+    recorder_extra: &str,
+    rerun_mode: &str,
+) -> (Proc, Proc, PathBuf) {
     let dir = test_dir(name);
     let port = free_port();
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
@@ -33,7 +38,7 @@ fn cell_with(name: &str, edge_s: u32, recorder_extra: &str) -> (Proc, Proc, Path
     write(
         &dir.join("station.toml"),
         &format!(
-            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{0}\"\nflush_ms = 500\n{recorder_extra}[rerun]\nmode = \"save\"\nrrd_dir = \"{0}\"\n",
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{0}\"\nflush_ms = 500\n{recorder_extra}[rerun]\n{rerun_mode}rrd_dir = \"{0}\"\n",
             rec.display()
         ),
     );
@@ -146,6 +151,7 @@ fn the_station_records_the_edge_session_completely() {
             "/world/camera/image@Pinhole:image_from_camera",
             "/world/camera/image/anchor@Points2D:positions",
             "/world/anchor/point@Points3D:positions",
+            "/world/anchor/part_axis@LineStrips3D:strips",
             "/plots/joints/q0@Scalars:scalars",
             "/plots/wrench/wrist_torque@Scalars:scalars",
             "/plots/timing/period_error_max_us@Scalars:scalars",
@@ -153,11 +159,91 @@ fn the_station_records_the_edge_session_completely() {
             "/events@TextLog:text",
         ],
     );
+    // The same session replayed from the MCAP into the same dashboard.
+    let replayed = dir.join("replayed.rrd");
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .arg("replay")
+        .arg(&files[0])
+        .arg("--rrd")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let states = seen["state"].0;
+    assert!(
+        said.contains(&format!("{states} states")),
+        "every recorded state drawn: {said}"
+    );
+    common::check_rrd(
+        &replayed,
+        &[
+            "/world/tcp@Transform3D:translation",
+            "/world/camera/image@EncodedImage:blob",
+            "/events@TextLog:text",
+        ],
+    );
+    // A file that is not MCAP is a clear error.
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .arg("replay")
+        .arg(dir.join("edge.toml"))
+        .arg("--rrd")
+        .arg(dir.join("x.rrd"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not a readable MCAP file"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn the_dashboard_streams_live_to_a_rerun_viewer_over_grpc() {
+    // Rerun's own receiver (PyPI rerun-sdk): listens for SDK connections, writes what arrives.
+    let port = free_port();
+    let dir = test_dir("grpc-viewer");
+    let live = dir.join("live.rrd");
+    let rerun = std::path::Path::new(env!("AGILE_VENV_PYTHON")).with_file_name("rerun");
+    let mut viewer = Proc(
+        Command::new(&rerun)
+            .args(["--port", &port.to_string(), "--save"])
+            .arg(&live)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let mode = format!("mode = \"grpc\"\ngrpc_url = \"rerun+http://127.0.0.1:{port}/proxy\"\n");
+    let (mut edge, mut station, _dir) = cell_with("grpc", 8, "", &mode);
+    assert!(wait_exit(&mut edge, 60).success(), "the edge ran");
+    std::thread::sleep(Duration::from_secs(2));
+    interrupt(&station);
+    assert!(wait_exit(&mut station, 20).success());
+    std::thread::sleep(Duration::from_secs(1));
+    interrupt(&viewer);
+    let _ = wait_exit(&mut viewer, 10);
+    // What reached Rerun's receiver (a stream: no footer to verify).
+    common::check_rrd_columns(
+        &live,
+        &[
+            "/world/tcp@Transform3D:translation",
+            "/plots/joints/q0@Scalars:scalars",
+            "/events@TextLog:text",
+        ],
+    );
 }
 
 #[test]
 fn with_task_split_each_task_gets_its_own_file_from_start_to_outcome() {
-    let (mut edge, mut station, dir) = cell_with("split", 40, "split = \"task\"\n");
+    let (mut edge, mut station, dir) =
+        cell_with("split", 40, "split = \"task\"\n", "mode = \"off\"\n");
     assert!(wait_exit(&mut edge, 90).success(), "the edge ran");
     std::thread::sleep(Duration::from_secs(2));
     interrupt(&station);
@@ -271,4 +357,12 @@ fn status_lists_the_live_robot_with_its_model_and_loop_metrics() {
         .find(|l| l.starts_with("cell-9"))
         .unwrap_or_else(|| panic!("cell-9 listed:\n{text}"));
     assert!(line.contains("anchor-base-1"), "{line}");
+    // Metrics arrive every second: the robot was heard within the listening window.
+    let ago: f64 = line
+        .split_whitespace()
+        .rev()
+        .nth(2) // "… 1.0 s ago"
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("a last-seen time: {line}"));
+    assert!((0.0..3.0).contains(&ago), "{line}");
 }

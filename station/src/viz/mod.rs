@@ -3,8 +3,9 @@
 //! session (`serve`) and a recorded one ([`replay`]), from the wire messages.
 //!
 //! The scene is what the robot knows: the table and camera from the cell's calibration, the TCP
-//! and its trail from joint states, the anchor's world point and tangent from perception, the
-//! grasp frame where the gripper closed on something. No simulator ground truth is drawn.
+//! and its trail from joint states, the part as perception sees it (the anchor's world point,
+//! the rim tangent, the principal axis), the grasp frame where the gripper closed on something.
+//! No simulator ground truth is drawn.
 //!
 //! High-rate state (50 Hz) is decimated to `[rerun] scalar_rate_hz` for the viewer; the MCAP
 //! keeps every message.
@@ -43,6 +44,8 @@ pub mod paths {
     pub const ANCHOR: &str = "world/anchor/point";
     /// The rim tangent at a Back anchor.
     pub const ANCHOR_TANGENT: &str = "world/anchor/tangent";
+    /// The part's principal axis (perceived yaw) through the anchor.
+    pub const PART_AXIS: &str = "world/anchor/part_axis";
     /// The TCP frame where the gripper last closed on a part.
     pub const GRASP: &str = "world/grasp";
     /// Joint positions.
@@ -320,7 +323,12 @@ impl Visualizer {
             m.t_inf_us as f64 / 1000.0,
         )?;
         let Some(d) = &m.detection else {
-            for p in [paths::IMAGE_ANCHOR, paths::ANCHOR, paths::ANCHOR_TANGENT] {
+            for p in [
+                paths::IMAGE_ANCHOR,
+                paths::ANCHOR,
+                paths::ANCHOR_TANGENT,
+                paths::PART_AXIS,
+            ] {
                 self.rec.log(p, &rerun::Clear::flat()).map_err(rr_err)?;
             }
             return Ok(());
@@ -351,6 +359,18 @@ impl Visualizer {
                         .with_labels([label]),
                 )
                 .map_err(rr_err)?;
+            if let Some(yaw) = d.yaw_rad {
+                let (c, s) = ((yaw.cos() * 0.04) as f32, (yaw.sin() * 0.04) as f32);
+                let axis = [[p[0] - c, p[1] - s, p[2]], [p[0] + c, p[1] + s, p[2]]];
+                self.rec
+                    .log(
+                        paths::PART_AXIS,
+                        &rerun::LineStrips3D::new([axis])
+                            .with_colors([color])
+                            .with_labels(["part yaw"]),
+                    )
+                    .map_err(rr_err)?;
+            }
             match d.tangent {
                 Some(tg) => self
                     .rec

@@ -71,9 +71,7 @@ pub fn test_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// Checks `rrd` with Rerun's own CLI (PyPI `rerun-sdk`, in the project venv): it verifies, and
-/// it holds data for each of `entities`.
-pub fn check_rrd(rrd: &Path, entities: &[&str]) {
+fn rerun_cli() -> PathBuf {
     let python = env!("AGILE_VENV_PYTHON");
     let rerun = Path::new(python).with_file_name("rerun");
     assert!(
@@ -81,7 +79,13 @@ pub fn check_rrd(rrd: &Path, entities: &[&str]) {
         "{} missing: run scripts/setup-venv.sh (make test does)",
         rerun.display()
     );
-    let verify = std::process::Command::new(&rerun)
+    rerun
+}
+
+/// Checks `rrd` with Rerun's own CLI (PyPI `rerun-sdk`, in the project venv): it verifies, and
+/// it holds data for each of `entities` (`/path@Archetype:component` columns).
+pub fn check_rrd(rrd: &Path, entities: &[&str]) {
+    let verify = std::process::Command::new(rerun_cli())
         .args(["rrd", "verify"])
         .arg(rrd)
         .output()
@@ -93,12 +97,18 @@ pub fn check_rrd(rrd: &Path, entities: &[&str]) {
         String::from_utf8_lossy(&verify.stdout),
         String::from_utf8_lossy(&verify.stderr)
     );
-    let print = std::process::Command::new(&rerun)
+    check_rrd_columns(rrd, entities);
+}
+
+/// Checks that Rerun's CLI reads `rrd` and finds data for each of `entities` — for a stream a
+/// receiver wrote, which has no footer to verify when the receiver is interrupted.
+pub fn check_rrd_columns(rrd: &Path, entities: &[&str]) {
+    let print = std::process::Command::new(rerun_cli())
         .args(["rrd", "print", "-v"])
         .arg(rrd)
         .output()
         .unwrap();
-    assert!(print.status.success(), "rerun rrd print");
+    assert!(print.status.success(), "rerun rrd print {}", rrd.display());
     let listing = String::from_utf8_lossy(&print.stdout);
     for e in entities {
         assert!(
