@@ -57,6 +57,33 @@ pub struct ModelManifest {
     pub training_seed: Option<u64>,
     /// Measured metrics (name → value).
     pub metrics: BTreeMap<String, f64>,
+    /// Where an adapted model came from (absent for base models).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lineage: Option<Lineage>,
+}
+
+/// One labeled image a model was adapted on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShotRecord {
+    /// Colour image file name, as in the labels.
+    pub file: String,
+    /// sha256 of the colour file, lowercase hex.
+    pub sha256: String,
+    /// sha256 of the depth file, lowercase hex.
+    pub depth_sha256: String,
+    /// Labeled face.
+    pub class: crate::Face,
+    /// Labeled anchor (px).
+    pub anchor_px: [f64; 2],
+}
+
+/// The provenance of an adapted model, signed with the rest of the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Lineage {
+    /// The labeled shots.
+    pub shots: Vec<ShotRecord>,
+    /// The adaptation settings, as the station wrote them.
+    pub settings: serde_json::Value,
 }
 
 /// The anchor model's interface: one `[-1, 4, 120, 160]` f32 input, one `[-1, 4, 60, 80]` f32

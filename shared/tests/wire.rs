@@ -68,6 +68,16 @@ fn manifest() -> ModelManifest {
         created_unix_s: 1_765_000_000,
         training_seed: Some(42),
         metrics: BTreeMap::from([("median_px".to_string(), 2.1)]),
+        lineage: Some(agile_shared::manifest::Lineage {
+            shots: vec![agile_shared::manifest::ShotRecord {
+                file: "shot-0.png".into(),
+                sha256: "cd".repeat(32),
+                depth_sha256: "ef".repeat(32),
+                class: agile_shared::Face::Back,
+                anchor_px: [320.5, 240.25],
+            }],
+            settings: serde_json::json!({"epochs": 30}),
+        }),
     }
 }
 

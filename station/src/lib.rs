@@ -3,6 +3,7 @@
 //! deployment, the Rerun visualizer.
 
 pub mod deploy;
+pub mod fewshot;
 pub mod fleet;
 pub mod model;
 pub mod recorder;

@@ -1,6 +1,7 @@
 //! `agile-station`: the workstation — `serve` (fleet sessions recorded to MCAP), fleet status,
 //! the signed model registry and deployment, base-model training, configuration checking.
 
+mod adapt_cmd;
 mod deploy_cmd;
 mod registry_cmd;
 mod replay_cmd;
@@ -73,6 +74,11 @@ enum Command {
         after_help = "Examples:\n  agile-station deploy --model anchor-base-1 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
     )]
     Deploy(deploy_cmd::DeployArgs),
+    /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
+    #[command(
+        after_help = "Example:\n  agile-station adapt --base anchor-base-1 --shots shots/labels.json --out bracket-1"
+    )]
+    Adapt(adapt_cmd::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.
     #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
     Rollback(deploy_cmd::RollbackArgs),
@@ -98,6 +104,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Deploy(args) => deploy_cmd::run_deploy(&args),
         Command::Rollback(args) => deploy_cmd::run_rollback(&args),
         Command::Replay(args) => replay_cmd::run(&args),
+        Command::Adapt(args) => adapt_cmd::run(&args),
     }
 }
 

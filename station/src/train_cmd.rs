@@ -205,6 +205,7 @@ pub fn run(a: &Args) -> Result<()> {
             .unwrap_or(0),
         training_seed: Some(a.data_seed),
         metrics,
+        lineage: None,
     };
     let man_path = a.out.with_extension("json");
     std::fs::write(&man_path, serde_json::to_vec_pretty(&manifest)?)

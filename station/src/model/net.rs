@@ -179,10 +179,29 @@ impl AnchorNet {
 
     /// Forward pass: `[N, 4, 120, 160]` → `[N, 4, 60, 80]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.forward_ops(x, 0..self.cfg.ops().len())
+    }
+
+    /// Index in [`NetConfig::ops`] of the convolution `name`.
+    pub fn op_index(&self, name: &str) -> Option<usize> {
+        self.cfg
+            .ops()
+            .iter()
+            .position(|op| matches!(op, Op::Conv { name: n, .. } if *n == name))
+    }
+
+    /// Runs the operations `range` only, on `x` (the activation before `range.start`): a frozen
+    /// backbone runs once and its output feeds a head being trained. A skip saved before the
+    /// range cannot be used inside it (an error).
+    pub fn forward_ops(&self, x: &Tensor, range: std::ops::Range<usize>) -> Result<Tensor> {
+        let ops = self.cfg.ops();
+        let before = ops.get(..range.start).map_or(0, |o| {
+            o.iter().filter(|op| matches!(op, Op::Conv { .. })).count()
+        });
         let mut x = x.clone();
         let mut saved: [Option<Tensor>; 2] = [None, None];
-        let mut convs = self.convs.iter();
-        for op in self.cfg.ops() {
+        let mut convs = self.convs.iter().skip(before);
+        for op in ops.get(range).unwrap_or_default().iter().cloned() {
             x = match op {
                 Op::Conv { relu, .. } => {
                     let p = convs.next().ok_or_else(|| {

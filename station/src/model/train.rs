@@ -91,14 +91,20 @@ pub fn input_tensor(samples: &[&Sample], dev: &Device) -> candle_core::Result<Te
     Tensor::from_vec(data, (samples.len(), IN_CH, INPUT_H, INPUT_W), dev)
 }
 
-struct Targets {
+/// Training targets of a batch.
+pub(crate) struct Targets {
     gauss: Tensor,
     pos: Tensor,
     offset: Tensor,
     offset_mask: Tensor,
 }
 
-fn targets(samples: &[&Sample], sigma: f32, dev: &Device) -> candle_core::Result<Targets> {
+/// The heatmap, offset and mask targets of a batch.
+pub(crate) fn targets(
+    samples: &[&Sample],
+    sigma: f32,
+    dev: &Device,
+) -> candle_core::Result<Targets> {
     let plane = GRID_H * GRID_W;
     let n = samples.len();
     let mut gauss = vec![0f32; n * 2 * plane];
@@ -134,7 +140,8 @@ fn targets(samples: &[&Sample], sigma: f32, dev: &Device) -> candle_core::Result
 }
 
 /// The loss of a batch: focal heatmap loss plus offset L1, both per image.
-fn loss(out: &Tensor, t: &Targets) -> candle_core::Result<Tensor> {
+/// Focal loss on the heatmaps plus L1 on the offsets at the true cell, per sample.
+pub(crate) fn loss(out: &Tensor, t: &Targets) -> candle_core::Result<Tensor> {
     let n = out.dim(0)? as f64;
     let heat = out.narrow(1, 0, 2)?;
     let off = out.narrow(1, 2, 2)?;

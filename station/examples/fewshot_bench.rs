@@ -1,0 +1,110 @@
+//! Few-shot adaptation benchmark: for parts held out of base training, N = 1, 5, 10 labeled
+//! shots (rendered by agile-sim, labeled with the renderer's ground truth as a person would
+//! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
+//! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
+//!
+//! `cargo run -p agile-station --example fewshot_bench -- [PARTS] [SEED] [LAYERS]` (default 3
+//! parts, seed 1, the default trainable layers; LAYERS like `h1,out`)
+
+use agile_shared::manifest::ModelManifest;
+use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_sim::scene::{cell_camera, cell_renderer};
+use agile_station::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
+use agile_station::fewshot::shots;
+use agile_station::model::dataset::render_sample;
+use agile_station::model::import::import;
+use agile_station::model::net::AnchorNet;
+use agile_station::model::train::{metrics, predict, Metrics};
+use candle_core::{DType, Device};
+use candle_nn::VarBuilder;
+use std::path::Path;
+
+fn eval(onnx: &[u8], set: &[agile_station::model::dataset::Sample]) -> anyhow::Result<Metrics> {
+    let dev = Device::Cpu;
+    let m = import(onnx, &dev)?;
+    let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;
+    let refs: Vec<_> = set.iter().collect();
+    Ok(metrics(&refs, &predict(&net, &refs, &dev)?, 0.0))
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let n_parts: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(3);
+    let seed: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(1);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let base_onnx = std::fs::read(root.join("models/anchor-base.onnx"))?;
+    let base: ModelManifest =
+        serde_json::from_slice(&std::fs::read(root.join("models/anchor-base.json"))?)?;
+    let camera = cell_camera();
+    let renderer = cell_renderer();
+    let parts: Vec<_> = did127(DID127_SEED)?
+        .into_iter()
+        .filter(|p| p.split == Split::HeldOut)
+        .take(n_parts)
+        .collect();
+    let mut settings = AdaptSettings::default();
+    if let Some(layers) = args.get(3) {
+        settings.trainable = layers.split(',').map(str::to_string).collect();
+    }
+    println!("trainable layers: {:?}", settings.trainable);
+    let t0 = std::time::Instant::now();
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
+    let rehearsal_s = t0.elapsed().as_secs_f64();
+    println!(
+        "{} rehearsal frames rendered in {rehearsal_s:.1} s (once here; added to every tuning time below, as `adapt` renders them each run)",
+        rehearsal.len()
+    );
+    let work = std::env::temp_dir().join(format!("fewshot-bench-{}", std::process::id()));
+    println!(
+        "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8}",
+        "part",
+        "kind",
+        "N",
+        "base med",
+        "base p95",
+        "base F/B",
+        "adapt med",
+        "adapt p95",
+        "adapt F/B",
+        "tune s"
+    );
+    for p in &parts {
+        let kind = if p.hard.is_empty() { "easy" } else { "hard" };
+        // 50 unseen frames of this part (their own seed).
+        let eval_set: Vec<_> = (0..50)
+            .map(|i| render_sample(&renderer, &[&p.part], seed ^ 0xe7a1, i))
+            .collect::<Result<_, _>>()?;
+        let before = eval(&base_onnx, &eval_set)?;
+        for n in [1usize, 5, 10] {
+            let dir = work.join(format!("{}-{n}", p.part.name()));
+            let labels = shots::write_simulated(&dir, &p.part, n, seed ^ (p.index as u64) << 8)?;
+            let shots = shots::import(&labels, &camera)?;
+            let adapted = adapt(
+                &base_onnx,
+                &base,
+                &shots,
+                &rehearsal,
+                &format!("{}-n{n}", p.part.name()),
+                &camera,
+                &settings,
+                &mut |_, _, _| {},
+            )?;
+            let after = eval(&adapted.onnx, &eval_set)?;
+            println!(
+                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}% {:>8.1}",
+                p.part.name(),
+                kind,
+                n,
+                before.median_px,
+                before.p95_px,
+                before.class_accuracy * 100.0,
+                after.median_px,
+                after.p95_px,
+                after.class_accuracy * 100.0,
+                adapted.report.seconds + rehearsal_s
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(())
+}

@@ -1,0 +1,380 @@
+//! Few-shot adaptation: a registry model fine-tuned on a handful of labeled shots of a new part.
+//!
+//! The backbone stays frozen and runs once per (augmented) shot; only the head — by default
+//! `h1` and `out`, the layers after the decoder — learns, on the cached features, with AdamW
+//! and the base training's loss. Frames of the base training distribution are mixed in
+//! (rehearsal), so that shots of mostly one face do not make the head forget the other. With three shots or more a share of them is held back as a
+//! validation split: training stops when its loss has not improved for `patience` epochs and
+//! keeps the best epoch. The result is exported to ONNX with a manifest whose lineage names the
+//! parent version, every shot's hash and the settings.
+
+use super::augment::{self, Augment};
+use super::shots::Shot;
+use crate::model::dataset::Sample;
+use crate::model::export;
+use crate::model::import::{import, ImportError};
+use crate::model::net::AnchorNet;
+use crate::model::onnx_proto;
+use crate::model::train::{self, Metrics, TrainError};
+use agile_shared::camera::MountedCamera;
+use agile_shared::manifest::{Lineage, ModelManifest};
+use agile_shared::signing::sha256_hex;
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder};
+use rand::seq::SliceRandom;
+use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How to adapt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptSettings {
+    /// Layers that learn (a suffix of the network; the rest is frozen).
+    pub trainable: Vec<String>,
+    /// Most passes over the training samples.
+    pub epochs: usize,
+    /// AdamW learning rate.
+    pub lr: f64,
+    /// Batch size.
+    pub batch: usize,
+    /// Augmented variants per training shot (plus the shot itself).
+    pub variants: usize,
+    /// Share of the shots held back for validation (with three shots or more).
+    pub val_share: f64,
+    /// Stop after this many epochs without a lower validation loss.
+    pub patience: usize,
+    /// Augmentation ranges.
+    pub augment: Augment,
+    /// Frames of the base training distribution mixed into training (see [`rehearsal_set`]);
+    /// recorded here so the lineage says how many were used.
+    pub rehearsal: usize,
+    /// Seed of the split, the augmentation and the shuffling.
+    pub seed: u64,
+}
+
+impl Default for AdaptSettings {
+    fn default() -> Self {
+        Self {
+            trainable: vec!["h1".into(), "out".into()],
+            epochs: 25,
+            lr: 3e-3,
+            batch: 32,
+            variants: 24,
+            val_share: 0.2,
+            patience: 5,
+            augment: Augment::default(),
+            rehearsal: 96,
+            seed: 1,
+        }
+    }
+}
+
+/// Why adaptation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum AdaptError {
+    /// No shots.
+    #[error("no shots to adapt on")]
+    NoShots,
+    /// The base model could not be read back.
+    #[error("the base model: {0}")]
+    Import(#[from] ImportError),
+    /// Training failed.
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    /// candle failed.
+    #[error("candle: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// A trainable layer is not in the network.
+    #[error("layer `{0}` is not in the network (its convolutions: e1..e7, d1, d2, h1, out)")]
+    UnknownLayer(String),
+    /// Every shot's label is off the model's grid.
+    #[error("no shot gives a usable sample (labels off the model's grid?)")]
+    NoSamples,
+    /// Export failed.
+    #[error("exporting: {0}")]
+    Export(String),
+    /// The rehearsal frames could not be rendered.
+    #[error("rendering rehearsal frames: {0}")]
+    Rehearsal(String),
+}
+
+/// What adaptation did.
+#[derive(Debug, Clone, Serialize)]
+pub struct AdaptReport {
+    /// Shots trained on.
+    pub train_shots: usize,
+    /// Shots held back for validation.
+    pub val_shots: usize,
+    /// Training samples from the shots (shots and their variants).
+    pub samples: usize,
+    /// Rehearsal samples mixed in.
+    pub rehearsal: usize,
+    /// Epochs run.
+    pub epochs_run: usize,
+    /// The epoch kept (best validation loss, or the last).
+    pub best_epoch: usize,
+    /// Validation metrics of the base model and of the adapted one, when there is a split.
+    pub val_before: Option<Metrics>,
+    /// See `val_before`.
+    pub val_after: Option<Metrics>,
+    /// Wall time of the whole adaptation (s).
+    pub seconds: f64,
+}
+
+/// An adapted model, not yet signed or stored.
+pub struct Adapted {
+    /// The ONNX file.
+    pub onnx: Vec<u8>,
+    /// Its manifest (sha256, lineage, metrics filled in).
+    pub manifest: ModelManifest,
+    /// What happened.
+    pub report: AdaptReport,
+}
+
+/// `count` frames of the base model's training distribution (DID-127-sim training parts,
+/// randomised looks), rendered from `seed`: mixed into adaptation so that a few shots of one
+/// face do not make the head forget the other (rehearsal).
+pub fn rehearsal_set(count: usize, seed: u64) -> Result<Vec<Sample>, AdaptError> {
+    if count == 0 {
+        return Ok(Vec::new());
+    }
+    use agile_sim::catalog::{did127, Split, DID127_SEED};
+    let catalog = did127(DID127_SEED).map_err(|e| AdaptError::Rehearsal(e.to_string()))?;
+    let parts: Vec<_> = catalog
+        .iter()
+        .filter(|p| p.split == Split::Train)
+        .map(|p| &p.part)
+        .collect();
+    let renderer = agile_sim::scene::cell_renderer();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    crate::model::dataset::render_set(&renderer, &parts, seed, count, threads, &|| {})
+        .map_err(|e| AdaptError::Rehearsal(e.to_string()))
+}
+
+/// Adapts the model `base_onnx` (manifest `base`) on `shots`, with `rehearsal` frames of the
+/// base distribution mixed in, into version `version`. `on_epoch(epoch, epochs, train_loss)`
+/// reports progress.
+#[allow(clippy::too_many_arguments)] // the inputs of one adaptation, each named
+pub fn adapt(
+    base_onnx: &[u8],
+    base: &ModelManifest,
+    shots: &[Shot],
+    rehearsal: &[Sample],
+    version: &str,
+    camera: &MountedCamera,
+    s: &AdaptSettings,
+    on_epoch: &mut dyn FnMut(usize, usize, f64),
+) -> Result<Adapted, AdaptError> {
+    let t0 = Instant::now();
+    if shots.is_empty() {
+        return Err(AdaptError::NoShots);
+    }
+    let dev = Device::Cpu;
+    let imported = import(base_onnx, &dev)?;
+    let vb = VarBuilder::from_varmap(&imported.vars, DType::F32, &dev);
+    let net = AnchorNet::new(imported.net, vb)?;
+    let mut split_at = usize::MAX;
+    for name in &s.trainable {
+        let i = net
+            .op_index(name)
+            .ok_or_else(|| AdaptError::UnknownLayer(name.clone()))?;
+        split_at = split_at.min(i);
+    }
+    let n_ops = imported.net.ops().len();
+
+    // The split: a seeded share of the shots, only with three or more.
+    let mut order: Vec<usize> = (0..shots.len()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s.seed);
+    order.shuffle(&mut rng);
+    let n_val = if shots.len() >= 3 {
+        ((shots.len() as f64 * s.val_share).round() as usize).clamp(1, shots.len() - 1)
+    } else {
+        0
+    };
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let samples_of = |idx: &[usize], variants: usize, salt: u64| -> Vec<Sample> {
+        idx.iter()
+            .flat_map(|&i| {
+                let shot = &shots[i];
+                std::iter::once(augment::sample(shot, camera)).chain((0..variants as u64).map(
+                    move |k| {
+                        augment::variant(shot, camera, &s.augment, s.seed ^ salt ^ i as u64, k)
+                    },
+                ))
+            })
+            .flatten()
+            .collect()
+    };
+    let mut train_set = samples_of(train_idx, s.variants, 0x7a11);
+    let from_shots = train_set.len();
+    train_set.extend_from_slice(rehearsal);
+    let val_set = samples_of(val_idx, 4, 0x0a1);
+    if from_shots == 0 {
+        return Err(AdaptError::NoSamples);
+    }
+
+    // The frozen backbone runs once per sample.
+    let features = |set: &[Sample]| -> Result<Vec<Tensor>, AdaptError> {
+        let refs: Vec<&Sample> = set.iter().collect();
+        let mut out = Vec::new();
+        for chunk in refs.chunks(32) {
+            let x = train::input_tensor(chunk, &dev)?;
+            out.push(net.forward_ops(&x, 0..split_at)?.detach());
+        }
+        Ok(out)
+    };
+    let train_feats = Tensor::cat(&features(&train_set)?, 0)?;
+    let val_feats = if val_set.is_empty() {
+        None
+    } else {
+        Some(Tensor::cat(&features(&val_set)?, 0)?)
+    };
+    let head = |f: &Tensor| net.forward_ops(f, split_at..n_ops);
+    let val_refs: Vec<&Sample> = val_set.iter().collect();
+    let evaluate = |f: &Tensor| -> Result<(f64, Metrics), AdaptError> {
+        let out = head(f)?;
+        let t = train::targets(&val_refs, 1.0, &dev)?;
+        let l = f64::from(train::loss(&out, &t)?.to_scalar::<f32>()?);
+        let preds = train::decode_batch(&out)?;
+        Ok((l, train::metrics(&val_refs, &preds, 0.0)))
+    };
+    let val_before = match &val_feats {
+        Some(f) => Some(evaluate(f)?.1),
+        None => None,
+    };
+
+    let trainable: Vec<Var> = {
+        let data = imported
+            .vars
+            .data()
+            .lock()
+            .map_err(|_| AdaptError::Export("variables lock poisoned".into()))?;
+        let mut named: Vec<(&String, &Var)> = data
+            .iter()
+            .filter(|(name, _)| {
+                s.trainable.iter().any(|p| {
+                    name.strip_prefix(p.as_str())
+                        .is_some_and(|r| r.starts_with('.'))
+                })
+            })
+            .collect();
+        // A fixed order keeps the optimiser, and so adaptation, deterministic.
+        named.sort_by(|a, b| a.0.cmp(b.0));
+        named.into_iter().map(|(_, v)| v.clone()).collect()
+    };
+    let mut opt = AdamW::new(
+        trainable.clone(),
+        ParamsAdamW {
+            lr: s.lr,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let train_refs: Vec<&Sample> = train_set.iter().collect();
+    let mut idx: Vec<usize> = (0..train_set.len()).collect();
+    let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
+    let mut epochs_run = 0;
+    for epoch in 1..=s.epochs {
+        idx.shuffle(&mut rng);
+        let mut sum = 0.0;
+        let mut batches = 0usize;
+        for chunk in idx.chunks(s.batch.max(1)) {
+            let ids = Tensor::from_vec(
+                chunk.iter().map(|&i| i as u32).collect::<Vec<_>>(),
+                chunk.len(),
+                &dev,
+            )?;
+            let f = train_feats.index_select(&ids, 0)?;
+            let batch: Vec<&Sample> = chunk.iter().map(|&i| train_refs[i]).collect();
+            let t = train::targets(&batch, 1.0, &dev)?;
+            let l = train::loss(&head(&f)?, &t)?;
+            opt.backward_step(&l)?;
+            sum += f64::from(l.to_scalar::<f32>()?);
+            batches += 1;
+        }
+        epochs_run = epoch;
+        on_epoch(epoch, s.epochs, sum / batches.max(1) as f64);
+        let Some(vf) = &val_feats else { continue };
+        let (vl, _) = evaluate(vf)?;
+        if best.as_ref().is_none_or(|(b, _, _)| vl < *b) {
+            let snap = trainable
+                .iter()
+                .map(|v| v.as_tensor().copy())
+                .collect::<candle_core::Result<Vec<_>>>()?;
+            best = Some((vl, epoch, snap));
+        } else if best
+            .as_ref()
+            .is_some_and(|(_, e, _)| epoch - e >= s.patience.max(1))
+        {
+            break;
+        }
+    }
+    let best_epoch = match &best {
+        Some((_, e, snap)) => {
+            for (v, t) in trainable.iter().zip(snap) {
+                v.set(t)?;
+            }
+            *e
+        }
+        None => epochs_run,
+    };
+    let val_after = match &val_feats {
+        Some(f) => Some(evaluate(f)?.1),
+        None => None,
+    };
+
+    let net_json =
+        serde_json::to_string(&imported.net).map_err(|e| AdaptError::Export(e.to_string()))?;
+    // `agile.net` lets the adapted model be imported again (adapted further, or evaluated).
+    let proto = export::export(
+        &imported.net,
+        &imported.vars,
+        &[
+            ("agile.version", version.to_string()),
+            ("agile.net", net_json),
+        ],
+    )
+    .map_err(|e| AdaptError::Export(e.to_string()))?;
+    let onnx = onnx_proto::encode(&proto);
+    let report = AdaptReport {
+        train_shots: train_idx.len(),
+        val_shots: n_val,
+        samples: from_shots,
+        rehearsal: rehearsal.len(),
+        epochs_run,
+        best_epoch,
+        val_before,
+        val_after,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    let mut manifest = base.clone();
+    manifest.version = version.to_string();
+    manifest.parent_version = Some(base.version.clone());
+    manifest.sha256 = sha256_hex(&onnx);
+    manifest.created_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    manifest.training_seed = Some(s.seed);
+    manifest.metrics.clear();
+    manifest
+        .metrics
+        .insert("adapt_seconds".into(), report.seconds);
+    manifest
+        .metrics
+        .insert("adapt_shots".into(), shots.len() as f64);
+    if let Some(m) = &report.val_after {
+        manifest
+            .metrics
+            .insert("val_class_accuracy".into(), m.class_accuracy);
+        manifest.metrics.insert("val_median_px".into(), m.median_px);
+    }
+    manifest.lineage = Some(Lineage {
+        shots: shots.iter().map(Shot::record).collect(),
+        settings: serde_json::to_value(s).unwrap_or(serde_json::Value::Null),
+    });
+    Ok(Adapted {
+        onnx,
+        manifest,
+        report,
+    })
+}
