@@ -110,11 +110,13 @@ pub enum Topic {
     Model,
     /// Command queryable.
     Cmd,
+    /// Full-resolution colour + depth frame on request (few-shot capture).
+    Frame,
 }
 
 impl Topic {
     /// Every topic, in protocol order.
-    pub const ALL: [Topic; 8] = [
+    pub const ALL: [Topic; 9] = [
         Topic::State,
         Topic::Anchor,
         Topic::CameraColor,
@@ -123,6 +125,7 @@ impl Topic {
         Topic::Alive,
         Topic::Model,
         Topic::Cmd,
+        Topic::Frame,
     ];
 
     /// The key suffix after `agile/robot/<id>/`.
@@ -136,6 +139,7 @@ impl Topic {
             Topic::Alive => "alive",
             Topic::Model => "model",
             Topic::Cmd => "cmd",
+            Topic::Frame => "frame",
         }
     }
 }

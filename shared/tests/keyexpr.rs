@@ -19,6 +19,7 @@ fn builds_every_topic_key() {
             "agile/robot/cell-3/alive",
             "agile/robot/cell-3/model",
             "agile/robot/cell-3/cmd",
+            "agile/robot/cell-3/frame",
         ]
     );
     assert_eq!(all_robots(), "agile/robot/**");

@@ -2,6 +2,7 @@
 //! the signed model registry and deployment, base-model training, configuration checking.
 
 mod adapt_cmd;
+mod capture_cmd;
 mod deploy_cmd;
 mod registry_cmd;
 mod replay_cmd;
@@ -74,6 +75,11 @@ enum Command {
         after_help = "Examples:\n  agile-station deploy --model anchor-base-1 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
     )]
     Deploy(deploy_cmd::DeployArgs),
+    /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
+    #[command(
+        after_help = "Example:\n  agile-station capture --robot cell-1 --count 5 --out shots/part-a"
+    )]
+    Capture(capture_cmd::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
         after_help = "Example:\n  agile-station adapt --base anchor-base-1 --shots shots/labels.json --out bracket-1"
@@ -105,6 +111,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Rollback(args) => deploy_cmd::run_rollback(&args),
         Command::Replay(args) => replay_cmd::run(&args),
         Command::Adapt(args) => adapt_cmd::run(&args),
+        Command::Capture(args) => capture_cmd::run(&args),
     }
 }
 

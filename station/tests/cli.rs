@@ -36,6 +36,7 @@ fn help_lists_only_existing_commands_with_an_example() {
             "key",
             "registry",
             "deploy",
+            "capture",
             "adapt",
             "rollback",
             "help"

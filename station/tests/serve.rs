@@ -366,3 +366,74 @@ fn status_lists_the_live_robot_with_its_model_and_loop_metrics() {
         .unwrap_or_else(|| panic!("a last-seen time: {line}"));
     assert!((0.0..3.0).contains(&ago), "{line}");
 }
+
+#[test]
+fn capture_saves_full_resolution_colour_and_depth_frames_to_label() {
+    let (_edge, _station, dir) = cell("capture", 30);
+    let shots = dir.join("shots");
+    let end = Instant::now() + Duration::from_secs(40);
+    let out = loop {
+        let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+            .args([
+                "capture",
+                "--robot",
+                "cell-9",
+                "--count",
+                "2",
+                "--interval-s",
+                "0.3",
+            ])
+            .arg("--out")
+            .arg(&shots)
+            .arg("--config")
+            .arg(dir.join("station.toml"))
+            .output()
+            .unwrap();
+        // The edge needs a few seconds to load its model and join.
+        if out.status.success() || Instant::now() > end {
+            break out;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for i in 0..2 {
+        let color =
+            agile_sim::render::RgbImage::load_png(&shots.join(format!("frame-00{i}.png"))).unwrap();
+        let depth =
+            agile_sim::render::DepthImage::load_png(&shots.join(format!("frame-00{i}.depth.png")))
+                .unwrap();
+        assert_eq!((color.width, color.height), (640, 480));
+        assert_eq!((depth.width, depth.height), (640, 480));
+        // A real depth image: the table and something nearer the camera on it.
+        let (lo, hi) = depth
+            .data
+            .iter()
+            .filter(|d| **d > 0)
+            .fold((u16::MAX, 0), |(lo, hi), d| (lo.min(*d), hi.max(*d)));
+        assert!(hi > lo + 5, "depth spans {lo}..{hi}");
+    }
+    let coco: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(shots.join("unlabeled.json")).unwrap()).unwrap();
+    assert_eq!(coco["images"].as_array().unwrap().len(), 2);
+    assert_eq!(coco["categories"][1]["name"], "back");
+
+    // Nobody there: a clear error, not a hang.
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(["capture", "--robot", "nobody", "--count", "1"])
+        .arg("--out")
+        .arg(dir.join("none"))
+        .arg("--config")
+        .arg(dir.join("station.toml"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("is robot nobody running"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

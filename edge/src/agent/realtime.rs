@@ -142,6 +142,10 @@ pub struct Shared {
     pub anchors: DropOldest<AnchorOut>,
     /// Colour frames for telemetry.
     pub frames: DropOldest<JpegFrame>,
+    /// Set by a `frame` query: the perception thread hands its next frame over, whole.
+    pub frame_wanted: AtomicBool,
+    /// Full-resolution frames handed over on request.
+    pub captures: DropOldest<super::backend::Capture>,
     window: Mutex<PerceptionWindow>,
     /// Every control cycle since start, written when the control thread ends.
     control_total: Mutex<Option<ControlStats>>,
@@ -294,6 +298,8 @@ impl Agent {
             control: LoopStats::default(),
             anchors: DropOldest::new(32),
             frames: DropOldest::new(4),
+            frame_wanted: AtomicBool::new(false),
+            captures: DropOldest::new(2),
             window: Mutex::new(PerceptionWindow::default()),
             control_total: Mutex::new(None),
             models: Arc::new(ModelSlot::new(model_version)),
@@ -518,6 +524,10 @@ impl<C: Camera> PerceptionLoop<C> {
         };
         while let Some(s) = self.shared.ch.states.pop() {
             self.history.push(s);
+        }
+        // Only on request (capture for few-shot labels): no copy in steady state.
+        if self.shared.frame_wanted.swap(false, Ordering::AcqRel) {
+            self.shared.captures.push(frame.clone());
         }
         match self.stage.process(&frame, &mut self.history) {
             Ok(r) => {

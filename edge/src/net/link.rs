@@ -129,6 +129,11 @@ pub async fn serve(
         .declare_queryable(model_key.clone())
         .await
         .map_err(declare("queryable", &model_key))?;
+    let frame_key = s.robot.key(Topic::Frame);
+    let frame = session
+        .declare_queryable(frame_key.clone())
+        .await
+        .map_err(declare("queryable", &frame_key))?;
     let epoch_offset_ns = epoch_now_ns() - i128::from(crate::servo::timing::monotonic_ns());
     let mut link = Link {
         pubs,
@@ -155,6 +160,13 @@ pub async fn serve(
             _ = stop.changed() => break,
             q = cmd.recv_async() => match q {
                 Ok(q) => link.answer(q).await,
+                Err(_) => break,
+            },
+            q = frame.recv_async() => match q {
+                Ok(q) => {
+                    let shared = link.handle.shared().clone();
+                    tokio::spawn(super::frame_query::answer_frame(q, shared, link.s.camera));
+                }
                 Err(_) => break,
             },
             q = model.recv_async() => match q {

@@ -1,8 +1,9 @@
 //! Zenoh I/O of the edge (tokio, never on the control thread): the session, the telemetry and
-//! command link, the model deployment queryable, and the wire form of task events.
+//! command link, the model deployment and frame queryables, and the wire form of task events.
 
 pub mod client;
 pub mod events;
+pub mod frame_query;
 pub mod link;
 pub mod model_query;
 pub mod session;

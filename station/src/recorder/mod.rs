@@ -362,7 +362,7 @@ impl SessionWriter {
                 self.track("metrics", m.header.seq);
                 self.write(Channel::Metrics, payload, log_time_ns, m.header.stamp_ns)?;
             }
-            Topic::Alive | Topic::Model | Topic::Cmd => return Ok(()),
+            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame => return Ok(()),
         }
         let due = self
             .last_flush_ns

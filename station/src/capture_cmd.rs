@@ -1,0 +1,154 @@
+//! `agile-station capture`: full-resolution colour + depth frames from a robot's camera, saved
+//! as a shots folder to label (`X.png` + `X.depth.png`, and `unlabeled.json`: the COCO images
+//! list with the categories, no annotations yet — what CVAT or the labeling page starts from).
+
+use agile_shared::config::StationConfig;
+use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::wire::{self, CameraFrameMeta};
+use agile_sim::render::{DepthImage, RgbImage};
+use agile_station::fewshot::shots::{depth_name, Coco, CocoCategory, CocoImage};
+use agile_station::serve::zenoh_config;
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Arguments of `capture`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The robot id.
+    #[arg(long)]
+    robot: String,
+    /// Frames to take.
+    #[arg(long, default_value_t = 5)]
+    count: usize,
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seconds between frames (move the part between them).
+    #[arg(long, default_value_t = 1.0)]
+    interval_s: f64,
+    /// The station TOML file (`[zenoh]`).
+    #[arg(long, default_value = "configs/station.toml")]
+    config: PathBuf,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    if a.count == 0 {
+        bail!("--count must be at least 1");
+    }
+    let cfg = StationConfig::load(&a.config)?;
+    let robot = RobotId::new(a.robot.clone()).map_err(|e| anyhow::anyhow!("--robot: {e}"))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    let images = rt.block_on(async {
+        let session = zenoh::open(zenoh_config(&cfg.zenoh)?)
+            .await
+            .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))?;
+        let mut images = Vec::new();
+        for i in 0..a.count {
+            if i > 0 {
+                tokio::time::sleep(Duration::from_secs_f64(a.interval_s.max(0.0))).await;
+            }
+            let (color, depth) = frame(&session, &robot).await?;
+            let file = format!("frame-{i:03}.png");
+            color
+                .save_png(&a.out.join(&file))
+                .with_context(|| format!("writing {file}"))?;
+            depth
+                .save_png(&a.out.join(depth_name(&file)))
+                .with_context(|| format!("writing the depth of {file}"))?;
+            println!("{}/{}: {}", i + 1, a.count, a.out.join(&file).display());
+            images.push(CocoImage {
+                id: i as u64 + 1,
+                file_name: file,
+                width: color.width,
+                height: color.height,
+            });
+        }
+        if let Err(e) = session.close().await {
+            tracing::warn!("closing the zenoh session: {e}");
+        }
+        anyhow::Ok(images)
+    })?;
+    let coco = Coco {
+        images,
+        annotations: Vec::new(),
+        categories: ["front", "back"]
+            .iter()
+            .enumerate()
+            .map(|(i, n)| CocoCategory {
+                id: i as u64 + 1,
+                name: (*n).into(),
+                keypoints: vec!["anchor".into()],
+            })
+            .collect(),
+    };
+    let path = a.out.join("unlabeled.json");
+    std::fs::write(&path, serde_json::to_vec_pretty(&coco)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "wrote {} frames and {}; label them (front/back, one anchor each) into labels.json",
+        a.count,
+        path.display()
+    );
+    Ok(())
+}
+
+/// One colour + depth frame from `robot`'s `frame` queryable.
+async fn frame(session: &zenoh::Session, robot: &RobotId) -> Result<(RgbImage, DepthImage)> {
+    let key = robot.key(Topic::Frame);
+    // Two replies on one key: without this, Zenoh keeps only the latest.
+    let replies = session
+        .get(&key)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .timeout(Duration::from_secs(6))
+        .await
+        .map_err(|e| anyhow::anyhow!("querying {key}: {e}"))?;
+    let (mut color, mut depth) = (None, None);
+    while let Ok(r) = replies.recv_async().await {
+        let sample = match r.into_result() {
+            Ok(s) => s,
+            Err(e) => bail!(
+                "{key}: {}",
+                String::from_utf8_lossy(&e.payload().to_bytes())
+            ),
+        };
+        let Some(att) = sample.attachment() else {
+            bail!("{key}: a reply without its metadata attachment");
+        };
+        let meta: CameraFrameMeta = wire::decode(&att.to_bytes())?;
+        let data = sample.payload().to_bytes();
+        let (w, h) = (meta.width, meta.height);
+        let px = w as usize * h as usize;
+        match meta.encoding.as_str() {
+            "rgb8" if data.len() == px * 3 => {
+                color = Some(RgbImage {
+                    width: w,
+                    height: h,
+                    data: data.to_vec(),
+                })
+            }
+            "mono16le" if data.len() == px * 2 => {
+                depth = Some(DepthImage {
+                    width: w,
+                    height: h,
+                    data: data
+                        .chunks_exact(2)
+                        .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                        .collect(),
+                })
+            }
+            other => bail!("{key}: a {other} reply of {} bytes for {w}×{h}", data.len()),
+        }
+    }
+    match (color, depth) {
+        (Some(c), Some(d)) => Ok((c, d)),
+        _ => bail!(
+            "no frame from {key} within 6 s: is robot {robot} running? (`agile-station status`)"
+        ),
+    }
+}
