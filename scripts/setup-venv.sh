@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A project-local Python venv (.venv) with the independent checkers the tests use:
 # onnx (checker for our exported models), mcap (reader for our session files), rerun-sdk
-# (its `rerun rrd verify/print` reads our .rrd dashboards). Idempotent.
+# (its `rerun rrd verify/print` reads our .rrd dashboards), selenium (drives Debian chromium
+# through chromedriver for the labeling page test). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::perception::{AnchorModel, ModelError, SessionSettings};
+use agile_learn::model::{export, net::NetConfig, onnx_proto};
 use agile_shared::anchor::{INPUT_H, INPUT_W, IN_CH};
-use agile_station::model::{export, net::NetConfig, onnx_proto};
 
 fn model_bytes(edit: impl FnOnce(&mut onnx_proto::ModelProto)) -> Vec<u8> {
     let mut m = export::export_initialized(&NetConfig::default(), 5).unwrap();

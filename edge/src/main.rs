@@ -1,6 +1,8 @@
 //! `agile-edge`: the edge agent — `run` (the two streams against the simulated cell, served
 //! over Zenoh), one-frame perception, and configuration checking.
 
+#[cfg(feature = "adapt")]
+mod adapt_cmd;
 mod perceive_cmd;
 mod run_cmd;
 
@@ -42,6 +44,13 @@ enum Command {
         after_help = "Examples:\n  agile-edge run --config configs/edge.toml\n  agile-edge run --config configs/edge.toml --duration-s 600 --auto-task --report out/soak.json"
     )]
     Run(run_cmd::Args),
+    /// Fine-tune a model's head on a few labeled shots of a new part, here on the edge
+    /// (feature `adapt`), writing `X.onnx` + `X.json` for `[perception] model`.
+    #[cfg(feature = "adapt")]
+    #[command(
+        after_help = "Example:\n  agile-edge adapt --base models/anchor-base.onnx --shots shots/part-x/labels.json --out models/part-x.onnx"
+    )]
+    Adapt(adapt_cmd::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -57,6 +66,8 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Perceive(args) => perceive_cmd::run(&args),
         Command::Run(args) => run_cmd::run(&args),
+        #[cfg(feature = "adapt")]
+        Command::Adapt(args) => adapt_cmd::run(&args),
     }
 }
 

@@ -24,11 +24,12 @@ fn help_lists_only_existing_commands_with_an_example() {
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
         .collect();
-    assert_eq!(
-        commands,
-        ["check-config", "perceive", "run", "help"],
-        "{text}"
-    );
+    let mut want = vec!["check-config", "perceive", "run"];
+    if cfg!(feature = "adapt") {
+        want.push("adapt");
+    }
+    want.push("help");
+    assert_eq!(commands, want, "{text}");
 }
 
 #[test]

@@ -2,11 +2,11 @@
 //! as a shots folder to label (`X.png` + `X.depth.png`, and `unlabeled.json`: the COCO images
 //! list with the categories, no annotations yet — what CVAT or the labeling page starts from).
 
+use agile_learn::fewshot::shots::{depth_name, Coco, CocoImage};
 use agile_shared::config::StationConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{self, CameraFrameMeta};
 use agile_sim::render::{DepthImage, RgbImage};
-use agile_station::fewshot::shots::{depth_name, Coco, CocoCategory, CocoImage};
 use agile_station::serve::zenoh_config;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -74,19 +74,7 @@ pub fn run(a: &Args) -> Result<()> {
         }
         anyhow::Ok(images)
     })?;
-    let coco = Coco {
-        images,
-        annotations: Vec::new(),
-        categories: ["front", "back"]
-            .iter()
-            .enumerate()
-            .map(|(i, n)| CocoCategory {
-                id: i as u64 + 1,
-                name: (*n).into(),
-                keypoints: vec!["anchor".into()],
-            })
-            .collect(),
-    };
+    let coco = Coco::with_face_categories(images);
     let path = a.out.join("unlabeled.json");
     std::fs::write(&path, serde_json::to_vec_pretty(&coco)?)
         .with_context(|| format!("writing {}", path.display()))?;

@@ -1,11 +1,10 @@
-//! agile-station: the workstation library — anchor model training and export, the MCAP session
+//! agile-station: the workstation library — the MCAP session
 //! recorder, the Zenoh service and fleet status, the signed model registry and remote
-//! deployment, the Rerun visualizer.
+//! deployment, the Rerun visualizer, the shots labeling page.
 
 pub mod deploy;
-pub mod fewshot;
 pub mod fleet;
-pub mod model;
+pub mod label;
 pub mod recorder;
 pub mod registry;
 pub mod serve;

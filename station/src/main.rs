@@ -4,11 +4,13 @@
 mod adapt_cmd;
 mod capture_cmd;
 mod deploy_cmd;
+mod label_cmd;
 mod registry_cmd;
 mod replay_cmd;
 mod serve_cmd;
 mod sessions_cmd;
 mod status_cmd;
+mod stop;
 mod train_cmd;
 
 use agile_shared::config::StationConfig;
@@ -80,6 +82,10 @@ enum Command {
         after_help = "Example:\n  agile-station capture --robot cell-1 --count 5 --out shots/part-a"
     )]
     Capture(capture_cmd::Args),
+    /// Serve a page on localhost to label captured shots: click the anchor, `t` toggles
+    /// front/back; writes COCO `labels.json` into the folder on every change.
+    #[command(after_help = "Example:\n  agile-station label shots/part-a --port 8765")]
+    Label(label_cmd::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
         after_help = "Example:\n  agile-station adapt --base anchor-base-1 --shots shots/labels.json --out bracket-1"
@@ -112,6 +118,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Replay(args) => replay_cmd::run(&args),
         Command::Adapt(args) => adapt_cmd::run(&args),
         Command::Capture(args) => capture_cmd::run(&args),
+        Command::Label(args) => label_cmd::run(&args),
     }
 }
 

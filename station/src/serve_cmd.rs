@@ -4,7 +4,6 @@ use agile_shared::config::StationConfig;
 use agile_station::serve::serve;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
-use std::time::Duration;
 
 /// Arguments of `serve`.
 #[derive(clap::Args)]
@@ -30,21 +29,8 @@ pub fn run(a: &Args) -> Result<()> {
             let cfg = cfg.clone();
             async move { serve(&cfg, rx).await }
         });
-        let timer = async {
-            match a.duration_s {
-                Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
-                None => std::future::pending().await,
-            }
-        };
-        tokio::select! {
-            _ = timer => {},
-            r = tokio::signal::ctrl_c() => {
-                if let Err(e) = r {
-                    tracing::error!("waiting for Ctrl-C: {e}");
-                }
-                tracing::info!("interrupted: closing sessions");
-            }
-        }
+        crate::stop::until_stopped(a.duration_s).await;
+        tracing::info!("closing sessions");
         let _ = tx.send(true);
         server
             .await

@@ -1,11 +1,11 @@
 //! `agile-station train-base`: render DID-127-sim training frames, train the anchor network,
 //! export ONNX and write its manifest.
 
+use agile_learn::model::{dataset, export, onnx_proto, train};
 use agile_shared::manifest::{anchor_contract, ModelManifest, Normalization};
 use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_renderer;
-use agile_station::model::{dataset, export, onnx_proto, train};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
@@ -95,7 +95,7 @@ pub fn run(a: &Args) -> Result<()> {
     )
     .context("rendering the validation set")?;
     pb.finish();
-    let mut net = agile_station::model::net::NetConfig {
+    let mut net = agile_learn::model::net::NetConfig {
         widths: [a.widths[0], a.widths[1], a.widths[2]],
         head: a.head,
     };
@@ -103,7 +103,7 @@ pub fn run(a: &Args) -> Result<()> {
     let init = match &a.init {
         Some(p) => {
             let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            let imported = agile_station::model::import::import(&bytes, &candle_core::Device::Cpu)
+            let imported = agile_learn::model::import::import(&bytes, &candle_core::Device::Cpu)
                 .with_context(|| format!("importing {}", p.display()))?;
             net = imported.net;
             if imported.version.as_deref() == Some(a.version.as_str()) {

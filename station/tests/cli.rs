@@ -37,6 +37,7 @@ fn help_lists_only_existing_commands_with_an_example() {
             "registry",
             "deploy",
             "capture",
+            "label",
             "adapt",
             "rollback",
             "help"

@@ -8,13 +8,13 @@
 
 mod common;
 
+use agile_learn::model::export::{node, tensor_f32, value_info, IR_VERSION, OPSET};
+use agile_learn::model::onnx_proto::{
+    self, attribute_type, AttributeProto, GraphProto, ModelProto, OperatorSetIdProto,
+};
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::sha256_hex;
 use agile_shared::wire::{EventKind, EventMsg, MetricsMsg};
-use agile_station::model::export::{node, tensor_f32, value_info, IR_VERSION, OPSET};
-use agile_station::model::onnx_proto::{
-    self, attribute_type, AttributeProto, GraphProto, ModelProto, OperatorSetIdProto,
-};
 use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};

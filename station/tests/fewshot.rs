@@ -6,10 +6,10 @@
 
 mod common;
 
+use agile_learn::fewshot::shots::{self, ShotsError};
 use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_camera;
-use agile_station::fewshot::shots::{self, ShotsError};
 use agile_station::registry::Registry;
 use common::{test_dir, write};
 use std::path::{Path, PathBuf};
@@ -157,7 +157,7 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
     assert_eq!(lineage.settings["epochs"], 3);
     // The adapted model reads back and runs.
     let model = e.read_model().unwrap();
-    let imported = agile_station::model::import::import(&model, &candle_core::Device::Cpu).unwrap();
+    let imported = agile_learn::model::import::import(&model, &candle_core::Device::Cpu).unwrap();
     assert_eq!(imported.version.as_deref(), Some("part-a-1"));
 
     // The same name again is refused; so is a bad shot set — and nothing new appears.

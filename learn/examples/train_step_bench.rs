@@ -2,10 +2,10 @@
 //! on this CPU, for the default and a wider configuration. Run:
 //!
 //! ```text
-//! cargo run -p agile-station --example train_step_bench
+//! cargo run -p agile-learn --example train_step_bench
 //! ```
 
-use agile_station::model::net::{init_params, AnchorNet, NetConfig};
+use agile_learn::model::net::{init_params, AnchorNet, NetConfig};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 

@@ -1,7 +1,10 @@
 //! Few-shot adaptation: labeled shots of a new part (COCO keypoints, [`shots`]), augmentation
 //! suited to a fixed camera ([`augment`]), and head fine-tuning into a new registry version
-//! ([`adapt`]).
+//! ([`adapt`]); held-out metrics ([`evaluate`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
 
 pub mod adapt;
 pub mod augment;
+#[cfg(feature = "cli")]
+pub mod cli;
+pub mod evaluate;
 pub mod shots;

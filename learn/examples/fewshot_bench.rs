@@ -3,29 +3,17 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-station --example fewshot_bench -- [PARTS] [SEED] [LAYERS]` (default 3
+//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [LAYERS]` (default 3
 //! parts, seed 1, the default trainable layers; LAYERS like `h1,out`)
 
+use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
+use agile_learn::fewshot::evaluate::evaluate_samples as eval;
+use agile_learn::fewshot::shots;
+use agile_learn::model::dataset::render_sample;
 use agile_shared::manifest::ModelManifest;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::{cell_camera, cell_renderer};
-use agile_station::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
-use agile_station::fewshot::shots;
-use agile_station::model::dataset::render_sample;
-use agile_station::model::import::import;
-use agile_station::model::net::AnchorNet;
-use agile_station::model::train::{metrics, predict, Metrics};
-use candle_core::{DType, Device};
-use candle_nn::VarBuilder;
 use std::path::Path;
-
-fn eval(onnx: &[u8], set: &[agile_station::model::dataset::Sample]) -> anyhow::Result<Metrics> {
-    let dev = Device::Cpu;
-    let m = import(onnx, &dev)?;
-    let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;
-    let refs: Vec<_> = set.iter().collect();
-    Ok(metrics(&refs, &predict(&net, &refs, &dev)?, 0.0))
-}
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();

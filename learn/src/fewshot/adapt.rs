@@ -119,6 +119,51 @@ pub struct AdaptReport {
     pub val_after: Option<Metrics>,
     /// Wall time of the whole adaptation (s).
     pub seconds: f64,
+    /// Metrics of the base model and of the adapted one on a held-out set, when one was given
+    /// (see [`super::evaluate`]).
+    pub held_out: Option<(Metrics, Metrics)>,
+}
+
+impl AdaptReport {
+    /// A few lines for an operator: what was trained on, how long it took, and the validation
+    /// shots' error before and after when there was a split.
+    pub fn summary(&self, base: &str, version: &str) -> String {
+        let mut s = format!(
+            "adapted {base} → {version} on {} shots ({} trained on, {} held for validation; \
+             {} samples, {} rehearsal) in {:.1} s: {} epochs, kept epoch {}",
+            self.train_shots + self.val_shots,
+            self.train_shots,
+            self.val_shots,
+            self.samples,
+            self.rehearsal,
+            self.seconds,
+            self.epochs_run,
+            self.best_epoch
+        );
+        if let (Some(b), Some(v)) = (&self.val_before, &self.val_after) {
+            s.push_str(&format!(
+                "\nvalidation shots: median {:.2} px → {:.2} px, Front/Back {:.0} % → {:.0} %",
+                b.median_px,
+                v.median_px,
+                b.class_accuracy * 100.0,
+                v.class_accuracy * 100.0
+            ));
+        }
+        if let Some((b, v)) = &self.held_out {
+            s.push_str(&format!(
+                "\nheld-out frames ({}): median {:.2} px → {:.2} px, p95 {:.1} px → {:.1} px, \
+                 Front/Back {:.0} % → {:.0} %",
+                v.frames,
+                b.median_px,
+                v.median_px,
+                b.p95_px,
+                v.p95_px,
+                b.class_accuracy * 100.0,
+                v.class_accuracy * 100.0
+            ));
+        }
+        s
+    }
 }
 
 /// An adapted model, not yet signed or stored.
@@ -346,6 +391,7 @@ pub fn adapt(
         val_before,
         val_after,
         seconds: t0.elapsed().as_secs_f64(),
+        held_out: None,
     };
     let mut manifest = base.clone();
     manifest.version = version.to_string();

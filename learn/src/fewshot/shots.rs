@@ -148,6 +148,38 @@ pub struct Coco {
     pub categories: Vec<CocoCategory>,
 }
 
+impl Coco {
+    /// A file with our two categories — `front` (id 1) and `back` (id 2), one `anchor` keypoint
+    /// each — and these images, unlabeled.
+    pub fn with_face_categories(images: Vec<CocoImage>) -> Self {
+        let category = |id, name: &str| CocoCategory {
+            id,
+            name: name.into(),
+            keypoints: vec!["anchor".into()],
+        };
+        Self {
+            images,
+            annotations: Vec::new(),
+            categories: vec![category(1, "front"), category(2, "back")],
+        }
+    }
+
+    /// Labels image `image_id` (of a file made by [`Coco::with_face_categories`]) with `face`
+    /// and its anchor at `px` (visible).
+    pub fn push_anchor(&mut self, image_id: u64, face: Face, px: [f64; 2]) {
+        self.annotations.push(CocoAnnotation {
+            id: self.annotations.len() as u64 + 1,
+            image_id,
+            category_id: match face {
+                Face::Front => 1,
+                Face::Back => 2,
+            },
+            keypoints: vec![px[0], px[1], 2.0],
+            num_keypoints: 1,
+        });
+    }
+}
+
 /// The depth file of colour file `file` (`X.png` → `X.depth.png`).
 pub fn depth_name(file: &str) -> String {
     match file.strip_suffix(".png") {
@@ -373,21 +405,7 @@ pub fn write(
         detail,
     };
     std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-    let mut coco = Coco {
-        categories: vec![
-            CocoCategory {
-                id: 1,
-                name: "front".into(),
-                keypoints: vec!["anchor".into()],
-            },
-            CocoCategory {
-                id: 2,
-                name: "back".into(),
-                keypoints: vec!["anchor".into()],
-            },
-        ],
-        ..Coco::default()
-    };
+    let mut coco = Coco::with_face_categories(Vec::new());
     for (i, (name, color, depth, class, px)) in frames.iter().enumerate() {
         let file = format!("{name}.png");
         let cp = dir.join(&file);
@@ -401,16 +419,7 @@ pub fn write(
             width: color.width,
             height: color.height,
         });
-        coco.annotations.push(CocoAnnotation {
-            id,
-            image_id: id,
-            category_id: match class {
-                Face::Front => 1,
-                Face::Back => 2,
-            },
-            keypoints: vec![px[0], px[1], 2.0],
-            num_keypoints: 1,
-        });
+        coco.push_anchor(id, *class, *px);
     }
     let labels = dir.join("labels.json");
     let json = serde_json::to_vec_pretty(&coco).map_err(|e| err(&labels, e.to_string()))?;

@@ -3,10 +3,10 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
+use agile_learn::model::{export, net, onnx_proto};
 use agile_shared::anchor::{
     GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
 };
-use agile_station::model::{export, net, onnx_proto};
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
@@ -111,7 +111,7 @@ fn onnx_runtime_output_equals_candle_output() {
 
 #[test]
 fn an_exported_model_imports_back_to_the_same_network() {
-    use agile_station::model::import::{import, ImportError};
+    use agile_learn::model::import::{import, ImportError};
     let (anet, bytes) = exported(4);
     let imported = import(&bytes, &Device::Cpu).unwrap();
     assert_eq!(imported.net, net::NetConfig::default());

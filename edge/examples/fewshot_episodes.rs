@@ -1,0 +1,138 @@
+//! Closed-loop success with few-shot adapted models (feature `adapt`): for parts held out of
+//! base training, the base model and models adapted on N = 1, 5, 10 shots of that part (rendered
+//! by agile-sim, labeled with the renderer's truth, written and read back as COCO) each drive the
+//! same episodes of that part in virtual time — same rest poses, looks and noise seeds — judged
+//! by `agile_sim::judge`.
+//!
+//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED]`
+//! (defaults: 4 parts, 8 episodes per model and part, seed 1)
+
+use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::agent::virtual_time::{run_episode, Episode};
+use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
+use agile_learn::fewshot::shots;
+use agile_shared::config::EdgeConfig;
+use agile_shared::manifest::ModelManifest;
+use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_sim::judge::Outcome;
+use agile_sim::render::Look;
+use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let n_parts: usize = args.first().map_or(Ok(4), |s| s.parse())?;
+    let episodes: usize = args.get(1).map_or(Ok(8), |s| s.parse())?;
+    let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse())?;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let base_onnx = std::fs::read(root.join("models/anchor-base.onnx"))?;
+    let base: ModelManifest =
+        serde_json::from_slice(&std::fs::read(root.join("models/anchor-base.json"))?)?;
+    let cfg = EdgeConfig::default();
+    let camera = cell_camera();
+    let renderer = Arc::new(cell_renderer());
+    let settings = AdaptSettings::default();
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
+    let parts: Vec<_> = did127(DID127_SEED)?
+        .into_iter()
+        .filter(|p| p.split == Split::HeldOut)
+        .take(n_parts)
+        .collect();
+    let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));
+    let mut totals: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    println!(
+        "{:<8} {:<5} {:<6} {:>8} {:>8} {:>9}  failures",
+        "part", "kind", "model", "tune s", "success", "mean s"
+    );
+    for (pi, p) in parts.iter().enumerate() {
+        let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0)];
+        for n in [1usize, 5, 10] {
+            let dir = work.join(format!("{}-{n}", p.part.name()));
+            let labels = shots::write_simulated(&dir, &p.part, n, seed + 1000 * n as u64)?;
+            let shots = shots::import(&labels, &camera)?;
+            let t0 = std::time::Instant::now();
+            let a = adapt(
+                &base_onnx,
+                &base,
+                &shots,
+                &rehearsal,
+                &format!("{}-n{n}", p.part.name()),
+                &camera,
+                &settings,
+                &mut |_, _, _| {},
+            )?;
+            models.push((format!("N={n}"), a.onnx, t0.elapsed().as_secs_f64()));
+        }
+        for (name, onnx, tune_s) in &models {
+            let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
+            let mut stage = PerceptionStage::new(Perception::new(
+                model,
+                camera,
+                cfg.perception.min_confidence,
+            ));
+            // The same episodes for every model of this part.
+            let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + pi as u64);
+            let (mut ok, mut ok_s) = (0usize, 0.0);
+            let mut fails: BTreeMap<String, usize> = BTreeMap::new();
+            for _ in 0..episodes {
+                let pose = random_pose(&mut rng, None);
+                let look = Look::randomized(&mut rng);
+                let r = run_episode(
+                    &Episode {
+                        cfg: &cfg,
+                        part: &p.part,
+                        pose,
+                        look,
+                        seed: rng.gen(),
+                    },
+                    &mut stage,
+                    &renderer,
+                );
+                if r.verdict.outcome == Outcome::Success {
+                    ok += 1;
+                    ok_s += r.log.duration_s;
+                } else {
+                    *fails.entry(format!("{:?}", r.verdict.outcome)).or_default() += 1;
+                }
+            }
+            let t = totals.entry(name.clone()).or_default();
+            t.0 += ok;
+            t.1 += episodes;
+            println!(
+                "{:<8} {:<5} {:<6} {:>8} {:>8} {:>9}  {}",
+                p.part.name(),
+                if p.is_hard() { "hard" } else { "easy" },
+                name,
+                if *tune_s > 0.0 {
+                    format!("{tune_s:.1}")
+                } else {
+                    "-".into()
+                },
+                format!("{ok}/{episodes}"),
+                if ok > 0 {
+                    format!("{:.1}", ok_s / ok as f64)
+                } else {
+                    "-".into()
+                },
+                fails
+                    .iter()
+                    .map(|(k, v)| format!("{v} {k}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    for (name, (ok, n)) in &totals {
+        println!(
+            "all parts, {name}: {ok}/{n} ({:.0} %)",
+            100.0 * *ok as f64 / *n as f64
+        );
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(())
+}

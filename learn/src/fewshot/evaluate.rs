@@ -1,0 +1,53 @@
+//! How good a model is on labeled frames it was not tuned on: the held-out check `adapt` records
+//! in the new version's manifest, and what the benchmarks measure.
+
+use super::adapt::AdaptError;
+use super::augment;
+use super::shots::Shot;
+use crate::model::dataset::Sample;
+use crate::model::import::import;
+use crate::model::net::AnchorNet;
+use crate::model::train::{metrics, predict, Metrics};
+use agile_shared::camera::MountedCamera;
+use agile_shared::manifest::ModelManifest;
+use candle_core::{DType, Device};
+use candle_nn::VarBuilder;
+
+/// Metrics of the ONNX model `onnx` (read back into candle: the network ONNX Runtime runs) on
+/// `samples`.
+pub fn evaluate_samples(onnx: &[u8], samples: &[Sample]) -> Result<Metrics, AdaptError> {
+    let dev = Device::Cpu;
+    let m = import(onnx, &dev)?;
+    let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;
+    let refs: Vec<&Sample> = samples.iter().collect();
+    Ok(metrics(&refs, &predict(&net, &refs, &dev)?, 0.0))
+}
+
+/// Metrics of `onnx` on labeled shots (a held-out set, as imported from COCO).
+pub fn evaluate_shots(
+    onnx: &[u8],
+    shots: &[Shot],
+    camera: &MountedCamera,
+) -> Result<Metrics, AdaptError> {
+    let samples: Vec<Sample> = shots
+        .iter()
+        .filter_map(|s| augment::sample(s, camera))
+        .collect();
+    if samples.is_empty() {
+        return Err(AdaptError::NoSamples);
+    }
+    evaluate_samples(onnx, &samples)
+}
+
+/// Writes the held-out metrics of the adapted model (`heldout_*`) and of its base
+/// (`base_heldout_*`) into the adapted model's manifest.
+pub fn record_held_out(manifest: &mut ModelManifest, base: &Metrics, adapted: &Metrics) {
+    for (prefix, m) in [("heldout", adapted), ("base_heldout", base)] {
+        let mut put = |k: &str, v: f64| manifest.metrics.insert(format!("{prefix}_{k}"), v);
+        put("frames", m.frames as f64);
+        put("class_accuracy", m.class_accuracy);
+        put("median_px", m.median_px);
+        put("p95_px", m.p95_px);
+        put("misses", m.misses as f64);
+    }
+}

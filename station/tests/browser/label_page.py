@@ -1,0 +1,92 @@
+"""Drives the labeling page in headless Debian Chromium (selenium + chromedriver) as a person
+would: for each image, set the face with `t` and click the anchor (before or after the click,
+alternately), go on with `n`; on the last image clear the label with `x` and click it again.
+
+usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG
+TRUTH_JSON: [{"file": ..., "face": "front"|"back", "anchor_px": [x, y]}, ...] in page order.
+Prints one JSON line per action; exits non-zero on any failure.
+"""
+import json
+import sys
+import tempfile
+
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.action_chains import ActionChains
+from selenium.webdriver.common.by import By
+from selenium.webdriver.support.ui import WebDriverWait
+
+url, truth_path, shot_path = sys.argv[1], sys.argv[2], sys.argv[3]
+truth = json.load(open(truth_path))
+
+opts = webdriver.ChromeOptions()
+opts.binary_location = "/usr/bin/chromium"
+for a in ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+          "--disable-background-networking", "--disable-component-update", "--disable-sync",
+          "--disable-dev-shm-usage", "--window-size=1000,900",
+          "--user-data-dir=" + tempfile.mkdtemp(prefix="agile-chromium-")]:
+    opts.add_argument(a)
+driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+wait = WebDriverWait(driver, 10)
+try:
+    driver.get(url)
+    wait.until(lambda d: d.find_element(By.ID, "status").get_attribute("class") == "ready")
+    canvas = driver.find_element(By.ID, "view")
+
+    def face_shown():
+        return driver.find_element(By.ID, "face").text
+
+    def key(k):
+        ActionChains(driver).send_keys(k).perform()
+
+    def saved(file, face, labeled):
+        # The page replaces its state with the server's answer after each save.
+        js = ("const s = shots.find(s => s.file === arguments[0]);"
+              "return document.getElementById('status').className === 'saved' && s && s.label"
+              " && s.label.face === arguments[1] && shots.filter(t => t.label).length === arguments[2];")
+        wait.until(lambda d: d.execute_script(js, file, face, labeled))
+
+    def click(px):
+        w = int(canvas.get_attribute("width"))
+        h = int(canvas.get_attribute("height"))
+        # Offsets are from the element's centre (W3C actions), in whole CSS pixels.
+        dx, dy = round(px[0] - w / 2), round(px[1] - h / 2)
+        driver.execute_script("document.getElementById('status').className = ''")
+        ActionChains(driver).move_to_element_with_offset(canvas, dx, dy).click().perform()
+
+    for i, t in enumerate(truth):
+        wait.until(lambda d: d.find_element(By.ID, "file").text == t["file"])
+        if i % 2 == 0:  # face first, then the click
+            while face_shown() != t["face"]:
+                key("t")
+            click(t["anchor_px"])
+            saved(t["file"], t["face"], i + 1)
+        else:  # click first, then toggle the saved label until it shows the right face
+            click(t["anchor_px"])
+            wait.until(lambda d: d.execute_script(
+                "return document.getElementById('status').className === 'saved'"))
+            while face_shown() != t["face"]:
+                driver.execute_script("document.getElementById('status').className = ''")
+                key("t")
+                wait.until(lambda d: d.execute_script(
+                    "return document.getElementById('status').className === 'saved'"))
+            saved(t["file"], t["face"], i + 1)
+        print(json.dumps({"labeled": t["file"], "face": face_shown()}), flush=True)
+        if i + 1 < len(truth):
+            key("n")
+
+    last = truth[-1]
+    driver.execute_script("document.getElementById('status').className = ''")
+    key("x")
+    wait.until(lambda d: d.execute_script(
+        "return document.getElementById('status').className === 'saved'"
+        " && shots.filter(t => t.label).length === arguments[0]", len(truth) - 1))
+    print(json.dumps({"cleared": last["file"]}), flush=True)
+    while face_shown() != last["face"]:
+        key("t")
+    click(last["anchor_px"])
+    saved(last["file"], last["face"], len(truth))
+    print(json.dumps({"relabeled": last["file"]}), flush=True)
+    driver.save_screenshot(shot_path)
+finally:
+    driver.quit()
