@@ -4,8 +4,9 @@
 //! same episodes of that part in virtual time — same rest poses, looks and noise seeds — judged
 //! by `agile_sim::judge`.
 //!
-//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED]`
-//! (defaults: 4 parts, 8 episodes per model and part, seed 1)
+//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND]`
+//! (defaults: 4 parts, 8 episodes per model and part, seed 1, any kind; KIND = easy|hard takes
+//! only held-out parts of that kind)
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -41,6 +42,11 @@ fn main() -> anyhow::Result<()> {
     let parts: Vec<_> = did127(DID127_SEED)?
         .into_iter()
         .filter(|p| p.split == Split::HeldOut)
+        .filter(|p| match args.get(3).map(String::as_str) {
+            Some("easy") => !p.is_hard(),
+            Some("hard") => p.is_hard(),
+            _ => true,
+        })
         .take(n_parts)
         .collect();
     let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));

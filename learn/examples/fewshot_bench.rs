@@ -3,8 +3,9 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [LAYERS]` (default 3
-//! parts, seed 1, the default trainable layers; LAYERS like `h1,out`)
+//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS]` (default
+//! 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind; the
+//! default trainable layers, LAYERS like `h1,out`)
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
@@ -28,10 +29,15 @@ fn main() -> anyhow::Result<()> {
     let parts: Vec<_> = did127(DID127_SEED)?
         .into_iter()
         .filter(|p| p.split == Split::HeldOut)
+        .filter(|p| match args.get(3).map(String::as_str) {
+            Some("easy") => !p.is_hard(),
+            Some("hard") => p.is_hard(),
+            _ => true,
+        })
         .take(n_parts)
         .collect();
     let mut settings = AdaptSettings::default();
-    if let Some(layers) = args.get(3) {
+    if let Some(layers) = args.get(4) {
         settings.trainable = layers.split(',').map(str::to_string).collect();
     }
     println!("trainable layers: {:?}", settings.trainable);

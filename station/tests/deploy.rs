@@ -1,13 +1,14 @@
 //! Remote deployment end to end, edge and station as separate processes and Zenoh peers: a
 //! signed model is hot-swapped in and reported, rolled back; a corrupt file, a model signed by
 //! an untrusted station, a wrong-shape graph and a NaN-producing graph are each refused with
-//! the check that failed while the old model keeps running; and the control loop does not miss
-//! deadlines because of the swaps.
+//! the check that failed while the old model keeps running; a version adapted on five shots is
+//! deployed the same way; and the control loop does not miss deadlines because of the swaps.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 mod common;
 
+use agile_learn::fewshot::shots;
 use agile_learn::model::export::{node, tensor_f32, value_info, IR_VERSION, OPSET};
 use agile_learn::model::onnx_proto::{
     self, attribute_type, AttributeProto, GraphProto, ModelProto, OperatorSetIdProto,
@@ -15,6 +16,7 @@ use agile_learn::model::onnx_proto::{
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::sha256_hex;
 use agile_shared::wire::{EventKind, EventMsg, MetricsMsg};
+use agile_sim::catalog::{did127, Split, DID127_SEED};
 use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
@@ -262,6 +264,43 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
             text(&o)
         );
     }
+    // A version adapted on five shots of a held-out part deploys like any other.
+    let part = did127(DID127_SEED)
+        .unwrap()
+        .into_iter()
+        .find(|p| p.split == Split::HeldOut)
+        .unwrap();
+    let labels = shots::write_simulated(&dir.join("shots"), &part.part, 5, 3).unwrap();
+    let o = station(
+        &[
+            "adapt",
+            "--base",
+            "anchor-base-1b",
+            "--shots",
+            labels.to_str().unwrap(),
+            "--out",
+            "part-a-1",
+            "--epochs",
+            "2",
+            "--rehearsal",
+            "8",
+        ],
+        &cfg,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    // Training used both cores; let the loop's windows around the next swap start quiet.
+    std::thread::sleep(Duration::from_millis(1500));
+    let o = station(&["deploy", "--model", "part-a-1", "--robot", ROBOT], &cfg);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("accepted"), "{}", text(&o));
+    wait_for_version(&cfg, "part-a-1", 10);
+    let o = station(&["rollback", "--robot", ROBOT], &cfg);
+    assert!(
+        text(&o).contains("rolled back to anchor-base-1 "),
+        "{}",
+        text(&o)
+    );
+
     // The registry holds what was pushed, verified.
     let list = text(&station(&["registry", "list"], &cfg));
     assert!(list.contains("anchor-base-1b"), "{list}");
@@ -301,14 +340,13 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         .iter()
         .map(|(_, v, p)| (v.as_str(), p.as_str()))
         .collect();
-    assert_eq!(
-        order,
-        [
-            ("anchor-base-1b", "anchor-base-1"),
-            ("anchor-base-1", "anchor-base-1b")
-        ]
-        .repeat(3)
-    );
+    let mut want = [
+        ("anchor-base-1b", "anchor-base-1"),
+        ("anchor-base-1", "anchor-base-1b"),
+    ]
+    .repeat(3);
+    want.extend([("part-a-1", "anchor-base-1"), ("anchor-base-1", "part-a-1")]);
+    assert_eq!(order, want);
     assert!(metrics.iter().any(|m| m.model_version == "anchor-base-1b"));
     // Misses (cumulative in metrics) from the window before a swap's load to the one after it.
     let cum_at = |t: u64| {
@@ -330,7 +368,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         swaps.len(),
         report["control"]["deadline_misses"]
     );
-    // A stall caused by swapping would repeat at every swap; at most one miss in these six
+    // A stall caused by swapping would repeat at every swap; at most one miss in these eight
     // windows is what this VM's hypervisor stalls (≈ 1 per 2 minutes) can explain.
     assert!(
         around_swaps <= 1,

@@ -13,7 +13,7 @@ use super::shots::Shot;
 use crate::model::dataset::Sample;
 use crate::model::export;
 use crate::model::import::{import, ImportError};
-use crate::model::net::AnchorNet;
+use crate::model::net::{AnchorNet, Op};
 use crate::model::onnx_proto;
 use crate::model::train::{self, Metrics, TrainError};
 use agile_shared::camera::MountedCamera;
@@ -258,13 +258,22 @@ pub fn adapt(
         return Err(AdaptError::NoSamples);
     }
 
-    // The frozen backbone runs once per sample.
-    let features = |set: &[Sample]| -> Result<Vec<Tensor>, AdaptError> {
+    // The frozen backbone runs once per sample; when the head starts with a convolution, its
+    // column extraction on the frozen features does too (and no gradient is made for them).
+    let cols_mode = matches!(imported.net.ops().get(split_at), Some(Op::Conv { .. }));
+    let mut feat_hw = (0, 0);
+    let mut features = |set: &[Sample]| -> Result<Vec<Tensor>, AdaptError> {
         let refs: Vec<&Sample> = set.iter().collect();
         let mut out = Vec::new();
         for chunk in refs.chunks(32) {
             let x = train::input_tensor(chunk, &dev)?;
-            out.push(net.forward_ops(&x, 0..split_at)?.detach());
+            let f = net.forward_ops(&x, 0..split_at)?.detach();
+            let (_, _, h, w) = f.dims4()?;
+            feat_hw = (h, w);
+            out.push(match net.frozen_cols(&f, split_at)? {
+                Some(cols) if cols_mode => cols,
+                _ => f,
+            });
         }
         Ok(out)
     };
@@ -274,11 +283,17 @@ pub fn adapt(
     } else {
         Some(Tensor::cat(&features(&val_set)?, 0)?)
     };
-    let head = |f: &Tensor| net.forward_ops(f, split_at..n_ops);
+    let head = |f: &Tensor| {
+        if cols_mode {
+            net.forward_on_cols(f, feat_hw, split_at..n_ops)
+        } else {
+            net.forward_ops(f, split_at..n_ops)
+        }
+    };
     let val_refs: Vec<&Sample> = val_set.iter().collect();
     let evaluate = |f: &Tensor| -> Result<(f64, Metrics), AdaptError> {
         let out = head(f)?;
-        let t = train::targets(&val_refs, 1.0, &dev)?;
+        let t = train::targets(&val_refs, 1.0);
         let l = f64::from(train::loss(&out, &t)?.to_scalar::<f32>()?);
         let preds = train::decode_batch(&out)?;
         Ok((l, train::metrics(&val_refs, &preds, 0.0)))
@@ -331,7 +346,7 @@ pub fn adapt(
             )?;
             let f = train_feats.index_select(&ids, 0)?;
             let batch: Vec<&Sample> = chunk.iter().map(|&i| train_refs[i]).collect();
-            let t = train::targets(&batch, 1.0, &dev)?;
+            let t = train::targets(&batch, 1.0);
             let l = train::loss(&head(&f)?, &t)?;
             opt.backward_step(&l)?;
             sum += f64::from(l.to_scalar::<f32>()?);

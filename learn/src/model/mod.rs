@@ -4,6 +4,7 @@ pub mod dataset;
 pub mod export;
 pub mod im2col;
 pub mod import;
+pub mod loss;
 pub mod net;
 pub mod onnx_proto;
 pub mod train;

@@ -190,6 +190,49 @@ impl AnchorNet {
             .position(|op| matches!(op, Op::Conv { name: n, .. } if *n == name))
     }
 
+    /// The columns ([`super::im2col::frozen_cols`]) of a frozen activation `x` for the
+    /// convolution at op `conv`, to run the rest with [`AnchorNet::forward_on_cols`]; `None` when
+    /// op `conv` is not a convolution.
+    pub fn frozen_cols(&self, x: &Tensor, conv: usize) -> Result<Option<Tensor>> {
+        match self.cfg.ops().get(conv) {
+            Some(Op::Conv { k, stride, .. }) => {
+                Ok(Some(super::im2col::frozen_cols(x, *k, *stride)?))
+            }
+            _ => Ok(None),
+        }
+    }
+
+    /// Runs the convolution at op `range.start` on `cols` (its input's columns, from
+    /// [`AnchorNet::frozen_cols`] of an activation `in_hw` high and wide), then the rest of
+    /// `range`: what [`AnchorNet::forward_ops`] computes, without extracting the columns again
+    /// or a gradient for them.
+    pub fn forward_on_cols(
+        &self,
+        cols: &Tensor,
+        in_hw: (usize, usize),
+        range: std::ops::Range<usize>,
+    ) -> Result<Tensor> {
+        let ops = self.cfg.ops();
+        let Some(Op::Conv { relu, .. }) = ops.get(range.start) else {
+            return Err(candle_core::Error::Msg(format!(
+                "op {} is not a convolution",
+                range.start
+            )));
+        };
+        let before = ops[..range.start]
+            .iter()
+            .filter(|op| matches!(op, Op::Conv { .. }))
+            .count();
+        let p = self
+            .convs
+            .get(before)
+            .ok_or_else(|| candle_core::Error::Msg("conv list shorter than ops".into()))?;
+        let hw = super::im2col::out_hw(in_hw.0, in_hw.1, p.k, p.stride);
+        let y = super::im2col::conv2d_on_cols(cols, &p.weight, &p.bias, hw)?;
+        let y = if *relu { y.relu()? } else { y };
+        self.forward_ops(&y, range.start + 1..range.end)
+    }
+
     /// Runs the operations `range` only, on `x` (the activation before `range.start`): a frozen
     /// backbone runs once and its output feeds a head being trained. A skip saved before the
     /// range cannot be used inside it (an error).

@@ -5,7 +5,6 @@
 use super::dataset::Sample;
 use super::net::{AnchorNet, NetConfig};
 use agile_shared::anchor::{self, DecodedAnchor, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH};
-use agile_shared::Face;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
@@ -91,74 +90,7 @@ pub fn input_tensor(samples: &[&Sample], dev: &Device) -> candle_core::Result<Te
     Tensor::from_vec(data, (samples.len(), IN_CH, INPUT_H, INPUT_W), dev)
 }
 
-/// Training targets of a batch.
-pub(crate) struct Targets {
-    gauss: Tensor,
-    pos: Tensor,
-    offset: Tensor,
-    offset_mask: Tensor,
-}
-
-/// The heatmap, offset and mask targets of a batch.
-pub(crate) fn targets(
-    samples: &[&Sample],
-    sigma: f32,
-    dev: &Device,
-) -> candle_core::Result<Targets> {
-    let plane = GRID_H * GRID_W;
-    let n = samples.len();
-    let mut gauss = vec![0f32; n * 2 * plane];
-    let mut pos = vec![0f32; n * 2 * plane];
-    let mut off = vec![0f32; n * 2 * plane];
-    let mut mask = vec![0f32; n * plane];
-    let s2 = 2.0 * sigma * sigma;
-    for (b, s) in samples.iter().enumerate() {
-        let c = match s.class {
-            Face::Front => 0,
-            Face::Back => 1,
-        };
-        let (cy, cx) = s.cell;
-        let base = (b * 2 + c) * plane;
-        for y in 0..GRID_H {
-            for x in 0..GRID_W {
-                let d2 = (x as f32 - cx as f32).powi(2) + (y as f32 - cy as f32).powi(2);
-                gauss[base + y * GRID_W + x] = (-d2 / s2).exp();
-            }
-        }
-        let i = cy * GRID_W + cx;
-        pos[base + i] = 1.0;
-        off[b * 2 * plane + i] = s.offset.0;
-        off[(b * 2 + 1) * plane + i] = s.offset.1;
-        mask[b * plane + i] = 1.0;
-    }
-    Ok(Targets {
-        gauss: Tensor::from_vec(gauss, (n, 2, GRID_H, GRID_W), dev)?,
-        pos: Tensor::from_vec(pos, (n, 2, GRID_H, GRID_W), dev)?,
-        offset: Tensor::from_vec(off, (n, 2, GRID_H, GRID_W), dev)?,
-        offset_mask: Tensor::from_vec(mask, (n, 1, GRID_H, GRID_W), dev)?,
-    })
-}
-
-/// The loss of a batch: focal heatmap loss plus offset L1, both per image.
-/// Focal loss on the heatmaps plus L1 on the offsets at the true cell, per sample.
-pub(crate) fn loss(out: &Tensor, t: &Targets) -> candle_core::Result<Tensor> {
-    let n = out.dim(0)? as f64;
-    let heat = out.narrow(1, 0, 2)?;
-    let off = out.narrow(1, 2, 2)?;
-    let p = candle_nn::ops::sigmoid(&heat)?.clamp(1e-4f32, 1.0 - 1e-4)?;
-    let one_minus_p = p.affine(-1.0, 1.0)?;
-    let pos_term = (one_minus_p.sqr()? * p.log()? * &t.pos)?.sum_all()?;
-    let neg_w = t.gauss.affine(-1.0, 1.0)?.sqr()?.sqr()?;
-    let not_pos = t.pos.affine(-1.0, 1.0)?;
-    let neg_term = (neg_w * p.sqr()? * one_minus_p.log()? * not_pos)?.sum_all()?;
-    let focal = ((pos_term + neg_term)? * (-1.0 / n))?;
-    let off_l1 = ((off - &t.offset)?
-        .abs()?
-        .broadcast_mul(&t.offset_mask)?
-        .sum_all()?
-        * (1.0 / n))?;
-    focal + off_l1
-}
+pub(crate) use super::loss::{loss, targets};
 
 /// Decodes a batch of outputs.
 pub fn decode_batch(out: &Tensor) -> Result<Vec<DecodedAnchor>, TrainError> {
@@ -267,7 +199,7 @@ pub fn train(
             );
             let batch: Vec<&Sample> = chunk.iter().map(|&i| &train_set[i]).collect();
             let x = input_tensor(&batch, &dev)?;
-            let t = targets(&batch, cfg.sigma_cells, &dev)?;
+            let t = targets(&batch, cfg.sigma_cells);
             let l = loss(&net.forward(&x)?, &t)?;
             opt.backward_step(&l)?;
             let lv = f64::from(l.to_scalar::<f32>()?);
