@@ -180,6 +180,28 @@ fn adapt_on_the_edge_refuses_bad_inputs_and_writes_nothing() {
     assert!(t.contains("shot-1.png") && t.contains("keypoints"), "{t}");
     nothing_written();
 
+    // A layer the network does not have.
+    let o = edge(&[
+        "adapt",
+        "--base",
+        base().to_str().unwrap(),
+        "--shots",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--rehearsal",
+        "0",
+        "--train-layers",
+        "h1,fc9",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("layer `fc9` is not in the network"),
+        "{}",
+        text(&o)
+    );
+    nothing_written();
+
     // Zero shots.
     v["annotations"] = serde_json::json!([]);
     v["images"] = serde_json::json!([]);

@@ -29,6 +29,10 @@ pub struct TuneArgs {
     /// Seed of the split, augmentation and shuffling.
     #[arg(long, default_value_t = AdaptSettings::default().seed)]
     pub seed: u64,
+    /// Layers that learn, a suffix of the network (`d2,h1,out` learns more from the shots of a
+    /// hard part but takes about twice as long; docs/fewshot.md).
+    #[arg(long, value_delimiter = ',', default_values_t = AdaptSettings::default().trainable)]
+    pub train_layers: Vec<String>,
     /// Frames of the base training distribution mixed in (0: none).
     #[arg(long, default_value_t = AdaptSettings::default().rehearsal)]
     pub rehearsal: usize,
@@ -45,6 +49,7 @@ impl TuneArgs {
             epochs: self.epochs,
             seed: self.seed,
             rehearsal: self.rehearsal,
+            trainable: self.train_layers.clone(),
             ..AdaptSettings::default()
         }
     }

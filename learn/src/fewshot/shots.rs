@@ -15,9 +15,15 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The part must stand at least this high above the table near the label (m).
-const VISIBLE_HEIGHT_M: f64 = 0.003;
-/// …within this many model-input cells (4 px each) of the label.
+/// Near the label, at least [`VISIBLE_MIN_CELLS`] model-input cells must stand this high above
+/// the table (m) — low enough for 0.8 mm sheet parts. The cells average 4×4 pixels, which
+/// brings a D435's ~1.3 mm depth noise at 0.7 m to σ ≈ 0.33 mm, so a cell of bare table
+/// passes 0.5 mm (1.5 σ) about once in fifteen…
+const VISIBLE_HEIGHT_M: f64 = 0.0005;
+/// …and of the 81 cells searched bare table gives about 5 such: 16 (a fifth of the window,
+/// 4.7 σ above that) takes a part, which covers half the window even under a rim label.
+const VISIBLE_MIN_CELLS: usize = 16;
+/// …within this many cells (4 px each) of the label.
 const VISIBLE_RADIUS_CELLS: i64 = 4;
 
 /// One labeled frame.
@@ -344,7 +350,8 @@ pub fn import(labels: &Path, camera: &MountedCamera) -> Result<Vec<Shot>, ShotsE
             Ok(false) => bad(
                 "keypoints",
                 format!(
-                    "nothing stands {:.0} mm above the table within {} px of ({x}, {y}): the camera does not see a part there",
+                    "nothing stands {:.1} mm above the table within {} px of ({x}, {y}) \
+                     (fewer than {VISIBLE_MIN_CELLS} depth cells): the camera does not see a part there",
                     VISIBLE_HEIGHT_M * 1e3,
                     VISIBLE_RADIUS_CELLS * 4
                 ),
@@ -382,16 +389,17 @@ fn visible(shot: &Shot, camera: &MountedCamera) -> Result<bool, anchor::Preproce
         (shot.anchor_px[1] / scale) as i64,
     );
     let r = VISIBLE_RADIUS_CELLS;
+    let mut high = 0;
     for y in (cy - r).max(0)..=(cy + r).min(INPUT_H as i64 - 1) {
         for x in (cx - r).max(0)..=(cx + r).min(INPUT_W as i64 - 1) {
             if f64::from(height[y as usize * INPUT_W + x as usize]) * HEIGHT_SCALE_M
                 >= VISIBLE_HEIGHT_M
             {
-                return Ok(true);
+                high += 1;
             }
         }
     }
-    Ok(false)
+    Ok(high >= VISIBLE_MIN_CELLS)
 }
 
 /// Writes frames as a shots folder — `<name>.png`, `<name>.depth.png` and `labels.json` (COCO) —
