@@ -26,6 +26,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 fn main() -> anyhow::Result<()> {
+    // As the `adapt` commands do.
+    agile_learn::memory::keep_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let n_parts: usize = args.first().map_or(Ok(4), |s| s.parse())?;
     let episodes: usize = args.get(1).map_or(Ok(8), |s| s.parse())?;

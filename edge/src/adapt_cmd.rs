@@ -4,6 +4,7 @@
 
 use agile_learn::fewshot::cli::{adapt_with_progress, TuneArgs};
 use agile_learn::fewshot::shots;
+use agile_learn::memory::keep_freed_memory;
 use agile_shared::camera::{MountedCamera, PinholeCamera};
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::sha256_hex;
@@ -34,6 +35,7 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
+    keep_freed_memory();
     if a.out.extension().and_then(|e| e.to_str()) != Some("onnx") {
         bail!("--out {} must name a .onnx file", a.out.display());
     }

@@ -17,6 +17,8 @@ use agile_sim::scene::{cell_camera, cell_renderer};
 use std::path::Path;
 
 fn main() -> anyhow::Result<()> {
+    // As the `adapt` commands do.
+    agile_learn::memory::keep_freed_memory();
     let args: Vec<String> = std::env::args().collect();
     let n_parts: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(3);
     let seed: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(1);

@@ -6,4 +6,5 @@
 //! `adapt` feature, so the default edge binary carries no trainer.
 
 pub mod fewshot;
+pub mod memory;
 pub mod model;

@@ -3,6 +3,7 @@
 
 use agile_learn::fewshot::cli::{adapt_with_progress, TuneArgs};
 use agile_learn::fewshot::shots;
+use agile_learn::memory::keep_freed_memory;
 use agile_shared::config::StationConfig;
 use agile_station::registry::key::StationKey;
 use agile_station::registry::{check_version, Registry};
@@ -29,6 +30,7 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
+    keep_freed_memory();
     let cfg = StationConfig::load(&a.config)?;
     check_version(&a.out)?;
     let key = StationKey::load_or_create(&cfg.registry.key_path)?;

@@ -25,27 +25,33 @@ impl Im2Col {
         )
     }
 
-    /// Visits every (patch row, input index) pair: `f(col_index, Some(input_index))` or `None` for
-    /// padding.
-    fn for_each(&self, mut f: impl FnMut(usize, Option<usize>)) {
+    /// Visits every run of one patch row that lies inside the input:
+    /// `f(col_start, input_start, len)`, the input read every `stride` elements from
+    /// `input_start`. Padding is never visited (its columns stay zero).
+    fn for_each_run(&self, mut f: impl FnMut(usize, usize, usize)) {
         let (n, c, h, w) = self.dims;
         let (ho, wo) = self.out_hw();
-        let (k, s, p) = (self.k, self.stride, self.pad as isize);
-        let mut o = 0usize;
+        let (k, s, p) = (self.k, self.stride, self.pad);
+        let mut row = 0usize;
         for b in 0..n {
             for ci in 0..c {
                 let plane = (b * c + ci) * h * w;
                 for ky in 0..k {
                     for kx in 0..k {
+                        // ix = ox·s + kx − p must lie in [0, w).
+                        let ox0 = (p.saturating_sub(kx)).div_ceil(s);
+                        let ox1 = if w + p > kx {
+                            ((w + p - kx - 1) / s + 1).min(wo)
+                        } else {
+                            0
+                        };
                         for oy in 0..ho {
-                            let iy = (oy * s + ky) as isize - p;
-                            for ox in 0..wo {
-                                let ix = (ox * s + kx) as isize - p;
-                                let inside =
-                                    iy >= 0 && ix >= 0 && (iy as usize) < h && (ix as usize) < w;
-                                f(o, inside.then(|| plane + iy as usize * w + ix as usize));
-                                o += 1;
+                            let iy = oy * s + ky;
+                            if iy >= p && iy - p < h && ox1 > ox0 {
+                                let ix0 = ox0 * s + kx - p;
+                                f(row + ox0, plane + (iy - p) * w + ix0, ox1 - ox0);
                             }
+                            row += wo;
                         }
                     }
                 }
@@ -73,9 +79,15 @@ impl CustomOp1 for Im2Col {
         let (n, c, _, _) = self.dims;
         let (ho, wo) = self.out_hw();
         let mut out = vec![0f32; n * c * self.k * self.k * ho * wo];
-        self.for_each(|o, i| {
-            if let Some(i) = i {
-                out[o] = x[i];
+        let s = self.stride;
+        self.for_each_run(|o, i, len| {
+            let dst = &mut out[o..o + len];
+            if s == 1 {
+                dst.copy_from_slice(&x[i..i + len]);
+            } else {
+                for (j, d) in dst.iter_mut().enumerate() {
+                    *d = x[i + j * s];
+                }
             }
         });
         Ok((
@@ -101,9 +113,10 @@ impl CustomOp1 for Col2Im {
         let g = contiguous_f32(s, l)?;
         let (n, c, h, w) = self.0.dims;
         let mut out = vec![0f32; n * c * h * w];
-        self.0.for_each(|o, i| {
-            if let Some(i) = i {
-                out[i] += g[o];
+        let s = self.0.stride;
+        self.0.for_each_run(|o, i, len| {
+            for (j, gv) in g[o..o + len].iter().enumerate() {
+                out[i + j * s] += gv;
             }
         });
         Ok((CpuStorage::F32(out), Shape::from((n, c, h, w))))
@@ -243,19 +256,58 @@ mod tests {
     }
 
     #[test]
-    fn im2col_convolution_equals_candles_convolution() {
-        for (k, stride) in [(3, 1), (3, 2), (1, 1)] {
-            let x = random(&[2, 3, 9, 12], 1);
-            let w = random(&[5, 3, k, k], 2);
-            let b = random(&[5], 3);
-            let ours = conv2d(&x, &w, &b, k, stride).unwrap();
-            let theirs = x
-                .conv2d(&w, k / 2, stride, 1, 1)
+    fn im2col_convolution_equals_candles_convolution_and_its_gradients_the_difference_quotients() {
+        for (k, stride, h, w) in [(3, 1, 9, 12), (3, 2, 9, 12), (3, 2, 8, 7), (1, 1, 9, 12)] {
+            let case = format!("k={k} stride={stride} {h}×{w}");
+            let params = [
+                random(&[2, 3, h, w], 1),
+                random(&[5, 3, k, k], 2),
+                random(&[5], 3),
+            ];
+            let vars: Vec<Var> = params
+                .iter()
+                .map(|t| Var::from_tensor(t).unwrap())
+                .collect();
+            let ours = conv2d(&vars[0], &vars[1], &vars[2], k, stride).unwrap();
+            let theirs = params[0]
+                .conv2d(&params[1], k / 2, stride, 1, 1)
                 .unwrap()
-                .broadcast_add(&b.reshape((1, 5, 1, 1)).unwrap())
+                .broadcast_add(&params[2].reshape((1, 5, 1, 1)).unwrap())
                 .unwrap();
-            assert_eq!(ours.dims(), theirs.dims(), "k={k} stride={stride}");
-            assert!(max_diff(&ours, &theirs) < 1e-5, "k={k} stride={stride}");
+            assert_eq!(ours.dims(), theirs.dims(), "{case}");
+            assert!(max_diff(&ours, &theirs) < 1e-5, "{case}");
+            // Gradients against difference quotients: the loss is linear in each of input,
+            // weight and bias, so a quotient is exact but for rounding. (candle's own conv2d
+            // backward is no reference: for stride 2 on an even width it fails on the input.)
+            let weights = random(ours.dims(), 4);
+            let loss = |y: &Tensor| (y * &weights).unwrap().sum_all().unwrap();
+            let grads = loss(&ours).backward().unwrap();
+            let at = |which: usize, v: Vec<f32>| {
+                let mut p: Vec<Tensor> = params.to_vec();
+                p[which] = Tensor::from_vec(v, params[which].dims(), &Device::Cpu).unwrap();
+                let y = conv2d(&p[0], &p[1], &p[2], k, stride).unwrap();
+                f64::from(loss(&y).to_scalar::<f32>().unwrap())
+            };
+            for (which, name) in ["input", "weight", "bias"].iter().enumerate() {
+                let g = grads.get(&vars[which]).unwrap().flatten_all().unwrap();
+                let g = g.to_vec1::<f32>().unwrap();
+                let v0 = params[which]
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap();
+                let l0 = at(which, v0.clone());
+                for i in (0..v0.len()).step_by(5) {
+                    let mut vi = v0.clone();
+                    vi[i] += 0.25;
+                    let fd = (at(which, vi) - l0) / 0.25;
+                    assert!(
+                        (fd - f64::from(g[i])).abs() < 5e-3,
+                        "{case}: {name} gradient {i}: backward {}, difference quotient {fd}",
+                        g[i]
+                    );
+                }
+            }
         }
     }
 
