@@ -170,6 +170,24 @@ impl Coco {
         }
     }
 
+    /// The face each category id stands for (`front` / `back`, any case), and the categories
+    /// that are neither.
+    pub fn faces_by_category(&self) -> (BTreeMap<u64, Face>, Vec<&CocoCategory>) {
+        let mut faces = BTreeMap::new();
+        let mut unknown = Vec::new();
+        for c in &self.categories {
+            match c.name.to_ascii_lowercase().as_str() {
+                "front" => faces.insert(c.id, Face::Front),
+                "back" => faces.insert(c.id, Face::Back),
+                _ => {
+                    unknown.push(c);
+                    None
+                }
+            };
+        }
+        (faces, unknown)
+    }
+
     /// Labels image `image_id` (of a file made by [`Coco::with_face_categories`]) with `face`
     /// and its anchor at `px` (visible).
     pub fn push_anchor(&mut self, image_id: u64, face: Face, px: [f64; 2]) {
@@ -209,21 +227,13 @@ pub fn import(labels: &Path, camera: &MountedCamera) -> Result<Vec<Shot>, ShotsE
     }
     let dir = labels.parent().unwrap_or(Path::new("."));
     let mut problems = Vec::new();
-    let classes: BTreeMap<u64, Face> = coco
-        .categories
-        .iter()
-        .filter_map(|c| match c.name.to_ascii_lowercase().as_str() {
-            "front" => Some((c.id, Face::Front)),
-            "back" => Some((c.id, Face::Back)),
-            other => {
-                problems.push(format!(
-                    "category {}: name `{other}` is neither `front` nor `back`",
-                    c.id
-                ));
-                None
-            }
-        })
-        .collect();
+    let (classes, unknown) = coco.faces_by_category();
+    for c in unknown {
+        problems.push(format!(
+            "category {}: name `{}` is neither `front` nor `back`",
+            c.id, c.name
+        ));
+    }
     let images: BTreeMap<u64, &CocoImage> = coco.images.iter().map(|i| (i.id, i)).collect();
     let mut per_image: BTreeMap<u64, Vec<&CocoAnnotation>> = BTreeMap::new();
     for a in &coco.annotations {

@@ -244,15 +244,7 @@ fn read_coco(path: &Path) -> Result<(Vec<CocoImage>, BTreeMap<u64, Label>), Labe
         source,
     })?;
     let coco: Coco = serde_json::from_slice(&text).map_err(|e| bad(e.to_string()))?;
-    let faces: BTreeMap<u64, Face> = coco
-        .categories
-        .iter()
-        .filter_map(|c| match c.name.to_ascii_lowercase().as_str() {
-            "front" => Some((c.id, Face::Front)),
-            "back" => Some((c.id, Face::Back)),
-            _ => None,
-        })
-        .collect();
+    let (faces, _) = coco.faces_by_category();
     let mut labels = BTreeMap::new();
     for a in &coco.annotations {
         let face = faces.get(&a.category_id).ok_or_else(|| {
