@@ -96,6 +96,17 @@ fn main() -> anyhow::Result<()> {
             for (t, e) in &r.events {
                 println!("      {:7.3} s  {e:?}", *t as f64 / 1e9);
             }
+            if let Some(p) = r.tcp_path_m.last() {
+                let reach = r
+                    .tcp_path_m
+                    .iter()
+                    .map(|p| p[0].hypot(p[1]))
+                    .fold(0.0, f64::max);
+                println!(
+                    "      TCP at the end ({:.3}, {:.3}, {:.3}) m; farthest from the base axis {reach:.3} m",
+                    p[0], p[1], p[2]
+                );
+            }
         }
         *tally.entry(format!("{:?}", r.verdict.outcome)).or_default() += 1;
         if r.verdict.outcome == Outcome::Success {

@@ -59,6 +59,20 @@ pub struct PivotPlan {
     pub part_height_m: f64,
 }
 
+impl PivotPlan {
+    /// The same plan for the part moved by `d` (horizontal, m) without turning it.
+    pub fn shifted(&self, d: Vector3<f64>) -> PivotPlan {
+        let d = Vector3::new(d.x, d.y, 0.0);
+        PivotPlan {
+            rim: self.rim + d,
+            grasp: Translation3::from(d) * self.grasp,
+            pivot: self.pivot + d,
+            centroid: self.centroid + d,
+            ..*self
+        }
+    }
+}
+
 /// The primitive Φ chose.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Primitive {

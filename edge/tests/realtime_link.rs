@@ -234,9 +234,11 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         "{:?}",
         ev[0]
     );
-    assert!(ev
-        .iter()
-        .any(|e| matches!(&e.event, EventKind::Phase { .. })));
+    assert!(
+        ev.iter()
+            .any(|e| matches!(&e.event, EventKind::Phase { .. })),
+        "{ev:?}"
+    );
 
     // The gripper is not the operator's while a task runs.
     let r = cmd(&s, &robot, Command::OpenGripper).await;

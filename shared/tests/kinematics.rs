@@ -50,6 +50,42 @@ fn fk_tool_down_pose_points_flange_at_table() {
     assert_vec_close(t.rotation * Vector3::x(), Vector3::y(), 1e-12);
 }
 
+/// The isometry FK returns carries the same axes as the DH matrix product.
+fn assert_rotation_matches_the_matrix(q: &Joints) {
+    let m = UR5E.fk_matrix(q);
+    let r = UR5E.fk(q).rotation.to_rotation_matrix();
+    for c in 0..3 {
+        let from_matrix = Vector3::new(m[(0, c)], m[(1, c)], m[(2, c)]);
+        assert_vec_close(r.matrix().column(c).into_owned(), from_matrix, 1e-12);
+    }
+}
+
+#[test]
+fn fk_rotation_is_exact_for_a_tool_turned_half_a_turn() {
+    // A configuration met in a closed-loop episode: tool straight down, wrist 2 at exactly −π/2,
+    // the flange rotation half a turn from the identity. The isometry must carry the same axes
+    // as the DH matrix product (an iterative matrix-to-rotation projection did not).
+    let q = [
+        2.771904340979378,
+        -1.4907317094220467,
+        2.0982660250051124,
+        -2.1783306423779623,
+        -FRAC_PI_2,
+        -4.380808569399337,
+    ];
+    assert_rotation_matches_the_matrix(&q);
+    // Its tool axis points down.
+    assert!((UR5E.fk(&q).rotation * Vector3::z()).z < -0.999);
+}
+
+#[test]
+fn fk_rotation_matches_the_matrix_for_random_joints() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..2000 {
+        assert_rotation_matches_the_matrix(&random_q(&mut rng));
+    }
+}
+
 fn random_q(rng: &mut impl Rng) -> Joints {
     // ±π covers every distinct configuration; the ±2π joint range only adds 2π-equivalents.
     let mut q = [0.0; 6];

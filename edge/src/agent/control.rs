@@ -5,6 +5,7 @@
 //! steady state (events are rare and bounded).
 
 use super::backend::{Arm, Gripper, ServoSettings};
+use super::gated_arm::GatedArm;
 use super::homing::{Homing, HomingError, HomingStep};
 use super::perception_stream::Observation;
 use super::sync::StateSample;
@@ -263,6 +264,7 @@ impl Controller {
             self.newest_capture_ns = Some(o.capture_ns);
         }
         let max_age_ns = (self.cfg.watchdog.max_perception_age_ms * 1e6) as u64;
+        let gated = GatedArm::new(&self.gate, self.spline.last_waypoint(), self.period_s);
         let cmd = self.task.as_mut().and_then(|t| {
             t.step(
                 now_ns,
@@ -273,6 +275,7 @@ impl Controller {
                 fresh.as_deref(),
                 self.newest_capture_ns,
                 max_age_ns,
+                &gated,
                 &mut emit,
             )
         });

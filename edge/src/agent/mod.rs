@@ -4,6 +4,7 @@
 
 pub mod backend;
 pub mod control;
+pub mod gated_arm;
 pub mod homing;
 pub mod perception_stream;
 pub mod realtime;

@@ -9,17 +9,25 @@
 use super::perception_stream::Observation;
 use crate::anchoring::{anchor, AnchorObservation, Primitive};
 use crate::primitives::{
-    Command, GripperReading, PickPlace, PivotFlip, PrimitiveFault, Runner, Status, Tick,
+    check_reach, ArmModel, Command, GripperReading, PickPlace, PivotFlip, PrimitiveFault, Runner,
+    Status, Tick, Unreachable,
 };
 use crate::servo::Fault;
 use agile_shared::config::{PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector3};
 
 /// Observations voted over before choosing a primitive.
 pub const VOTES: usize = 3;
 /// Waiting longer than this for a part to be seen ends the task (s).
 const LOOK_PATIENCE_S: f64 = 3.0;
+/// A pivot flip the arm cannot reach where the part lies (the leverage rotation swings the
+/// wrist out past the pivot, toward the elbow's stretched singularity on far parts; the tilted
+/// wrist folds in too close on near ones) is tried with the part moved along the line to the
+/// base, nearest shifts first, in steps of this much (m)...
+const RELOCATE_STEP_M: f64 = 0.03;
+/// ...up to this far (m).
+const RELOCATE_MAX_M: f64 = 0.15;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -33,6 +41,9 @@ pub enum TaskFault {
     /// A commanded waypoint would exceed a joint's speed or acceleration.
     #[error("joint_limit: {0}")]
     JointLimit(crate::spline::LimitExceeded),
+    /// No primitive that would get the part front up can be run from here.
+    #[error("unreachable: {0}")]
+    Unreachable(Unreachable),
     /// The hardware refused or failed.
     #[error("backend: {0}")]
     Backend(String),
@@ -56,6 +67,7 @@ impl TaskFault {
             TaskFault::Primitive(_) => "primitive",
             TaskFault::Safety(f) => f.code(),
             TaskFault::JointLimit(_) => "joint_limit",
+            TaskFault::Unreachable(_) => "unreachable",
             TaskFault::Backend(_) => "backend",
             TaskFault::PartNotFound => "part_not_found",
             TaskFault::GaveUp(_) => "gave_up",
@@ -83,6 +95,14 @@ pub enum TaskEvent {
     },
     /// Fresh perception again.
     WatchdogResume,
+    /// The pivot flip cannot be reached where the part lies: Primitive I first moves the part
+    /// (still back up, not turned) along the line to the base, to where it can.
+    Relocating {
+        /// Why the flip cannot run where the part is.
+        flip: Unreachable,
+        /// How far the part is moved (m): positive toward the base, negative away from it.
+        shift_m: f64,
+    },
     /// Front up on the goal.
     Succeeded,
     /// Ended without success.
@@ -99,34 +119,60 @@ pub enum TaskEvent {
     },
 }
 
+/// The face a look decides on: the majority of `votes`, unless the last primitive left the part
+/// with a known face up (`expected`: Primitive I sets a part down as it picked it up) — then a
+/// misread of the placed part must not start a flip, and only a unanimous look overrides it.
+pub fn vote(votes: &[AnchorObservation], expected: Option<Face>) -> Face {
+    if let Some(e) = expected {
+        if votes.iter().any(|o| o.class == e) {
+            return e;
+        }
+    }
+    let fronts = votes.iter().filter(|o| o.class == Face::Front).count();
+    if 2 * fronts > votes.len() {
+        Face::Front
+    } else {
+        Face::Back
+    }
+}
+
 #[derive(Debug, Clone)]
 enum Active {
-    Pick(Runner<PickPlace>),
+    /// Primitive I, carrying a part seen with this face up (Back: a relocation before a flip).
+    Pick(Runner<PickPlace>, Face),
     Pivot(Runner<PivotFlip>),
 }
 
 impl Active {
     fn step(&mut self, t: &Tick<'_>) -> (Command, Status) {
         match self {
-            Active::Pick(r) => r.step(t),
+            Active::Pick(r, _) => r.step(t),
             Active::Pivot(r) => r.step(t),
         }
     }
     fn phase(&self) -> &'static str {
         match self {
-            Active::Pick(r) => r.phase(),
+            Active::Pick(r, _) => r.phase(),
             Active::Pivot(r) => r.phase(),
         }
     }
     fn name(&self) -> &'static str {
         match self {
-            Active::Pick(_) => "pick_place",
+            Active::Pick(..) => "pick_place",
             Active::Pivot(_) => "pivot_flip",
+        }
+    }
+    /// The face the part should show once this primitive is done: Primitive I sets a part down
+    /// as it picked it up; whether a flip turned it over only a look can say.
+    fn leaves(&self) -> Option<Face> {
+        match self {
+            Active::Pick(_, face) => Some(*face),
+            Active::Pivot(_) => None,
         }
     }
     fn committed(&self) -> bool {
         match self {
-            Active::Pick(r) => r.committed(),
+            Active::Pick(r, _) => r.committed(),
             Active::Pivot(r) => r.committed(),
         }
     }
@@ -151,6 +197,7 @@ pub struct Task {
     state: State,
     used: u32,
     holding: bool,
+    expected: Option<Face>,
     outcome: Option<Result<(), TaskFault>>,
 }
 
@@ -167,6 +214,7 @@ impl Task {
             },
             used: 0,
             holding: false,
+            expected: None,
             outcome: None,
         }
     }
@@ -199,7 +247,8 @@ impl Task {
     }
 
     /// One control tick with the measured and the last commanded TCP: returns the command to
-    /// execute (none once ended or while looking).
+    /// execute (none once ended or while looking). `timing` slows paths the joints cannot
+    /// follow as planned.
     #[allow(clippy::too_many_arguments)] // one tick's inputs, each named
     pub fn step(
         &mut self,
@@ -211,6 +260,7 @@ impl Task {
         fresh: Option<&Observation>,
         newest_capture_ns: Option<u64>,
         max_age_ns: u64,
+        arm: &dyn ArmModel,
         emit: &mut impl FnMut(TaskEvent),
     ) -> Option<Command> {
         match &mut self.state {
@@ -228,7 +278,7 @@ impl Task {
                 }
                 if votes.len() >= VOTES {
                     let votes = std::mem::take(votes);
-                    self.decide(votes, commanded, emit);
+                    self.decide(votes, commanded, arm, emit);
                 } else if *since_s > LOOK_PATIENCE_S {
                     self.fail(TaskFault::PartNotFound, emit);
                 }
@@ -254,6 +304,7 @@ impl Task {
                     tcp: *tcp,
                     gripper,
                     observation: fresh.and_then(|o| o.anchor.as_ref()),
+                    arm,
                 };
                 let (cmd, status) = active.step(&tick);
                 let (name, after) = (active.name(), active.phase());
@@ -266,6 +317,7 @@ impl Task {
                 match status {
                     Status::Running => {}
                     Status::Done => {
+                        self.expected = active.leaves();
                         self.state = State::Looking {
                             after_ns: now_ns,
                             since_s: 0.0,
@@ -283,14 +335,10 @@ impl Task {
         &mut self,
         votes: Vec<AnchorObservation>,
         tcp: &Isometry3<f64>,
+        arm: &dyn ArmModel,
         emit: &mut impl FnMut(TaskEvent),
     ) {
-        let fronts = votes.iter().filter(|o| o.class == Face::Front).count();
-        let class = if 2 * fronts > votes.len() {
-            Face::Front
-        } else {
-            Face::Back
-        };
+        let class = vote(&votes, self.expected);
         // The newest observation of the winning class.
         let Some(obs) = votes.iter().rev().find(|o| o.class == class) else {
             return;
@@ -309,17 +357,10 @@ impl Task {
             self.fail(TaskFault::GaveUp(self.used), emit);
             return;
         }
-        let active = match anchor(obs, self.prim.pre_tilt_deg.to_radians()) {
-            Ok(Primitive::PickPlace(p)) => Active::Pick(Runner::new(
-                PickPlace::new(p, &self.prim, goal, tcp.rotation),
-                *tcp,
-            )),
-            Ok(Primitive::PivotFlip(p)) => Active::Pivot(Runner::new(
-                PivotFlip::new(p, &self.prim, tcp.rotation),
-                *tcp,
-            )),
-            Err(e) => {
-                self.fail(TaskFault::Primitive(e.into()), emit);
+        let active = match self.choose(obs, goal, tcp, arm, emit) {
+            Ok(a) => a,
+            Err(f) => {
+                self.fail(f, emit);
                 return;
             }
         };
@@ -330,5 +371,79 @@ impl Task {
             phase: active.phase(),
         });
         self.state = State::Running(Box::new(active));
+    }
+
+    /// Φ, checked against the arm before anything moves: the primitive the anchor names, or —
+    /// for a flip the arm cannot reach where the part lies — Primitive I moving the part toward
+    /// the base first.
+    fn choose(
+        &self,
+        obs: &AnchorObservation,
+        goal: [f64; 2],
+        tcp: &Isometry3<f64>,
+        arm: &dyn ArmModel,
+        emit: &mut impl FnMut(TaskEvent),
+    ) -> Result<Active, TaskFault> {
+        let pre_tilt = self.prim.pre_tilt_deg.to_radians();
+        let plan = anchor(obs, pre_tilt).map_err(|e| TaskFault::Primitive(e.into()))?;
+        let plan = match plan {
+            Primitive::PickPlace(p) => {
+                let pick = PickPlace::new(p, &self.prim, goal, tcp.rotation);
+                check_reach(&pick, tcp, arm).map_err(TaskFault::Unreachable)?;
+                return Ok(Active::Pick(Runner::new(pick, *tcp), Face::Front));
+            }
+            Primitive::PivotFlip(p) => p,
+        };
+        let flip = PivotFlip::new(plan, &self.prim, tcp.rotation);
+        let Err(refused) = check_reach(&flip, tcp, arm) else {
+            return Ok(Active::Pivot(Runner::new(flip, *tcp)));
+        };
+        // Along the line to the base: toward it when the wrist's swing past the pivot leaves
+        // the reach, away from it when the tilted wrist folds in too close.
+        let c = Vector3::new(obs.centroid.x, obs.centroid.y, 0.0);
+        let toward_base = -c
+            .try_normalize(1e-6)
+            .ok_or(TaskFault::Unreachable(refused))?;
+        // Primitive I picks the back-up part at its visible centroid, as it would a front-up one.
+        let as_front = AnchorObservation {
+            class: Face::Front,
+            anchor: obs.centroid,
+            ..*obs
+        };
+        let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {
+            return Err(TaskFault::Unreachable(refused));
+        };
+        let relocation = |shift_m: f64| -> Option<Runner<PickPlace>> {
+            let d = toward_base * shift_m;
+            let to = [obs.centroid.x + d.x, obs.centroid.y + d.y];
+            let pick = PickPlace::new(pick_plan, &self.prim, to, tcp.rotation);
+            let end = check_reach(&pick, tcp, arm).ok()?;
+            let moved = PivotFlip::new(plan.shifted(d), &self.prim, end.rotation);
+            check_reach(&moved, &end, arm).ok()?;
+            Some(Runner::new(pick, *tcp))
+        };
+        // The smallest shift at which both the move and the flip after it can be reached, one
+        // step further when that works too: the part is looked at again after the move, and a
+        // rim or pivot measured a pixel off must not leave the flip just out of reach.
+        let steps = (RELOCATE_MAX_M / RELOCATE_STEP_M).round() as i32;
+        for k in 1..=steps {
+            for sign in [1, -1] {
+                let shift_m = f64::from(sign * k) * RELOCATE_STEP_M;
+                let Some(first) = relocation(shift_m) else {
+                    continue;
+                };
+                let further = f64::from(sign * (k + 1)) * RELOCATE_STEP_M;
+                let (runner, shift_m) = match relocation(further) {
+                    Some(r) if k < steps => (r, further),
+                    _ => (first, shift_m),
+                };
+                emit(TaskEvent::Relocating {
+                    flip: refused,
+                    shift_m,
+                });
+                return Ok(Active::Pick(runner, Face::Back));
+            }
+        }
+        Err(TaskFault::Unreachable(refused))
     }
 }

@@ -61,6 +61,21 @@ pub fn to_wire(
                 previous: previous.clone(),
             },
         )],
+        TaskEvent::Relocating { flip, shift_m } => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "relocate".into(),
+                detail: format!(
+                    "{flip} here: moving the part {:.0} mm {} the base first",
+                    shift_m.abs() * 1000.0,
+                    if *shift_m > 0.0 {
+                        "toward"
+                    } else {
+                        "away from"
+                    }
+                ),
+            },
+        )],
         TaskEvent::Succeeded => vec![(Level::Info, outcome("success"))],
         TaskEvent::Failed(f) => vec![
             (

@@ -9,4 +9,7 @@ pub mod sequence;
 pub use pick_place::PickPlace;
 pub use pivot_flip::PivotFlip;
 pub use profile::{ProfileError, Trapezoid};
-pub use sequence::{Command, GripperCmd, GripperReading, PrimitiveFault, Runner, Status, Tick};
+pub use sequence::{
+    check_reach, ArmModel, Command, GripperCmd, GripperReading, PrimitiveFault, Runner, Status,
+    Tick, Unreachable,
+};

@@ -5,6 +5,7 @@
 use super::motion::{Line, RetargetableLine, Rotation};
 use super::profile::ProfileError;
 use crate::anchoring::{AnchorError, AnchorObservation};
+use agile_shared::kinematics::Joints;
 use nalgebra::Isometry3;
 
 /// The arm has arrived when the measured TCP is this close to the path's end (m).
@@ -21,8 +22,64 @@ pub struct GripperReading {
     pub object: bool,
 }
 
+/// What the primitives may ask about the arm. They plan in Cartesian space; only the control
+/// stream knows the arm's inverse kinematics, joint limits and singularities.
+pub trait ArmModel {
+    /// The factor ≥ 1 by which `path`'s clock is slowed when it starts from the TCP the arm was
+    /// last commanded to, so its joints stay within their speed and acceleration limits
+    /// (`crate::servo::time_scaling`).
+    fn slowdown(&self, path: &Path) -> f64;
+
+    /// Follows `path` through IK from joints `seed` (the joints last commanded when `None`),
+    /// every sample inside the workspace box, the joint limits and the singularity margins; the
+    /// joints at its end, or the code of the first check it fails.
+    fn follow(&self, path: &Path, seed: Option<&Joints>) -> Result<Joints, &'static str>;
+}
+
+/// Why a primitive cannot be run from where the arm is.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("{primitive} would fail {why} in phase {phase}")]
+pub struct Unreachable {
+    /// The primitive.
+    pub primitive: &'static str,
+    /// The first phase whose path fails.
+    pub phase: &'static str,
+    /// The safety gate's code for why (`singularity`, `ik_failure`, `workspace`).
+    pub why: &'static str,
+}
+
+/// Checks every path of `phases`, entered in order from the TCP `from` as the runner would
+/// enter them (each from where the previous one ends), against the arm: a primitive that would
+/// stop half way — with a part in the fingers — is refused before it starts. Returns the TCP
+/// where the primitive ends.
+pub fn check_reach<P: Phases + Clone>(
+    phases: &P,
+    from: &Isometry3<f64>,
+    arm: &dyn ArmModel,
+) -> Result<Isometry3<f64>, Unreachable> {
+    let mut p = phases.clone();
+    let mut at = *from;
+    let mut q: Option<Joints> = None;
+    for (i, phase) in phases.phase_names().iter().enumerate() {
+        let refused = |why| Unreachable {
+            primitive: phases.name(),
+            phase,
+            why,
+        };
+        match p.enter(i, &at) {
+            Ok(Action::Move(path)) => {
+                q = Some(arm.follow(&path, q.as_ref()).map_err(refused)?);
+                at = path.at(path.duration_s());
+            }
+            Ok(Action::Grip(_)) => {}
+            Err(_) => return Err(refused("profile")),
+        }
+    }
+    Ok(at)
+}
+
 /// What a primitive sees each control tick.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct Tick<'a> {
     /// Time since the previous tick (s); zero while the watchdog holds.
     pub dt_s: f64,
@@ -32,6 +89,8 @@ pub struct Tick<'a> {
     pub gripper: GripperReading,
     /// An observation newer than the previous tick's, if one arrived.
     pub observation: Option<&'a AnchorObservation>,
+    /// The arm, for timing a path that starts this tick.
+    pub arm: &'a dyn ArmModel,
 }
 
 /// A gripper request.
@@ -112,7 +171,8 @@ pub enum Path {
 }
 
 impl Path {
-    fn at(&self, t: f64) -> Isometry3<f64> {
+    /// TCP pose at path time `t` (s).
+    pub fn at(&self, t: f64) -> Isometry3<f64> {
         match self {
             Path::Line(l) => l.at(t),
             Path::Retargetable(l) => l.at(t),
@@ -120,7 +180,8 @@ impl Path {
         }
     }
 
-    fn duration_s(&self) -> f64 {
+    /// Planned duration (s).
+    pub fn duration_s(&self) -> f64 {
         match self {
             Path::Line(l) => l.duration_s(),
             Path::Retargetable(l) => l.duration_s(),
@@ -159,6 +220,7 @@ pub struct Runner<P> {
     phases: P,
     index: usize,
     t_s: f64,
+    rate: f64,
     action: Option<Action>,
     commanded: Isometry3<f64>,
     sent_grip: bool,
@@ -172,6 +234,7 @@ impl<P: Phases> Runner<P> {
             phases,
             index: 0,
             t_s: 0.0,
+            rate: 1.0,
             action: None,
             commanded: from,
             sent_grip: false,
@@ -220,7 +283,13 @@ impl<P: Phases> Runner<P> {
             return Ok((self.hold(), Status::Done));
         }
         if self.action.is_none() {
-            self.action = Some(self.phases.enter(self.index, &self.commanded)?);
+            let action = self.phases.enter(self.index, &self.commanded)?;
+            // Path time per second: a path the joints cannot follow as planned runs slower.
+            self.rate = match &action {
+                Action::Move(path) => 1.0 / tick.arm.slowdown(path).max(1.0),
+                Action::Grip(_) => 1.0,
+            };
+            self.action = Some(action);
             self.t_s = 0.0;
             self.sent_grip = false;
         }
@@ -232,18 +301,20 @@ impl<P: Phases> Runner<P> {
                 }
             }
         }
-        self.t_s += tick.dt_s;
+        self.t_s += tick.dt_s * self.rate;
         let mut grip = None;
         let finished = match &mut self.action {
             Some(Action::Move(path)) => {
                 if let Path::Retargetable(l) = path {
-                    l.follow(tick.dt_s);
+                    l.follow(tick.dt_s * self.rate);
                 }
                 self.commanded = path.at(self.t_s);
                 let arrived = (tick.tcp.translation.vector - self.commanded.translation.vector)
                     .norm()
                     < ARRIVED_M;
-                if path.finished(self.t_s) && !arrived && self.t_s > path.duration_s() + PATIENCE_S
+                if path.finished(self.t_s)
+                    && !arrived
+                    && self.t_s > path.duration_s() + PATIENCE_S * self.rate
                 {
                     return Err(PrimitiveFault::Timeout {
                         phase: self.phase(),

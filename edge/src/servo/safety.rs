@@ -89,6 +89,16 @@ impl SafetyGate {
         }
     }
 
+    /// The arm this gate guards.
+    pub fn arm(&self) -> &DhParams {
+        &self.arm
+    }
+
+    /// Joints placing the TCP at `tcp`, nearest `seed`, within the joint limits (no other check).
+    pub fn ik_nearest(&self, tcp: &Isometry3<f64>, seed: &Joints) -> Result<Joints, IkError> {
+        self.arm.ik_nearest(&(tcp * self.tool.inverse()), seed)
+    }
+
     /// TCP pose for joints `q`.
     pub fn tcp(&self, q: &Joints) -> Isometry3<f64> {
         self.arm.fk(q) * self.tool
@@ -102,15 +112,53 @@ impl SafetyGate {
         dt_s: f64,
     ) -> Result<Joints, Fault> {
         let q = self.check_without_margin(tcp_target, q_now, dt_s)?;
-        let w = self.arm.manipulability(&q);
-        let near = self.arm.nearest_singularity(&q, &self.margins);
+        self.singularity_margin(&q)?;
+        Ok(q)
+    }
+
+    /// Checks a pose regardless of timing — workspace box, IK nearest `seed`, singularity
+    /// margin — returning its joints: for planning a path before it runs (its speeds are the
+    /// time scaling's business, `super::time_scaling`).
+    pub fn check_pose(&self, tcp: &Isometry3<f64>, seed: &Joints) -> Result<Joints, Fault> {
+        self.in_workspace(&tcp.translation.vector)?;
+        let q = self.ik_nearest(tcp, seed)?;
+        self.singularity_margin(&q)?;
+        Ok(q)
+    }
+
+    /// [`Self::check_pose`] along a path sampled every `step_s` of its time from 0 to
+    /// `duration_s` (`pose_at` gives the TCP), each sample's IK seeded by the previous one's
+    /// joints as the control stream would; the joints at its end.
+    pub fn check_path(
+        &self,
+        seed: &Joints,
+        step_s: f64,
+        duration_s: f64,
+        pose_at: &dyn Fn(f64) -> Isometry3<f64>,
+    ) -> Result<Joints, Fault> {
+        let mut q = *seed;
+        let steps = if step_s > 0.0 && duration_s.is_finite() && duration_s > 0.0 {
+            (duration_s / step_s).ceil() as usize
+        } else {
+            0
+        };
+        for i in 0..=steps {
+            let t = (i as f64 * step_s).min(duration_s.max(0.0));
+            q = self.check_pose(&pose_at(t), &q)?;
+        }
+        Ok(q)
+    }
+
+    fn singularity_margin(&self, q: &Joints) -> Result<(), Fault> {
+        let w = self.arm.manipulability(q);
+        let near = self.arm.nearest_singularity(q, &self.margins);
         if w < self.cfg.min_manipulability || near.is_some() {
             return Err(Fault::Singularity {
                 kind: near,
                 manipulability: w,
             });
         }
-        Ok(q)
+        Ok(())
     }
 
     /// Like [`Self::check`] without the singularity margin, for slow moves away from a poorly
@@ -124,8 +172,7 @@ impl SafetyGate {
     ) -> Result<Joints, Fault> {
         let p = tcp_target.translation.vector;
         self.in_workspace(&p)?;
-        let flange = tcp_target * self.tool.inverse();
-        let q = self.arm.ik_nearest(&flange, q_now)?;
+        let q = self.ik_nearest(tcp_target, q_now)?;
         self.speeds(&q, &p, q_now, dt_s)?;
         Ok(q)
     }

@@ -109,13 +109,19 @@ impl DhParams {
     }
 }
 
-/// Converts a rigid homogeneous matrix to an isometry (the rotation is re-orthonormalised).
+/// Converts a rigid homogeneous matrix to an isometry.
+///
+/// The rotation goes to a quaternion directly (Shepperd's method, exact for any angle) and the
+/// quaternion is normalised, which absorbs the ~1e-16 drift of a product of DH matrices.
+/// `Rotation3::from_matrix` must not be used here: it refines from the identity and stays there
+/// for rotations of exactly half a turn — a tool pointing straight down at some wrist angles —
+/// which once put the computed TCP 2 × 0.174 m above the real one.
 pub fn matrix_to_isometry(m: &Matrix4<f64>) -> Isometry3<f64> {
     let r = m.fixed_view::<3, 3>(0, 0).into_owned();
-    let rot = nalgebra::Rotation3::from_matrix(&r);
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
     Isometry3::from_parts(
         Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
-        UnitQuaternion::from_rotation_matrix(&rot),
+        UnitQuaternion::new_normalize(q.into_inner()),
     )
 }
 

@@ -1,0 +1,55 @@
+//! The arm as the primitives may ask about it ([`ArmModel`]): the safety gate's IK, joint limits
+//! and singularity margins, and the time scaling that keeps a path's joints within their limits.
+
+use crate::primitives::sequence::Path;
+use crate::primitives::ArmModel;
+use crate::servo::{time_scaling, SafetyGate};
+use agile_shared::kinematics::Joints;
+
+/// Planned paths are checked at samples this far apart in their time (s): their poses change
+/// smoothly, the singularity margins are margins, and a plan is checked in one control cycle.
+const PLAN_STEP_S: f64 = 0.05;
+
+/// The arm as the primitives see it: paths start from the spline's newest waypoint (the joints
+/// of the TCP last commanded), are slowed until IK along them stays within the joint limits, and
+/// are checked against the safety gate before a primitive commits to them.
+pub struct GatedArm<'a> {
+    gate: &'a SafetyGate,
+    from: Joints,
+    period_s: f64,
+}
+
+impl<'a> GatedArm<'a> {
+    /// The arm behind `gate`, last commanded to joints `from`, streamed one waypoint per
+    /// `period_s`.
+    pub fn new(gate: &'a SafetyGate, from: Joints, period_s: f64) -> Self {
+        Self {
+            gate,
+            from,
+            period_s,
+        }
+    }
+}
+
+impl ArmModel for GatedArm<'_> {
+    fn slowdown(&self, path: &Path) -> f64 {
+        time_scaling::slowdown(
+            self.gate,
+            &self.from,
+            self.period_s,
+            path.duration_s(),
+            &|t| path.at(t),
+        )
+    }
+
+    fn follow(&self, path: &Path, seed: Option<&Joints>) -> Result<Joints, &'static str> {
+        self.gate
+            .check_path(
+                seed.unwrap_or(&self.from),
+                PLAN_STEP_S,
+                path.duration_s(),
+                &|t| path.at(t),
+            )
+            .map_err(|f| f.code())
+    }
+}
