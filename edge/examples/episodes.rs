@@ -96,6 +96,15 @@ fn main() -> anyhow::Result<()> {
             for (t, e) in &r.events {
                 println!("      {:7.3} s  {e:?}", *t as f64 / 1e9);
             }
+            for rel in &r.log.releases {
+                println!(
+                    "      {:7.3} s  released at {:.1}° tilt, centre of mass {:+.1} mm past the edge{}",
+                    rel.at_s,
+                    rel.tilt_rad.to_degrees(),
+                    rel.com_past_edge_m * 1000.0,
+                    if rel.toppled { ": toppled over" } else { "" }
+                );
+            }
             if let Some(p) = r.tcp_path_m.last() {
                 let reach = r
                     .tcp_path_m

@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
+use agile_edge::primitives::pivot_flip::MAX_RELEASE_TILT_DEG;
 use agile_edge::primitives::PivotFlip;
 use agile_shared::config::PrimitivesConfig;
 use agile_shared::tool::{PAD_HALF_LENGTH_M, PAD_HALF_WIDTH_M};
@@ -58,6 +59,28 @@ fn the_rotation_is_the_balance_angle_plus_the_overshoot() {
     let balance = 0.050f64.atan2(0.006);
     let want = balance + cfg.pivot_overshoot_deg.to_radians();
     assert!((f.rotation_rad() - want).abs() < 1e-9);
-    // Flat parts balance near vertical: the overshoot must keep the tilt short of 90° + 5°.
-    assert!(f.rotation_rad().to_degrees() < 95.0);
+    assert!(f.rotation_rad().to_degrees() < 89.0);
+}
+
+#[test]
+fn a_thin_part_is_let_go_short_of_vertical() {
+    // 2 mm thick, centroid 50 mm from the pivot: balance at 88.9°, plus the overshoot would
+    // pass vertical, where the part would rest on its end face instead of going over.
+    let cfg = PrimitivesConfig::default();
+    let obs = AnchorObservation {
+        class: Face::Back,
+        anchor: Point3::new(0.40, 0.02, 0.002),
+        centroid: Point3::new(0.45, 0.02, 0.002),
+        yaw_rad: 0.0,
+        tangent: Some(Vector3::y()),
+        normal: Vector3::z(),
+        pivot: Some(Point3::new(0.50, 0.02, 0.0)),
+    };
+    let Primitive::PivotFlip(plan) = anchor(&obs, cfg.pre_tilt_deg.to_radians()).unwrap() else {
+        panic!("back up must pivot");
+    };
+    let f = PivotFlip::new(plan, &cfg, plan.grasp.rotation);
+    let balance = 0.050f64.atan2(0.001).to_degrees();
+    assert!(balance > 87.0 && balance < 89.0, "{balance}");
+    assert!((f.rotation_rad().to_degrees() - MAX_RELEASE_TILT_DEG).abs() < 1e-9);
 }

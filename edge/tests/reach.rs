@@ -5,33 +5,22 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::agent::gated_arm::GatedArm;
-use agile_edge::agent::perception_stream::Observation;
 use agile_edge::agent::task::vote;
 use agile_edge::agent::{Task, TaskEvent};
 use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
-use agile_edge::primitives::{check_reach, GripperReading, PivotFlip};
+use agile_edge::primitives::{check_reach, PivotFlip};
 use agile_edge::servo::SafetyGate;
 use agile_shared::config::{EdgeConfig, SafetyConfig};
 use agile_shared::kinematics::UR5E;
 use agile_shared::tool::TCP_OFFSET_M;
 use agile_shared::Face;
-use nalgebra::{Point3, Vector3};
+
+mod common {
+    pub mod look;
+}
+use common::look::{back_up_at, look_tick};
 
 const PERIOD_S: f64 = 0.02;
-
-/// A 100 mm long, 10 mm thick part seen back up with its centroid at (`x`, 0), the rim on the
-/// side toward the base and the pivot on the far side.
-fn back_up_at(x: f64) -> AnchorObservation {
-    AnchorObservation {
-        class: Face::Back,
-        anchor: Point3::new(x - 0.05, 0.0, 0.01),
-        centroid: Point3::new(x, 0.0, 0.01),
-        yaw_rad: 0.0,
-        tangent: Some(Vector3::y()),
-        normal: Vector3::z(),
-        pivot: Some(Point3::new(x + 0.05, 0.0, 0.0)),
-    }
-}
 
 fn gate() -> SafetyGate {
     SafetyGate::new(UR5E, TCP_OFFSET_M, SafetyConfig::default())
@@ -70,29 +59,10 @@ fn decide_on(obs: AnchorObservation) -> Vec<TaskEvent> {
     let arm = GatedArm::new(&g, q0, PERIOD_S);
     let mut task = Task::new(&cfg.primitives, &cfg.task, 0);
     let mut events = Vec::new();
-    let gripper = GripperReading {
-        width_mm: 85.0,
-        object: false,
-    };
     for i in 1..=3u64 {
-        let o = Observation {
-            seq: i,
-            capture_ns: i * 100_000_000,
-            anchor: Some(obs),
-        };
-        let now = i * 100_000_000 + 5_000_000;
-        task.step(
-            now,
-            PERIOD_S,
-            &tcp,
-            &tcp,
-            gripper,
-            Some(&o),
-            Some(o.capture_ns),
-            300_000_000,
-            &arm,
-            &mut |e| events.push(e),
-        );
+        look_tick(&mut task, i, obs, &tcp, PERIOD_S, &arm, &mut |e| {
+            events.push(e)
+        });
     }
     events
 }

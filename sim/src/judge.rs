@@ -103,6 +103,22 @@ pub struct EpisodeLog {
     pub max_pivot_slide_m: f64,
     /// Lowest manipulability along the executed path, with the nearest named singularity.
     pub min_manipulability: (f64, Option<Singularity>),
+    /// Every time the fingers let the part go, in order (not judged: for reading a failure).
+    pub releases: Vec<Release>,
+}
+
+/// One letting-go of the part, as [`crate::world::settle::release`] resolved it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Release {
+    /// Episode time (s).
+    pub at_s: f64,
+    /// Tilt of the part's up face from vertical when let go (rad).
+    pub tilt_rad: f64,
+    /// How far the centre of mass had passed above the edge the part rests on, horizontally, in
+    /// the direction it would topple (m; negative: short of it, so it falls back).
+    pub com_past_edge_m: f64,
+    /// Whether it went over onto its other face.
+    pub toppled: bool,
 }
 
 /// The verdict's category.

@@ -25,6 +25,7 @@ fn clean(final_pose: Option<PartPose>) -> EpisodeLog {
         max_part_penetration_m: 0.0,
         max_pivot_slide_m: 0.0,
         min_manipulability: (0.05, None),
+        releases: vec![],
     }
 }
 

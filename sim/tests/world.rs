@@ -55,6 +55,12 @@ fn a_part_let_go_on_its_edge_falls_back_before_the_balance_angle_and_over_after_
     assert!(over.toppled);
     assert_eq!(over.pose.face, Face::Back);
     assert!(over.pose.x_m > 0.45, "went over the pivot: {:?}", over.pose);
+    // What the release reports: the tilt it was let go at, and the centre of mass short of the
+    // edge (falls back) or past it (goes over).
+    assert!((back.tilt_rad - 30f64.to_radians()).abs() < 1e-9);
+    assert!((over.tilt_rad - 100f64.to_radians()).abs() < 1e-9);
+    assert!(back.com_past_edge_m < -0.01, "{}", back.com_past_edge_m);
+    assert!(over.com_past_edge_m > 0.0, "{}", over.com_past_edge_m);
 }
 
 #[test]

@@ -415,6 +415,13 @@ impl Task {
         };
         let relocation = |shift_m: f64| -> Option<Runner<PickPlace>> {
             let d = toward_base * shift_m;
+            // Most shifts fail at the flip: try it from here first, which needs no move.
+            check_reach(
+                &PivotFlip::new(plan.shifted(d), &self.prim, tcp.rotation),
+                tcp,
+                arm,
+            )
+            .ok()?;
             let to = [obs.centroid.x + d.x, obs.centroid.y + d.y];
             let pick = PickPlace::new(pick_plan, &self.prim, to, tcp.rotation);
             let end = check_reach(&pick, tcp, arm).ok()?;

@@ -40,6 +40,13 @@ const RETRACT_M: f64 = 0.06;
 /// it would press the far corner into the table.
 const PIVOT_MARGIN_M: f64 = 0.002;
 
+/// The leverage rotation stops short of this tilt (deg). Past vertical the part rests on the
+/// outer edge of its end face and goes over only once its centre of mass passes that edge too,
+/// at 180° minus the balance angle; let go in between it stands on end or falls back. Thin
+/// parts balance at 85–88°, where balance + overshoot would cross 90° (seen in the simulator's
+/// release record: did-104 let go at 91° fell back, three times).
+pub const MAX_RELEASE_TILT_DEG: f64 = 89.0;
+
 /// Primitive II.
 #[derive(Debug, Clone)]
 pub struct PivotFlip {
@@ -110,12 +117,12 @@ impl PivotFlip {
     }
 
     /// Rotation needed: the estimated balance angle (centre of mass over the pivot, taking the
-    /// visible centroid for it) plus the overshoot (rad).
+    /// visible centroid for it) plus the overshoot, but never past [`MAX_RELEASE_TILT_DEG`] (rad).
     pub fn rotation_rad(&self) -> f64 {
         let p = &self.plan;
         let s_c = (p.pivot - p.centroid).dot(&p.inward).max(0.0);
         let balance = s_c.atan2(p.part_height_m / 2.0);
-        balance + self.cfg.pivot_overshoot_deg.to_radians()
+        (balance + self.cfg.pivot_overshoot_deg.to_radians()).min(MAX_RELEASE_TILT_DEG.to_radians())
     }
 }
 

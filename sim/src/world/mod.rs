@@ -21,7 +21,7 @@ pub mod settle;
 use crate::arm::{ArmFault, ArmSim, ServoParams, TICK_S};
 use crate::contact::{self, PivotSetup, Support, TCP_OFFSET_M, WRIST_LIMIT_NM};
 use crate::gripper::{GripperError, GripperSim};
-use crate::judge::{EpisodeLog, Incident};
+use crate::judge::{EpisodeLog, Incident, Release};
 use crate::pose::PartPose;
 use crate::render::{Frame, Look, Renderer};
 use crate::workpiece::Workpiece;
@@ -79,6 +79,7 @@ fn fresh_log(pose: PartPose) -> EpisodeLog {
         max_part_penetration_m: 0.0,
         max_pivot_slide_m: 0.0,
         min_manipulability: (f64::INFINITY, None),
+        releases: Vec::new(),
     }
 }
 
@@ -351,6 +352,12 @@ impl World {
         };
         let s = settle::release(&self.part, &self.part_iso, &h.up);
         self.log.max_release_height_m = self.log.max_release_height_m.max(s.fall_m);
+        self.log.releases.push(Release {
+            at_s: self.time_s() - self.episode_start_s,
+            tilt_rad: s.tilt_rad,
+            com_past_edge_m: s.com_past_edge_m,
+            toppled: s.toppled,
+        });
         self.part_iso = s.pose.isometry(self.part.thickness_m());
         self.state = PartState::Resting;
         self.clear_of_part = false;

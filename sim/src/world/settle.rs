@@ -25,6 +25,11 @@ pub struct Settled {
     pub fall_m: f64,
     /// Whether it went over onto its other face.
     pub toppled: bool,
+    /// Tilt of the up face from vertical when let go (rad).
+    pub tilt_rad: f64,
+    /// How far the centre of mass had passed above the touching edge in the direction of
+    /// toppling (m; negative: short of it; 0 for a part set down flat).
+    pub com_past_edge_m: f64,
 }
 
 /// The part's outline corners on both faces, in the world.
@@ -89,17 +94,20 @@ pub fn release(part: &Workpiece, iso: &Isometry3<f64>, up: &Vector3<f64>) -> Set
     let up_w = iso.rotation * up;
     let z = Vector3::z();
     // The rest height needs no correction: a PartPose carries none.
-    let flat_on = |iso: Isometry3<f64>, fall_m, toppled| Settled {
+    let tilt_rad = up_w.z.clamp(-1.0, 1.0).acos();
+    let flat_on = |iso: Isometry3<f64>, fall_m, toppled, com_past_edge_m| Settled {
         pose: pose_of(&iso),
         fall_m,
         toppled,
+        tilt_rad,
+        com_past_edge_m,
     };
     if up_w.z.abs() > (1.0f64).to_radians().cos() {
         // Set down (or dropped) flat: the face nearer up stays up, centred where it was.
         let target = if up_w.z >= 0.0 { z } else { -z };
         let com = iso * Point3::from(com_m(part));
         let flat = turn_about(iso, &up_w, &target, &com);
-        return flat_on(flat, low.z.max(0.0), false);
+        return flat_on(flat, low.z.max(0.0), false, 0.0);
     }
     let fall_m = if low.z > CONTACT_TOL_M { low.z } else { 0.0 };
     // Falls straight down onto its lowest corner.
@@ -113,12 +121,13 @@ pub fn release(part: &Workpiece, iso: &Isometry3<f64>, up: &Vector3<f64>) -> Set
         Vector3::x()
     };
     let com = iso * Point3::from(com_m(part));
-    if (com - low).dot(&e) <= 0.0 {
-        flat_on(turn_about(iso, &up_w, &z, &low), fall_m, false)
+    let past = (com - low).dot(&e);
+    if past <= 0.0 {
+        flat_on(turn_about(iso, &up_w, &z, &low), fall_m, false, past)
     } else {
         let over = turn_about(iso, &up_w, &(-z), &low);
         let shifted = Translation3::from(e * t) * over;
-        flat_on(shifted, fall_m, true)
+        flat_on(shifted, fall_m, true, past)
     }
 }
 
