@@ -12,10 +12,15 @@ use nalgebra::{Point3, Vector3};
 
 /// A 12 mm thick part seen back up: rim at x = 0.40, centroid at 0.45, far side at 0.50.
 fn flip() -> (PivotFlip, PrimitivesConfig) {
+    flip_of_height(0.012)
+}
+
+/// The same part `h` (m) thick.
+fn flip_of_height(h: f64) -> (PivotFlip, PrimitivesConfig) {
     let obs = AnchorObservation {
         class: Face::Back,
-        anchor: Point3::new(0.40, 0.02, 0.012),
-        centroid: Point3::new(0.45, 0.02, 0.012),
+        anchor: Point3::new(0.40, 0.02, h),
+        centroid: Point3::new(0.45, 0.02, h),
         yaw_rad: 0.0,
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
@@ -66,20 +71,7 @@ fn the_rotation_is_the_balance_angle_plus_the_overshoot() {
 fn a_thin_part_is_let_go_short_of_vertical() {
     // 2 mm thick, centroid 50 mm from the pivot: balance at 88.9°, plus the overshoot would
     // pass vertical, where the part would rest on its end face instead of going over.
-    let cfg = PrimitivesConfig::default();
-    let obs = AnchorObservation {
-        class: Face::Back,
-        anchor: Point3::new(0.40, 0.02, 0.002),
-        centroid: Point3::new(0.45, 0.02, 0.002),
-        yaw_rad: 0.0,
-        tangent: Some(Vector3::y()),
-        normal: Vector3::z(),
-        pivot: Some(Point3::new(0.50, 0.02, 0.0)),
-    };
-    let Primitive::PivotFlip(plan) = anchor(&obs, cfg.pre_tilt_deg.to_radians()).unwrap() else {
-        panic!("back up must pivot");
-    };
-    let f = PivotFlip::new(plan, &cfg, plan.grasp.rotation);
+    let (f, _) = flip_of_height(0.002);
     let balance = 0.050f64.atan2(0.001).to_degrees();
     assert!(balance > 87.0 && balance < 89.0, "{balance}");
     assert!((f.rotation_rad().to_degrees() - MAX_RELEASE_TILT_DEG).abs() < 1e-9);
