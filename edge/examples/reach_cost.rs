@@ -31,7 +31,12 @@ fn summary(mut d: Vec<Duration>) -> String {
 }
 
 fn main() -> anyhow::Result<()> {
-    let repeats: usize = std::env::args().nth(1).map_or(Ok(200), |s| s.parse())?;
+    let repeats: usize = match std::env::args().nth(1) {
+        Some(s) => s
+            .parse()
+            .map_err(|e| anyhow::anyhow!("REPEATS must be a whole number, got `{s}`: {e}"))?,
+        None => 200,
+    };
     anyhow::ensure!(repeats > 0, "REPEATS must be at least 1");
     let cfg = EdgeConfig::default();
     let gate = SafetyGate::new(UR5E, TCP_OFFSET_M, cfg.safety.clone());
