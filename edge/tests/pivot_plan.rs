@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
-use agile_edge::primitives::pivot_flip::MAX_RELEASE_TILT_DEG;
+use agile_edge::primitives::pivot_flip::{MAX_RELEASE_TILT_DEG, NARROW_WINDOW_BALANCE_DEG};
 use agile_edge::primitives::PivotFlip;
 use agile_shared::config::PrimitivesConfig;
 use agile_shared::tool::{PAD_HALF_LENGTH_M, PAD_HALF_WIDTH_M};
@@ -75,4 +75,17 @@ fn a_thin_part_is_let_go_short_of_vertical() {
     let balance = 0.050f64.atan2(0.001).to_degrees();
     assert!(balance > 87.0 && balance < 89.0, "{balance}");
     assert!((f.rotation_rad().to_degrees() - MAX_RELEASE_TILT_DEG).abs() < 1e-9);
+}
+
+#[test]
+fn a_retry_on_a_thin_part_goes_past_vertical_and_a_thick_part_keeps_its_window() {
+    let (thin, cfg) = flip_of_height(0.002);
+    let balance = 0.050f64.atan2(0.001);
+    let want = std::f64::consts::PI - balance + cfg.pivot_overshoot_deg.to_radians();
+    assert!((thin.past_vertical().rotation_rad() - want).abs() < 1e-9);
+    // 12 mm thick: balance 83.2°, below the narrow-window threshold.
+    let (thick, _) = flip();
+    let before = thick.rotation_rad();
+    assert!((thick.past_vertical().rotation_rad() - before).abs() < 1e-12);
+    assert!(before.to_degrees() < NARROW_WINDOW_BALANCE_DEG + 5.0);
 }

@@ -198,6 +198,7 @@ pub struct Task {
     used: u32,
     holding: bool,
     expected: Option<Face>,
+    after_flip: bool,
     outcome: Option<Result<(), TaskFault>>,
 }
 
@@ -215,6 +216,7 @@ impl Task {
             used: 0,
             holding: false,
             expected: None,
+            after_flip: false,
             outcome: None,
         }
     }
@@ -318,6 +320,7 @@ impl Task {
                     Status::Running => {}
                     Status::Done => {
                         self.expected = active.leaves();
+                        self.after_flip = matches!(**active, Active::Pivot(_));
                         self.state = State::Looking {
                             after_ns: now_ns,
                             since_s: 0.0,
@@ -394,7 +397,11 @@ impl Task {
             }
             Primitive::PivotFlip(p) => p,
         };
-        let flip = PivotFlip::new(plan, &self.prim, tcp.rotation);
+        let mut flip = PivotFlip::new(plan, &self.prim, tcp.rotation);
+        if self.after_flip {
+            // Still back up right after a flip: let go short of vertical, it fell back.
+            flip = flip.past_vertical();
+        }
         let Err(refused) = check_reach(&flip, tcp, arm) else {
             return Ok(Active::Pivot(Runner::new(flip, *tcp)));
         };

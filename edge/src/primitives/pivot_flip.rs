@@ -46,6 +46,10 @@ const PIVOT_MARGIN_M: f64 = 0.002;
 /// parts balance at 85–88°, where balance + overshoot would cross 90° (seen in the simulator's
 /// release record: did-104 let go at 91° fell back, three times).
 pub const MAX_RELEASE_TILT_DEG: f64 = 89.0;
+/// A part estimated to balance above this tilt (deg) leaves a window of at most a few degrees
+/// short of vertical; when a flip there has let it fall back, the retry takes the window past
+/// vertical instead ([`PivotFlip::past_vertical`]).
+pub const NARROW_WINDOW_BALANCE_DEG: f64 = 85.0;
 
 /// Primitive II.
 #[derive(Debug, Clone)]
@@ -53,6 +57,7 @@ pub struct PivotFlip {
     plan: PivotPlan,
     cfg: PrimitivesConfig,
     reference: UnitQuaternion<f64>,
+    past_vertical: bool,
 }
 
 impl PivotFlip {
@@ -62,7 +67,17 @@ impl PivotFlip {
             plan,
             cfg: cfg.clone(),
             reference,
+            past_vertical: false,
         }
+    }
+
+    /// The same flip letting go past vertical, once the centre of mass has passed the outer edge
+    /// of the part's end face too (180° minus the balance angle, plus the overshoot) — for a
+    /// thin part (estimated balance above [`NARROW_WINDOW_BALANCE_DEG`]) that a release short of
+    /// vertical let fall back. Unchanged for other parts.
+    pub fn past_vertical(mut self) -> Self {
+        self.past_vertical = self.balance_rad() > NARROW_WINDOW_BALANCE_DEG.to_radians();
+        self
     }
 
     /// The plan as last re-targeted.
@@ -117,12 +132,24 @@ impl PivotFlip {
     }
 
     /// Rotation needed: the estimated balance angle (centre of mass over the pivot, taking the
-    /// visible centroid for it) plus the overshoot, but never past [`MAX_RELEASE_TILT_DEG`] (rad).
+    /// visible centroid for it) plus the overshoot, but never past [`MAX_RELEASE_TILT_DEG`];
+    /// past vertical, 180° minus the balance plus the overshoot (rad).
     pub fn rotation_rad(&self) -> f64 {
+        let balance = self.balance_rad();
+        let overshoot = self.cfg.pivot_overshoot_deg.to_radians();
+        if self.past_vertical {
+            std::f64::consts::PI - balance + overshoot
+        } else {
+            (balance + overshoot).min(MAX_RELEASE_TILT_DEG.to_radians())
+        }
+    }
+
+    /// The tilt at which the centre of mass (taken at the visible centroid, half the height up)
+    /// is above the pivot (rad).
+    fn balance_rad(&self) -> f64 {
         let p = &self.plan;
         let s_c = (p.pivot - p.centroid).dot(&p.inward).max(0.0);
-        let balance = s_c.atan2(p.part_height_m / 2.0);
-        (balance + self.cfg.pivot_overshoot_deg.to_radians()).min(MAX_RELEASE_TILT_DEG.to_radians())
+        s_c.atan2(p.part_height_m / 2.0)
     }
 }
 
