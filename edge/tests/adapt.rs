@@ -18,6 +18,21 @@ fn edge(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// `agile-edge adapt --base B --shots L --out O` with `extra` flags.
+fn adapt(base: &Path, labels: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "adapt",
+        "--base",
+        base.to_str().unwrap(),
+        "--shots",
+        labels.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    edge(&args)
+}
+
 fn base() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx")
 }
@@ -53,21 +68,19 @@ fn adapt_on_the_edge_writes_a_model_with_lineage_that_its_perception_runs() {
     let labels = shot_folder(&dir.join("shots"), 5, 5);
     let held_out = shot_folder(&dir.join("held-out"), 3, 77);
     let out = dir.join("part-x.onnx");
-    let o = edge(&[
-        "adapt",
-        "--base",
-        base().to_str().unwrap(),
-        "--shots",
-        labels.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--epochs",
-        "3",
-        "--rehearsal",
-        "8",
-        "--held-out",
-        held_out.to_str().unwrap(),
-    ]);
+    let o = adapt(
+        &base(),
+        &labels,
+        &out,
+        &[
+            "--epochs",
+            "3",
+            "--rehearsal",
+            "8",
+            "--held-out",
+            held_out.to_str().unwrap(),
+        ],
+    );
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("held-out frames (3)"), "{}", text(&o));
     assert!(text(&o).contains("on 5 shots"), "{}", text(&o));
@@ -115,15 +128,7 @@ fn adapt_on_the_edge_writes_a_model_with_lineage_that_its_perception_runs() {
     assert!((0.0..=1.0).contains(&conf), "{v}");
 
     // The same name twice is refused; the first model is left as it was.
-    let o = edge(&[
-        "adapt",
-        "--shots",
-        labels.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--base",
-        base().to_str().unwrap(),
-    ]);
+    let o = adapt(&base(), &labels, &out, &[]);
     assert!(!o.status.success());
     assert!(text(&o).contains("already exists"), "{}", text(&o));
     assert_eq!(std::fs::read(&out).unwrap(), model);
@@ -136,19 +141,7 @@ fn adapt_on_the_edge_refuses_bad_inputs_and_writes_nothing() {
     let labels = shot_folder(&dir.join("shots"), 2, 5);
     let out = dir.join("bad.onnx");
     let run = |base: &Path, labels: &Path| {
-        edge(&[
-            "adapt",
-            "--base",
-            base.to_str().unwrap(),
-            "--shots",
-            labels.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--epochs",
-            "1",
-            "--rehearsal",
-            "0",
-        ])
+        adapt(base, labels, &out, &["--epochs", "1", "--rehearsal", "0"])
     };
     let nothing_written = || {
         let names: Vec<_> = std::fs::read_dir(&dir)
@@ -181,19 +174,12 @@ fn adapt_on_the_edge_refuses_bad_inputs_and_writes_nothing() {
     nothing_written();
 
     // A layer the network does not have.
-    let o = edge(&[
-        "adapt",
-        "--base",
-        base().to_str().unwrap(),
-        "--shots",
-        labels.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--rehearsal",
-        "0",
-        "--train-layers",
-        "h1,fc9",
-    ]);
+    let o = adapt(
+        &base(),
+        &labels,
+        &out,
+        &["--rehearsal", "0", "--train-layers", "h1,fc9"],
+    );
     assert!(!o.status.success());
     assert!(
         text(&o).contains("layer `fc9` is not in the network"),
