@@ -247,3 +247,54 @@ fn a_part_outside_the_view_leaves_an_empty_mask() {
     assert_eq!(f.truth.mask_pixels, 0);
     assert!(!f.truth.fully_visible);
 }
+
+/// The chunk types of a PNG file, in order.
+fn png_chunks(bytes: &[u8]) -> Vec<String> {
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
+    let mut chunks = Vec::new();
+    let mut i = 8;
+    while i + 8 <= bytes.len() {
+        let len = u32::from_be_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+        chunks.push(String::from_utf8_lossy(&bytes[i + 4..i + 8]).into_owned());
+        i += 12 + len;
+    }
+    assert_eq!(i, bytes.len(), "chunks end exactly at the end of the file");
+    chunks
+}
+
+#[test]
+fn saved_frames_are_plain_pngs_that_read_back_unchanged() {
+    // Strict readers (Pillow, and so the labeling tools that use it) refuse APNG frame chunks
+    // in a still image; an earlier writer appended empty `fdAT` chunks after the image data.
+    let r = cell_renderer();
+    let f = r.render(
+        &plate(0.5),
+        &centre(Face::Front),
+        &Look::default(),
+        &mut rng(3),
+    );
+    let dir = std::env::temp_dir().join(format!("agile-png-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (color, depth) = (dir.join("color.png"), dir.join("depth.png"));
+    f.color.save_png(&color).unwrap();
+    f.depth.save_png(&depth).unwrap();
+    for path in [&color, &depth] {
+        let chunks = png_chunks(&std::fs::read(path).unwrap());
+        assert_eq!(chunks.first().map(String::as_str), Some("IHDR"));
+        assert_eq!(chunks.last().map(String::as_str), Some("IEND"));
+        assert!(
+            chunks[1..chunks.len() - 1].iter().all(|c| c == "IDAT"),
+            "{}: only image data between header and end: {chunks:?}",
+            path.display()
+        );
+    }
+    assert_eq!(
+        agile_sim::render::RgbImage::load_png(&color).unwrap(),
+        f.color
+    );
+    assert_eq!(
+        agile_sim::render::DepthImage::load_png(&depth).unwrap(),
+        f.depth
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

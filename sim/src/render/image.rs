@@ -217,26 +217,22 @@ fn write_png(
     data: &[u8],
 ) -> Result<(), ImageError> {
     let p = path.display().to_string();
-    let file = std::fs::File::create(path).map_err(|source| ImageError::Io {
-        path: p.clone(),
-        source,
-    })?;
-    let w = std::io::BufWriter::new(file);
-    let mut enc = png::Encoder::new(w, width, height);
-    enc.set_color(color);
-    enc.set_depth(depth);
     let png_err = |e: png::EncodingError| ImageError::Png {
         path: p.clone(),
         message: e.to_string(),
     };
+    // Encoded in memory and written in one call, so that a full disk is an error here rather
+    // than lost in a buffered writer's drop. `finish` writes IEND and nothing else: turning the
+    // writer into a stream writer after the image data (as this once did) appended empty APNG
+    // `fdAT` chunks that strict readers (Pillow, CVAT's) refuse.
+    let mut bytes = Vec::with_capacity(data.len() / 2 + 1024);
+    let mut enc = png::Encoder::new(&mut bytes, width, height);
+    enc.set_color(color);
+    enc.set_depth(depth);
     let mut writer = enc.write_header().map_err(png_err)?;
     writer.write_image_data(data).map_err(png_err)?;
-    let mut inner = writer.into_stream_writer().map_err(png_err)?;
-    inner.flush().map_err(|source| ImageError::Io {
-        path: p.clone(),
-        source,
-    })?;
-    Ok(())
+    writer.finish().map_err(png_err)?;
+    std::fs::write(path, &bytes).map_err(|source| ImageError::Io { path: p, source })
 }
 
 fn read_png(path: &Path) -> Result<(png::OutputInfo, Vec<u8>), ImageError> {
