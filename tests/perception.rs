@@ -18,8 +18,84 @@ fn a_station_model_loads_self_tests_and_runs() {
     let mut m = AnchorModel::from_bytes(&model_bytes(|_| {}), SessionSettings::default()).unwrap();
     m.self_test().unwrap();
     let out = m.run(&vec![0.5; IN_CH * INPUT_H * INPUT_W]).unwrap();
-    assert_eq!(out.len(), 4 * 60 * 80);
-    assert!(out.iter().all(|v| v.is_finite()));
+    assert_eq!(out.maps.len(), 4 * 60 * 80);
+    assert!(out.maps.iter().all(|v| v.is_finite()));
+    assert!(!m.has_face_head());
+    assert_eq!(out.face_logits, None);
+}
+
+fn face_model_bytes(edit: impl FnOnce(&mut onnx_proto::ModelProto)) -> Vec<u8> {
+    let cfg = NetConfig {
+        face: Some(agile_learn::model::net::FaceConfig::default()),
+        ..Default::default()
+    };
+    let mut m = export::export_initialized(&cfg, 5).unwrap();
+    edit(&mut m);
+    onnx_proto::encode(&m)
+}
+
+#[test]
+fn a_model_with_a_face_head_gives_its_logits() {
+    let mut m =
+        AnchorModel::from_bytes(&face_model_bytes(|_| {}), SessionSettings::default()).unwrap();
+    assert!(m.has_face_head());
+    let grey = m.run(&vec![0.0; IN_CH * INPUT_H * INPUT_W]).unwrap();
+    let bright = m.run(&vec![1.5; IN_CH * INPUT_H * INPUT_W]).unwrap();
+    let (g, b) = (grey.face_logits.unwrap(), bright.face_logits.unwrap());
+    assert!(g.iter().chain(&b).all(|v| v.is_finite()));
+    assert_ne!(g, b, "the logits depend on the image");
+    m.self_test().unwrap();
+}
+
+#[test]
+fn a_face_output_of_another_name_or_shape_is_refused() {
+    let renamed = face_model_bytes(|m| {
+        let g = m.graph.as_mut().unwrap();
+        g.output[1].name = "face".into();
+        let last = g.node.len() - 1;
+        g.node[last].output[0] = "face".into();
+    });
+    let err = AnchorModel::from_bytes(&renamed, SessionSettings::default())
+        .err()
+        .unwrap();
+    assert!(
+        err.to_string()
+            .contains("or it and `face_logits`, found [\"anchor_maps\", \"face\"]"),
+        "{err}"
+    );
+    // Three logits: widen the dense layer so the graph itself stays valid.
+    let three = face_model_bytes(|m| {
+        let g = m.graph.as_mut().unwrap();
+        for t in &mut g.initializer {
+            if t.name == "face_fc.weight" {
+                let row = t.raw_data.len() / 2;
+                let first = t.raw_data[..row].to_vec();
+                t.raw_data.extend_from_slice(&first);
+                t.dims[0] = 3;
+            }
+            if t.name == "face_fc.bias" {
+                t.raw_data.extend_from_slice(&0f32.to_le_bytes());
+                t.dims[0] = 3;
+            }
+        }
+        if let Some(onnx_proto::dimension::Value::DimValue(c)) = g.output[1]
+            .r#type
+            .as_mut()
+            .and_then(|t| t.tensor_type.as_mut())
+            .and_then(|t| t.shape.as_mut())
+            .and_then(|s| s.dim[1].value.as_mut())
+        {
+            *c = 3;
+        }
+    });
+    let err = AnchorModel::from_bytes(&three, SessionSettings::default())
+        .err()
+        .unwrap();
+    assert!(
+        err.to_string()
+            .contains("`face_logits` has shape [-1, 3], expected [-1, 2]"),
+        "{err}"
+    );
 }
 
 #[test]

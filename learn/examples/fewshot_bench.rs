@@ -3,9 +3,10 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS]` (default
-//! 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind; the
-//! default trainable layers, LAYERS like `h1,out`)
+//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS]`
+//! (default 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind,
+//! `any` both; the default trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face
+//! head's dense layer, 0 to leave it as the base has it)
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
@@ -42,7 +43,15 @@ fn main() -> anyhow::Result<()> {
     if let Some(layers) = args.get(4) {
         settings.trainable = layers.split(',').map(str::to_string).collect();
     }
-    println!("trainable layers: {:?}", settings.trainable);
+    if let Some(steps) = args.get(5) {
+        settings.face_steps = steps
+            .parse()
+            .map_err(|e| anyhow::anyhow!("FACE_STEPS {steps:?}: {e}"))?;
+    }
+    println!(
+        "trainable layers: {:?}; face head refit steps: {}",
+        settings.trainable, settings.face_steps
+    );
     let t0 = std::time::Instant::now();
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
     let rehearsal_s = t0.elapsed().as_secs_f64();

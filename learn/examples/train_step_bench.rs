@@ -16,6 +16,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         NetConfig {
             widths: [16, 32, 64],
             head: 16,
+            face: None,
         },
     ] {
         let vm = VarMap::new();

@@ -5,7 +5,7 @@
 
 use agile_learn::model::{export, net, onnx_proto};
 use agile_shared::anchor::{
-    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+    FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
 };
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
@@ -13,8 +13,19 @@ use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
 
 fn exported(seed: u64) -> (net::AnchorNet, Vec<u8>) {
+    exported_as(net::NetConfig::default(), seed)
+}
+
+/// The default network with a face head.
+fn with_face() -> net::NetConfig {
+    net::NetConfig {
+        face: Some(net::FaceConfig::default()),
+        ..Default::default()
+    }
+}
+
+fn exported_as(cfg: net::NetConfig, seed: u64) -> (net::AnchorNet, Vec<u8>) {
     let dev = Device::Cpu;
-    let cfg = net::NetConfig::default();
     let vars = VarMap::new();
     net::init_params(&cfg, &vars, seed, &dev).unwrap();
     let anet = net::AnchorNet::new(cfg, VarBuilder::from_varmap(&vars, DType::F32, &dev)).unwrap();
@@ -28,9 +39,22 @@ fn temp(name: &str) -> PathBuf {
 
 #[test]
 fn exported_model_passes_the_onnx_checker() {
-    let (_, bytes) = exported(1);
-    let path = temp("checker.onnx");
-    std::fs::write(&path, &bytes).unwrap();
+    check_with_onnx(&exported(1).1, "['rgbd'] ['anchor_maps'] 17");
+}
+
+#[test]
+fn a_model_with_a_face_head_passes_the_onnx_checker() {
+    check_with_onnx(
+        &exported_as(with_face(), 1).1,
+        "['rgbd'] ['anchor_maps', 'face_logits'] 17",
+    );
+}
+
+/// Runs `onnx.checker` (full check) on `bytes` and requires `expect` (inputs, outputs, opset)
+/// in what it prints.
+fn check_with_onnx(bytes: &[u8], expect: &str) {
+    let path = temp(&format!("checker-{}.onnx", bytes.len()));
+    std::fs::write(&path, bytes).unwrap();
     let python = env!("AGILE_VENV_PYTHON");
     assert!(
         std::path::Path::new(python).exists(),
@@ -51,8 +75,71 @@ fn exported_model_passes_the_onnx_checker() {
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("['rgbd'] ['anchor_maps'] 17"), "{text}");
+    assert!(text.contains(expect), "{text}");
     std::fs::remove_file(&path).unwrap();
+}
+
+/// An ONNX Runtime session on `bytes`, with the library the build points at (one environment
+/// per process: ONNX Runtime allows no second).
+fn session(bytes: &[u8]) -> ort::session::Session {
+    static ENV: std::sync::OnceLock<ort::environment::Environment> = std::sync::OnceLock::new();
+    let env = ENV.get_or_init(|| {
+        let lib =
+            std::env::var("ORT_DYLIB_PATH").expect("ORT_DYLIB_PATH (set by .cargo/config.toml)");
+        assert!(
+            std::path::Path::new(&lib).is_file(),
+            "{lib} missing: run scripts/fetch-onnxruntime.sh (make test does)"
+        );
+        ort::init_from(&lib)
+            .unwrap()
+            .with_telemetry(false)
+            .build()
+            .unwrap()
+    });
+    ort::session::Session::builder(env)
+        .unwrap()
+        .commit_from_memory(bytes)
+        .unwrap()
+}
+
+#[test]
+fn onnx_runtime_face_logits_equal_candle_face_logits() {
+    let (anet, bytes) = exported_as(with_face(), 5);
+    let dev = Device::Cpu;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let n = 2 * IN_CH * INPUT_H * INPUT_W;
+    let input: Vec<f32> = (0..n).map(|_| rng.gen_range(-2.0f32..2.0)).collect();
+    let x = Tensor::from_vec(input.clone(), (2, IN_CH, INPUT_H, INPUT_W), &dev).unwrap();
+    let want = anet
+        .forward_face(&x)
+        .unwrap()
+        .expect("a face head")
+        .flatten_all()
+        .unwrap()
+        .to_vec1::<f32>()
+        .unwrap();
+    let mut s = session(&bytes);
+    let t = ort::value::Tensor::from_array((
+        [2i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
+        input,
+    ))
+    .unwrap();
+    let outputs = s.run(ort::inputs![INPUT_NAME => t]).unwrap();
+    let (shape, got) = outputs[FACE_OUTPUT_NAME]
+        .try_extract_tensor::<f32>()
+        .unwrap();
+    assert_eq!(shape.iter().copied().collect::<Vec<i64>>(), [2, 2]);
+    let max_diff = want
+        .iter()
+        .zip(got)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0f32, f32::max);
+    assert!(
+        want.iter().any(|v| v.abs() > 1e-3),
+        "random logits should not all be ~0: {want:?}"
+    );
+    assert_ne!(want[0..2], want[2..4], "two inputs, two answers");
+    assert!(max_diff <= 1e-4, "max |ORT − candle| = {max_diff}");
 }
 
 #[test]
@@ -71,20 +158,7 @@ fn onnx_runtime_output_equals_candle_output() {
         .to_vec1::<f32>()
         .unwrap();
 
-    let lib = std::env::var("ORT_DYLIB_PATH").expect("ORT_DYLIB_PATH (set by .cargo/config.toml)");
-    assert!(
-        std::path::Path::new(&lib).is_file(),
-        "{lib} missing: run scripts/fetch-onnxruntime.sh (make test does)"
-    );
-    let env = ort::init_from(&lib)
-        .unwrap()
-        .with_telemetry(false)
-        .build()
-        .unwrap();
-    let mut session = ort::session::Session::builder(&env)
-        .unwrap()
-        .commit_from_memory(&bytes)
-        .unwrap();
+    let mut session = session(&bytes);
     let t = ort::value::Tensor::from_array((
         [1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64],
         input,
@@ -144,4 +218,53 @@ fn an_exported_model_imports_back_to_the_same_network() {
     let mut truncated = bytes.clone();
     truncated.truncate(bytes.len() - 100);
     assert!(import(&truncated, &Device::Cpu).is_err());
+}
+
+#[test]
+fn a_face_head_survives_export_and_import() {
+    use agile_learn::model::import::import;
+    let dev = Device::Cpu;
+    let (anet, bytes) = exported_as(with_face(), 7);
+    let imported = import(&bytes, &dev).unwrap();
+    assert_eq!(imported.net, with_face());
+    let back = net::AnchorNet::new(
+        imported.net,
+        VarBuilder::from_varmap(&imported.vars, DType::F32, &dev),
+    )
+    .unwrap();
+    assert!(back.has_face_head());
+    let x = Tensor::randn(0f32, 1.0, (1, IN_CH, INPUT_H, INPUT_W), &dev).unwrap();
+    let logits = |n: &net::AnchorNet| {
+        n.forward_face(&x)
+            .unwrap()
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+    };
+    assert_eq!(logits(&anet), logits(&back));
+    // Re-exported, it is the same file: nothing of the head is lost or renamed on the way.
+    let again = export::export(
+        &imported.net,
+        &imported.vars,
+        &[("agile.version", "test".into())],
+    )
+    .unwrap();
+    assert_eq!(onnx_proto::encode(&again), bytes);
+}
+
+#[test]
+fn a_model_from_before_face_heads_imports_without_one() {
+    // `agile.net` as models were written before the face head existed: no `face` key.
+    let (_, bytes) = exported(8);
+    let mut m = <onnx_proto::ModelProto as prost::Message>::decode(bytes.as_slice()).unwrap();
+    for p in &mut m.metadata_props {
+        if p.key == "agile.net" {
+            p.value = r#"{"widths":[8,16,32],"head":8}"#.into();
+        }
+    }
+    let imported =
+        agile_learn::model::import::import(&onnx_proto::encode(&m), &Device::Cpu).unwrap();
+    assert_eq!(imported.net.face, None);
 }

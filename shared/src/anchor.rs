@@ -40,6 +40,11 @@ pub const OUT_CH: usize = 4;
 pub const INPUT_NAME: &str = "rgbd";
 /// Output tensor name.
 pub const OUTPUT_NAME: &str = "anchor_maps";
+/// Name of the second output of a model with a face head: `[N, FACE_CH]` Front/Back logits
+/// from the whole frame (models without it decode the class from the heatmaps).
+pub const FACE_OUTPUT_NAME: &str = "face_logits";
+/// Logits of the face head per frame (Front, Back).
+pub const FACE_CH: usize = 2;
 /// Height scale of the depth channel (m per unit).
 pub const HEIGHT_SCALE_M: f64 = 0.01;
 
@@ -166,7 +171,7 @@ pub struct DecodedAnchor {
     pub class: Face,
     /// Anchor pixel at camera resolution (continuous coordinates: pixel `u` spans `[u, u+1)`).
     pub anchor_px: [f64; 2],
-    /// Sigmoid of the winning logit.
+    /// Sigmoid of the strongest heatmap logit over both maps.
     pub confidence: f64,
 }
 
@@ -184,6 +189,9 @@ pub enum DecodeError {
     /// NaN or infinity in the output.
     #[error("model output contains non-finite values")]
     NonFinite,
+    /// The face head gave other than one logit per face.
+    #[error("face_logits has {0} values, expected {FACE_CH} (Front, Back)")]
+    FaceLength(usize),
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -193,6 +201,18 @@ fn sigmoid(x: f64) -> f64 {
 /// Decodes `anchor_maps` (one image, `[4, 60, 80]` flattened) into the strongest anchor, whatever
 /// its confidence; callers apply their own threshold.
 pub fn decode(maps: &[f32]) -> Result<DecodedAnchor, DecodeError> {
+    decode_with_face(maps, None)
+}
+
+/// Decodes one image's `anchor_maps` and, from a model with a face head, its `face_logits`
+/// (`[Front, Back]`). With the logits the class is theirs and the anchor is the strongest cell of
+/// that class's map; the confidence stays the strongest cell over both maps (that a part is
+/// there at all), so that a part seen with a doubtful face is not reported as nothing. Without
+/// them the strongest cell over both maps gives class and anchor.
+pub fn decode_with_face(
+    maps: &[f32],
+    face_logits: Option<&[f32]>,
+) -> Result<DecodedAnchor, DecodeError> {
     let plane = GRID_W * GRID_H;
     if maps.len() != OUT_CH * plane {
         return Err(DecodeError::WrongLength {
@@ -203,22 +223,43 @@ pub fn decode(maps: &[f32]) -> Result<DecodedAnchor, DecodeError> {
     if maps.iter().any(|v| !v.is_finite()) {
         return Err(DecodeError::NonFinite);
     }
-    let mut best = (f32::NEG_INFINITY, 0usize, Face::Front);
-    for (c, face) in [(0usize, Face::Front), (1, Face::Back)] {
-        for (i, &v) in maps[c * plane..(c + 1) * plane].iter().enumerate() {
-            if v > best.0 {
-                best = (v, i, face);
+    let strongest = |channels: &[(usize, Face)]| {
+        let mut best = (f32::NEG_INFINITY, 0usize, Face::Front);
+        for &(c, face) in channels {
+            for (i, &v) in maps[c * plane..(c + 1) * plane].iter().enumerate() {
+                if v > best.0 {
+                    best = (v, i, face);
+                }
             }
         }
-    }
-    let (logit, i, class) = best;
+        best
+    };
+    let both = strongest(&[(0, Face::Front), (1, Face::Back)]);
+    let (i, class) = match face_logits {
+        None => (both.1, both.2),
+        Some(l) => {
+            if l.len() != FACE_CH {
+                return Err(DecodeError::FaceLength(l.len()));
+            }
+            if l.iter().any(|v| !v.is_finite()) {
+                return Err(DecodeError::NonFinite);
+            }
+            let (c, face) = if l[1] > l[0] {
+                (1, Face::Back)
+            } else {
+                (0, Face::Front)
+            };
+            let (_, i, _) = strongest(&[(c, face)]);
+            (i, face)
+        }
+    };
     let (gy, gx) = (i / GRID_W, i % GRID_W);
     let ox = f64::from(maps[2 * plane + i]).clamp(0.0, 1.0);
     let oy = f64::from(maps[3 * plane + i]).clamp(0.0, 1.0);
     Ok(DecodedAnchor {
         class,
         anchor_px: [(gx as f64 + ox) * CELL_PX, (gy as f64 + oy) * CELL_PX],
-        confidence: sigmoid(f64::from(logit)),
+        confidence: sigmoid(f64::from(both.0)),
     })
 }
 

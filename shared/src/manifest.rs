@@ -104,32 +104,54 @@ pub fn anchor_contract() -> (TensorSpec, TensorSpec) {
     )
 }
 
+/// The face head's output, the optional second output of an anchor model: `[-1, 2]` f32
+/// Front/Back logits.
+pub fn face_contract() -> TensorSpec {
+    use crate::anchor::{FACE_CH, FACE_OUTPUT_NAME};
+    TensorSpec {
+        name: FACE_OUTPUT_NAME.into(),
+        shape: vec![-1, FACE_CH as i64],
+        dtype: DType::F32,
+    }
+}
+
 impl ModelManifest {
-    /// Checks that the manifest declares the anchor interface ([`anchor_contract`]); the error
-    /// names what differs.
+    /// Checks that the manifest declares the anchor interface ([`anchor_contract`], optionally
+    /// followed by the face head's output, [`face_contract`]); the error names what differs.
     pub fn check_anchor_contract(&self) -> Result<(), String> {
         let (want_in, want_out) = anchor_contract();
-        for (what, got, want) in [
-            ("input", &self.inputs, want_in),
-            ("output", &self.outputs, want_out),
-        ] {
-            match got.as_slice() {
-                [one] if *one == want => {}
-                [one] => {
-                    return Err(format!(
-                        "{what} `{}` {:?} {:?}, expected `{}` {:?} {:?}",
-                        one.name, one.shape, one.dtype, want.name, want.shape, want.dtype
-                    ))
-                }
-                many => {
-                    return Err(format!(
-                        "{} {what}s declared, expected one named `{}`",
-                        many.len(),
-                        want.name
-                    ))
-                }
+        let face = face_contract();
+        let spec = |t: &TensorSpec| format!("`{}` {:?} {:?}", t.name, t.shape, t.dtype);
+        match self.inputs.as_slice() {
+            [one] if *one == want_in => {}
+            [one] => return Err(format!("input {}, expected {}", spec(one), spec(&want_in))),
+            many => {
+                return Err(format!(
+                    "{} inputs declared, expected one named `{}`",
+                    many.len(),
+                    want_in.name
+                ))
             }
         }
-        Ok(())
+        match self.outputs.as_slice() {
+            [maps] | [maps, _] if *maps != want_out => Err(format!(
+                "output {}, expected {}",
+                spec(maps),
+                spec(&want_out)
+            )),
+            [_] => Ok(()),
+            [_, f] if *f == face => Ok(()),
+            [_, f] => Err(format!(
+                "second output {}, expected the face head's {}",
+                spec(f),
+                spec(&face)
+            )),
+            many => Err(format!(
+                "{} outputs declared, expected `{}` and optionally `{}`",
+                many.len(),
+                want_out.name,
+                face.name
+            )),
+        }
     }
 }

@@ -93,3 +93,60 @@ fn decode_refuses_bad_output() {
     maps[100] = f32::NAN;
     assert_eq!(decode(&maps), Err(DecodeError::NonFinite));
 }
+
+/// Maps with a Front peak of logit 3 at the centre of cell (20, 30) and a weaker Back peak of
+/// logit 1 at cell (10, 50) with offsets (0.25, 0.75).
+fn two_peaks() -> Vec<f32> {
+    let plane = GRID_W * GRID_H;
+    let mut maps = vec![-5.0f32; OUT_CH * plane];
+    let front = 20 * GRID_W + 30;
+    let back = 10 * GRID_W + 50;
+    maps[front] = 3.0;
+    maps[2 * plane + front] = 0.5;
+    maps[3 * plane + front] = 0.5;
+    maps[plane + back] = 1.0;
+    maps[2 * plane + back] = 0.25;
+    maps[3 * plane + back] = 0.75;
+    maps
+}
+
+#[test]
+fn a_face_head_decides_the_class_and_the_anchor_follows_its_map() {
+    let maps = two_peaks();
+    let objectness = 1.0 / (1.0 + (-3.0f64).exp());
+    // Without face logits the stronger Front peak wins.
+    let d = decode_with_face(&maps, None).unwrap();
+    assert_eq!(
+        (d.class, d.anchor_px),
+        (Face::Front, [30.5 * CELL_PX, 20.5 * CELL_PX])
+    );
+    // A face head that says Front agrees.
+    let d = decode_with_face(&maps, Some(&[2.0, -1.0])).unwrap();
+    assert_eq!(
+        (d.class, d.anchor_px),
+        (Face::Front, [30.5 * CELL_PX, 20.5 * CELL_PX])
+    );
+    // One that says Back takes the Back map's peak as the anchor (the rim), and the confidence
+    // stays that a part is there at all: the stronger peak of either map.
+    let d = decode_with_face(&maps, Some(&[-1.0, 0.5])).unwrap();
+    assert_eq!(d.class, Face::Back);
+    assert_eq!(d.anchor_px, [50.25 * CELL_PX, 10.75 * CELL_PX]);
+    assert!((d.confidence - objectness).abs() < 1e-9, "{d:?}");
+}
+
+#[test]
+fn bad_face_logits_are_refused() {
+    let maps = two_peaks();
+    assert_eq!(
+        decode_with_face(&maps, Some(&[1.0])),
+        Err(DecodeError::FaceLength(1))
+    );
+    assert_eq!(
+        decode_with_face(&maps, Some(&[1.0, 2.0, 3.0])),
+        Err(DecodeError::FaceLength(3))
+    );
+    assert_eq!(
+        decode_with_face(&maps, Some(&[f32::NAN, 0.0])),
+        Err(DecodeError::NonFinite)
+    );
+}

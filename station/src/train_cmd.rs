@@ -1,8 +1,9 @@
 //! `agile-station train-base`: render DID-127-sim training frames, train the anchor network,
 //! export ONNX and write its manifest.
 
-use agile_learn::model::{dataset, export, onnx_proto, train};
-use agile_shared::manifest::{anchor_contract, ModelManifest, Normalization};
+use agile_learn::model::net::{init_face_params, AnchorNet, FaceConfig, NetConfig};
+use agile_learn::model::{dataset, export, face_train, onnx_proto, train};
+use agile_shared::manifest::{anchor_contract, face_contract, ModelManifest, Normalization};
 use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_renderer;
@@ -53,6 +54,13 @@ pub struct Args {
     /// Model version to write into the manifest.
     #[arg(long, default_value = "anchor-base-1")]
     version: String,
+    /// Train only the face head (Front/Back logits from the whole frame) of the --init model,
+    /// adding one when it has none; its heatmaps are left exactly as they are.
+    #[arg(long, requires = "init")]
+    face_only: bool,
+    /// Face head widths at strides 2, 4, 8 when one is added (comma-separated).
+    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [12usize, 24, 48])]
+    face_widths: Vec<usize>,
 }
 
 fn bar(len: usize, what: &str) -> ProgressBar {
@@ -95,9 +103,10 @@ pub fn run(a: &Args) -> Result<()> {
     )
     .context("rendering the validation set")?;
     pb.finish();
-    let mut net = agile_learn::model::net::NetConfig {
+    let mut net = NetConfig {
         widths: [a.widths[0], a.widths[1], a.widths[2]],
         head: a.head,
+        face: None,
     };
     let mut parent_version = None;
     let init = match &a.init {
@@ -125,7 +134,21 @@ pub fn run(a: &Args) -> Result<()> {
         seed: a.seed,
         ..Default::default()
     };
-    let pb = bar(a.frames.div_ceil(a.batch) * a.epochs, "train");
+    let (net, vars, metrics) = match (a.face_only, init) {
+        (true, Some(vars)) => train_face_head(a, net, vars, &train_set, &val_set)?,
+        (_, init) => train_all(&cfg, init, &train_set, &val_set)?,
+    };
+    write_model(a, &net, &vars, metrics, parent_version)
+}
+
+/// Trains every parameter (from `init` or a seeded start); returns the manifest's metrics.
+fn train_all(
+    cfg: &train::TrainConfig,
+    init: Option<candle_nn::VarMap>,
+    train_set: &[dataset::Sample],
+    val_set: &[dataset::Sample],
+) -> Result<(NetConfig, candle_nn::VarMap, BTreeMap<String, f64>)> {
+    let pb = bar(train_set.len().div_ceil(cfg.batch) * cfg.epochs, "train");
     let mut on_step = |l: f64| {
         pb.inc(1);
         pb.set_message(format!("loss {l:.3}"));
@@ -148,30 +171,9 @@ pub fn run(a: &Args) -> Result<()> {
             }
         }
     };
-    let (vars, _net, reports) = train::train(
-        &cfg,
-        init,
-        &train_set,
-        &val_set,
-        &mut on_step,
-        &mut on_epoch,
-    )?;
+    let (vars, _net, reports) =
+        train::train(cfg, init, train_set, val_set, &mut on_step, &mut on_epoch)?;
     pb.finish();
-    let model = export::export(
-        &cfg.net,
-        &vars,
-        &[
-            ("agile.version", a.version.clone()),
-            ("agile.net", serde_json::to_string(&cfg.net)?),
-        ],
-    )?;
-    let bytes = onnx_proto::encode(&model);
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let tmp = a.out.with_extension("onnx.part");
-    std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    let sha = sha256_hex(&bytes);
     let mut metrics = BTreeMap::new();
     if let Some(v) = reports.last().and_then(|r| r.val) {
         metrics.insert("val_class_accuracy".into(), v.class_accuracy);
@@ -181,13 +183,112 @@ pub fn run(a: &Args) -> Result<()> {
     if let Some(r) = reports.last() {
         metrics.insert("train_loss".into(), r.loss);
     }
+    Ok((cfg.net, vars, metrics))
+}
+
+/// Trains the face head of the imported model `vars` alone, adding one (seeded from `--seed`)
+/// when `net` has none; returns the manifest's metrics, of the whole model with its new head.
+fn train_face_head(
+    a: &Args,
+    mut net: NetConfig,
+    vars: candle_nn::VarMap,
+    train_set: &[dataset::Sample],
+    val_set: &[dataset::Sample],
+) -> Result<(NetConfig, candle_nn::VarMap, BTreeMap<String, f64>)> {
+    let dev = candle_core::Device::Cpu;
+    if net.face.is_none() {
+        net.face = Some(FaceConfig {
+            widths: [a.face_widths[0], a.face_widths[1], a.face_widths[2]],
+        });
+        init_face_params(&net, &vars, a.seed, &dev).context("initialising the face head")?;
+    }
+    let cfg = face_train::FaceTrainConfig {
+        epochs: a.epochs,
+        batch: a.batch,
+        lr: a.lr,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let pb = bar(train_set.len().div_ceil(a.batch) * a.epochs, "face");
+    let mut on_step = |l: f64| {
+        pb.inc(1);
+        pb.set_message(format!("loss {l:.3}"));
+    };
+    let mut on_epoch = |r: &face_train::FaceEpoch| {
+        let line = format!(
+            "epoch {:>2}: loss {:.4}  val Front/Back {}",
+            r.epoch,
+            r.loss,
+            r.val_accuracy
+                .map_or("-".into(), |v| format!("{:.2}%", v * 100.0))
+        );
+        if pb.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            pb.println(line);
+        }
+    };
+    let reports = face_train::train_face(
+        &cfg,
+        net,
+        &vars,
+        train_set,
+        val_set,
+        &mut on_step,
+        &mut on_epoch,
+    )?;
+    pb.finish();
+    let model = AnchorNet::new(
+        net,
+        candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &dev),
+    )?;
+    let val: Vec<&dataset::Sample> = val_set.iter().collect();
+    let m = train::metrics(&val, &train::predict(&model, &val, &dev)?, 0.0);
+    let mut metrics = BTreeMap::new();
+    metrics.insert("val_class_accuracy".into(), m.class_accuracy);
+    metrics.insert("val_median_px".into(), m.median_px);
+    metrics.insert("val_p95_px".into(), m.p95_px);
+    if let Some(r) = reports.last() {
+        metrics.insert("face_train_loss".into(), r.loss);
+    }
+    Ok((net, vars, metrics))
+}
+
+/// Exports the model, writes it and its manifest beside it (the model last, by rename, so that
+/// a reader never finds a model without its manifest).
+fn write_model(
+    a: &Args,
+    net: &NetConfig,
+    vars: &candle_nn::VarMap,
+    metrics: BTreeMap<String, f64>,
+    parent_version: Option<String>,
+) -> Result<()> {
+    let model = export::export(
+        net,
+        vars,
+        &[
+            ("agile.version", a.version.clone()),
+            ("agile.net", serde_json::to_string(net)?),
+        ],
+    )?;
+    let bytes = onnx_proto::encode(&model);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let tmp = a.out.with_extension("onnx.part");
+    std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    let sha = sha256_hex(&bytes);
     let (contract_in, contract_out) = anchor_contract();
+    let mut outputs = vec![contract_out];
+    if net.face.is_some() {
+        outputs.push(face_contract());
+    }
     let manifest = ModelManifest {
         version: a.version.clone(),
         parent_version,
         sha256: sha,
         inputs: vec![contract_in],
-        outputs: vec![contract_out],
+        outputs,
         normalization: Normalization {
             channels: vec![
                 "r".into(),

@@ -7,7 +7,7 @@ pub mod geometry;
 pub mod model;
 pub mod runtime;
 
-pub use model::{AnchorModel, ModelError, SessionSettings};
+pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings};
 
 use agile_shared::anchor::{self, DecodedAnchor, PreprocessError};
 use agile_shared::camera::MountedCamera;
@@ -77,9 +77,9 @@ impl Perception {
             intr.depth_unit_m,
         )?;
         let t0 = Instant::now();
-        let maps = self.model.run(&input)?;
+        let out = self.model.run(&input)?;
         let t_inf_us = t0.elapsed().as_micros() as u64;
-        let raw = anchor::decode(&maps)?;
+        let raw = anchor::decode_with_face(&out.maps, out.face_logits.as_ref().map(|f| &f[..]))?;
         let mut out = Perceived {
             detection: None,
             observation: None,

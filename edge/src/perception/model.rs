@@ -3,7 +3,8 @@
 
 use super::runtime::{self, RuntimeError};
 use agile_shared::anchor::{
-    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+    FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME,
+    OUT_CH,
 };
 use agile_shared::config::ExecutionProvider;
 use ort::session::Session;
@@ -70,6 +71,17 @@ impl Default for SessionSettings {
 /// A loaded, interface-checked anchor model.
 pub struct AnchorModel {
     session: Session,
+    /// Whether the graph has the face head's `face_logits` output.
+    has_face: bool,
+}
+
+/// One image's model output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelOutput {
+    /// `anchor_maps`, `[4, 60, 80]` flattened.
+    pub maps: Vec<f32>,
+    /// `face_logits` (Front, Back), from a model with a face head.
+    pub face_logits: Option<[f32; FACE_CH]>,
 }
 
 fn load_err(e: impl std::fmt::Display) -> ModelError {
@@ -101,12 +113,17 @@ impl AnchorModel {
             .with_intra_threads(settings.threads.max(1))
             .map_err(load_err)?;
         let session = builder.commit_from_memory(bytes).map_err(load_err)?;
-        check_interface(&session)?;
-        Ok(Self { session })
+        let has_face = check_interface(&session)?;
+        Ok(Self { session, has_face })
     }
 
-    /// Runs one image (`[4, 120, 160]` flattened) and returns `[4, 60, 80]` flattened.
-    pub fn run(&mut self, input: &[f32]) -> Result<Vec<f32>, ModelError> {
+    /// Whether the model decides Front/Back with a face head.
+    pub fn has_face_head(&self) -> bool {
+        self.has_face
+    }
+
+    /// Runs one image (`[4, 120, 160]` flattened).
+    pub fn run(&mut self, input: &[f32]) -> Result<ModelOutput, ModelError> {
         let expected = IN_CH * INPUT_H * INPUT_W;
         if input.len() != expected {
             return Err(ModelError::InputLength {
@@ -137,7 +154,25 @@ impl AnchorModel {
         if data.iter().any(|v| !v.is_finite()) {
             return Err(ModelError::NonFiniteOutput);
         }
-        Ok(data.to_vec())
+        let maps = data.to_vec();
+        let face_logits = if self.has_face {
+            let (_, f) = outputs[FACE_OUTPUT_NAME]
+                .try_extract_tensor::<f32>()
+                .map_err(|e| ModelError::Run(e.to_string()))?;
+            let f: [f32; FACE_CH] = f.try_into().map_err(|_| {
+                ModelError::Interface(format!(
+                    "{FACE_OUTPUT_NAME} has {} values, expected {FACE_CH}",
+                    f.len()
+                ))
+            })?;
+            if f.iter().any(|v| !v.is_finite()) {
+                return Err(ModelError::NonFiniteOutput);
+            }
+            Some(f)
+        } else {
+            None
+        };
+        Ok(ModelOutput { maps, face_logits })
     }
 
     /// Runs a neutral input (grey image on a flat table) and requires finite output: the check a
@@ -148,35 +183,60 @@ impl AnchorModel {
     }
 }
 
-fn check_interface(session: &Session) -> Result<(), ModelError> {
+/// Checks the graph against the anchor contract; returns whether it has the face head's output
+/// as well.
+fn check_interface(session: &Session) -> Result<bool, ModelError> {
     let want_in = [-1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64];
     let want_out = [-1i64, OUT_CH as i64, GRID_H as i64, GRID_W as i64];
-    for (what, outlets, name, want) in [
-        ("input", session.inputs(), INPUT_NAME, want_in),
-        ("output", session.outputs(), OUTPUT_NAME, want_out),
-    ] {
-        if outlets.len() != 1 || outlets[0].name() != name {
-            let names: Vec<&str> = outlets.iter().map(|o| o.name()).collect();
+    let want_face = [-1i64, FACE_CH as i64];
+    let names = |outlets: &[ort::value::Outlet]| -> Vec<String> {
+        outlets.iter().map(|o| o.name().to_string()).collect()
+    };
+    let inputs = session.inputs();
+    if inputs.len() != 1 || inputs[0].name() != INPUT_NAME {
+        return Err(ModelError::Interface(format!(
+            "expected one input named `{INPUT_NAME}`, found {:?}",
+            names(inputs)
+        )));
+    }
+    check_outlet("input", &inputs[0], &want_in)?;
+    let outputs = session.outputs();
+    let face = match outputs {
+        [maps] if maps.name() == OUTPUT_NAME => None,
+        [maps, face] if maps.name() == OUTPUT_NAME && face.name() == FACE_OUTPUT_NAME => Some(face),
+        _ => {
             return Err(ModelError::Interface(format!(
-                "expected one {what} named `{name}`, found {names:?}"
-            )));
+            "expected one output named `{OUTPUT_NAME}`, or it and `{FACE_OUTPUT_NAME}`, found {:?}",
+            names(outputs)
+        )))
         }
-        let dtype = outlets[0].dtype();
-        if dtype.tensor_type() != Some(ort::value::TensorElementType::Float32) {
-            return Err(ModelError::Interface(format!(
-                "{what} `{name}` is {dtype:?}, expected f32"
-            )));
-        }
-        let shape: Vec<i64> = dtype
-            .tensor_shape()
-            .map(|s| s.iter().copied().collect())
-            .unwrap_or_default();
-        let ok = shape.len() == 4 && shape[1..] == want[1..] && (shape[0] == -1 || shape[0] == 1);
-        if !ok {
-            return Err(ModelError::Interface(format!(
-                "{what} `{name}` has shape {shape:?}, expected {want:?}"
-            )));
-        }
+    };
+    check_outlet("output", &outputs[0], &want_out)?;
+    if let Some(face) = face {
+        check_outlet("output", face, &want_face)?;
+    }
+    Ok(face.is_some())
+}
+
+/// Checks one input or output: f32, and `want`'s shape (the batch dimension may be dynamic or 1).
+fn check_outlet(what: &str, outlet: &ort::value::Outlet, want: &[i64]) -> Result<(), ModelError> {
+    let name = outlet.name();
+    let dtype = outlet.dtype();
+    if dtype.tensor_type() != Some(ort::value::TensorElementType::Float32) {
+        return Err(ModelError::Interface(format!(
+            "{what} `{name}` is {dtype:?}, expected f32"
+        )));
+    }
+    let shape: Vec<i64> = dtype
+        .tensor_shape()
+        .map(|s| s.iter().copied().collect())
+        .unwrap_or_default();
+    let ok =
+        shape.len() == want.len() && shape[1..] == want[1..] && (shape[0] == -1 || shape[0] == 1);
+    if !ok {
+        return Err(ModelError::Interface(format!(
+            "{what} `{name}` has shape {shape:?}, expected {want:?}"
+        )));
     }
     Ok(())
 }

@@ -9,6 +9,7 @@
 //! parent version, every shot's hash and the settings.
 
 use super::augment::{self, Augment};
+use super::face_adapt::{self, FaceAdaptReport};
 use super::shots::Shot;
 use crate::model::dataset::Sample;
 use crate::model::export;
@@ -20,7 +21,7 @@ use agile_shared::camera::MountedCamera;
 use agile_shared::manifest::{Lineage, ModelManifest};
 use agile_shared::signing::sha256_hex;
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder};
+use candle_nn::{Optimizer, VarBuilder};
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -50,6 +51,21 @@ pub struct AdaptSettings {
     pub rehearsal: usize,
     /// Seed of the split, the augmentation and the shuffling.
     pub seed: u64,
+    /// Full-batch steps refitting the face head's dense layer to the shots' Front/Back labels
+    /// (0: the face head is left as it is; models without one ignore it).
+    #[serde(default = "default_face_steps")]
+    pub face_steps: usize,
+    /// Learning rate of those steps.
+    #[serde(default = "default_face_lr")]
+    pub face_lr: f64,
+}
+
+fn default_face_steps() -> usize {
+    150
+}
+
+fn default_face_lr() -> f64 {
+    1e-2
 }
 
 impl Default for AdaptSettings {
@@ -65,6 +81,8 @@ impl Default for AdaptSettings {
             augment: Augment::default(),
             rehearsal: 96,
             seed: 1,
+            face_steps: default_face_steps(),
+            face_lr: default_face_lr(),
         }
     }
 }
@@ -122,6 +140,8 @@ pub struct AdaptReport {
     /// Metrics of the base model and of the adapted one on a held-out set, when one was given
     /// (see [`super::evaluate`]).
     pub held_out: Option<(Metrics, Metrics)>,
+    /// What refitting the face head did, for a model with one.
+    pub face: Option<FaceAdaptReport>,
 }
 
 impl AdaptReport {
@@ -148,6 +168,23 @@ impl AdaptReport {
                 b.class_accuracy * 100.0,
                 v.class_accuracy * 100.0
             ));
+        }
+        if let Some(f) = &self.face {
+            s.push_str(&format!(
+                "\nface head: training samples Front/Back {:.0} % → {:.0} %",
+                f.train_before * 100.0,
+                f.train_after * 100.0
+            ));
+            if let Some((b, a)) = f.val {
+                s.push_str(&format!(
+                    ", validation shots {:.0} % → {:.0} %",
+                    b * 100.0,
+                    a * 100.0
+                ));
+            }
+            if !f.kept {
+                s.push_str(" (worse on validation: the base face head kept)");
+            }
         }
         if let Some((b, v)) = &self.held_out {
             s.push_str(&format!(
@@ -291,15 +328,21 @@ pub fn adapt(
         }
     };
     let val_refs: Vec<&Sample> = val_set.iter().collect();
-    let evaluate = |f: &Tensor| -> Result<(f64, Metrics), AdaptError> {
+    // The face head is not adapted: its logits on the validation shots are computed once.
+    let val_face = if val_refs.is_empty() {
+        None
+    } else {
+        net.forward_face(&train::input_tensor(&val_refs, &dev)?)?
+    };
+    let evaluate = |f: &Tensor, face: Option<&Tensor>| -> Result<(f64, Metrics), AdaptError> {
         let out = head(f)?;
         let t = train::targets(&val_refs, 1.0);
         let l = f64::from(train::loss(&out, &t)?.to_scalar::<f32>()?);
-        let preds = train::decode_batch(&out)?;
+        let preds = train::decode_batch_with_face(&out, face)?;
         Ok((l, train::metrics(&val_refs, &preds, 0.0)))
     };
     let val_before = match &val_feats {
-        Some(f) => Some(evaluate(f)?.1),
+        Some(f) => Some(evaluate(f, val_face.as_ref())?.1),
         None => None,
     };
 
@@ -322,14 +365,7 @@ pub fn adapt(
         named.sort_by(|a, b| a.0.cmp(b.0));
         named.into_iter().map(|(_, v)| v.clone()).collect()
     };
-    let mut opt = AdamW::new(
-        trainable.clone(),
-        ParamsAdamW {
-            lr: s.lr,
-            weight_decay: 1e-4,
-            ..Default::default()
-        },
-    )?;
+    let mut opt = train::adamw(trainable.clone(), s.lr)?;
     let train_refs: Vec<&Sample> = train_set.iter().collect();
     let mut idx: Vec<usize> = (0..train_set.len()).collect();
     let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
@@ -355,7 +391,7 @@ pub fn adapt(
         epochs_run = epoch;
         on_epoch(epoch, s.epochs, sum / batches.max(1) as f64);
         let Some(vf) = &val_feats else { continue };
-        let (vl, _) = evaluate(vf)?;
+        let (vl, _) = evaluate(vf, val_face.as_ref())?;
         if best.as_ref().is_none_or(|(b, _, _)| vl < *b) {
             let snap = trainable
                 .iter()
@@ -378,8 +414,21 @@ pub fn adapt(
         }
         None => epochs_run,
     };
+    let face = face_adapt::adapt_face(
+        &net,
+        &imported.vars,
+        &train_refs,
+        &val_refs,
+        s.face_steps,
+        s.face_lr,
+    )?;
+    let val_face_after = if val_refs.is_empty() {
+        None
+    } else {
+        net.forward_face(&train::input_tensor(&val_refs, &dev)?)?
+    };
     let val_after = match &val_feats {
-        Some(f) => Some(evaluate(f)?.1),
+        Some(f) => Some(evaluate(f, val_face_after.as_ref())?.1),
         None => None,
     };
 
@@ -407,6 +456,7 @@ pub fn adapt(
         val_after,
         seconds: t0.elapsed().as_secs_f64(),
         held_out: None,
+        face,
     };
     let mut manifest = base.clone();
     manifest.version = version.to_string();

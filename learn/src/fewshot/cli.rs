@@ -36,6 +36,10 @@ pub struct TuneArgs {
     /// Frames of the base training distribution mixed in (0: none).
     #[arg(long, default_value_t = AdaptSettings::default().rehearsal)]
     pub rehearsal: usize,
+    /// Steps refitting the face head's dense layer to the shots' Front/Back labels (0: leave
+    /// the base model's face head as it is).
+    #[arg(long, default_value_t = AdaptSettings::default().face_steps)]
+    pub face_steps: usize,
     /// Labeled frames of the part never tuned on (COCO, as `--shots`): the base and the adapted
     /// model are measured on them and the numbers go into the new manifest's metrics.
     #[arg(long)]
@@ -50,6 +54,7 @@ impl TuneArgs {
             seed: self.seed,
             rehearsal: self.rehearsal,
             trainable: self.train_layers.clone(),
+            face_steps: self.face_steps,
             ..AdaptSettings::default()
         }
     }

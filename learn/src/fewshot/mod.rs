@@ -1,10 +1,11 @@
 //! Few-shot adaptation: labeled shots of a new part (COCO keypoints, [`shots`]), augmentation
 //! suited to a fixed camera ([`augment`]), and head fine-tuning into a new registry version
-//! ([`adapt`]); held-out metrics ([`evaluate`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
+//! ([`adapt`]) with the face head's dense layer refitted ([`face_adapt`]); held-out metrics ([`evaluate`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
 
 pub mod adapt;
 pub mod augment;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod evaluate;
+pub mod face_adapt;
 pub mod shots;

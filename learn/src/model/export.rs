@@ -4,7 +4,8 @@
 use super::net::{NetConfig, Op};
 use super::onnx_proto::*;
 use agile_shared::anchor::{
-    GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
+    FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME,
+    OUT_CH,
 };
 use candle_nn::VarMap;
 
@@ -19,6 +20,9 @@ pub enum ExportError {
     /// A parameter the op list needs is missing from the variables.
     #[error("parameter `{0}` missing from the trained variables")]
     Missing(String),
+    /// An operation in a list it does not belong to (a network description bug).
+    #[error("operation {0} cannot be exported where it stands")]
+    Misplaced(String),
     /// A tensor could not be read back.
     #[error("reading parameter `{name}`: {source}")]
     Tensor {
@@ -108,6 +112,55 @@ pub fn node(
     }
 }
 
+/// A parameter read back for export: its dimensions and values.
+type Param = (Vec<i64>, Vec<f32>);
+
+/// A convolution (padding `k/2`) from `input` to `output`, with ReLU when `relu`; its parameters,
+/// got through `read`, become initializers.
+fn conv_nodes(
+    read: &dyn Fn(String) -> Result<Param, ExportError>,
+    nodes: &mut Vec<NodeProto>,
+    inits: &mut Vec<TensorProto>,
+    name: &str,
+    (k, stride, relu): (usize, usize, bool),
+    input: &str,
+    output: &str,
+) -> Result<(), ExportError> {
+    let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
+    let ((wd, w), (bd, b)) = (read(wn.clone())?, read(bn.clone())?);
+    inits.push(tensor_f32(&wn, &wd, &w));
+    inits.push(tensor_f32(&bn, &bd, &b));
+    let (k, s, p) = (k as i64, stride as i64, (k / 2) as i64);
+    let conv_out = if relu {
+        format!("{name}_pre")
+    } else {
+        output.to_string()
+    };
+    nodes.push(node(
+        "Conv",
+        name.to_string(),
+        vec![input.to_string(), wn, bn],
+        conv_out.clone(),
+        vec![
+            ints("kernel_shape", &[k, k]),
+            ints("strides", &[s, s]),
+            ints("pads", &[p, p, p, p]),
+            ints("dilations", &[1, 1]),
+            int("group", 1),
+        ],
+    ));
+    if relu {
+        nodes.push(node(
+            "Relu",
+            format!("{name}_relu"),
+            vec![conv_out],
+            output.to_string(),
+            vec![],
+        ));
+    }
+    Ok(())
+}
+
 /// Builds the ONNX model for `cfg` with the parameters in `vars`; `metadata` goes into the
 /// model's `metadata_props` after `agile.net` (the network description import needs).
 pub fn export(
@@ -154,39 +207,15 @@ pub fn export(
                 relu,
                 ..
             } => {
-                let (wd, w) = read(format!("{name}.weight"))?;
-                let (bd, b) = read(format!("{name}.bias"))?;
-                let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
-                inits.push(tensor_f32(&wn, &wd, &w));
-                inits.push(tensor_f32(&bn, &bd, &b));
-                let (k, s, p) = (k as i64, stride as i64, (k / 2) as i64);
-                let conv_out = if relu {
-                    format!("{name}_pre")
-                } else {
-                    out.clone()
-                };
-                nodes.push(node(
-                    "Conv",
-                    name.to_string(),
-                    vec![cur.clone(), wn, bn],
-                    conv_out.clone(),
-                    vec![
-                        ints("kernel_shape", &[k, k]),
-                        ints("strides", &[s, s]),
-                        ints("pads", &[p, p, p, p]),
-                        ints("dilations", &[1, 1]),
-                        int("group", 1),
-                    ],
-                ));
-                if relu {
-                    nodes.push(node(
-                        "Relu",
-                        format!("{name}_relu"),
-                        vec![conv_out],
-                        out.clone(),
-                        vec![],
-                    ));
-                }
+                conv_nodes(
+                    &read,
+                    &mut nodes,
+                    &mut inits,
+                    name,
+                    (k, stride, relu),
+                    &cur,
+                    &out,
+                )?;
             }
             Op::Save(s) => {
                 saved[s] = cur.clone();
@@ -211,8 +240,106 @@ pub fn export(
                 out.clone(),
                 vec![int("axis", 1)],
             )),
+            Op::GlobalPool | Op::Dense { .. } => {
+                return Err(ExportError::Misplaced(format!("{op:?}")))
+            }
         }
         cur = out;
+    }
+    let mut outputs = vec![value_info(
+        OUTPUT_NAME,
+        &[
+            None,
+            Some(OUT_CH as i64),
+            Some(GRID_H as i64),
+            Some(GRID_W as i64),
+        ],
+    )];
+    let face_ops = cfg.face_ops();
+    if !face_ops.is_empty() {
+        let mut cur = INPUT_NAME.to_string();
+        let last = face_ops.len() - 1;
+        for (i, op) in face_ops.into_iter().enumerate() {
+            let out = if i == last {
+                FACE_OUTPUT_NAME.to_string()
+            } else {
+                format!("face_t{i}")
+            };
+            match op {
+                Op::Conv {
+                    name,
+                    k,
+                    stride,
+                    relu,
+                    ..
+                } => {
+                    conv_nodes(
+                        &read,
+                        &mut nodes,
+                        &mut inits,
+                        name,
+                        (k, stride, relu),
+                        &cur,
+                        &out,
+                    )?;
+                }
+                Op::GlobalPool => {
+                    let (max, mean, cat) = (
+                        format!("{out}_max"),
+                        format!("{out}_mean"),
+                        format!("{out}_cat"),
+                    );
+                    nodes.push(node(
+                        "GlobalMaxPool",
+                        max.clone(),
+                        vec![cur.clone()],
+                        max.clone(),
+                        vec![],
+                    ));
+                    nodes.push(node(
+                        "GlobalAveragePool",
+                        mean.clone(),
+                        vec![cur.clone()],
+                        mean.clone(),
+                        vec![],
+                    ));
+                    nodes.push(node(
+                        "Concat",
+                        cat.clone(),
+                        vec![max, mean],
+                        cat.clone(),
+                        vec![int("axis", 1)],
+                    ));
+                    nodes.push(node(
+                        "Flatten",
+                        out.clone(),
+                        vec![cat],
+                        out.clone(),
+                        vec![int("axis", 1)],
+                    ));
+                }
+                Op::Dense { name, .. } => {
+                    let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
+                    let ((wd, w), (bd, b)) = (read(wn.clone())?, read(bn.clone())?);
+                    inits.push(tensor_f32(&wn, &wd, &w));
+                    inits.push(tensor_f32(&bn, &bd, &b));
+                    nodes.push(node(
+                        "Gemm",
+                        name.to_string(),
+                        vec![cur.clone(), wn, bn],
+                        out.clone(),
+                        vec![int("transB", 1)],
+                    ));
+                }
+                other => {
+                    return Err(ExportError::Misplaced(format!(
+                        "{other:?} in the face head"
+                    )))
+                }
+            }
+            cur = out;
+        }
+        outputs.push(value_info(FACE_OUTPUT_NAME, &[None, Some(FACE_CH as i64)]));
     }
     Ok(ModelProto {
         ir_version: IR_VERSION,
@@ -220,7 +347,8 @@ pub fn export(
         producer_version: env!("CARGO_PKG_VERSION").into(),
         domain: "vla.agile".into(),
         model_version: 1,
-        doc_string: "Agile-VLA anchor model: Front/Back + anchor heatmaps with in-cell offsets"
+        doc_string: "Agile-VLA anchor model: Front/Back + anchor heatmaps with in-cell offsets \
+                     (and Front/Back logits from a face head when it has one)"
             .into(),
         graph: Some(GraphProto {
             node: nodes,
@@ -236,15 +364,7 @@ pub fn export(
                     Some(INPUT_W as i64),
                 ],
             )],
-            output: vec![value_info(
-                OUTPUT_NAME,
-                &[
-                    None,
-                    Some(OUT_CH as i64),
-                    Some(GRID_H as i64),
-                    Some(GRID_W as i64),
-                ],
-            )],
+            output: outputs,
         }),
         opset_import: vec![OperatorSetIdProto {
             domain: String::new(),

@@ -60,14 +60,16 @@ pub fn import(bytes: &[u8], dev: &Device) -> Result<Imported, ImportError> {
             .data()
             .lock()
             .map_err(|_| ImportError::NetConfig("variables lock poisoned".into()))?;
-        for op in net.ops() {
-            let Op::Conv {
-                name, cin, cout, k, ..
-            } = op
-            else {
-                continue;
+        for op in net.ops().into_iter().chain(net.face_ops()) {
+            let (name, weight_dims) = match op {
+                Op::Conv {
+                    name, cin, cout, k, ..
+                } => (name, vec![cout, cin, k, k]),
+                Op::Dense { name, cin, cout } => (name, vec![cout, cin]),
+                _ => continue,
             };
-            for (suffix, dims) in [("weight", vec![cout, cin, k, k]), ("bias", vec![cout])] {
+            let cout = weight_dims[0];
+            for (suffix, dims) in [("weight", weight_dims), ("bias", vec![cout])] {
                 let pname = format!("{name}.{suffix}");
                 let t = graph
                     .initializer

@@ -1,7 +1,7 @@
 //! The anchor network: a small encoder–decoder CNN, described once as a list of operations that
 //! both the candle forward pass and the ONNX exporter walk, so the two cannot drift apart.
 
-use agile_shared::anchor::{IN_CH, OUT_CH};
+use agile_shared::anchor::{FACE_CH, IN_CH, OUT_CH};
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
@@ -13,6 +13,9 @@ pub struct NetConfig {
     pub widths: [usize; 3],
     /// Width of the decoder's last stage and the head.
     pub head: usize,
+    /// The face head, when the model has one (models exported before it existed have none).
+    #[serde(default)]
+    pub face: Option<FaceConfig>,
 }
 
 impl Default for NetConfig {
@@ -20,9 +23,31 @@ impl Default for NetConfig {
         Self {
             widths: [8, 16, 32],
             head: 8,
+            face: None,
         }
     }
 }
+
+/// The face head: a small convolutional branch of its own from the input to Front/Back logits
+/// through global max and mean pooling. Deciding the face from the whole part, not at the
+/// anchor's cell, is what it is for: the heatmaps decide it from one cell's neighbourhood, and
+/// held-out Front/Back stayed at 87 % that way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaceConfig {
+    /// Widths at strides 2, 4 and 8 of the input.
+    pub widths: [usize; 3],
+}
+
+impl Default for FaceConfig {
+    fn default() -> Self {
+        Self {
+            widths: [12, 24, 48],
+        }
+    }
+}
+
+/// Parameter prefix shared by every face-head parameter (what face-only training selects).
+pub const FACE_PREFIX: &str = "face";
 
 /// One step of the network.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -48,6 +73,18 @@ pub enum Op {
     Up2,
     /// Concatenate a saved activation along channels (current first).
     Cat(usize),
+    /// Global max and mean over the spatial dimensions, concatenated: `[N, C, H, W]` →
+    /// `[N, 2C]`.
+    GlobalPool,
+    /// Fully connected layer `[N, cin]` → `[N, cout]`.
+    Dense {
+        /// Parameter prefix (`<name>.weight` `[cout, cin]`, `<name>.bias`).
+        name: &'static str,
+        /// Inputs.
+        cin: usize,
+        /// Outputs.
+        cout: usize,
+    },
 }
 
 impl NetConfig {
@@ -83,12 +120,63 @@ impl NetConfig {
             conv("out", h, OUT_CH, 1, 1, false),
         ]
     }
+
+    /// The face head's operations, input to logits (none without a face head).
+    pub fn face_ops(&self) -> Vec<Op> {
+        let Some(face) = self.face else {
+            return Vec::new();
+        };
+        let [a, b, c] = face.widths;
+        let conv = |name, cin, cout, stride| Op::Conv {
+            name,
+            cin,
+            cout,
+            k: 3,
+            stride,
+            relu: true,
+        };
+        vec![
+            conv("face1", IN_CH, a, 2),
+            conv("face2", a, b, 2),
+            conv("face3", b, b, 1),
+            conv("face4", b, c, 2),
+            conv("face5", c, c, 1),
+            Op::GlobalPool,
+            Op::Dense {
+                name: "face_fc",
+                cin: 2 * c,
+                cout: FACE_CH,
+            },
+        ]
+    }
 }
 
 /// Fills `vars` with Kaiming-normal weights and zero biases drawn from `seed` (candle's CPU
-/// initialisers cannot be seeded, so training would not repeat otherwise).
+/// initialisers cannot be seeded, so training would not repeat otherwise): every parameter of
+/// the network and, when configured, its face head.
 pub fn init_params(
     cfg: &NetConfig,
+    vars: &candle_nn::VarMap,
+    seed: u64,
+    dev: &candle_core::Device,
+) -> Result<()> {
+    let ops: Vec<Op> = cfg.ops().into_iter().chain(cfg.face_ops()).collect();
+    init_ops(&ops, vars, seed, dev)
+}
+
+/// Initialises the face head's parameters only, leaving the rest of `vars` as it is: a face
+/// head added to a trained anchor network.
+pub fn init_face_params(
+    cfg: &NetConfig,
+    vars: &candle_nn::VarMap,
+    seed: u64,
+    dev: &candle_core::Device,
+) -> Result<()> {
+    init_ops(&cfg.face_ops(), vars, seed, dev)
+}
+
+fn init_ops(
+    ops: &[Op],
     vars: &candle_nn::VarMap,
     seed: u64,
     dev: &candle_core::Device,
@@ -99,7 +187,20 @@ pub fn init_params(
         .data()
         .lock()
         .map_err(|_| candle_core::Error::Msg("variables lock poisoned".into()))?;
-    for op in cfg.ops() {
+    for op in ops.iter().cloned() {
+        if let Op::Dense { name, cin, cout } = op {
+            let std = (1.0 / cin as f64).sqrt() * 0.1;
+            let w: Vec<f32> = (0..cout * cin)
+                .map(|_| (std * agile_sim::render::standard_normal(&mut rng)) as f32)
+                .collect();
+            let wt = Tensor::from_vec(w, (cout, cin), dev)?;
+            data.insert(
+                format!("{name}.weight"),
+                candle_core::Var::from_tensor(&wt)?,
+            );
+            let bt = Tensor::zeros(cout, candle_core::DType::F32, dev)?;
+            data.insert(format!("{name}.bias"), candle_core::Var::from_tensor(&bt)?);
+        }
         if let Op::Conv {
             name, cin, cout, k, ..
         } = op
@@ -140,36 +241,128 @@ struct ConvParams {
     stride: usize,
 }
 
-/// The network with candle parameters.
-pub struct AnchorNet {
-    cfg: NetConfig,
-    convs: Vec<ConvParams>,
-}
-
-impl AnchorNet {
-    /// Creates (or loads, depending on `vb`) the parameters.
-    pub fn new(cfg: NetConfig, vb: VarBuilder) -> Result<Self> {
-        let mut convs = Vec::new();
-        for op in cfg.ops() {
-            if let Op::Conv {
+/// The parameters of a list of operations, in order: convolutions and dense layers.
+fn load_params(ops: &[Op], vb: &VarBuilder) -> Result<Vec<ConvParams>> {
+    let mut params = Vec::new();
+    for op in ops {
+        match *op {
+            Op::Conv {
                 name,
                 cin,
                 cout,
                 k,
                 stride,
                 ..
-            } = op
-            {
+            } => {
                 let vb = vb.pp(name);
-                convs.push(ConvParams {
+                params.push(ConvParams {
                     weight: vb.get((cout, cin, k, k), "weight")?,
                     bias: vb.get(cout, "bias")?,
                     k,
                     stride,
                 });
             }
+            Op::Dense { name, cin, cout } => {
+                let vb = vb.pp(name);
+                params.push(ConvParams {
+                    weight: vb.get((cout, cin), "weight")?,
+                    bias: vb.get(cout, "bias")?,
+                    k: 1,
+                    stride: 1,
+                });
+            }
+            _ => {}
         }
-        Ok(Self { cfg, convs })
+    }
+    Ok(params)
+}
+
+/// The network with candle parameters.
+pub struct AnchorNet {
+    cfg: NetConfig,
+    convs: Vec<ConvParams>,
+    /// The face head's convolutions then its dense layer (empty without a face head).
+    face: Vec<ConvParams>,
+}
+
+impl AnchorNet {
+    /// Creates (or loads, depending on `vb`) the parameters.
+    pub fn new(cfg: NetConfig, vb: VarBuilder) -> Result<Self> {
+        let convs = load_params(&cfg.ops(), &vb)?;
+        let face = load_params(&cfg.face_ops(), &vb)?;
+        Ok(Self { cfg, convs, face })
+    }
+
+    /// Whether the network has a face head.
+    pub fn has_face_head(&self) -> bool {
+        !self.face.is_empty()
+    }
+
+    /// The face head: `[N, 4, 120, 160]` → `[N, 2]` Front/Back logits; `None` without one.
+    pub fn forward_face(&self, x: &Tensor) -> Result<Option<Tensor>> {
+        let n = self.cfg.face_ops().len();
+        self.run_face_ops(x, 0..n)
+    }
+
+    /// The face head's pooled features `[N, 2C]`, what its dense layer sees; `None` without a
+    /// face head. Few-shot adaptation computes them once and trains the dense layer on them.
+    pub fn face_features(&self, x: &Tensor) -> Result<Option<Tensor>> {
+        let n = self.cfg.face_ops().len();
+        self.run_face_ops(x, 0..n.saturating_sub(1))
+    }
+
+    /// The face head's dense layer on pooled features ([`AnchorNet::face_features`]).
+    pub fn face_logits(&self, features: &Tensor) -> Result<Option<Tensor>> {
+        let n = self.cfg.face_ops().len();
+        self.run_face_ops(features, n.saturating_sub(1)..n)
+    }
+
+    fn run_face_ops(&self, x: &Tensor, range: std::ops::Range<usize>) -> Result<Option<Tensor>> {
+        if self.face.is_empty() {
+            return Ok(None);
+        }
+        let ops = self.cfg.face_ops();
+        let skip = ops
+            .get(..range.start)
+            .unwrap_or_default()
+            .iter()
+            .filter(|op| matches!(op, Op::Conv { .. } | Op::Dense { .. }))
+            .count();
+        let mut x = x.clone();
+        let mut params = self.face.iter().skip(skip);
+        let mut next = || {
+            params
+                .next()
+                .ok_or_else(|| candle_core::Error::Msg("face parameters shorter than ops".into()))
+        };
+        for op in ops.get(range).unwrap_or_default().iter().cloned() {
+            x = match op {
+                Op::Conv { relu, .. } => {
+                    let p = next()?;
+                    let y = super::im2col::conv2d(&x, &p.weight, &p.bias, p.k, p.stride)?;
+                    if relu {
+                        y.relu()?
+                    } else {
+                        y
+                    }
+                }
+                Op::GlobalPool => {
+                    let max = x.flatten_from(2)?.max(2)?;
+                    let mean = x.mean((2, 3))?;
+                    Tensor::cat(&[&max, &mean], 1)?
+                }
+                Op::Dense { .. } => {
+                    let p = next()?;
+                    x.matmul(&p.weight.t()?)?.broadcast_add(&p.bias)?
+                }
+                other => {
+                    return Err(candle_core::Error::Msg(format!(
+                        "{other:?} has no place in the face head"
+                    )))
+                }
+            };
+        }
+        Ok(Some(x))
     }
 
     /// The configuration.
@@ -270,6 +463,11 @@ impl AnchorNet {
                         candle_core::Error::Msg(format!("skip {s} used before saved"))
                     })?;
                     Tensor::cat(&[&x, skip], 1)?
+                }
+                Op::GlobalPool | Op::Dense { .. } => {
+                    return Err(candle_core::Error::Msg(format!(
+                        "{op:?} belongs to the face head, not the anchor network"
+                    )))
                 }
             };
         }

@@ -4,7 +4,9 @@
 
 use super::dataset::Sample;
 use super::net::{AnchorNet, NetConfig};
-use agile_shared::anchor::{self, DecodedAnchor, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH};
+use agile_shared::anchor::{
+    self, DecodedAnchor, FACE_CH, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH,
+};
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
@@ -76,6 +78,9 @@ pub enum TrainError {
     /// No samples.
     #[error("the training set is empty")]
     Empty,
+    /// Face-head training on a network description without a face head.
+    #[error("the network has no face head to train (its description has `face: null`)")]
+    NoFaceHead,
     /// Decoding output failed.
     #[error("decoding model output: {0}")]
     Decode(#[from] anchor::DecodeError),
@@ -94,11 +99,28 @@ pub(crate) use super::loss::{loss, targets};
 
 /// Decodes a batch of outputs.
 pub fn decode_batch(out: &Tensor) -> Result<Vec<DecodedAnchor>, TrainError> {
+    decode_batch_with_face(out, None)
+}
+
+/// Decodes a batch of heatmaps and, from a network with a face head, its logits `[N, 2]`
+/// ([`anchor::decode_with_face`]).
+pub fn decode_batch_with_face(
+    out: &Tensor,
+    face: Option<&Tensor>,
+) -> Result<Vec<DecodedAnchor>, TrainError> {
     let n = out.dim(0)?;
     let flat = out.flatten_all()?.to_vec1::<f32>()?;
+    let logits = face
+        .map(|f| f.flatten_all().and_then(|f| f.to_vec1::<f32>()))
+        .transpose()?;
     let per = OUT_CH * GRID_H * GRID_W;
     (0..n)
-        .map(|b| Ok(anchor::decode(&flat[b * per..(b + 1) * per])?))
+        .map(|b| {
+            let l = logits
+                .as_ref()
+                .map(|l| l.get(b * FACE_CH..(b + 1) * FACE_CH).unwrap_or_default());
+            Ok(anchor::decode_with_face(&flat[b * per..(b + 1) * per], l)?)
+        })
         .collect()
 }
 
@@ -142,9 +164,28 @@ pub fn predict(
     let mut out = Vec::with_capacity(samples.len());
     for chunk in samples.chunks(32) {
         let x = input_tensor(chunk, dev)?;
-        out.extend(decode_batch(&net.forward(&x)?)?);
+        let face = net.forward_face(&x)?;
+        out.extend(decode_batch_with_face(&net.forward(&x)?, face.as_ref())?);
     }
     Ok(out)
+}
+
+/// AdamW as every training here runs it (weight decay 1e-4).
+pub(crate) fn adamw(vars: Vec<Var>, lr: f64) -> candle_core::Result<AdamW> {
+    AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )
+}
+
+/// The learning rate at `step` of `total`: cosine decay from `lr` to 5 % of it.
+pub(crate) fn cosine_lr(lr: f64, step: usize, total: usize) -> f64 {
+    let frac = step as f64 / total.max(1) as f64;
+    lr * (0.05 + 0.95 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos()))
 }
 
 /// Trains a network, starting from `init` (for example an imported model) or, when `None`, from
@@ -172,15 +213,7 @@ pub fn train(
     };
     let vb = VarBuilder::from_varmap(&varmap, DType::F32, &dev);
     let net = AnchorNet::new(cfg.net, vb)?;
-    let vars: Vec<Var> = varmap.all_vars();
-    let mut opt = AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr: cfg.lr,
-            weight_decay: 1e-4,
-            ..Default::default()
-        },
-    )?;
+    let mut opt = adamw(varmap.all_vars(), cfg.lr)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut order: Vec<usize> = (0..train_set.len()).collect();
     let steps_per_epoch = train_set.len().div_ceil(cfg.batch);
@@ -192,11 +225,7 @@ pub fn train(
         order.shuffle(&mut rng);
         let mut sum = 0.0;
         for chunk in order.chunks(cfg.batch) {
-            // Cosine decay to 5 % of the initial rate.
-            let frac = step as f64 / total as f64;
-            opt.set_learning_rate(
-                cfg.lr * (0.05 + 0.95 * 0.5 * (1.0 + (std::f64::consts::PI * frac).cos())),
-            );
+            opt.set_learning_rate(cosine_lr(cfg.lr, step, total));
             let batch: Vec<&Sample> = chunk.iter().map(|&i| &train_set[i]).collect();
             let x = input_tensor(&batch, &dev)?;
             let t = targets(&batch, cfg.sigma_cells);

@@ -1,6 +1,5 @@
 //! Image buffers, PNG encoding and the annotation drawing used by the showcase.
 
-use std::io::Write;
 use std::path::Path;
 
 /// Why an image could not be written or read.
