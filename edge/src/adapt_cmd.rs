@@ -5,11 +5,9 @@
 use agile_learn::fewshot::cli::{adapt_with_progress, TuneArgs};
 use agile_learn::fewshot::shots;
 use agile_learn::memory::keep_freed_memory;
-use agile_shared::camera::{MountedCamera, PinholeCamera};
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::sha256_hex;
 use anyhow::{bail, Context, Result};
-use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `adapt`.
@@ -28,7 +26,7 @@ pub struct Args {
     #[arg(long)]
     version: Option<String>,
     /// Camera position above the table origin `x,y,z` (m), looking straight down.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [0.45, 0.0, 0.70])]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.45, 0.0, 0.70])]
     camera_m: Vec<f64>,
     #[command(flatten)]
     tune: TuneArgs,
@@ -70,10 +68,7 @@ pub fn run(a: &Args) -> Result<()> {
             base_manifest.sha256
         );
     }
-    let camera = MountedCamera::overhead(
-        PinholeCamera::default(),
-        Vector3::new(a.camera_m[0], a.camera_m[1], a.camera_m[2]),
-    );
+    let camera = crate::camera_arg::overhead(&a.camera_m)?;
     let shots = shots::import(&a.shots, &camera)?;
     let adapted = adapt_with_progress(
         &base_onnx,

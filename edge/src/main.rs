@@ -3,6 +3,7 @@
 
 #[cfg(feature = "adapt")]
 mod adapt_cmd;
+mod camera_arg;
 mod perceive_cmd;
 mod run_cmd;
 

@@ -1,9 +1,7 @@
 //! `agile-edge perceive`: one frame through the model, the anchor as JSON.
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
-use agile_shared::camera::{MountedCamera, PinholeCamera};
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
 use std::path::PathBuf;
 
 /// Arguments of `perceive`.
@@ -19,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     depth: PathBuf,
     /// Camera position above the table origin `x,y,z` (m), looking straight down.
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [0.45, 0.0, 0.70])]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.45, 0.0, 0.70])]
     camera_m: Vec<f64>,
     /// Detections below this confidence are "no anchor" (the calibrated default of
     /// configs/edge.toml).
@@ -34,10 +32,7 @@ pub fn run(a: &Args) -> Result<()> {
         .with_context(|| format!("reading depth frame {}", a.depth.display()))?;
     let model = AnchorModel::load(&a.model, SessionSettings::default())
         .with_context(|| format!("loading model {}", a.model.display()))?;
-    let cam = MountedCamera::overhead(
-        PinholeCamera::default(),
-        Vector3::new(a.camera_m[0], a.camera_m[1], a.camera_m[2]),
-    );
+    let cam = crate::camera_arg::overhead(&a.camera_m)?;
     if (color.width, color.height) != (depth.width, depth.height) {
         anyhow::bail!(
             "colour is {}×{} but depth is {}×{}: frames must be aligned",

@@ -110,6 +110,28 @@ fn perceive_prints_the_anchor_of_a_rendered_frame_as_json() {
     let raw = &v["raw"];
     assert!(raw["class"] == "front" || raw["class"] == "back", "{v}");
     assert_eq!(raw["anchor_px"].as_array().unwrap().len(), 2);
+    // The camera position as its help gives it, comma-separated: the same answer.
+    let out = edge()
+        .args([
+            "perceive",
+            "--model",
+            model,
+            "--camera-m",
+            "0.45,0.0,0.70",
+            "--color",
+        ])
+        .arg(&c)
+        .arg("--depth")
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let w: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(w["raw"], v["raw"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -146,6 +168,21 @@ fn perceive_names_bad_inputs() {
         err.contains("loading model") && err.contains("bad.onnx") && err.contains("refused"),
         "{err}"
     );
+    // A camera position with two values, or below the table.
+    for (arg, want) in [
+        ("0.45,0.0", "three values expected"),
+        ("0.45,0.0,-0.7", "camera above the table"),
+    ] {
+        let out = edge()
+            .args(["perceive", "--model", model, "--camera-m", arg, "--color"])
+            .arg(&c)
+            .arg("--depth")
+            .arg(&d)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(want), "{arg}: {err}");
+    }
     // A missing frame.
     let out = edge()
         .args([

@@ -43,7 +43,7 @@ pub struct Args {
     #[arg(long, default_value_t = 2)]
     threads: usize,
     /// Encoder widths at strides 2, 4, 8 (comma-separated).
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [8usize, 16, 32])]
+    #[arg(long, value_delimiter = ',', default_values_t = [8usize, 16, 32])]
     widths: Vec<usize>,
     /// Decoder head width.
     #[arg(long, default_value_t = 8)]
@@ -55,11 +55,12 @@ pub struct Args {
     #[arg(long, default_value = "anchor-base-1")]
     version: String,
     /// Train only the face head (Front/Back logits from the whole frame) of the --init model,
-    /// adding one when it has none; its heatmaps are left exactly as they are.
+    /// adding one when it has none (one it has goes on training); its heatmaps are left exactly
+    /// as they are.
     #[arg(long, requires = "init")]
     face_only: bool,
     /// Face head widths at strides 2, 4, 8 when one is added (comma-separated).
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [12usize, 24, 48])]
+    #[arg(long, value_delimiter = ',', default_values_t = [12usize, 24, 48])]
     face_widths: Vec<usize>,
 }
 
@@ -77,6 +78,22 @@ fn bar(len: usize, what: &str) -> ProgressBar {
 }
 
 pub fn run(a: &Args) -> Result<()> {
+    // Checked before minutes of rendering, not after. (clap's `num_args = 3` counted a
+    // comma-separated list as one value and refused it: the count is checked here.)
+    for (flag, widths) in [("--widths", &a.widths), ("--face-widths", &a.face_widths)] {
+        anyhow::ensure!(
+            widths.len() == 3,
+            "{flag} {widths:?}: three widths expected, at strides 2, 4 and 8"
+        );
+        anyhow::ensure!(
+            widths.iter().all(|&w| w > 0),
+            "{flag} {widths:?}: every width must be at least 1"
+        );
+    }
+    anyhow::ensure!(
+        a.head > 0,
+        "--head 0: the decoder head needs at least 1 channel"
+    );
     let catalog = did127(DID127_SEED).context("generating DID-127-sim")?;
     let parts: Vec<_> = catalog
         .iter()

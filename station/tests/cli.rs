@@ -84,3 +84,53 @@ fn check_config_accepts_the_shipped_file_and_names_bad_keys() {
     );
     std::fs::remove_file(&bad).unwrap();
 }
+
+#[test]
+fn train_base_refuses_bad_face_head_flags_before_rendering() {
+    // Without --init there is no network to give a face head.
+    let out = station()
+        .args(["train-base", "--face-only"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--init"), "{err}");
+    // A zero width is refused at once (not after minutes of rendering).
+    let t = std::time::Instant::now();
+    let out = station()
+        .args([
+            "train-base",
+            "--init",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx"),
+            "--face-only",
+            "--face-widths",
+            "12,0,48",
+            "--out",
+            "/nonexistent/never-written.onnx",
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--face-widths [12, 0, 48]: every width must be at least 1"),
+        "{err}"
+    );
+    assert!(t.elapsed().as_secs() < 20, "refused before rendering");
+    // Two widths where three are needed.
+    let out = station()
+        .args([
+            "train-base",
+            "--widths",
+            "8,16",
+            "--out",
+            "/nonexistent/x.onnx",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--widths [8, 16]: three widths expected"),
+        "{err}"
+    );
+}
