@@ -2,6 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
+use std::path::Path;
 use std::process::Command;
 
 fn edge() -> Command {
@@ -88,18 +89,31 @@ fn write_frame(
     (c, d)
 }
 
+/// `agile-edge perceive --model MODEL EXTRA… --color COLOR --depth DEPTH`.
+fn perceive(
+    model: impl AsRef<std::ffi::OsStr>,
+    extra: &[&str],
+    color: &Path,
+    depth: &Path,
+) -> std::process::Output {
+    edge()
+        .args(["perceive", "--model"])
+        .arg(model)
+        .args(extra)
+        .arg("--color")
+        .arg(color)
+        .arg("--depth")
+        .arg(depth)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn perceive_prints_the_anchor_of_a_rendered_frame_as_json() {
     let dir = std::env::temp_dir().join(format!("agile-edge-perceive-{}", std::process::id()));
     let (c, d) = write_frame(&dir, agile_shared::Face::Back);
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
-    let out = edge()
-        .args(["perceive", "--model", model, "--color"])
-        .arg(&c)
-        .arg("--depth")
-        .arg(&d)
-        .output()
-        .unwrap();
+    let out = perceive(model, &[], &c, &d);
     assert!(
         out.status.success(),
         "{}",
@@ -111,20 +125,7 @@ fn perceive_prints_the_anchor_of_a_rendered_frame_as_json() {
     assert!(raw["class"] == "front" || raw["class"] == "back", "{v}");
     assert_eq!(raw["anchor_px"].as_array().unwrap().len(), 2);
     // The camera position as its help gives it, comma-separated: the same answer.
-    let out = edge()
-        .args([
-            "perceive",
-            "--model",
-            model,
-            "--camera-m",
-            "0.45,0.0,0.70",
-            "--color",
-        ])
-        .arg(&c)
-        .arg("--depth")
-        .arg(&d)
-        .output()
-        .unwrap();
+    let out = perceive(model, &["--camera-m", "0.45,0.0,0.70"], &c, &d);
     assert!(
         out.status.success(),
         "{}",
@@ -141,27 +142,13 @@ fn perceive_names_bad_inputs() {
     let (c, d) = write_frame(&dir, agile_shared::Face::Front);
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
     // Depth given as colour: wrong PNG format.
-    let out = edge()
-        .args(["perceive", "--model", model, "--color"])
-        .arg(&d)
-        .arg("--depth")
-        .arg(&d)
-        .output()
-        .unwrap();
+    let out = perceive(model, &[], &d, &d);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("expected 8-bit RGB"));
     // A corrupt model file.
     let bad = dir.join("bad.onnx");
     std::fs::write(&bad, b"garbage").unwrap();
-    let out = edge()
-        .args(["perceive", "--model"])
-        .arg(&bad)
-        .arg("--color")
-        .arg(&c)
-        .arg("--depth")
-        .arg(&d)
-        .output()
-        .unwrap();
+    let out = perceive(&bad, &[], &c, &d);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -173,29 +160,12 @@ fn perceive_names_bad_inputs() {
         ("0.45,0.0", "three values expected"),
         ("0.45,0.0,-0.7", "camera above the table"),
     ] {
-        let out = edge()
-            .args(["perceive", "--model", model, "--camera-m", arg, "--color"])
-            .arg(&c)
-            .arg("--depth")
-            .arg(&d)
-            .output()
-            .unwrap();
+        let out = perceive(model, &["--camera-m", arg], &c, &d);
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && err.contains(want), "{arg}: {err}");
     }
     // A missing frame.
-    let out = edge()
-        .args([
-            "perceive",
-            "--model",
-            model,
-            "--color",
-            "/nonexistent.png",
-            "--depth",
-        ])
-        .arg(&d)
-        .output()
-        .unwrap();
+    let out = perceive(model, &[], Path::new("/nonexistent.png"), &d);
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.png"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
