@@ -20,9 +20,6 @@ pub enum ExportError {
     /// A parameter the op list needs is missing from the variables.
     #[error("parameter `{0}` missing from the trained variables")]
     Missing(String),
-    /// An operation in a list it does not belong to (a network description bug).
-    #[error("operation {0} cannot be exported where it stands")]
-    Misplaced(String),
     /// A tensor could not be read back.
     #[error("reading parameter `{name}`: {source}")]
     Tensor {
@@ -161,6 +158,126 @@ fn conv_nodes(
     Ok(())
 }
 
+/// The graph being built: its nodes and initializers, and where parameters are read from.
+struct Graph<'a> {
+    read: &'a dyn Fn(String) -> Result<Param, ExportError>,
+    nodes: &'a mut Vec<NodeProto>,
+    inits: &'a mut Vec<TensorProto>,
+}
+
+impl Graph<'_> {
+    /// The nodes of one op list, from graph value `input` to `output`; the values between are
+    /// named `{prefix}{i}` after the op that makes them.
+    fn ops(
+        &mut self,
+        ops: Vec<Op>,
+        input: &str,
+        output: &str,
+        prefix: &str,
+    ) -> Result<(), ExportError> {
+        let mut cur = input.to_string();
+        let mut saved: [String; 2] = [String::new(), String::new()];
+        let last = ops.len().saturating_sub(1);
+        for (i, op) in ops.into_iter().enumerate() {
+            let out = if i == last {
+                output.to_string()
+            } else {
+                format!("{prefix}{i}")
+            };
+            match op {
+                Op::Conv {
+                    name,
+                    k,
+                    stride,
+                    relu,
+                    ..
+                } => conv_nodes(
+                    self.read,
+                    self.nodes,
+                    self.inits,
+                    name,
+                    (k, stride, relu),
+                    &cur,
+                    &out,
+                )?,
+                Op::Save(s) => {
+                    saved[s] = cur.clone();
+                    continue;
+                }
+                Op::Up2 => self.nodes.push(node(
+                    "Resize",
+                    format!("{prefix}up{i}"),
+                    // Resize(X, roi, scales): roi unused, named empty.
+                    vec![cur.clone(), String::new(), "up_scales".into()],
+                    out.clone(),
+                    vec![
+                        string("mode", "nearest"),
+                        string("coordinate_transformation_mode", "asymmetric"),
+                        string("nearest_mode", "floor"),
+                    ],
+                )),
+                Op::Cat(s) => self.nodes.push(node(
+                    "Concat",
+                    format!("{prefix}cat{i}"),
+                    vec![cur.clone(), saved[s].clone()],
+                    out.clone(),
+                    vec![int("axis", 1)],
+                )),
+                Op::GlobalPool => {
+                    let (max, mean, cat) = (
+                        format!("{out}_max"),
+                        format!("{out}_mean"),
+                        format!("{out}_cat"),
+                    );
+                    self.nodes.push(node(
+                        "GlobalMaxPool",
+                        max.clone(),
+                        vec![cur.clone()],
+                        max.clone(),
+                        vec![],
+                    ));
+                    self.nodes.push(node(
+                        "GlobalAveragePool",
+                        mean.clone(),
+                        vec![cur.clone()],
+                        mean.clone(),
+                        vec![],
+                    ));
+                    self.nodes.push(node(
+                        "Concat",
+                        cat.clone(),
+                        vec![max, mean],
+                        cat.clone(),
+                        vec![int("axis", 1)],
+                    ));
+                    self.nodes.push(node(
+                        "Flatten",
+                        out.clone(),
+                        vec![cat],
+                        out.clone(),
+                        vec![int("axis", 1)],
+                    ));
+                }
+                Op::Dense { name, .. } => {
+                    let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
+                    let ((wd, w), (bd, b)) = ((self.read)(wn.clone())?, (self.read)(bn.clone())?);
+                    self.inits.push(tensor_f32(&wn, &wd, &w));
+                    self.inits.push(tensor_f32(&bn, &bd, &b));
+                    self.nodes.push(node(
+                        "Gemm",
+                        name.to_string(),
+                        vec![cur.clone(), wn, bn],
+                        out.clone(),
+                        vec![int("transB", 1)],
+                    ));
+                }
+            }
+            cur = out;
+        }
+        Ok(())
+    }
+}
+
 /// Builds the ONNX model for `cfg` with the parameters in `vars`; `metadata` goes into the
 /// model's `metadata_props` after `agile.net` (the network description import needs).
 pub fn export(
@@ -189,63 +306,12 @@ pub fn export(
     };
     let mut nodes = Vec::new();
     let mut inits = vec![tensor_f32("up_scales", &[4], &[1.0, 1.0, 2.0, 2.0])];
-    let mut cur = INPUT_NAME.to_string();
-    let mut saved: [String; 2] = [String::new(), String::new()];
-    let ops = cfg.ops();
-    let last = ops.len() - 1;
-    for (i, op) in ops.into_iter().enumerate() {
-        let out = if i == last {
-            OUTPUT_NAME.to_string()
-        } else {
-            format!("t{i}")
-        };
-        match op {
-            Op::Conv {
-                name,
-                k,
-                stride,
-                relu,
-                ..
-            } => {
-                conv_nodes(
-                    &read,
-                    &mut nodes,
-                    &mut inits,
-                    name,
-                    (k, stride, relu),
-                    &cur,
-                    &out,
-                )?;
-            }
-            Op::Save(s) => {
-                saved[s] = cur.clone();
-                continue;
-            }
-            Op::Up2 => nodes.push(node(
-                "Resize",
-                format!("up{i}"),
-                // Resize(X, roi, scales): roi unused, named empty.
-                vec![cur.clone(), String::new(), "up_scales".into()],
-                out.clone(),
-                vec![
-                    string("mode", "nearest"),
-                    string("coordinate_transformation_mode", "asymmetric"),
-                    string("nearest_mode", "floor"),
-                ],
-            )),
-            Op::Cat(s) => nodes.push(node(
-                "Concat",
-                format!("cat{i}"),
-                vec![cur.clone(), saved[s].clone()],
-                out.clone(),
-                vec![int("axis", 1)],
-            )),
-            Op::GlobalPool | Op::Dense { .. } => {
-                return Err(ExportError::Misplaced(format!("{op:?}")))
-            }
-        }
-        cur = out;
-    }
+    let mut graph = Graph {
+        read: &read,
+        nodes: &mut nodes,
+        inits: &mut inits,
+    };
+    graph.ops(cfg.ops(), INPUT_NAME, OUTPUT_NAME, "t")?;
     let mut outputs = vec![value_info(
         OUTPUT_NAME,
         &[
@@ -257,88 +323,7 @@ pub fn export(
     )];
     let face_ops = cfg.face_ops();
     if !face_ops.is_empty() {
-        let mut cur = INPUT_NAME.to_string();
-        let last = face_ops.len() - 1;
-        for (i, op) in face_ops.into_iter().enumerate() {
-            let out = if i == last {
-                FACE_OUTPUT_NAME.to_string()
-            } else {
-                format!("face_t{i}")
-            };
-            match op {
-                Op::Conv {
-                    name,
-                    k,
-                    stride,
-                    relu,
-                    ..
-                } => {
-                    conv_nodes(
-                        &read,
-                        &mut nodes,
-                        &mut inits,
-                        name,
-                        (k, stride, relu),
-                        &cur,
-                        &out,
-                    )?;
-                }
-                Op::GlobalPool => {
-                    let (max, mean, cat) = (
-                        format!("{out}_max"),
-                        format!("{out}_mean"),
-                        format!("{out}_cat"),
-                    );
-                    nodes.push(node(
-                        "GlobalMaxPool",
-                        max.clone(),
-                        vec![cur.clone()],
-                        max.clone(),
-                        vec![],
-                    ));
-                    nodes.push(node(
-                        "GlobalAveragePool",
-                        mean.clone(),
-                        vec![cur.clone()],
-                        mean.clone(),
-                        vec![],
-                    ));
-                    nodes.push(node(
-                        "Concat",
-                        cat.clone(),
-                        vec![max, mean],
-                        cat.clone(),
-                        vec![int("axis", 1)],
-                    ));
-                    nodes.push(node(
-                        "Flatten",
-                        out.clone(),
-                        vec![cat],
-                        out.clone(),
-                        vec![int("axis", 1)],
-                    ));
-                }
-                Op::Dense { name, .. } => {
-                    let (wn, bn) = (format!("{name}.weight"), format!("{name}.bias"));
-                    let ((wd, w), (bd, b)) = (read(wn.clone())?, read(bn.clone())?);
-                    inits.push(tensor_f32(&wn, &wd, &w));
-                    inits.push(tensor_f32(&bn, &bd, &b));
-                    nodes.push(node(
-                        "Gemm",
-                        name.to_string(),
-                        vec![cur.clone(), wn, bn],
-                        out.clone(),
-                        vec![int("transB", 1)],
-                    ));
-                }
-                other => {
-                    return Err(ExportError::Misplaced(format!(
-                        "{other:?} in the face head"
-                    )))
-                }
-            }
-            cur = out;
-        }
+        graph.ops(face_ops, INPUT_NAME, FACE_OUTPUT_NAME, "face_t")?;
         outputs.push(value_info(FACE_OUTPUT_NAME, &[None, Some(FACE_CH as i64)]));
     }
     Ok(ModelProto {
