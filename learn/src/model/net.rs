@@ -322,47 +322,7 @@ impl AnchorNet {
             return Ok(None);
         }
         let ops = self.cfg.face_ops();
-        let skip = ops
-            .get(..range.start)
-            .unwrap_or_default()
-            .iter()
-            .filter(|op| matches!(op, Op::Conv { .. } | Op::Dense { .. }))
-            .count();
-        let mut x = x.clone();
-        let mut params = self.face.iter().skip(skip);
-        let mut next = || {
-            params
-                .next()
-                .ok_or_else(|| candle_core::Error::Msg("face parameters shorter than ops".into()))
-        };
-        for op in ops.get(range).unwrap_or_default().iter().cloned() {
-            x = match op {
-                Op::Conv { relu, .. } => {
-                    let p = next()?;
-                    let y = super::im2col::conv2d(&x, &p.weight, &p.bias, p.k, p.stride)?;
-                    if relu {
-                        y.relu()?
-                    } else {
-                        y
-                    }
-                }
-                Op::GlobalPool => {
-                    let max = x.flatten_from(2)?.max(2)?;
-                    let mean = x.mean((2, 3))?;
-                    Tensor::cat(&[&max, &mean], 1)?
-                }
-                Op::Dense { .. } => {
-                    let p = next()?;
-                    x.matmul(&p.weight.t()?)?.broadcast_add(&p.bias)?
-                }
-                other => {
-                    return Err(candle_core::Error::Msg(format!(
-                        "{other:?} has no place in the face head"
-                    )))
-                }
-            };
-        }
-        Ok(Some(x))
+        walk(&ops, &self.face, x, range).map(Some)
     }
 
     /// The configuration.
@@ -430,47 +390,66 @@ impl AnchorNet {
     /// backbone runs once and its output feeds a head being trained. A skip saved before the
     /// range cannot be used inside it (an error).
     pub fn forward_ops(&self, x: &Tensor, range: std::ops::Range<usize>) -> Result<Tensor> {
-        let ops = self.cfg.ops();
-        let before = ops.get(..range.start).map_or(0, |o| {
-            o.iter().filter(|op| matches!(op, Op::Conv { .. })).count()
-        });
-        let mut x = x.clone();
-        let mut saved: [Option<Tensor>; 2] = [None, None];
-        let mut convs = self.convs.iter().skip(before);
-        for op in ops.get(range).unwrap_or_default().iter().cloned() {
-            x = match op {
-                Op::Conv { relu, .. } => {
-                    let p = convs.next().ok_or_else(|| {
-                        candle_core::Error::Msg("conv list shorter than ops".into())
-                    })?;
-                    let y = super::im2col::conv2d(&x, &p.weight, &p.bias, p.k, p.stride)?;
-                    if relu {
-                        y.relu()?
-                    } else {
-                        y
-                    }
-                }
-                Op::Save(s) => {
-                    saved[s] = Some(x.clone());
-                    x
-                }
-                Op::Up2 => {
-                    let (_, _, h, w) = x.dims4()?;
-                    x.upsample_nearest2d(h * 2, w * 2)?
-                }
-                Op::Cat(s) => {
-                    let skip = saved[s].as_ref().ok_or_else(|| {
-                        candle_core::Error::Msg(format!("skip {s} used before saved"))
-                    })?;
-                    Tensor::cat(&[&x, skip], 1)?
-                }
-                Op::GlobalPool | Op::Dense { .. } => {
-                    return Err(candle_core::Error::Msg(format!(
-                        "{op:?} belongs to the face head, not the anchor network"
-                    )))
-                }
-            };
-        }
-        Ok(x)
+        walk(&self.cfg.ops(), &self.convs, x, range)
     }
+}
+
+/// Runs `ops[range]` on `x`, the activation before `range.start`; `params` holds the parameters
+/// of every convolution and dense layer of `ops`, in order. A skip saved before the range cannot
+/// be used inside it (an error).
+fn walk(
+    ops: &[Op],
+    params: &[ConvParams],
+    x: &Tensor,
+    range: std::ops::Range<usize>,
+) -> Result<Tensor> {
+    let has_params = |op: &&Op| matches!(op, Op::Conv { .. } | Op::Dense { .. });
+    let before = ops
+        .get(..range.start)
+        .map_or(0, |o| o.iter().filter(has_params).count());
+    let mut x = x.clone();
+    let mut saved: [Option<Tensor>; 2] = [None, None];
+    let mut params = params.iter().skip(before);
+    let mut next = || {
+        params
+            .next()
+            .ok_or_else(|| candle_core::Error::Msg("parameter list shorter than ops".into()))
+    };
+    for op in ops.get(range).unwrap_or_default().iter().cloned() {
+        x = match op {
+            Op::Conv { relu, .. } => {
+                let p = next()?;
+                let y = super::im2col::conv2d(&x, &p.weight, &p.bias, p.k, p.stride)?;
+                if relu {
+                    y.relu()?
+                } else {
+                    y
+                }
+            }
+            Op::Save(s) => {
+                saved[s] = Some(x.clone());
+                x
+            }
+            Op::Up2 => {
+                let (_, _, h, w) = x.dims4()?;
+                x.upsample_nearest2d(h * 2, w * 2)?
+            }
+            Op::Cat(s) => {
+                let skip = saved[s].as_ref().ok_or_else(|| {
+                    candle_core::Error::Msg(format!("skip {s} used before saved"))
+                })?;
+                Tensor::cat(&[&x, skip], 1)?
+            }
+            Op::GlobalPool => {
+                let max = x.flatten_from(2)?.max(2)?;
+                let mean = x.mean((2, 3))?;
+                Tensor::cat(&[&max, &mean], 1)?
+            }
+            Op::Dense { .. } => {
+                let p = next()?;
+                x.matmul(&p.weight.t()?)?.broadcast_add(&p.bias)?
+            }
+        };
+    }
+    Ok(x)
 }
