@@ -74,7 +74,7 @@ enum Command {
     Registry(registry_cmd::RegistryCommand),
     /// Push a signed model to a robot; it checks and hot-swaps it, or refuses and keeps its own.
     #[command(
-        after_help = "Examples:\n  agile-station deploy --model anchor-base-2 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
+        after_help = "Examples:\n  agile-station deploy --model anchor-base-3 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
     )]
     Deploy(deploy_cmd::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
@@ -88,7 +88,7 @@ enum Command {
     Label(label_cmd::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
-        after_help = "Example:\n  agile-station adapt --base anchor-base-2 --shots shots/labels.json --out bracket-1"
+        after_help = "Example:\n  agile-station adapt --base anchor-base-3 --shots shots/labels.json --out bracket-1"
     )]
     Adapt(adapt_cmd::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.

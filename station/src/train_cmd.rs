@@ -62,6 +62,10 @@ pub struct Args {
     /// Face head widths at strides 2, 4, 8 when one is added (comma-separated).
     #[arg(long, value_delimiter = ',', default_values_t = [12usize, 24, 48])]
     face_widths: Vec<usize>,
+    /// With --face-only: mirror each training frame at random, left–right and/or top–bottom
+    /// (Front/Back does not change under a mirror).
+    #[arg(long, requires = "face_only")]
+    face_mirror: bool,
 }
 
 fn bar(len: usize, what: &str) -> ProgressBar {
@@ -224,6 +228,7 @@ fn train_face_head(
         batch: a.batch,
         lr: a.lr,
         seed: a.seed,
+        mirror: a.face_mirror,
         ..Default::default()
     };
     let pb = bar(train_set.len().div_ceil(a.batch) * a.epochs, "face");

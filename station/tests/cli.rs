@@ -95,6 +95,14 @@ fn train_base_refuses_bad_face_head_flags_before_rendering() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--init"), "{err}");
+    // Mirroring is an augmentation of face-head training only.
+    let out = station()
+        .args(["train-base", "--face-mirror"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--face-only"), "{err}");
     // A zero width is refused at once (not after minutes of rendering).
     let t = std::time::Instant::now();
     let out = station()

@@ -29,6 +29,10 @@ pub struct FaceTrainConfig {
     /// front), so this was tried against the head learning the training parts' colours; on
     /// held-out parts it did not help (docs/perception.md), so it is off by default.
     pub colour_shuffle: bool,
+    /// Per-sample random mirroring of the frame, left–right and/or top–bottom (both is a half
+    /// turn, exact for an overhead camera). Which face is up does not change under a mirror,
+    /// so each training part is seen in four arrangements instead of one.
+    pub mirror: bool,
 }
 
 impl Default for FaceTrainConfig {
@@ -39,6 +43,7 @@ impl Default for FaceTrainConfig {
             lr: 2e-3,
             seed: 11,
             colour_shuffle: false,
+            mirror: false,
         }
     }
 }
@@ -61,10 +66,12 @@ fn label(s: &Sample) -> u32 {
     }
 }
 
-/// A batch's input with each sample's colour channels permuted and scaled by a gain in
-/// 0.6–1.4 (in 8-bit space, undoing and redoing the input normalisation); depth untouched.
-fn shuffled_input(
+/// A batch's input with the augmentations `cfg` turns on, drawn per sample: colour channels
+/// permuted and scaled by a gain in 0.6–1.4 (in 8-bit space, undoing and redoing the input
+/// normalisation; depth untouched), and the frame mirrored left–right and/or top–bottom.
+fn augmented_input(
     batch: &[&Sample],
+    cfg: &FaceTrainConfig,
     rng: &mut impl Rng,
     dev: &Device,
 ) -> candle_core::Result<Tensor> {
@@ -72,16 +79,38 @@ fn shuffled_input(
     let mut data = Vec::with_capacity(batch.len() * IN_CH * plane);
     for s in batch {
         let mut perm = [0usize, 1, 2];
-        perm.shuffle(rng);
-        for &c in &perm {
-            let g: f32 = rng.gen_range(0.6..1.4);
-            data.extend(
-                s.input[c * plane..(c + 1) * plane]
-                    .iter()
-                    .map(|&x| (g * (0.25 * x + 0.5) - 0.5) / 0.25),
-            );
+        let mut gain = [1.0f32; 3];
+        if cfg.colour_shuffle {
+            perm.shuffle(rng);
+            for g in &mut gain {
+                *g = rng.gen_range(0.6..1.4);
+            }
         }
-        data.extend_from_slice(&s.input[3 * plane..IN_CH * plane]);
+        let (flip_x, flip_y) = if cfg.mirror {
+            (rng.gen_bool(0.5), rng.gen_bool(0.5))
+        } else {
+            (false, false)
+        };
+        for c in 0..IN_CH {
+            let (src, g) = if c < 3 { (perm[c], gain[c]) } else { (c, 1.0) };
+            let src = &s.input[src * plane..(src + 1) * plane];
+            for y in 0..INPUT_H {
+                let sy = if flip_y { INPUT_H - 1 - y } else { y };
+                let row = &src[sy * INPUT_W..(sy + 1) * INPUT_W];
+                let scale = |x: f32| {
+                    if c < 3 && g != 1.0 {
+                        (g * (0.25 * x + 0.5) - 0.5) / 0.25
+                    } else {
+                        x
+                    }
+                };
+                if flip_x {
+                    data.extend(row.iter().rev().map(|&x| scale(x)));
+                } else {
+                    data.extend(row.iter().map(|&x| scale(x)));
+                }
+            }
+        }
     }
     Tensor::from_vec(data, (batch.len(), IN_CH, INPUT_H, INPUT_W), dev)
 }
@@ -158,8 +187,8 @@ pub fn train_face(
         for chunk in order.chunks(batch) {
             opt.set_learning_rate(cosine_lr(cfg.lr, step, total));
             let b: Vec<&Sample> = chunk.iter().map(|&i| &train_set[i]).collect();
-            let x = if cfg.colour_shuffle {
-                shuffled_input(&b, &mut rng, &dev)?
+            let x = if cfg.colour_shuffle || cfg.mirror {
+                augmented_input(&b, cfg, &mut rng, &dev)?
             } else {
                 input_tensor(&b, &dev)?
             };
@@ -185,4 +214,69 @@ pub fn train_face(
         reports.push(report);
     }
     Ok(reports)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+    use super::*;
+
+    fn sample() -> Sample {
+        // Every value distinct, so any rearrangement shows.
+        let n = IN_CH * INPUT_H * INPUT_W;
+        Sample {
+            input: (0..n).map(|i| i as f32 * 1e-3).collect(),
+            class: Face::Back,
+            anchor_px: [0.0, 0.0],
+            cell: (0, 0),
+            offset: (0.0, 0.0),
+            part: 0,
+        }
+    }
+
+    /// The input mirrored left–right and/or top–bottom.
+    fn flipped(s: &Sample, fx: bool, fy: bool) -> Vec<f32> {
+        let mut out = Vec::with_capacity(s.input.len());
+        for c in 0..IN_CH {
+            for y in 0..INPUT_H {
+                for x in 0..INPUT_W {
+                    let sx = if fx { INPUT_W - 1 - x } else { x };
+                    let sy = if fy { INPUT_H - 1 - y } else { y };
+                    out.push(s.input[(c * INPUT_H + sy) * INPUT_W + sx]);
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn mirroring_draws_each_of_the_four_arrangements_and_nothing_else() {
+        let s = sample();
+        let cfg = FaceTrainConfig {
+            mirror: true,
+            ..Default::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let batch = vec![&s; 32];
+        let x = augmented_input(&batch, &cfg, &mut rng, &Device::Cpu).unwrap();
+        let rows = x.flatten_from(1).unwrap().to_vec2::<f32>().unwrap();
+        let arrangements: Vec<Vec<f32>> =
+            [(false, false), (true, false), (false, true), (true, true)]
+                .iter()
+                .map(|&(fx, fy)| flipped(&s, fx, fy))
+                .collect();
+        let mut seen = [0usize; 4];
+        for r in &rows {
+            let k = arrangements
+                .iter()
+                .position(|a| a == r)
+                .expect("a sample that is no mirror of the input");
+            seen[k] += 1;
+        }
+        assert!(seen.iter().all(|&n| n > 0), "{seen:?}");
+        // Off, the input passes unchanged.
+        let plain = FaceTrainConfig::default();
+        let x = augmented_input(&batch[..1], &plain, &mut rng, &Device::Cpu).unwrap();
+        assert_eq!(x.flatten_all().unwrap().to_vec1::<f32>().unwrap(), s.input);
+    }
 }
