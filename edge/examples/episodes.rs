@@ -6,7 +6,9 @@
 //! (defaults: 20 episodes, seed 1, async, held_out, any face; FACE = front|back forces the face
 //! up at the start). Prints one line per episode and a summary; with `EPISODE_EVENTS=1` also
 //! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
-//! (an emulated slower accelerator, `perception.virtual_latency_ms`).
+//! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
+//! Back anchors from the model's pixel (`perception.rim_anchor`); `MODEL=path.onnx` runs another
+//! model than the shipped one.
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -42,12 +44,19 @@ fn main() -> anyhow::Result<()> {
         let ms: f64 = ms.to_string_lossy().parse()?;
         cfg.perception.virtual_latency_ms = Some(ms);
     }
+    if let Some(rim) = std::env::var_os("RIM_ANCHOR") {
+        cfg.perception.rim_anchor =
+            serde_json::from_value(serde_json::Value::String(rim.to_string_lossy().into()))
+                .map_err(|e| anyhow::anyhow!("RIM_ANCHOR must be model, outline or snap: {e}"))?;
+    }
+    if let Some(model) = std::env::var_os("MODEL") {
+        cfg.perception.model = model.into();
+    }
     let model = AnchorModel::load(&cfg.perception.model, SessionSettings::default())?;
-    let mut stage = PerceptionStage::new(Perception::new(
-        model,
-        cell_camera(),
-        cfg.perception.min_confidence,
-    ));
+    let mut stage = PerceptionStage::new(
+        Perception::new(model, cell_camera(), cfg.perception.min_confidence)
+            .with_rim_anchor(cfg.perception.rim_anchor),
+    );
     let renderer = Arc::new(cell_renderer());
     let parts: Vec<_> = did127(DID127_SEED)?
         .into_iter()

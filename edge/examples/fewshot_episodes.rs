@@ -78,11 +78,10 @@ fn main() -> anyhow::Result<()> {
         }
         for (name, onnx, tune_s) in &models {
             let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
-            let mut stage = PerceptionStage::new(Perception::new(
-                model,
-                camera,
-                cfg.perception.min_confidence,
-            ));
+            let mut stage = PerceptionStage::new(
+                Perception::new(model, camera, cfg.perception.min_confidence)
+                    .with_rim_anchor(cfg.perception.rim_anchor),
+            );
             // The same episodes for every model of this part.
             let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + pi as u64);
             let (mut ok, mut ok_s) = (0usize, 0.0);

@@ -3,7 +3,7 @@
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
 //! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE]
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM]
 //! ```
 //!
 //! SPLIT is `held-out` (default: the measurement) or `train` (training parts at unseen poses and
@@ -37,6 +37,17 @@ fn q(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
+/// "over N frames: p50 a ms, p99 b ms, max c ms" of timings `v` (ms).
+fn timing(v: &mut [f64]) -> String {
+    format!(
+        "over {} frames: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        v.len(),
+        q(v, 0.5),
+        q(v, 0.99),
+        q(v, 1.0)
+    )
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let model_path = args
@@ -51,19 +62,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         other => return Err(format!("SPLIT must be held-out or train, not {other:?}").into()),
     };
     let min_confidence: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(0.15);
+    let rim: agile_shared::config::RimAnchor = match args.get(6) {
+        Some(r) => serde_json::from_value(serde_json::Value::String(r.clone()))
+            .map_err(|e| format!("RIM must be model, outline or snap: {e}"))?,
+        None => Default::default(),
+    };
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
-    let mut perception = Perception::new(model, cell_camera(), min_confidence);
+    let mut perception = Perception::new(model, cell_camera(), min_confidence).with_rim_anchor(rim);
     let catalog = did127(DID127_SEED)?;
     let renderer = cell_renderer();
     let cam = cell_camera();
     let mut all_t = Vec::new();
+    // The whole stage: preprocessing, inference, decoding and the depth geometry.
+    let mut all_stage = Vec::new();
     // Front/Back errors per family, to see where the model is weak.
     let mut by_family: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
     let mut rejections: std::collections::BTreeMap<&'static str, usize> = Default::default();
     let mut confidences = Vec::new();
-    println!("model {model_path}; {split:?} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}");
+    println!("model {model_path}; {split:?} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {
@@ -78,6 +96,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // Back frames: distance to the nearest of all farthest rim vertices (the tie-break among
         // near-equal ones is a labelling convention, not physics).
         let mut errs_any = Vec::new();
+        // The segmented centroid on the table against the true one (mm): what the agent's
+        // "placed" check reads, against what the judge reads.
+        let mut centroid_mm = Vec::new();
+        // Right-class frames more than 8 px off (the p95 goal), by face, and by family.
+        let (mut far_front, mut far_back, mut far_back_other_end) = (0usize, 0usize, 0usize);
+        let mut far_by_family: std::collections::BTreeMap<String, usize> = Default::default();
         let mut n = 0;
         while n < frames {
             let part = parts[rng.gen_range(0..parts.len())];
@@ -89,15 +113,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
             n += 1;
+            let t0 = std::time::Instant::now();
             let out = perception.perceive(&f.color.data, &f.depth.data)?;
+            all_stage.push(t0.elapsed().as_secs_f64() * 1000.0);
             all_t.push(out.t_inf_us as f64 / 1000.0);
             if out.raw.class == f.truth.face {
                 confidences.push(out.raw.confidence);
             }
+            if let Some(o) = &out.observation {
+                centroid_mm.push(1000.0 * (o.centroid.x - pose.x_m).hypot(o.centroid.y - pose.y_m));
+            }
             if let Some(r) = out.rejected {
                 *rejections.entry(r).or_default() += 1;
             }
-            let entry = by_family.entry(fam).or_default();
+            let entry = by_family.entry(fam.clone()).or_default();
             entry.1 += 1;
             match out.detection {
                 None => misses += 1,
@@ -120,6 +149,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         e
                     };
                     errs_any.push(any);
+                    if e > 8.0 {
+                        *far_by_family.entry(fam.clone()).or_default() += 1;
+                        match f.truth.face {
+                            agile_shared::Face::Front => far_front += 1,
+                            agile_shared::Face::Back => {
+                                far_back += 1;
+                                far_back_other_end += usize::from(any <= 8.0);
+                            }
+                        }
+                    }
                 }
                 Some(_) => {
                     wrong += 1;
@@ -135,6 +174,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             q(&mut errs_any, 0.5),
             q(&mut errs_any, 0.95),
             100.0 * misses as f64 / frames as f64
+        );
+        println!(
+            "  {name}: segmented centroid vs true, over {} frames: median {:.2} mm, p95 {:.2} mm, max {:.2} mm",
+            centroid_mm.len(),
+            q(&mut centroid_mm, 0.5),
+            q(&mut centroid_mm, 0.95),
+            q(&mut centroid_mm, 1.0)
+        );
+        println!(
+            "  {name}: right-class frames > 8 px off: {far_front} front, {far_back} back ({far_back_other_end} of them within 8 px of another farthest rim vertex); by family {far_by_family:?}"
         );
     }
     // Empty tables: anything reported is a false anchor.
@@ -175,11 +224,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rejections
     );
     println!(
-        "T_inf (ONNX Runtime CPU, 1 intra-op thread) over {} frames: p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
-        all_t.len(),
-        q(&mut all_t, 0.5),
-        q(&mut all_t, 0.99),
-        q(&mut all_t, 1.0)
+        "T_inf (ONNX Runtime CPU, 1 intra-op thread) {}",
+        timing(&mut all_t)
+    );
+    println!(
+        "whole perception stage (preprocess, T_inf, decode, depth geometry) {}",
+        timing(&mut all_stage)
     );
     println!(
         "RSS: {:.1} MiB before the model, {:.1} MiB with it loaded, {:.1} MiB after the run",

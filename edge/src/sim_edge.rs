@@ -101,11 +101,10 @@ pub fn start(cfg: &EdgeConfig) -> Result<SimEdge, StartError> {
     })?;
     let version = model_version(model_path);
     let camera = cell_camera();
-    let stage = PerceptionStage::new(Perception::new(
-        model,
-        camera,
-        cfg.perception.min_confidence,
-    ));
+    let stage = PerceptionStage::new(
+        Perception::new(model, camera, cfg.perception.min_confidence)
+            .with_rim_anchor(cfg.perception.rim_anchor),
+    );
     let parts = catalog_parts()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.backend.sim_seed);
     let first = parts[rng.gen_range(0..parts.len())].clone();

@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_edge::perception::geometry::measure;
+use agile_edge::perception::geometry::{measure, RimAnchor};
 use agile_shared::Face;
 use agile_sim::pose::PartPose;
 use agile_sim::render::Look;
@@ -10,12 +10,14 @@ use agile_sim::scene::{cell_camera, cell_renderer};
 use agile_sim::workpiece::Workpiece;
 use rand::SeedableRng;
 
-fn part() -> Workpiece {
+/// A 6 mm prism of `outline` (mm) in one colour.
+fn prism(name: &str, family: &str, outline: &str) -> Workpiece {
     Workpiece::from_toml(
-        r#"
-name = "plate"
-family = "battery"
-outline_mm = [[-35, -12], [35, -12], [35, 12], [-35, 12]]
+        &format!(
+            r#"
+name = "{name}"
+family = "{family}"
+outline_mm = {outline}
 thickness_mm = 6.0
 mass_kg = 0.05
 friction_table = 0.5
@@ -24,10 +26,19 @@ friction_finger = 0.8
 front_rgb = [60, 90, 160]
 back_rgb = [60, 90, 160]
 side_rgb = [50, 70, 120]
-"#,
-        "plate",
+"#
+        ),
+        name,
     )
     .unwrap()
+}
+
+fn part() -> Workpiece {
+    prism(
+        "plate",
+        "battery",
+        "[[-35, -12], [35, -12], [35, 12], [-35, 12]]",
+    )
 }
 
 fn angle_mod_pi(a: f64, b: f64) -> f64 {
@@ -61,7 +72,7 @@ fn geometry_recovers_world_point_yaw_tangent_and_normal() {
             &f.depth.data,
             &cell_camera(),
             t.anchor_px,
-            face == Face::Back,
+            (face == Face::Back).then_some(RimAnchor::Model),
         )
         .unwrap();
         let w = g.world_point.unwrap();
@@ -110,5 +121,111 @@ fn no_part_near_the_anchor_gives_none() {
         &Look::default(),
         &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
     );
-    assert!(measure(&f.depth.data, &cell_camera(), [20.0, 20.0], false).is_none());
+    assert!(measure(&f.depth.data, &cell_camera(), [20.0, 20.0], None).is_none());
+}
+
+fn kite() -> Workpiece {
+    // One tip (the long one) is farthest from the centroid by far: the rim anchor has no tie.
+    prism(
+        "kite",
+        "irregular",
+        "[[-25, -15], [50, 0], [-25, 15], [-32, 0]]",
+    )
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// A back-up frame of `p` at `pose`, with sensor noise.
+fn back_frame(p: &Workpiece, yaw: f64) -> agile_sim::render::Frame {
+    let pose = PartPose {
+        x_m: 0.47,
+        y_m: 0.04,
+        yaw_rad: yaw,
+        face: Face::Back,
+    };
+    let look = Look {
+        depth_noise: true,
+        ..Look::default()
+    };
+    cell_renderer().render(
+        p,
+        &pose,
+        &look,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
+    )
+}
+
+#[test]
+fn the_outline_puts_a_rim_anchor_the_model_placed_loosely_on_the_farthest_tip() {
+    let f = back_frame(&kite(), 0.7);
+    let t = &f.truth;
+    // The model's pixel 20 px short of the tip, toward the centroid.
+    let (r, c) = (t.rim_px, t.centroid_px);
+    let l = dist(r, c);
+    let loose = [
+        r[0] + (c[0] - r[0]) * 20.0 / l,
+        r[1] + (c[1] - r[1]) * 20.0 / l,
+    ];
+    let model = measure(&f.depth.data, &cell_camera(), loose, Some(RimAnchor::Model)).unwrap();
+    assert_eq!(model.anchor_px, loose, "the model's pixel is kept");
+    for rim in [RimAnchor::Outline, RimAnchor::Snap] {
+        let g = measure(&f.depth.data, &cell_camera(), loose, Some(rim)).unwrap();
+        // The 5×5 smoothing of the depth mask rounds a sharp tip by a few pixels.
+        assert!(
+            dist(g.anchor_px, r) < 5.0,
+            "{rim:?}: {:?} vs the tip at {r:?}",
+            g.anchor_px
+        );
+        // The world point and tangent are measured at the corrected pixel.
+        let w = g.world_point.unwrap();
+        assert!((w - t.rim_world).norm() < 0.006, "{w} vs {}", t.rim_world);
+    }
+}
+
+#[test]
+fn tied_corners_go_to_the_one_nearest_the_robot_unless_snapping_to_the_models_choice() {
+    // A rectangle: four corners at the same distance from the centroid. The protocol's rim
+    // anchor is the corner nearest the robot base.
+    let p = part();
+    let f = back_frame(&p, 0.3);
+    let t = &f.truth;
+    let cam = cell_camera();
+    let pose = PartPose {
+        x_m: 0.47,
+        y_m: 0.04,
+        yaw_rad: 0.3,
+        face: Face::Back,
+    };
+    let corners: Vec<[f64; 2]> = p
+        .def
+        .outline_mm
+        .iter()
+        .map(|v| {
+            let q = cam
+                .project_world(&pose.top_point_world(*v, p.thickness_m()))
+                .unwrap();
+            [q.x, q.y]
+        })
+        .collect();
+    // The model pointed at the corner opposite the labelled one.
+    let other = *corners
+        .iter()
+        .max_by(|a, b| dist(**a, t.rim_px).total_cmp(&dist(**b, t.rim_px)))
+        .unwrap();
+    assert!(dist(other, t.rim_px) > 40.0);
+    let outline = measure(&f.depth.data, &cam, other, Some(RimAnchor::Outline)).unwrap();
+    assert!(
+        dist(outline.anchor_px, t.rim_px) < 5.0,
+        "{:?} vs the labelled corner {:?}",
+        outline.anchor_px,
+        t.rim_px
+    );
+    let snap = measure(&f.depth.data, &cam, other, Some(RimAnchor::Snap)).unwrap();
+    assert!(
+        dist(snap.anchor_px, other) < 5.0,
+        "{:?} vs the model's corner {other:?}",
+        snap.anchor_px
+    );
 }

@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_shared::config::{ConfigError, EdgeConfig, StationConfig};
+use agile_shared::config::{ConfigError, EdgeConfig, RimAnchor, StationConfig};
 use std::path::{Path, PathBuf};
 
 fn repo(p: &str) -> PathBuf {
@@ -16,6 +16,8 @@ fn shipped_configs_load() {
     assert_eq!(e.perception.rate_hz, 10.0);
     assert_eq!(e.perception.sync_eps_ms, 10.0);
     assert!(!e.zenoh.multicast_scouting);
+    assert_eq!(e.perception.rim_anchor, RimAnchor::Outline);
+    assert_eq!(e.task.place_tolerance_m, 0.008);
     let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
     assert_eq!(s.recorder.flush_ms, 1000);
 }
@@ -44,6 +46,18 @@ fn unknown_keys_are_errors_naming_the_key() {
     assert!(msg.contains("rat_hz"), "{msg}");
     let msg = edge_err("[contrl]\n");
     assert!(msg.contains("contrl"), "{msg}");
+}
+
+#[test]
+fn the_rim_anchor_source_is_one_of_three_names() {
+    let e = EdgeConfig::parse(
+        "[perception]\nrim_anchor = \"model\"\n",
+        Path::new("m.toml"),
+    )
+    .unwrap();
+    assert_eq!(e.perception.rim_anchor, RimAnchor::Model);
+    let msg = edge_err("[perception]\nrim_anchor = \"corner\"\n");
+    assert!(msg.contains("corner") && msg.contains("outline"), "{msg}");
 }
 
 #[test]

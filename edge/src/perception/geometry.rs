@@ -3,6 +3,7 @@
 //! surface normal. Uses only what a real cell has: the depth frame and the calibrated camera.
 
 use agile_shared::camera::MountedCamera;
+pub use agile_shared::config::RimAnchor;
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
 /// Heights above the table (m) at or above this count as part, after a 5×5 mean (which brings
@@ -10,6 +11,11 @@ use nalgebra::{Matrix3, Point2, Point3, Vector3};
 pub const MIN_HEIGHT_M: f64 = 0.0008;
 /// Radius (px) around the anchor searched for the part.
 const SEED_RADIUS_PX: i64 = 16;
+/// Rim points within this fraction of the farthest one's distance from the centroid tie (the
+/// anchor protocol's tie, sim/src/workpiece.rs `rim_candidates`).
+const RIM_TIE: f64 = 0.98;
+/// Tied rim points closer together than this are one corner (m).
+const RIM_CORNER_M: f64 = 0.010;
 
 /// The part as seen in depth.
 #[derive(Debug, Clone)]
@@ -28,6 +34,9 @@ pub struct PartGeometry {
     pub normal: Vector3<f64>,
     /// World `[x, y]` of the mask's surface points.
     pub footprint_xy: Vec<[f64; 2]>,
+    /// The anchor pixel the other fields were measured at: the model's, or for a rim anchor
+    /// the rim point the depth outline puts there ([`RimAnchor`]).
+    pub anchor_px: [f64; 2],
 }
 
 impl PartGeometry {
@@ -86,7 +95,7 @@ pub fn measure(
     depth: &[u16],
     cam: &MountedCamera,
     anchor_px: [f64; 2],
-    rim: bool,
+    rim: Option<RimAnchor>,
 ) -> Option<PartGeometry> {
     let intr = &cam.intrinsics;
     let (w, h) = (intr.width as usize, intr.height as usize);
@@ -111,6 +120,35 @@ pub fn measure(
         return None;
     }
     let yaw_rad = principal_yaw(pts.iter().map(|p| [p.x, p.y]));
+    let centroid =
+        Point3::from(pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64);
+    let is_edge = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        x == 0
+            || y == 0
+            || x + 1 == w
+            || y + 1 == h
+            || !in_mask[i - 1]
+            || !in_mask[i + 1]
+            || !in_mask[i - w]
+            || !in_mask[i + w]
+    };
+    let anchor_px = match rim {
+        Some(r @ (RimAnchor::Outline | RimAnchor::Snap)) => {
+            let top_m = part_h.max(MIN_HEIGHT_M);
+            let near = (r == RimAnchor::Snap).then_some(anchor_px);
+            outline_rim(
+                mask.iter().copied().filter(|&i| is_edge(i)),
+                w,
+                cam,
+                &centroid,
+                top_m,
+                near,
+            )
+            .unwrap_or(anchor_px)
+        }
+        _ => anchor_px,
+    };
     // Depth at the anchor: median over mask pixels within 6 px (the anchor itself may sit on an
     // edge, where depth belongs to the table).
     let near: Vec<f64> = mask
@@ -123,21 +161,13 @@ pub fn measure(
         .collect();
     let world_point =
         median(near).map(|z| cam.deproject_world(&Point2::new(anchor_px[0], anchor_px[1]), z));
-    let tangent = if rim {
+    let tangent = if rim.is_some() {
         let boundary: Vec<[f64; 2]> = mask
             .iter()
             .filter(|&&i| {
                 let (x, y) = (i % w, i / w);
-                let edge = x == 0
-                    || y == 0
-                    || x + 1 == w
-                    || y + 1 == h
-                    || !in_mask[i - 1]
-                    || !in_mask[i + 1]
-                    || !in_mask[i - w]
-                    || !in_mask[i + w];
                 let d = ((x as f64 + 0.5) - anchor_px[0]).hypot((y as f64 + 0.5) - anchor_px[1]);
-                edge && d <= 12.0
+                is_edge(i) && d <= 12.0
             })
             .filter_map(|&i| world(i).map(|p| [p.x, p.y]))
             .collect();
@@ -148,8 +178,6 @@ pub fn measure(
     } else {
         None
     };
-    let centroid =
-        Point3::from(pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64);
     Some(PartGeometry {
         mask,
         world_point,
@@ -158,7 +186,62 @@ pub fn measure(
         tangent,
         normal: plane_normal(&pts),
         footprint_xy: pts.iter().map(|p| [p.x, p.y]).collect(),
+        anchor_px,
     })
+}
+
+/// The rim anchor by the protocol's rule, on the outline of a mask: of the `edge` pixels (seen
+/// on the part's top surface, `top_m` above the table), those within [`RIM_TIE`] of the
+/// farthest one's distance from `centroid`, or within one pixel's footprint of it, are grouped
+/// into corners ([`RIM_CORNER_M`] apart), each represented by its farthest pixel. The corner
+/// nearest the robot base (the world origin) wins, or with `near_px` the corner nearest that
+/// pixel. `None` without edge pixels.
+fn outline_rim(
+    edge: impl Iterator<Item = usize>,
+    w: usize,
+    cam: &MountedCamera,
+    centroid: &Point3<f64>,
+    top_m: f64,
+    near_px: Option<[f64; 2]>,
+) -> Option<[f64; 2]> {
+    // Each edge pixel's ray met with the top surface's plane: the mask's outline on the part.
+    let mut pts: Vec<([f64; 2], [f64; 2], f64)> = edge
+        .filter_map(|i| {
+            let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+            let (o, d) = cam.world_ray(&Point2::new(px[0], px[1]));
+            (d.z.abs() > 1e-9).then(|| {
+                let s = (top_m - o.z) / d.z;
+                let xy = [o.x + s * d.x, o.y + s * d.y];
+                (px, xy, (xy[0] - centroid.x).hypot(xy[1] - centroid.y))
+            })
+        })
+        .collect();
+    let far = pts.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
+    // The outline is a pixel outline: a corner's distance is known to about one pixel's
+    // footprint on the part, so corners within that of the farthest tie as well (the tie the
+    // protocol labels by is between exact vertices). Calibrated on training parts only: one
+    // pixel (~1.1 mm here) put 39 right-class frames beyond 8 px against 63 with no slack and
+    // 44 with 2 mm (docs/perception.md).
+    let pixel_m = (cam.world_from_camera.translation.vector.z - top_m).abs() / cam.intrinsics.fx;
+    pts.retain(|p| p.2 >= (RIM_TIE * far).min(far - pixel_m));
+    pts.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let mut corners: Vec<([f64; 2], [f64; 2])> = Vec::new();
+    for (px, xy, _) in pts {
+        if corners
+            .iter()
+            .all(|(_, c)| (c[0] - xy[0]).hypot(c[1] - xy[1]) > RIM_CORNER_M)
+        {
+            corners.push((px, xy));
+        }
+    }
+    let key = |c: &([f64; 2], [f64; 2])| match near_px {
+        Some(n) => (c.0[0] - n[0]).hypot(c.0[1] - n[1]),
+        None => c.1[0].hypot(c.1[1]),
+    };
+    corners
+        .into_iter()
+        .min_by(|a, b| key(a).total_cmp(&key(b)))
+        .map(|(px, _)| px)
 }
 
 /// Pixels connected to the one nearest `(au, av)` whose height is at least `min_h`.

@@ -49,6 +49,7 @@ pub struct Perception {
     model: AnchorModel,
     camera: MountedCamera,
     min_confidence: f64,
+    rim_anchor: geometry::RimAnchor,
 }
 
 impl Perception {
@@ -58,7 +59,19 @@ impl Perception {
             model,
             camera,
             min_confidence,
+            rim_anchor: geometry::RimAnchor::default(),
         }
+    }
+
+    /// The same stage taking Back anchors from `rim` (the default is the depth outline's).
+    pub fn with_rim_anchor(mut self, rim: geometry::RimAnchor) -> Self {
+        self.rim_anchor = rim;
+        self
+    }
+
+    /// The camera calibration frames are read with.
+    pub fn camera(&self) -> &MountedCamera {
+        &self.camera
     }
 
     /// Replaces the model (a hot swap happens between frames).
@@ -91,9 +104,8 @@ impl Perception {
             out.rejected = Some("confidence below threshold");
             return Ok(out);
         }
-        let Some(g) =
-            geometry::measure(depth, &self.camera, raw.anchor_px, raw.class == Face::Back)
-        else {
+        let rim = (raw.class == Face::Back).then_some(self.rim_anchor);
+        let Some(g) = geometry::measure(depth, &self.camera, raw.anchor_px, rim) else {
             out.rejected = Some("no part above the table near the anchor");
             return Ok(out);
         };
@@ -119,7 +131,7 @@ impl Perception {
         }
         out.detection = Some(AnchorDetection {
             class: raw.class,
-            anchor_px: raw.anchor_px,
+            anchor_px: g.anchor_px,
             confidence: raw.confidence,
             world_point_m: g.world_point.map(|p| [p.x, p.y, p.z]),
             tangent: g.tangent.map(|t| [t.x, t.y, t.z]),

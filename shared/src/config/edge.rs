@@ -105,6 +105,20 @@ pub enum ExecutionProvider {
     Tensorrt,
 }
 
+/// Where a Back (rim) anchor is taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RimAnchor {
+    /// The model's pixel as decoded.
+    Model,
+    /// The outline's corner farthest from the centroid (ties nearest the robot, as the
+    /// protocol labels it), measured on the depth mask the model's anchor seeds (edge/src/perception/geometry.rs).
+    #[default]
+    Outline,
+    /// Of the outline's tied farthest corners, the one nearest the model's pixel.
+    Snap,
+}
+
 /// `[perception]`: the anchor model stream.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -124,6 +138,9 @@ pub struct PerceptionConfig {
     /// In virtual time, deliver each inference this long after its capture (ms) instead of
     /// after the measured T_inf: how a slower accelerator is emulated in the benchmark.
     pub virtual_latency_ms: Option<f64>,
+    /// Where a Back anchor is taken from: the model's pixel, or the depth outline's farthest
+    /// corner that the model's anchor points at (docs/perception.md measures both).
+    pub rim_anchor: RimAnchor,
 }
 
 impl Default for PerceptionConfig {
@@ -136,6 +153,7 @@ impl Default for PerceptionConfig {
             threads: 1,
             execution_provider: ExecutionProvider::Cpu,
             virtual_latency_ms: None,
+            rim_anchor: RimAnchor::Outline,
         }
     }
 }
