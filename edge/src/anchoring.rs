@@ -71,6 +71,22 @@ impl PivotPlan {
             ..*self
         }
     }
+
+    /// Where the visible centroid and the rim will lie once the flip has turned the part over
+    /// the pivot: half a turn about the table line through the pivot along the tangent mirrors
+    /// every point of the part across that line (and the rim, farthest from it, marks the far
+    /// end of the landed footprint). The heights stay those of the top surface.
+    pub fn landing(&self) -> [Point3<f64>; 2] {
+        let across = |p: &Point3<f64>| {
+            let s = (self.pivot - p).dot(&self.inward);
+            Point3::new(
+                p.x + 2.0 * s * self.inward.x,
+                p.y + 2.0 * s * self.inward.y,
+                p.z,
+            )
+        };
+        [across(&self.centroid), across(&self.rim)]
+    }
 }
 
 /// The primitive Φ chose.

@@ -158,6 +158,17 @@ impl MountedCamera {
             .project(&self.world_from_camera.inverse_transform_point(p_world))
     }
 
+    /// Whether a world point projects inside the image at least `margin_px` from its border.
+    pub fn sees(&self, p_world: &Point3<f64>, margin_px: f64) -> bool {
+        let i = &self.intrinsics;
+        self.project_world(p_world).is_some_and(|px| {
+            px.x >= margin_px
+                && px.y >= margin_px
+                && px.x <= f64::from(i.width) - margin_px
+                && px.y <= f64::from(i.height) - margin_px
+        })
+    }
+
     /// Pixel and optical-axis depth to a world point.
     pub fn deproject_world(&self, px: &Point2<f64>, z_m: f64) -> Point3<f64> {
         self.world_from_camera

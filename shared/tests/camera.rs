@@ -56,3 +56,18 @@ fn invalid_intrinsics_name_the_field() {
         "camera.fx must be finite and > 0 (got 0)"
     );
 }
+
+#[test]
+fn a_camera_sees_a_table_point_only_inside_its_image_less_the_margin() {
+    // 0.85 m above the table: the image's half-width, 320 px, spans 320·0.85/615 = 0.4423 m.
+    let cam = MountedCamera::overhead(PinholeCamera::default(), Vector3::new(0.45, 0.0, 0.85));
+    let edge_x = 0.45 + 320.0 * 0.85 / 615.0;
+    assert!(cam.sees(&Point3::new(0.45, 0.0, 0.0), 12.0));
+    assert!(cam.sees(&Point3::new(edge_x - 0.001, 0.0, 0.0), 0.0));
+    assert!(!cam.sees(&Point3::new(edge_x + 0.001, 0.0, 0.0), 0.0));
+    // 12 px of margin is 12·0.85/615 = 16.6 mm on the table.
+    assert!(!cam.sees(&Point3::new(edge_x - 0.015, 0.0, 0.0), 12.0));
+    assert!(cam.sees(&Point3::new(edge_x - 0.018, 0.0, 0.0), 12.0));
+    // Behind the camera is never seen.
+    assert!(!cam.sees(&Point3::new(0.45, 0.0, 1.0), 0.0));
+}

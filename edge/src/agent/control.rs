@@ -68,6 +68,7 @@ pub struct Controller {
     newest_capture_ns: Option<u64>,
     stopped: bool,
     homing: Option<Homing>,
+    view: Option<agile_shared::camera::MountedCamera>,
 }
 
 impl Controller {
@@ -94,7 +95,14 @@ impl Controller {
             newest_capture_ns: None,
             stopped: false,
             homing: None,
+            view: None,
         }
+    }
+
+    /// Tells the tasks started from now on the camera's calibration, so that a flip which would
+    /// land the part out of its view moves the part first ([`Task::with_view`]).
+    pub fn set_view(&mut self, camera: agile_shared::camera::MountedCamera) {
+        self.view = Some(camera);
     }
 
     /// The control period (s).
@@ -104,7 +112,11 @@ impl Controller {
 
     /// Starts a task (replacing any finished one); frames captured from `now_ns` on count.
     pub fn start_task(&mut self, now_ns: u64) {
-        self.task = Some(Task::new(&self.cfg.primitives, &self.cfg.task, now_ns));
+        let task = Task::new(&self.cfg.primitives, &self.cfg.task, now_ns);
+        self.task = Some(match self.view {
+            Some(cam) => task.with_view(cam),
+            None => task,
+        });
         self.stopped = false;
     }
 

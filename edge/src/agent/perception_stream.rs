@@ -41,6 +41,11 @@ impl PerceptionStage {
         Self { perception, seq: 0 }
     }
 
+    /// The pipeline.
+    pub fn perception(&self) -> &Perception {
+        &self.perception
+    }
+
     /// The pipeline (for hot swaps).
     pub fn perception_mut(&mut self) -> &mut Perception {
         &mut self.perception

@@ -342,7 +342,8 @@ impl Agent {
         } else {
             (Some(perception), None)
         };
-        let ctrl = Controller::new(cfg, UR5E, q0, shared.ch.clone());
+        let mut ctrl = Controller::new(cfg, UR5E, q0, shared.ch.clone());
+        ctrl.set_view(camera);
         let (rate_hz, prio, cpu) = (
             cfg.control.rate_hz,
             cfg.control.realtime_priority,

@@ -7,12 +7,14 @@
 //! configured age.
 
 use super::perception_stream::Observation;
+use crate::anchoring::PivotPlan;
 use crate::anchoring::{anchor, AnchorObservation, Primitive};
 use crate::primitives::{
-    check_reach, ArmModel, Command, GripperReading, PickPlace, PivotFlip, PrimitiveFault, Runner,
-    Status, Tick, Unreachable,
+    check_reach, check_reach_from, ArmModel, Command, GripperReading, PickPlace, PivotFlip,
+    PrimitiveFault, Runner, Status, Tick, Unreachable,
 };
 use crate::servo::Fault;
+use agile_shared::camera::MountedCamera;
 use agile_shared::config::{PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
 use nalgebra::{Isometry3, Vector3};
@@ -28,6 +30,9 @@ const LOOK_PATIENCE_S: f64 = 3.0;
 const RELOCATE_STEP_M: f64 = 0.03;
 /// ...up to this far (m).
 const RELOCATE_MAX_M: f64 = 0.15;
+/// A flip must leave the part this far inside the image (px): the next look segments the whole
+/// part, and a footprint cut by the border gives a wrong centroid and rim.
+const VIEW_MARGIN_PX: f64 = 12.0;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,13 +100,20 @@ pub enum TaskEvent {
     },
     /// Fresh perception again.
     WatchdogResume,
-    /// The pivot flip cannot be reached where the part lies: Primitive I first moves the part
-    /// (still back up, not turned) along the line to the base, to where it can.
+    /// The pivot flip cannot be run where the part lies (out of the arm's reach, or it would
+    /// land the part out of the camera's view): Primitive I first moves the part (still back
+    /// up, not turned) to where it can — along the line to the base, or toward the goal.
     Relocating {
         /// Why the flip cannot run where the part is.
         flip: Unreachable,
-        /// How far the part is moved (m): positive toward the base, negative away from it.
-        shift_m: f64,
+        /// How the part is moved on the table (m, base frame x and y).
+        shift_m: [f64; 2],
+    },
+    /// The approach re-targeted the primitive to where what is left of it cannot be run; it is
+    /// given up before the grasp, with nothing in the fingers, and the part is looked at again.
+    Replanning {
+        /// Why what is left cannot run.
+        rest: Unreachable,
     },
     /// Front up on the goal.
     Succeeded,
@@ -176,6 +188,13 @@ impl Active {
             Active::Pivot(r) => r.committed(),
         }
     }
+    /// Whether what is left of the primitive, as its approach re-targeted it, can be run.
+    fn check_rest(&self, arm: &dyn ArmModel) -> Result<(), Unreachable> {
+        match self {
+            Active::Pick(r, _) => check_reach_from(r.phases(), 1, &r.commanded(), arm).map(|_| ()),
+            Active::Pivot(r) => check_reach_from(r.phases(), 1, &r.commanded(), arm).map(|_| ()),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -200,6 +219,7 @@ pub struct Task {
     expected: Option<Face>,
     after_flip: bool,
     outcome: Option<Result<(), TaskFault>>,
+    view: Option<MountedCamera>,
 }
 
 impl Task {
@@ -218,7 +238,26 @@ impl Task {
             expected: None,
             after_flip: false,
             outcome: None,
+            view: None,
         }
+    }
+
+    /// The same task knowing the camera's calibration: a flip that would land the part where
+    /// the camera cannot see all of it is not run there (the next look would lose the part);
+    /// the part is moved first. Without it, only the arm's reach is checked.
+    pub fn with_view(mut self, camera: MountedCamera) -> Self {
+        self.view = Some(camera);
+        self
+    }
+
+    /// Whether the camera (when known) sees the part of `plan` whole, before and after the flip.
+    fn in_view(&self, plan: &PivotPlan) -> bool {
+        self.view.as_ref().is_none_or(|cam| {
+            let [landed_centroid, landed_rim] = plan.landing();
+            [plan.centroid, plan.rim, landed_centroid, landed_rim]
+                .iter()
+                .all(|p| cam.sees(p, VIEW_MARGIN_PX))
+        })
     }
 
     /// `Some(Ok)` on success, `Some(Err)` on failure, `None` while running.
@@ -308,8 +347,22 @@ impl Task {
                     observation: fresh.and_then(|o| o.anchor.as_ref()),
                     arm,
                 };
+                let was_committed = active.committed();
                 let (cmd, status) = active.step(&tick);
                 let (name, after) = (active.name(), active.phase());
+                if !was_committed && active.committed() && status == Status::Running {
+                    // The approach is over and the plan fixed: what it re-targeted to was not
+                    // checked when the primitive was chosen.
+                    if let Err(rest) = active.check_rest(arm) {
+                        emit(TaskEvent::Replanning { rest });
+                        self.state = State::Looking {
+                            after_ns: now_ns,
+                            since_s: 0.0,
+                            votes: Vec::with_capacity(VOTES),
+                        };
+                        return Some(cmd);
+                    }
+                }
                 if after != before && status == Status::Running {
                     emit(TaskEvent::Phase {
                         primitive: name,
@@ -402,15 +455,31 @@ impl Task {
             // Still back up right after a flip: let go short of vertical, it fell back.
             flip = flip.past_vertical();
         }
-        let Err(refused) = check_reach(&flip, tcp, arm) else {
+        let refused = if self.in_view(&plan) {
+            check_reach(&flip, tcp, arm).map(|_| ())
+        } else {
+            Err(Unreachable {
+                primitive: "pivot_flip",
+                phase: "release",
+                why: "out_of_view",
+            })
+        };
+        let Err(refused) = refused else {
             return Ok(Active::Pivot(Runner::new(flip, *tcp)));
         };
         // Along the line to the base: toward it when the wrist's swing past the pivot leaves
-        // the reach, away from it when the tilted wrist folds in too close.
+        // the reach, away from it when the tilted wrist folds in too close; toward the goal,
+        // which the camera sees, when the flip would land the part out of view.
         let c = Vector3::new(obs.centroid.x, obs.centroid.y, 0.0);
         let toward_base = -c
             .try_normalize(1e-6)
             .ok_or(TaskFault::Unreachable(refused))?;
+        let mut directions = vec![toward_base, -toward_base];
+        if let Some(g) = (Vector3::new(goal[0], goal[1], 0.0) - c).try_normalize(1e-6) {
+            if g.dot(&toward_base).abs() < 0.99 {
+                directions.push(g);
+            }
+        }
         // Primitive I picks the back-up part at its visible centroid, as it would a front-up one.
         let as_front = AnchorObservation {
             class: Face::Front,
@@ -420,11 +489,14 @@ impl Task {
         let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {
             return Err(TaskFault::Unreachable(refused));
         };
-        let relocation = |shift_m: f64| -> Option<Runner<PickPlace>> {
-            let d = toward_base * shift_m;
+        let relocation = |d: Vector3<f64>| -> Option<Runner<PickPlace>> {
+            let moved_plan = plan.shifted(d);
+            if !self.in_view(&moved_plan) {
+                return None;
+            }
             // Most shifts fail at the flip: try it from here first, which needs no move.
             check_reach(
-                &PivotFlip::new(plan.shifted(d), &self.prim, tcp.rotation),
+                &PivotFlip::new(moved_plan, &self.prim, tcp.rotation),
                 tcp,
                 arm,
             )
@@ -432,28 +504,27 @@ impl Task {
             let to = [obs.centroid.x + d.x, obs.centroid.y + d.y];
             let pick = PickPlace::new(pick_plan, &self.prim, to, tcp.rotation);
             let end = check_reach(&pick, tcp, arm).ok()?;
-            let moved = PivotFlip::new(plan.shifted(d), &self.prim, end.rotation);
+            let moved = PivotFlip::new(moved_plan, &self.prim, end.rotation);
             check_reach(&moved, &end, arm).ok()?;
             Some(Runner::new(pick, *tcp))
         };
-        // The smallest shift at which both the move and the flip after it can be reached, one
+        // The smallest shift at which both the move and the flip after it can be run, one
         // step further when that works too: the part is looked at again after the move, and a
         // rim or pivot measured a pixel off must not leave the flip just out of reach.
         let steps = (RELOCATE_MAX_M / RELOCATE_STEP_M).round() as i32;
         for k in 1..=steps {
-            for sign in [1, -1] {
-                let shift_m = f64::from(sign * k) * RELOCATE_STEP_M;
-                let Some(first) = relocation(shift_m) else {
+            for dir in &directions {
+                let shift = |k: i32| dir * (f64::from(k) * RELOCATE_STEP_M);
+                let Some(first) = relocation(shift(k)) else {
                     continue;
                 };
-                let further = f64::from(sign * (k + 1)) * RELOCATE_STEP_M;
-                let (runner, shift_m) = match relocation(further) {
-                    Some(r) if k < steps => (r, further),
-                    _ => (first, shift_m),
+                let (runner, d) = match relocation(shift(k + 1)) {
+                    Some(r) if k < steps => (r, shift(k + 1)),
+                    _ => (first, shift(k)),
                 };
                 emit(TaskEvent::Relocating {
                     flip: refused,
-                    shift_m,
+                    shift_m: [d.x, d.y],
                 });
                 return Ok(Active::Pick(runner, Face::Back));
             }

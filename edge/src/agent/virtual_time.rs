@@ -85,6 +85,7 @@ pub fn run_episode(
     let mut camera = cell.camera(renderer.clone(), ep.look.clone(), ep.seed);
     let ch = Channels::new(64, 256);
     let mut ctrl = Controller::new(cfg, UR5E, q0, ch.clone());
+    ctrl.set_view(*stage.perception().camera());
     let period_ns = (1e9 / cfg.control.rate_hz).round() as u64;
     let cam_period_ns = (1e9 / cfg.perception.rate_hz).round() as u64;
     let sync_mode = cfg.control.synchronous;

@@ -66,14 +66,18 @@ pub fn to_wire(
             EventKind::Fault {
                 code: "relocate".into(),
                 detail: format!(
-                    "{flip} here: moving the part {:.0} mm {} the base first",
-                    shift_m.abs() * 1000.0,
-                    if *shift_m > 0.0 {
-                        "toward"
-                    } else {
-                        "away from"
-                    }
+                    "{flip} here: moving the part {:.0} mm (x {:+.0}, y {:+.0} mm) first",
+                    shift_m[0].hypot(shift_m[1]) * 1000.0,
+                    shift_m[0] * 1000.0,
+                    shift_m[1] * 1000.0
                 ),
+            },
+        )],
+        TaskEvent::Replanning { rest } => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "replan".into(),
+                detail: format!("{rest} after the approach: looking again before the grasp"),
             },
         )],
         TaskEvent::Succeeded => vec![(Level::Info, outcome("success"))],

@@ -10,6 +10,6 @@ pub use pick_place::PickPlace;
 pub use pivot_flip::PivotFlip;
 pub use profile::{ProfileError, Trapezoid};
 pub use sequence::{
-    check_reach, ArmModel, Command, GripperCmd, GripperReading, PrimitiveFault, Runner, Status,
-    Tick, Unreachable,
+    check_reach, check_reach_from, ArmModel, Command, GripperCmd, GripperReading, PrimitiveFault,
+    Runner, Status, Tick, Unreachable,
 };

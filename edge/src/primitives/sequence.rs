@@ -57,10 +57,21 @@ pub fn check_reach<P: Phases + Clone>(
     from: &Isometry3<f64>,
     arm: &dyn ArmModel,
 ) -> Result<Isometry3<f64>, Unreachable> {
+    check_reach_from(phases, 0, from, arm)
+}
+
+/// [`check_reach`] of the phases from `first` on, entered from `from`: what is left of a
+/// primitive whose earlier phases have run (and whose plan they may have re-targeted).
+pub fn check_reach_from<P: Phases + Clone>(
+    phases: &P,
+    first: usize,
+    from: &Isometry3<f64>,
+    arm: &dyn ArmModel,
+) -> Result<Isometry3<f64>, Unreachable> {
     let mut p = phases.clone();
     let mut at = *from;
     let mut q: Option<Joints> = None;
-    for (i, phase) in phases.phase_names().iter().enumerate() {
+    for (i, phase) in phases.phase_names().iter().enumerate().skip(first) {
         let refused = |why| Unreachable {
             primitive: phases.name(),
             phase,
@@ -256,6 +267,11 @@ impl<P: Phases> Runner<P> {
     /// Whether the grasp has committed: only the first phase re-targets.
     pub fn committed(&self) -> bool {
         self.index > 0
+    }
+
+    /// The TCP commanded last (where the next phase starts).
+    pub fn commanded(&self) -> Isometry3<f64> {
+        self.commanded
     }
 
     /// How many observations re-targeted the approach.

@@ -54,6 +54,10 @@ pub struct TaskConfig {
     /// Goal centroid `[x, y]` on the table (m, base frame).
     pub goal_xy_m: [f64; 2],
     /// The agent counts the part placed when it sees it front up this close to the goal (m).
+    /// The default, 8 mm, is the task's 10 mm less 2 mm for the error of the segmented
+    /// centroid (under 1 mm against the truth in simulation, docs/closed-loop.md; a real depth
+    /// sensor is noisier). A tighter check re-places parts that are already placed, and each
+    /// re-place risks more than it gains.
     pub place_tolerance_m: f64,
     /// Primitives tried before a task is given up.
     pub max_primitives: u32,
@@ -65,7 +69,7 @@ impl Default for TaskConfig {
     fn default() -> Self {
         Self {
             goal_xy_m: [0.45, 0.0],
-            place_tolerance_m: 0.005,
+            place_tolerance_m: 0.008,
             max_primitives: 4,
             // Elbow up, tool pointing down, TCP at (0.40, 0, 0.30) m.
             home_q_rad: [2.802, -1.844, 1.839, -1.566, -1.571, -1.911],
