@@ -1,6 +1,8 @@
-//! What the checks before a motion cost in the control cycle that makes them: a task's decision
-//! on a back-up part (Φ, the reach check of the pivot flip and, when it fails, the relocation
-//! search) from the home pose, and the time scaling of one leverage rotation.
+//! What the checks before a motion cost: a task's decision on a back-up part (Φ, the reach check
+//! of the pivot flip and, when it fails, the relocation search) from the home pose, planned in
+//! the calling thread as virtual time plans it (the real-time agent runs the same work on its
+//! planning thread, `agent::plan::ThreadPlanner`), and the time scaling of one leverage rotation,
+//! which stays in the control cycle that starts the path.
 //!
 //! `cargo run -p agile-edge --example reach_cost -- [REPEATS]` (default 200). Prints the median
 //! and maximum wall time per decision for a part in reach (x = 0.42 m), one relocated (0.62 m)

@@ -268,6 +268,7 @@ fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
             Some(now),
             300_000_000,
             &arm,
+            &mut agile_edge::agent::plan::InlinePlanner::default(),
             &mut |e| events.push(e),
         ) {
             at = c.tcp;

@@ -8,6 +8,7 @@ use super::backend::{Arm, Gripper, ServoSettings};
 use super::gated_arm::GatedArm;
 use super::homing::{Homing, HomingError, HomingStep};
 use super::perception_stream::Observation;
+use super::plan::{InlinePlanner, Planner};
 use super::sync::StateSample;
 use super::task::{Task, TaskEvent, TaskFault};
 use crate::primitives::{GripperCmd, GripperReading};
@@ -69,6 +70,7 @@ pub struct Controller {
     stopped: bool,
     homing: Option<Homing>,
     view: Option<agile_shared::camera::MountedCamera>,
+    planner: Box<dyn Planner + Send>,
 }
 
 impl Controller {
@@ -96,7 +98,20 @@ impl Controller {
             stopped: false,
             homing: None,
             view: None,
+            planner: Box::new(InlinePlanner::default()),
         }
+    }
+
+    /// Plans the tasks' primitives with `planner` from now on (the default plans in the control
+    /// cycle that decides; the real-time agent gives its controller a
+    /// [`ThreadPlanner`](super::plan::ThreadPlanner)).
+    pub fn set_planner(&mut self, planner: Box<dyn Planner + Send>) {
+        self.planner = planner;
+    }
+
+    /// The safety gate (a planning thread checks paths against a copy of it).
+    pub fn gate(&self) -> &SafetyGate {
+        &self.gate
     }
 
     /// Tells the tasks started from now on the camera's calibration, so that a flip which would
@@ -288,6 +303,7 @@ impl Controller {
                 self.newest_capture_ns,
                 max_age_ns,
                 &gated,
+                &mut *self.planner,
                 &mut emit,
             )
         });

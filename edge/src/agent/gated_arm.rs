@@ -52,4 +52,8 @@ impl ArmModel for GatedArm<'_> {
             )
             .map_err(|f| f.code())
     }
+
+    fn joints(&self) -> Joints {
+        self.from
+    }
 }

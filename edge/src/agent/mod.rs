@@ -7,6 +7,7 @@ pub mod control;
 pub mod gated_arm;
 pub mod homing;
 pub mod perception_stream;
+pub mod plan;
 pub mod realtime;
 pub mod sim;
 pub mod sync;

@@ -17,6 +17,7 @@
 
 use super::backend::{Arm, Camera, Gripper};
 use super::perception_stream::PerceptionStage;
+use super::plan::ThreadPlanner;
 use super::sim::SimCell;
 use super::sync::{StateHistory, StateSample};
 use super::{Channels, Controller};
@@ -344,6 +345,11 @@ impl Agent {
         };
         let mut ctrl = Controller::new(cfg, UR5E, q0, shared.ch.clone());
         ctrl.set_view(camera);
+        // Decisions (reach checks, the relocation search) take up to tens of milliseconds:
+        // off the control thread, which holds the arm until the plan arrives.
+        let planner = ThreadPlanner::spawn(ctrl.gate().clone(), ctrl.period_s())
+            .map_err(|e| AgentError::Spawn("planner", e))?;
+        ctrl.set_planner(Box::new(planner));
         let (rate_hz, prio, cpu) = (
             cfg.control.rate_hz,
             cfg.control.realtime_priority,

@@ -7,32 +7,24 @@
 //! configured age.
 
 use super::perception_stream::Observation;
-use crate::anchoring::PivotPlan;
-use crate::anchoring::{anchor, AnchorObservation, Primitive};
+use super::plan::{Active, PlanRequest, Planner};
+use crate::anchoring::AnchorObservation;
 use crate::primitives::{
-    check_reach, check_reach_from, ArmModel, Command, GripperReading, PickPlace, PivotFlip,
-    PrimitiveFault, Runner, Status, Tick, Unreachable,
+    ArmModel, Command, GripperReading, PrimitiveFault, Status, Tick, Unreachable,
 };
 use crate::servo::Fault;
 use agile_shared::camera::MountedCamera;
 use agile_shared::config::{PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
-use nalgebra::{Isometry3, Vector3};
+use nalgebra::Isometry3;
 
 /// Observations voted over before choosing a primitive.
 pub const VOTES: usize = 3;
 /// Waiting longer than this for a part to be seen ends the task (s).
 const LOOK_PATIENCE_S: f64 = 3.0;
-/// A pivot flip the arm cannot reach where the part lies (the leverage rotation swings the
-/// wrist out past the pivot, toward the elbow's stretched singularity on far parts; the tilted
-/// wrist folds in too close on near ones) is tried with the part moved along the line to the
-/// base, nearest shifts first, in steps of this much (m)...
-const RELOCATE_STEP_M: f64 = 0.03;
-/// ...up to this far (m).
-const RELOCATE_MAX_M: f64 = 0.15;
-/// A flip must leave the part this far inside the image (px): the next look segments the whole
-/// part, and a footprint cut by the border gives a wrong centroid and rim.
-const VIEW_MARGIN_PX: f64 = 12.0;
+/// Waiting longer than this for a plan ends the task (s): the relocation search takes tens of
+/// milliseconds at worst.
+const PLAN_PATIENCE_S: f64 = 2.0;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -149,60 +141,16 @@ pub fn vote(votes: &[AnchorObservation], expected: Option<Face>) -> Face {
 }
 
 #[derive(Debug, Clone)]
-enum Active {
-    /// Primitive I, carrying a part seen with this face up (Back: a relocation before a flip).
-    Pick(Runner<PickPlace>, Face),
-    Pivot(Runner<PivotFlip>),
-}
-
-impl Active {
-    fn step(&mut self, t: &Tick<'_>) -> (Command, Status) {
-        match self {
-            Active::Pick(r, _) => r.step(t),
-            Active::Pivot(r) => r.step(t),
-        }
-    }
-    fn phase(&self) -> &'static str {
-        match self {
-            Active::Pick(r, _) => r.phase(),
-            Active::Pivot(r) => r.phase(),
-        }
-    }
-    fn name(&self) -> &'static str {
-        match self {
-            Active::Pick(..) => "pick_place",
-            Active::Pivot(_) => "pivot_flip",
-        }
-    }
-    /// The face the part should show once this primitive is done: Primitive I sets a part down
-    /// as it picked it up; whether a flip turned it over only a look can say.
-    fn leaves(&self) -> Option<Face> {
-        match self {
-            Active::Pick(_, face) => Some(*face),
-            Active::Pivot(_) => None,
-        }
-    }
-    fn committed(&self) -> bool {
-        match self {
-            Active::Pick(r, _) => r.committed(),
-            Active::Pivot(r) => r.committed(),
-        }
-    }
-    /// Whether what is left of the primitive, as its approach re-targeted it, can be run.
-    fn check_rest(&self, arm: &dyn ArmModel) -> Result<(), Unreachable> {
-        match self {
-            Active::Pick(r, _) => check_reach_from(r.phases(), 1, &r.commanded(), arm).map(|_| ()),
-            Active::Pivot(r) => check_reach_from(r.phases(), 1, &r.commanded(), arm).map(|_| ()),
-        }
-    }
-}
-
-#[derive(Debug, Clone)]
 enum State {
     Looking {
         after_ns: u64,
         since_s: f64,
         votes: Vec<AnchorObservation>,
+    },
+    /// Waiting for the planner's reply to request `id`; the arm holds.
+    Planning {
+        id: u64,
+        since_s: f64,
     },
     Running(Box<Active>),
     Ended,
@@ -250,16 +198,6 @@ impl Task {
         self
     }
 
-    /// Whether the camera (when known) sees the part of `plan` whole, before and after the flip.
-    fn in_view(&self, plan: &PivotPlan) -> bool {
-        self.view.as_ref().is_none_or(|cam| {
-            let [landed_centroid, landed_rim] = plan.landing();
-            [plan.centroid, plan.rim, landed_centroid, landed_rim]
-                .iter()
-                .all(|p| cam.sees(p, VIEW_MARGIN_PX))
-        })
-    }
-
     /// `Some(Ok)` on success, `Some(Err)` on failure, `None` while running.
     pub fn outcome(&self) -> Option<&Result<(), TaskFault>> {
         self.outcome.as_ref()
@@ -288,8 +226,8 @@ impl Task {
     }
 
     /// One control tick with the measured and the last commanded TCP: returns the command to
-    /// execute (none once ended or while looking). `timing` slows paths the joints cannot
-    /// follow as planned.
+    /// execute (none once ended, while looking, and while `planner` plans the next primitive).
+    /// `arm` checks and times paths against the arm.
     #[allow(clippy::too_many_arguments)] // one tick's inputs, each named
     pub fn step(
         &mut self,
@@ -302,10 +240,15 @@ impl Task {
         newest_capture_ns: Option<u64>,
         max_age_ns: u64,
         arm: &dyn ArmModel,
+        planner: &mut dyn Planner,
         emit: &mut impl FnMut(TaskEvent),
     ) -> Option<Command> {
         match &mut self.state {
             State::Ended => None,
+            State::Planning { .. } => {
+                self.await_plan(dt_s, planner, emit);
+                None
+            }
             State::Looking {
                 after_ns,
                 since_s,
@@ -319,7 +262,7 @@ impl Task {
                 }
                 if votes.len() >= VOTES {
                     let votes = std::mem::take(votes);
-                    self.decide(votes, commanded, arm, emit);
+                    self.decide(votes, commanded, arm, planner, emit);
                 } else if *since_s > LOOK_PATIENCE_S {
                     self.fail(TaskFault::PartNotFound, emit);
                 }
@@ -392,6 +335,7 @@ impl Task {
         votes: Vec<AnchorObservation>,
         tcp: &Isometry3<f64>,
         arm: &dyn ArmModel,
+        planner: &mut dyn Planner,
         emit: &mut impl FnMut(TaskEvent),
     ) {
         let class = vote(&votes, self.expected);
@@ -413,122 +357,65 @@ impl Task {
             self.fail(TaskFault::GaveUp(self.used), emit);
             return;
         }
-        let active = match self.choose(obs, goal, tcp, arm, emit) {
-            Ok(a) => a,
-            Err(f) => {
-                self.fail(f, emit);
-                return;
-            }
-        };
-        self.used += 1;
-        emit(TaskEvent::Primitive(active.name()));
-        emit(TaskEvent::Phase {
-            primitive: active.name(),
-            phase: active.phase(),
-        });
-        self.state = State::Running(Box::new(active));
+        let id = planner.submit(
+            PlanRequest {
+                obs: *obs,
+                goal,
+                tcp: *tcp,
+                q: arm.joints(),
+                prim: self.prim.clone(),
+                view: self.view,
+                after_flip: self.after_flip,
+            },
+            arm,
+        );
+        self.state = State::Planning { id, since_s: 0.0 };
+        // A planner in the cycle has answered already: start the primitive in this one.
+        self.await_plan(0.0, planner, emit);
     }
 
-    /// Φ, checked against the arm before anything moves: the primitive the anchor names, or —
-    /// for a flip the arm cannot reach where the part lies — Primitive I moving the part toward
-    /// the base first.
-    fn choose(
-        &self,
-        obs: &AnchorObservation,
-        goal: [f64; 2],
-        tcp: &Isometry3<f64>,
-        arm: &dyn ArmModel,
+    /// Takes the planner's reply to the pending request, if it has come: the primitive starts,
+    /// or the task ends with why there is none.
+    fn await_plan(
+        &mut self,
+        dt_s: f64,
+        planner: &mut dyn Planner,
         emit: &mut impl FnMut(TaskEvent),
-    ) -> Result<Active, TaskFault> {
-        let pre_tilt = self.prim.pre_tilt_deg.to_radians();
-        let plan = anchor(obs, pre_tilt).map_err(|e| TaskFault::Primitive(e.into()))?;
-        let plan = match plan {
-            Primitive::PickPlace(p) => {
-                let pick = PickPlace::new(p, &self.prim, goal, tcp.rotation);
-                check_reach(&pick, tcp, arm).map_err(TaskFault::Unreachable)?;
-                return Ok(Active::Pick(Runner::new(pick, *tcp), Face::Front));
-            }
-            Primitive::PivotFlip(p) => p,
+    ) {
+        let State::Planning { id, since_s } = &mut self.state else {
+            return;
         };
-        let mut flip = PivotFlip::new(plan, &self.prim, tcp.rotation);
-        if self.after_flip {
-            // Still back up right after a flip: let go short of vertical, it fell back.
-            flip = flip.past_vertical();
+        *since_s += dt_s;
+        let (id, waited_s) = (*id, *since_s);
+        while let Some(reply) = planner.poll() {
+            if reply.id != id {
+                continue; // an earlier task's request, answered after it ended
+            }
+            match reply.result {
+                Ok(plan) => {
+                    if let Some(e) = plan.relocating {
+                        emit(e);
+                    }
+                    let active = plan.active;
+                    self.used += 1;
+                    emit(TaskEvent::Primitive(active.name()));
+                    emit(TaskEvent::Phase {
+                        primitive: active.name(),
+                        phase: active.phase(),
+                    });
+                    self.state = State::Running(Box::new(active));
+                }
+                Err(f) => self.fail(f, emit),
+            }
+            return;
         }
-        let refused = if self.in_view(&plan) {
-            check_reach(&flip, tcp, arm).map(|_| ())
-        } else {
-            Err(Unreachable {
-                primitive: "pivot_flip",
-                phase: "release",
-                why: "out_of_view",
-            })
-        };
-        let Err(refused) = refused else {
-            return Ok(Active::Pivot(Runner::new(flip, *tcp)));
-        };
-        // Along the line to the base: toward it when the wrist's swing past the pivot leaves
-        // the reach, away from it when the tilted wrist folds in too close; toward the goal,
-        // which the camera sees, when the flip would land the part out of view.
-        let c = Vector3::new(obs.centroid.x, obs.centroid.y, 0.0);
-        let toward_base = -c
-            .try_normalize(1e-6)
-            .ok_or(TaskFault::Unreachable(refused))?;
-        let mut directions = vec![toward_base, -toward_base];
-        if let Some(g) = (Vector3::new(goal[0], goal[1], 0.0) - c).try_normalize(1e-6) {
-            if g.dot(&toward_base).abs() < 0.99 {
-                directions.push(g);
-            }
+        if waited_s > PLAN_PATIENCE_S {
+            self.fail(
+                TaskFault::Backend(format!(
+                    "the planner did not answer within {PLAN_PATIENCE_S} s"
+                )),
+                emit,
+            );
         }
-        // Primitive I picks the back-up part at its visible centroid, as it would a front-up one.
-        let as_front = AnchorObservation {
-            class: Face::Front,
-            anchor: obs.centroid,
-            ..*obs
-        };
-        let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {
-            return Err(TaskFault::Unreachable(refused));
-        };
-        let relocation = |d: Vector3<f64>| -> Option<Runner<PickPlace>> {
-            let moved_plan = plan.shifted(d);
-            if !self.in_view(&moved_plan) {
-                return None;
-            }
-            // Most shifts fail at the flip: try it from here first, which needs no move.
-            check_reach(
-                &PivotFlip::new(moved_plan, &self.prim, tcp.rotation),
-                tcp,
-                arm,
-            )
-            .ok()?;
-            let to = [obs.centroid.x + d.x, obs.centroid.y + d.y];
-            let pick = PickPlace::new(pick_plan, &self.prim, to, tcp.rotation);
-            let end = check_reach(&pick, tcp, arm).ok()?;
-            let moved = PivotFlip::new(moved_plan, &self.prim, end.rotation);
-            check_reach(&moved, &end, arm).ok()?;
-            Some(Runner::new(pick, *tcp))
-        };
-        // The smallest shift at which both the move and the flip after it can be run, one
-        // step further when that works too: the part is looked at again after the move, and a
-        // rim or pivot measured a pixel off must not leave the flip just out of reach.
-        let steps = (RELOCATE_MAX_M / RELOCATE_STEP_M).round() as i32;
-        for k in 1..=steps {
-            for dir in &directions {
-                let shift = |k: i32| dir * (f64::from(k) * RELOCATE_STEP_M);
-                let Some(first) = relocation(shift(k)) else {
-                    continue;
-                };
-                let (runner, d) = match relocation(shift(k + 1)) {
-                    Some(r) if k < steps => (r, shift(k + 1)),
-                    _ => (first, shift(k)),
-                };
-                emit(TaskEvent::Relocating {
-                    flip: refused,
-                    shift_m: [d.x, d.y],
-                });
-                return Ok(Active::Pick(runner, Face::Back));
-            }
-        }
-        Err(TaskFault::Unreachable(refused))
     }
 }

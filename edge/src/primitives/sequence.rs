@@ -34,6 +34,9 @@ pub trait ArmModel {
     /// every sample inside the workspace box, the joint limits and the singularity margins; the
     /// joints at its end, or the code of the first check it fails.
     fn follow(&self, path: &Path, seed: Option<&Joints>) -> Result<Joints, &'static str>;
+
+    /// The joints last commanded, which paths start from.
+    fn joints(&self) -> Joints;
 }
 
 /// Why a primitive cannot be run from where the arm is.

@@ -1,6 +1,7 @@
 //! A task's look at a back-up part, shared by the reach tests and the reach-cost benchmark.
 
 use agile_edge::agent::perception_stream::Observation;
+use agile_edge::agent::plan::InlinePlanner;
 use agile_edge::agent::{Task, TaskEvent};
 use agile_edge::anchoring::AnchorObservation;
 use agile_edge::primitives::{ArmModel, GripperReading};
@@ -51,6 +52,8 @@ pub fn look_tick(
         Some(o.capture_ns),
         300_000_000,
         arm,
+        // Plans in this tick: the third look starts the primitive at once.
+        &mut InlinePlanner::default(),
         emit,
     );
 }
