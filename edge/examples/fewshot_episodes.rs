@@ -2,7 +2,10 @@
 //! base training, the base model and models adapted on N = 1, 5, 10 shots of that part (rendered
 //! by agile-sim, labeled with the renderer's truth, written and read back as COCO) each drive the
 //! same episodes of that part in virtual time — same rest poses, looks and noise seeds — judged
-//! by `agile_sim::judge`.
+//! by `agile_sim::judge`. Before its episodes, each model is also measured frame by frame through
+//! the edge's perception stage as deployed (ONNX Runtime, Back anchors from the depth outline):
+//! Front/Back accuracy and anchor error over 50 unseen frames of the part, the same frames for
+//! every model (`EPISODES` = 0 gives only that).
 //!
 //! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND]`
 //! (defaults: 4 parts, 8 episodes per model and part, seed 1, any kind; KIND = easy|hard takes
@@ -24,6 +27,49 @@ use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
+
+/// Frames of a part the perception stage is measured on.
+const EVAL_FRAMES: usize = 50;
+
+fn q(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Front/Back accuracy and the median and p95 anchor error (px, right-class frames) of
+/// `perception` on [`EVAL_FRAMES`] fully visible frames of `part` drawn from `seed`.
+fn frame_eval(
+    perception: &mut Perception,
+    part: &agile_sim::workpiece::Workpiece,
+    renderer: &agile_sim::render::Renderer,
+    seed: u64,
+) -> anyhow::Result<(f64, f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut right, mut seen, mut errs) = (0usize, 0usize, Vec::new());
+    while seen < EVAL_FRAMES {
+        let pose = random_pose(&mut rng, None);
+        let look = Look::randomized(&mut rng);
+        let f = renderer.render(part, &pose, &look, &mut rng);
+        if !f.truth.fully_visible {
+            continue;
+        }
+        seen += 1;
+        let out = perception.perceive(&f.color.data, &f.depth.data)?;
+        if let Some(d) = out.detection.filter(|d| d.class == f.truth.face) {
+            right += 1;
+            let gt = f.truth.anchor_px;
+            errs.push((d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]));
+        }
+    }
+    Ok((
+        right as f64 / seen as f64,
+        q(&mut errs, 0.5),
+        q(&mut errs, 0.95),
+    ))
+}
 
 fn main() -> anyhow::Result<()> {
     // As the `adapt` commands do.
@@ -54,8 +100,8 @@ fn main() -> anyhow::Result<()> {
     let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));
     let mut totals: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     println!(
-        "{:<8} {:<5} {:<6} {:>8} {:>8} {:>9}  failures",
-        "part", "kind", "model", "tune s", "success", "mean s"
+        "{:<8} {:<5} {:<6} {:>8} {:>6} {:>15} {:>8} {:>9}  failures",
+        "part", "kind", "model", "tune s", "F/B", "px med / p95", "success", "mean s"
     );
     for (pi, p) in parts.iter().enumerate() {
         let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0)];
@@ -82,6 +128,12 @@ fn main() -> anyhow::Result<()> {
                 Perception::new(model, camera, cfg.perception.min_confidence)
                     .with_rim_anchor(cfg.perception.rim_anchor),
             );
+            let (fb, med, p95) = frame_eval(
+                stage.perception_mut(),
+                &p.part,
+                &renderer,
+                seed * 104_729 + pi as u64,
+            )?;
             // The same episodes for every model of this part.
             let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + pi as u64);
             let (mut ok, mut ok_s) = (0usize, 0.0);
@@ -111,7 +163,7 @@ fn main() -> anyhow::Result<()> {
             t.0 += ok;
             t.1 += episodes;
             println!(
-                "{:<8} {:<5} {:<6} {:>8} {:>8} {:>9}  {}",
+                "{:<8} {:<5} {:<6} {:>8} {:>6} {:>15} {:>8} {:>9}  {}",
                 p.part.name(),
                 if p.is_hard() { "hard" } else { "easy" },
                 name,
@@ -120,6 +172,8 @@ fn main() -> anyhow::Result<()> {
                 } else {
                     "-".into()
                 },
+                format!("{:.0} %", fb * 100.0),
+                format!("{med:.2} / {p95:.1}"),
                 format!("{ok}/{episodes}"),
                 if ok > 0 {
                     format!("{:.1}", ok_s / ok as f64)
@@ -134,7 +188,7 @@ fn main() -> anyhow::Result<()> {
             );
         }
     }
-    for (name, (ok, n)) in &totals {
+    for (name, (ok, n)) in totals.iter().filter(|(_, (_, n))| *n > 0) {
         println!(
             "all parts, {name}: {ok}/{n} ({:.0} %)",
             100.0 * *ok as f64 / *n as f64

@@ -36,6 +36,7 @@ const VIEW_MARGIN_PX: f64 = 12.0;
 pub(crate) enum Active {
     /// Primitive I, carrying a part seen with this face up (Back: a relocation before a flip).
     Pick(Runner<PickPlace>, Face),
+    /// Primitive II.
     Pivot(Runner<PivotFlip>),
 }
 
