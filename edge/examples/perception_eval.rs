@@ -6,8 +6,10 @@
 //! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM]
 //! ```
 //!
-//! SPLIT is `held-out` (default: the measurement) or `train` (training parts at unseen poses and
-//! looks: the calibration set for the confidence threshold).
+//! SPLIT is `held-out` (default: the measurement), `train` (training parts at unseen poses and
+//! looks: the calibration set for the confidence threshold) or `catalog-<seed>` (every part of
+//! another generated catalog: unseen parts to choose models on, when training used extra
+//! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -56,10 +58,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .unwrap_or("models/anchor-base.onnx");
     let frames: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
     let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2026);
-    let split = match args.get(4).map(String::as_str).unwrap_or("held-out") {
-        "held-out" => Split::HeldOut,
-        "train" => Split::Train,
-        other => return Err(format!("SPLIT must be held-out or train, not {other:?}").into()),
+    // `catalog-<seed>`: every part of another procedurally generated catalog — unseen parts for
+    // choosing between models without looking at DID-127-sim's held-out ones.
+    let split_arg = args.get(4).map(String::as_str).unwrap_or("held-out");
+    let (catalog_seed, split) = match split_arg {
+        "held-out" => (DID127_SEED, Some(Split::HeldOut)),
+        "train" => (DID127_SEED, Some(Split::Train)),
+        other => match other.strip_prefix("catalog-").map(str::parse::<u64>) {
+            Some(Ok(s)) => (s, None),
+            _ => {
+                return Err(format!(
+                    "SPLIT must be held-out, train or catalog-<seed>, not {other:?}"
+                )
+                .into())
+            }
+        },
     };
     let min_confidence: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(0.15);
     let rim: agile_shared::config::RimAnchor = match args.get(6) {
@@ -71,7 +84,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
     let mut perception = Perception::new(model, cell_camera(), min_confidence).with_rim_anchor(rim);
-    let catalog = did127(DID127_SEED)?;
+    let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
     let cam = cell_camera();
     let mut all_t = Vec::new();
@@ -81,13 +94,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut by_family: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
     let mut rejections: std::collections::BTreeMap<&'static str, usize> = Default::default();
     let mut confidences = Vec::new();
-    println!("model {model_path}; {split:?} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
+    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {
         let parts: Vec<_> = catalog
             .iter()
-            .filter(|c| c.split == split && c.is_hard() == hard)
+            .filter(|c| split.is_none_or(|s| c.split == s) && c.is_hard() == hard)
             .map(|c| &c.part)
             .collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ u64::from(hard));

@@ -66,6 +66,11 @@ pub struct Args {
     /// (Front/Back does not change under a mirror).
     #[arg(long, requires = "face_only")]
     face_mirror: bool,
+    /// Also train on every part of this many more procedurally generated catalogs (catalog
+    /// seeds 128, 129, ...; DID-127-sim is seed 127): new parts of the same families, none of
+    /// them DID-127-sim's held-out parts, so the network sees more shapes than 102.
+    #[arg(long, default_value_t = 0)]
+    extra_catalogs: u64,
 }
 
 fn bar(len: usize, what: &str) -> ProgressBar {
@@ -99,9 +104,17 @@ pub fn run(a: &Args) -> Result<()> {
         "--head 0: the decoder head needs at least 1 channel"
     );
     let catalog = did127(DID127_SEED).context("generating DID-127-sim")?;
+    let mut extra = Vec::new();
+    for k in 0..a.extra_catalogs {
+        let seed = DID127_SEED + 1 + k;
+        extra.extend(
+            did127(seed).with_context(|| format!("generating the catalog of seed {seed}"))?,
+        );
+    }
     let parts: Vec<_> = catalog
         .iter()
         .filter(|c| c.split == Split::Train)
+        .chain(extra.iter())
         .map(|c| &c.part)
         .collect();
     tracing::info!(

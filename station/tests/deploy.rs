@@ -148,7 +148,7 @@ fn refused(cfg: &Path, model: &Path, check: &str) {
         model.display()
     );
     assert!(
-        t.contains("anchor-base-3 keeps running"),
+        t.contains("anchor-base-4 keeps running"),
         "the old model keeps running:\n{t}"
     );
 }
@@ -216,7 +216,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
             .spawn()
             .unwrap(),
     );
-    wait_for_version(&cfg, "anchor-base-3", 60);
+    wait_for_version(&cfg, "anchor-base-4", 60);
 
     let (onnx, m) = base();
     let models = dir.join("models");
@@ -236,7 +236,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         &model_file(&models, "nan-1", &probe_graph(2, f32::NAN), &m),
         "self_test",
     );
-    let good = model_file(&models, "anchor-base-3b", &onnx, &m);
+    let good = model_file(&models, "anchor-base-4b", &onnx, &m);
     refused(&stranger, &good, "signature");
 
     // Three deploy/rollback pairs: six swaps.
@@ -254,12 +254,12 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         assert!(o.status.success(), "round {round}: {}", text(&o));
         assert!(text(&o).contains("accepted"), "{}", text(&o));
         if round == 0 {
-            wait_for_version(&cfg, "anchor-base-3b", 10);
+            wait_for_version(&cfg, "anchor-base-4b", 10);
         }
         let o = station(&["rollback", "--robot", ROBOT], &cfg);
         assert!(o.status.success(), "round {round}: {}", text(&o));
         assert!(
-            text(&o).contains("rolled back to anchor-base-3 "),
+            text(&o).contains("rolled back to anchor-base-4 "),
             "{}",
             text(&o)
         );
@@ -275,7 +275,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         &[
             "adapt",
             "--base",
-            "anchor-base-3b",
+            "anchor-base-4b",
             "--shots",
             labels.to_str().unwrap(),
             "--out",
@@ -296,15 +296,15 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
     wait_for_version(&cfg, "part-a-1", 10);
     let o = station(&["rollback", "--robot", ROBOT], &cfg);
     assert!(
-        text(&o).contains("rolled back to anchor-base-3 "),
+        text(&o).contains("rolled back to anchor-base-4 "),
         "{}",
         text(&o)
     );
 
     // The registry holds what was pushed, verified.
     let list = text(&station(&["registry", "list"], &cfg));
-    assert!(list.contains("anchor-base-3b"), "{list}");
-    wait_for_version(&cfg, "anchor-base-3", 10);
+    assert!(list.contains("anchor-base-4b"), "{list}");
+    wait_for_version(&cfg, "anchor-base-4", 10);
 
     interrupt(&edge);
     assert!(
@@ -341,13 +341,13 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         .map(|(_, v, p)| (v.as_str(), p.as_str()))
         .collect();
     let mut want = [
-        ("anchor-base-3b", "anchor-base-3"),
-        ("anchor-base-3", "anchor-base-3b"),
+        ("anchor-base-4b", "anchor-base-4"),
+        ("anchor-base-4", "anchor-base-4b"),
     ]
     .repeat(3);
-    want.extend([("part-a-1", "anchor-base-3"), ("anchor-base-3", "part-a-1")]);
+    want.extend([("part-a-1", "anchor-base-4"), ("anchor-base-4", "part-a-1")]);
     assert_eq!(order, want);
-    assert!(metrics.iter().any(|m| m.model_version == "anchor-base-3b"));
+    assert!(metrics.iter().any(|m| m.model_version == "anchor-base-4b"));
     // Misses (cumulative in metrics) from the window before a swap's load to the one after it.
     let cum_at = |t: u64| {
         metrics

@@ -103,7 +103,9 @@ fn tampering_and_bad_input_are_refused_with_the_reason() {
     // The manifest edited on disk: its signature no longer verifies.
     let man = e.dir.join("manifest.json");
     let text = std::fs::read_to_string(&man).unwrap();
-    std::fs::write(&man, text.replace("\"anchor-base-1\"", "\"anchor-base-0\"")).unwrap();
+    let edited = text.replace(&format!("\"{}\"", m.version), "\"tampered\"");
+    assert_ne!(edited, text);
+    std::fs::write(&man, edited).unwrap();
     assert!(matches!(
         reg.get(&m.version),
         Err(RegistryError::Signature { .. })

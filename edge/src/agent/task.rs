@@ -2,9 +2,10 @@
 //! agent sees the part front up on the goal, or gives up.
 //!
 //! The class is decided by a majority over three fresh observations (taken after the previous
-//! primitive ended), so one misread frame does not pick the wrong primitive. During an approach
-//! (before the grasp commits) the watchdog holds the arm when the newest frame is older than the
-//! configured age.
+//! primitive ended), so one misread frame does not pick the wrong primitive; the primitive itself
+//! is chosen and checked against the arm by a [`Planner`] (`super::plan`) while the arm holds.
+//! During an approach (before the grasp commits) the watchdog holds the arm when the newest frame
+//! is older than the configured age.
 
 use super::perception_stream::Observation;
 use super::plan::{Active, PlanRequest, Planner};
