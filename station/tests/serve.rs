@@ -228,7 +228,11 @@ fn the_dashboard_streams_live_to_a_rerun_viewer_over_grpc() {
     assert!(wait_exit(&mut station, 20).success());
     std::thread::sleep(Duration::from_secs(1));
     interrupt(&viewer);
-    let _ = wait_exit(&mut viewer, 10);
+    // Rerun's receiver flushes what it has as it goes; how long it takes to exit (10 s was once
+    // not enough on this 2-core machine under the test suite's load) is not what is tested.
+    if common::exited_within(&mut viewer, 30).is_none() {
+        eprintln!("rerun's receiver did not exit within 30 s of SIGINT; reading what it wrote");
+    }
     // What reached Rerun's receiver (a stream: no footer to verify).
     common::check_rrd_columns(
         &live,

@@ -50,6 +50,19 @@ pub fn wait_exit(p: &mut Proc, secs: u64) -> std::process::ExitStatus {
     }
 }
 
+/// Waits for `p` to exit, at most `secs`; `None` when it has not (dropping `p` kills it). For
+/// third-party helpers whose shutdown is not what a test checks.
+pub fn exited_within(p: &mut Proc, secs: u64) -> Option<std::process::ExitStatus> {
+    let end = Instant::now() + Duration::from_secs(secs);
+    while Instant::now() < end {
+        if let Some(s) = p.0.try_wait().unwrap() {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    None
+}
+
 /// Writes a text file.
 pub fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
