@@ -31,13 +31,9 @@ use std::sync::Arc;
 /// Frames of a part the perception stage is measured on.
 const EVAL_FRAMES: usize = 50;
 
-fn q(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
+#[path = "common/quantile.rs"]
+mod quantile;
+use quantile::q;
 
 /// Front/Back accuracy and the median and p95 anchor error (px, right-class frames) of
 /// `perception` on [`EVAL_FRAMES`] fully visible frames of `part` drawn from `seed`.

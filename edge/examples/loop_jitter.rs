@@ -77,13 +77,9 @@ impl Cycle for Body {
     }
 }
 
-fn q(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
+#[path = "common/quantile.rs"]
+mod quantile;
+use quantile::q;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -31,13 +31,9 @@ fn rss_mib() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn q(v: &mut [f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
+#[path = "common/quantile.rs"]
+mod quantile;
+use quantile::q;
 
 /// "over N frames: p50 a ms, p99 b ms, max c ms" of timings `v` (ms).
 fn timing(v: &mut [f64]) -> String {
