@@ -10,6 +10,9 @@
 //! looks: the calibration set for the confidence threshold) or `catalog-<seed>` (every part of
 //! another generated catalog: unseen parts to choose models on, when training used extra
 //! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
+//!
+//! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
+//! as a PNG (subset, frame number, part and true face in the name), to look at what fails.
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -90,6 +93,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut by_family: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
     let mut rejections: std::collections::BTreeMap<&'static str, usize> = Default::default();
     let mut confidences = Vec::new();
+    // Front/Back errors per part (wrong, frames): are the misreads spread or a few parts'?
+    let mut by_part: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    let dump = std::env::var_os("DUMP_WRONG").map(std::path::PathBuf::from);
+    if let Some(d) = &dump {
+        std::fs::create_dir_all(d)?;
+    }
     println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
@@ -101,6 +110,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ u64::from(hard));
         let (mut right, mut wrong, mut misses) = (0usize, 0usize, 0usize);
+        // Misreads by true face: is the head biased?
+        let (mut front_as_back, mut back_as_front) = (0usize, 0usize);
         let mut errs = Vec::new();
         // Back frames: distance to the nearest of all farthest rim vertices (the tie-break among
         // near-equal ones is a labelling convention, not physics).
@@ -137,6 +148,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let entry = by_family.entry(fam.clone()).or_default();
             entry.1 += 1;
+            let part_entry = by_part.entry(part.def.name.clone()).or_default();
+            part_entry.1 += 1;
             match out.detection {
                 None => misses += 1,
                 Some(d) if d.class == f.truth.face => {
@@ -171,7 +184,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 Some(_) => {
                     wrong += 1;
+                    match f.truth.face {
+                        agile_shared::Face::Front => front_as_back += 1,
+                        agile_shared::Face::Back => back_as_front += 1,
+                    }
                     entry.0 += 1;
+                    part_entry.0 += 1;
+                    if let Some(d) = &dump {
+                        let name =
+                            format!("{name}-{n:04}-{}-{:?}.png", part.def.name, f.truth.face);
+                        f.color.save_png(&d.join(name))?;
+                    }
                 }
             }
         }
@@ -191,6 +214,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             q(&mut centroid_mm, 0.95),
             q(&mut centroid_mm, 1.0)
         );
+        println!("  {name}: misread faces: {front_as_back} front up read as back, {back_as_front} back up read as front");
         println!(
             "  {name}: right-class frames > 8 px off: {far_front} front, {far_back} back ({far_back_other_end} of them within 8 px of another farthest rim vertex); by family {far_by_family:?}"
         );
@@ -223,6 +247,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "Front/Back errors by family (wrong/frames): {}",
         fams.join(", ")
+    );
+    let worst: Vec<String> = {
+        let mut v: Vec<_> = by_part.iter().filter(|(_, (w, _))| *w > 0).collect();
+        v.sort_by_key(|(_, (w, n))| std::cmp::Reverse(w * 1000 / n.max(&1)));
+        v.iter().map(|(p, (w, n))| format!("{p} {w}/{n}")).collect()
+    };
+    println!(
+        "Front/Back errors by part, worst first (wrong/frames): {}",
+        worst.join(", ")
     );
     println!(
         "raw confidence of right-class frames p1 {:.3} p10 {:.2} p50 {:.2} p90 {:.2}; rejections {:?}",

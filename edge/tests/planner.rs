@@ -59,10 +59,10 @@ fn the_planning_thread_answers_as_planning_in_the_cycle_does() {
     let mut inline = InlinePlanner::default();
     // In reach; out of reach but saved by a move; too far to save.
     for x in [0.42, 0.62, 0.75] {
-        let id = threaded.submit(request(x, &cfg, &arm, &g), &arm);
+        let id = threaded.submit(request(x, &cfg, &arm, &g).into(), &arm);
         let a = wait(&mut threaded);
         assert_eq!(a.id, id);
-        inline.submit(request(x, &cfg, &arm, &g), &arm);
+        inline.submit(request(x, &cfg, &arm, &g).into(), &arm);
         let b = inline.poll().unwrap();
         assert!(inline.poll().is_none(), "one reply per request");
         match (&a.result, &b.result) {

@@ -211,6 +211,23 @@ fn a_flip_that_would_land_the_part_out_of_view_moves_it_into_view_first() {
 
 #[test]
 fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
+    let held = retarget_out_of_reach(&mut agile_edge::agent::plan::InlinePlanner::default());
+    // Planned in the cycle: the answer is there in the tick that asks, and the arm never holds.
+    assert_eq!(held, 0);
+}
+
+#[test]
+fn a_planning_thread_checks_the_rest_while_the_arm_holds() {
+    let g = gate();
+    let mut planner = agile_edge::agent::plan::ThreadPlanner::spawn(g, PERIOD_S).unwrap();
+    // The same verdict as in the cycle, whenever the answer comes.
+    retarget_out_of_reach(&mut planner);
+}
+
+/// A flip whose approach follows the part out of the arm's reach, its rest checked by
+/// `planner`: asserts that it is given up before the grasp; returns the ticks the task commanded
+/// nothing between its first command and the replanning (the arm holding for the check).
+fn retarget_out_of_reach(planner: &mut dyn agile_edge::agent::plan::Planner) -> usize {
     use agile_edge::agent::perception_stream::Observation;
     use agile_edge::primitives::GripperReading;
     let cfg = EdgeConfig::default();
@@ -251,6 +268,7 @@ fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
     };
     let mut at = tcp;
     let start_ns = 400_000_000u64;
+    let mut held = 0;
     for k in 0..5_000u64 {
         let now = start_ns + k * 20_000_000;
         let o = Observation {
@@ -268,10 +286,14 @@ fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
             Some(now),
             300_000_000,
             &arm,
-            &mut agile_edge::agent::plan::InlinePlanner::default(),
+            planner,
             &mut |e| events.push(e),
         ) {
             at = c.tcp;
+        } else {
+            // Holding for the planning thread's answer: give it time (5 s at most in all).
+            held += 1;
+            std::thread::sleep(std::time::Duration::from_millis(1));
         }
         if events
             .iter()
@@ -297,4 +319,5 @@ fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
     // Looking again, not descending onto the part.
     assert_eq!(task.phase(), None);
     assert!(task.outcome().is_none());
+    held
 }

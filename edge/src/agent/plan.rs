@@ -1,5 +1,6 @@
 //! Choosing the primitive a look calls for, checked against the arm before anything moves: Φ's
-//! primitive where the part lies, or Primitive I moving the part first. This is the slow part of
+//! primitive where the part lies, or Primitive I moving the part first; and, once an approach
+//! has re-targeted a primitive and ended, the check of what is left of it. This is the slow part of
 //! a decision (a flip's reach check, the relocation search: milliseconds, tens of them at worst,
 //! docs/closed-loop.md), longer than a control period at high rates, so the real-time agent runs
 //! it on a planning thread ([`ThreadPlanner`]) while the control loop holds the arm; virtual time
@@ -101,16 +102,71 @@ pub struct PlanRequest {
     pub after_flip: bool,
 }
 
+/// A running primitive whose approach has ended and fixed the plan: what is left of it, as the
+/// approach re-targeted it, was not checked when it was chosen. Checking it is a reach check
+/// (about a millisecond), so it too leaves the control cycle.
+#[derive(Debug, Clone)]
+pub struct RestCheck {
+    /// Boxed as the task holds it: handed over and back without allocating.
+    pub(crate) active: Box<Active>,
+    /// The joints the arm holds (the spline's newest waypoint).
+    pub q: Joints,
+}
+
+/// What a planner is asked.
+// By value, not boxed: the channel's slots are sized once for the larger variant, and a box
+// would be an allocation on the control thread for every request.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum Job {
+    /// Choose the primitive a look calls for ([`choose`]).
+    Choose(PlanRequest),
+    /// Check the rest of a running primitive: the reply gives it back to run on, or
+    /// [`TaskFault::Unreachable`] when it cannot be run.
+    Rest(RestCheck),
+}
+
+impl From<PlanRequest> for Job {
+    fn from(req: PlanRequest) -> Self {
+        Job::Choose(req)
+    }
+}
+
+impl Job {
+    /// The joints the arm holds while the job is planned.
+    fn q(&self) -> Joints {
+        match self {
+            Job::Choose(r) => r.q,
+            Job::Rest(r) => r.q,
+        }
+    }
+
+    /// Plans the job against `arm`.
+    fn run(self, arm: &dyn ArmModel) -> Result<Plan, TaskFault> {
+        match self {
+            Job::Choose(req) => choose(&req, arm),
+            Job::Rest(RestCheck { active, .. }) => match active.check_rest(arm) {
+                Ok(()) => Ok(Plan::boxed(active)),
+                Err(rest) => Err(TaskFault::Unreachable(rest)),
+            },
+        }
+    }
+}
+
 /// A chosen primitive.
 #[derive(Debug, Clone)]
 pub struct Plan {
-    pub(crate) active: Active,
+    /// Boxed where it is planned, so that the control thread moves it without allocating.
+    pub(crate) active: Box<Active>,
     /// The relocation, when the primitive moves the part before a flip.
     pub relocating: Option<TaskEvent>,
 }
 
 impl Plan {
     fn new(active: Active) -> Self {
+        Self::boxed(Box::new(active))
+    }
+    fn boxed(active: Box<Active>) -> Self {
         Self {
             active,
             relocating: None,
@@ -129,9 +185,9 @@ pub struct PlanReply {
 
 /// Where a task's decisions are planned.
 pub trait Planner {
-    /// Hands a request over and numbers it; `arm` is the control cycle's view of the arm, which
-    /// a planner in the cycle plans with.
-    fn submit(&mut self, req: PlanRequest, arm: &dyn ArmModel) -> u64;
+    /// Hands a job over and numbers it; `arm` is the control cycle's view of the arm, which a
+    /// planner in the cycle plans with.
+    fn submit(&mut self, job: Job, arm: &dyn ArmModel) -> u64;
     /// A reply, when one has arrived (replies to older requests too: match the number).
     fn poll(&mut self) -> Option<PlanReply>;
 }
@@ -144,11 +200,11 @@ pub struct InlinePlanner {
 }
 
 impl Planner for InlinePlanner {
-    fn submit(&mut self, req: PlanRequest, arm: &dyn ArmModel) -> u64 {
+    fn submit(&mut self, job: Job, arm: &dyn ArmModel) -> u64 {
         self.next += 1;
         self.reply = Some(PlanReply {
             id: self.next,
-            result: choose(&req, arm),
+            result: job.run(arm),
         });
         self.next
     }
@@ -162,7 +218,7 @@ impl Planner for InlinePlanner {
 /// through bounded channels whose slots are allocated once: submitting and polling never block
 /// or allocate on the control thread.
 pub struct ThreadPlanner {
-    requests: mpsc::SyncSender<(u64, PlanRequest)>,
+    requests: mpsc::SyncSender<(u64, Job)>,
     replies: mpsc::Receiver<PlanReply>,
     next: u64,
     refused: Option<PlanReply>,
@@ -171,17 +227,17 @@ pub struct ThreadPlanner {
 impl ThreadPlanner {
     /// Starts the planning thread for the arm behind `gate`, streamed at `period_s`.
     pub fn spawn(gate: SafetyGate, period_s: f64) -> std::io::Result<Self> {
-        let (requests, inbox) = mpsc::sync_channel::<(u64, PlanRequest)>(1);
+        let (requests, inbox) = mpsc::sync_channel::<(u64, Job)>(1);
         let (outbox, replies) = mpsc::sync_channel(2);
         std::thread::Builder::new()
             .name("planner".into())
             .spawn(move || {
                 // Ends when the controller, which holds the sender, is dropped.
-                for (id, req) in inbox {
-                    let arm = GatedArm::new(&gate, req.q, period_s);
+                for (id, job) in inbox {
+                    let arm = GatedArm::new(&gate, job.q(), period_s);
                     let reply = PlanReply {
                         id,
-                        result: choose(&req, &arm),
+                        result: job.run(&arm),
                     };
                     if outbox.send(reply).is_err() {
                         break;
@@ -198,10 +254,10 @@ impl ThreadPlanner {
 }
 
 impl Planner for ThreadPlanner {
-    fn submit(&mut self, req: PlanRequest, _arm: &dyn ArmModel) -> u64 {
+    fn submit(&mut self, job: Job, _arm: &dyn ArmModel) -> u64 {
         self.next += 1;
         let id = self.next;
-        if let Err(e) = self.requests.try_send((id, req)) {
+        if let Err(e) = self.requests.try_send((id, job)) {
             let why = match e {
                 mpsc::TrySendError::Full(_) => "the planner is busy with an earlier request",
                 mpsc::TrySendError::Disconnected(_) => "the planning thread has stopped",
@@ -330,7 +386,7 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
                 _ => (first, shift(k)),
             };
             return Ok(Plan {
-                active: Active::Pick(runner, Face::Back),
+                active: Box::new(Active::Pick(runner, Face::Back)),
                 relocating: Some(TaskEvent::Relocating {
                     flip: refused,
                     shift_m: [d.x, d.y],

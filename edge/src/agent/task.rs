@@ -3,12 +3,12 @@
 //!
 //! The class is decided by a majority over three fresh observations (taken after the previous
 //! primitive ended), so one misread frame does not pick the wrong primitive; the primitive itself
-//! is chosen and checked against the arm by a [`Planner`] (`super::plan`) while the arm holds.
-//! During an approach (before the grasp commits) the watchdog holds the arm when the newest frame
+//! is chosen and checked against the arm by a [`Planner`] (`super::plan`) while the arm holds, and
+//! so is what is left of it when its approach ends. During an approach (before the grasp commits) the watchdog holds the arm when the newest frame
 //! is older than the configured age.
 
 use super::perception_stream::Observation;
-use super::plan::{Active, PlanRequest, Planner};
+use super::plan::{Active, Job, PlanRequest, Planner, RestCheck};
 use crate::anchoring::AnchorObservation;
 use crate::primitives::{
     ArmModel, Command, GripperReading, PrimitiveFault, Status, Tick, Unreachable,
@@ -153,6 +153,14 @@ enum State {
         id: u64,
         since_s: f64,
     },
+    /// The approach has ended: waiting for the planner's check of the rest of the primitive
+    /// (request `id`), which it holds; the arm holds. `phase` is the phase the primitive
+    /// entered when it committed, announced once the check passes.
+    Checking {
+        id: u64,
+        since_s: f64,
+        phase: Option<(&'static str, &'static str)>,
+    },
     Running(Box<Active>),
     Ended,
 }
@@ -269,6 +277,10 @@ impl Task {
                 }
                 None
             }
+            State::Checking { .. } => {
+                self.await_rest(dt_s, now_ns, planner, emit);
+                None
+            }
             State::Running(active) => {
                 // The watchdog guards the phases that use perception.
                 let age_ns = newest_capture_ns.map_or(u64::MAX, |c| now_ns.saturating_sub(c));
@@ -294,40 +306,108 @@ impl Task {
                 let was_committed = active.committed();
                 let (cmd, status) = active.step(&tick);
                 let (name, after) = (active.name(), active.phase());
+                let entered = (after != before).then_some((name, after));
                 if !was_committed && active.committed() && status == Status::Running {
                     // The approach is over and the plan fixed: what it re-targeted to was not
-                    // checked when the primitive was chosen.
-                    if let Err(rest) = active.check_rest(arm) {
-                        emit(TaskEvent::Replanning { rest });
-                        self.state = State::Looking {
-                            after_ns: now_ns,
-                            since_s: 0.0,
-                            votes: Vec::with_capacity(VOTES),
-                        };
-                        return Some(cmd);
-                    }
+                    // checked when the primitive was chosen. The planner checks it while the
+                    // arm holds at the end of the approach.
+                    self.check_rest(entered, now_ns, arm, planner, emit);
+                    return Some(cmd);
                 }
-                if after != before && status == Status::Running {
-                    emit(TaskEvent::Phase {
-                        primitive: name,
-                        phase: after,
-                    });
+                if let (Some((primitive, phase)), Status::Running) = (entered, &status) {
+                    emit(TaskEvent::Phase { primitive, phase });
                 }
                 match status {
                     Status::Running => {}
                     Status::Done => {
                         self.expected = active.leaves();
                         self.after_flip = matches!(**active, Active::Pivot(_));
-                        self.state = State::Looking {
-                            after_ns: now_ns,
-                            since_s: 0.0,
-                            votes: Vec::with_capacity(VOTES),
-                        };
+                        self.look_again(now_ns);
                     }
                     Status::Failed(f) => self.fail(f.into(), emit),
                 }
                 Some(cmd)
             }
+        }
+    }
+
+    /// Looks at the part again, with frames captured from `now_ns` on.
+    fn look_again(&mut self, now_ns: u64) {
+        self.state = State::Looking {
+            after_ns: now_ns,
+            since_s: 0.0,
+            votes: Vec::with_capacity(VOTES),
+        };
+    }
+
+    /// Hands the running primitive to the planner for the check of its rest.
+    fn check_rest(
+        &mut self,
+        phase: Option<(&'static str, &'static str)>,
+        now_ns: u64,
+        arm: &dyn ArmModel,
+        planner: &mut dyn Planner,
+        emit: &mut impl FnMut(TaskEvent),
+    ) {
+        let State::Running(active) = std::mem::replace(
+            &mut self.state,
+            State::Checking {
+                id: 0,
+                since_s: 0.0,
+                phase,
+            },
+        ) else {
+            return;
+        };
+        let id = planner.submit(
+            Job::Rest(RestCheck {
+                active,
+                q: arm.joints(),
+            }),
+            arm,
+        );
+        if let State::Checking { id: pending, .. } = &mut self.state {
+            *pending = id;
+        }
+        // A planner in the cycle has answered already: go on in this one.
+        self.await_rest(0.0, now_ns, planner, emit);
+    }
+
+    /// Takes the planner's check of the rest, if it has come: the primitive goes on, or it is
+    /// given up before the grasp and the part looked at again.
+    fn await_rest(
+        &mut self,
+        dt_s: f64,
+        now_ns: u64,
+        planner: &mut dyn Planner,
+        emit: &mut impl FnMut(TaskEvent),
+    ) {
+        let State::Checking { id, since_s, phase } = &mut self.state else {
+            return;
+        };
+        *since_s += dt_s;
+        let (id, waited_s, phase) = (*id, *since_s, *phase);
+        while let Some(reply) = planner.poll() {
+            if reply.id != id {
+                continue; // an earlier task's request, answered after it ended
+            }
+            match reply.result {
+                Ok(plan) => {
+                    if let Some((primitive, phase)) = phase {
+                        emit(TaskEvent::Phase { primitive, phase });
+                    }
+                    self.state = State::Running(plan.active);
+                }
+                Err(TaskFault::Unreachable(rest)) => {
+                    emit(TaskEvent::Replanning { rest });
+                    self.look_again(now_ns);
+                }
+                Err(f) => self.fail(f, emit),
+            }
+            return;
+        }
+        if waited_s > PLAN_PATIENCE_S {
+            self.fail(planner_silent(), emit);
         }
     }
 
@@ -359,7 +439,7 @@ impl Task {
             return;
         }
         let id = planner.submit(
-            PlanRequest {
+            Job::Choose(PlanRequest {
                 obs: *obs,
                 goal,
                 tcp: *tcp,
@@ -367,7 +447,7 @@ impl Task {
                 prim: self.prim.clone(),
                 view: self.view,
                 after_flip: self.after_flip,
-            },
+            }),
             arm,
         );
         self.state = State::Planning { id, since_s: 0.0 };
@@ -404,19 +484,21 @@ impl Task {
                         primitive: active.name(),
                         phase: active.phase(),
                     });
-                    self.state = State::Running(Box::new(active));
+                    self.state = State::Running(active);
                 }
                 Err(f) => self.fail(f, emit),
             }
             return;
         }
         if waited_s > PLAN_PATIENCE_S {
-            self.fail(
-                TaskFault::Backend(format!(
-                    "the planner did not answer within {PLAN_PATIENCE_S} s"
-                )),
-                emit,
-            );
+            self.fail(planner_silent(), emit);
         }
     }
+}
+
+/// The fault of a planner that has not answered within [`PLAN_PATIENCE_S`].
+fn planner_silent() -> TaskFault {
+    TaskFault::Backend(format!(
+        "the planner did not answer within {PLAN_PATIENCE_S} s"
+    ))
 }
