@@ -101,6 +101,14 @@ impl Phases for PickPlace {
         "pick_place"
     }
 
+    /// The grasp closes on a settled arm: the pads straddle a part lying flat by its sides, at
+    /// half its height, which on sheet stock is a millimetre or two. (The pivot flip's grasp
+    /// pinches the rim from a tilted approach and does not wait: measured, waiting moved two
+    /// marginal flips of training parts short of their balance angle, docs/closed-loop.md.)
+    fn settles_before_close(&self, i: usize) -> bool {
+        PHASES.get(i) == Some(&"grasp")
+    }
+
     fn phase_names(&self) -> &'static [&'static str] {
         PHASES
     }

@@ -12,6 +12,16 @@ use nalgebra::Isometry3;
 const ARRIVED_M: f64 = 0.002;
 /// Waiting longer than this past a path's end, or for the gripper, is a fault (s).
 const PATIENCE_S: f64 = 3.0;
+/// A grip that asks for it ([`Phases::settles_before_close`]) closes only once the measured
+/// TCP is this close to the commanded one (m): a move counts as arrived within [`ARRIVED_M`],
+/// but pads that must meet a 2.6 mm sheet at its mid-plane have ±1.3 mm (less on thinner
+/// stock), and fingers closing while the arm still sinks the last millimetre pass over the part
+/// (seen here: did-009, a grasp on nothing). Opening needs no such precision: the part is
+/// already set down.
+pub const SETTLED_M: f64 = 0.0003;
+/// A close waits at most this long for the arm to settle (s), then goes anyway: an arm with a
+/// steady offset (a real one's repeatability is ~0.03 mm) must not stall the task.
+pub const SETTLE_PATIENCE_S: f64 = 1.0;
 
 /// The gripper as read back.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -226,6 +236,11 @@ pub trait Phases {
         i: usize,
         obs: &AnchorObservation,
     ) -> Result<Option<Isometry3<f64>>, PrimitiveFault>;
+    /// Whether the grip of phase `i` waits for the arm to settle on the commanded TCP (within
+    /// [`SETTLED_M`], at most [`SETTLE_PATIENCE_S`]) before the fingers close.
+    fn settles_before_close(&self, _i: usize) -> bool {
+        false
+    }
 }
 
 /// Steps a [`Phases`] implementation tick by tick.
@@ -343,8 +358,16 @@ impl<P: Phases> Runner<P> {
             }
             Some(Action::Grip(cmd)) => {
                 if !self.sent_grip {
-                    self.sent_grip = true;
-                    grip = Some(*cmd);
+                    let off =
+                        (tick.tcp.translation.vector - self.commanded.translation.vector).norm();
+                    let waits = matches!(cmd, GripperCmd::Close { .. })
+                        && self.phases.settles_before_close(self.index);
+                    if !waits || off < SETTLED_M || self.t_s > SETTLE_PATIENCE_S {
+                        self.sent_grip = true;
+                        // The gripper's own patience starts with its command.
+                        self.t_s = 0.0;
+                        grip = Some(*cmd);
+                    }
                     false
                 } else {
                     let g = tick.gripper;
