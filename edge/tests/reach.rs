@@ -217,7 +217,7 @@ fn an_approach_retargeted_out_of_reach_is_given_up_before_the_grasp() {
 }
 
 #[test]
-fn a_planning_thread_checks_the_rest_while_the_arm_holds() {
+fn a_planning_thread_gives_the_rest_check_the_same_verdict() {
     let g = gate();
     let mut planner = agile_edge::agent::plan::ThreadPlanner::spawn(g, PERIOD_S).unwrap();
     // The same verdict as in the cycle, whenever the answer comes.

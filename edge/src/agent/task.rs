@@ -4,8 +4,8 @@
 //! The class is decided by a majority over three fresh observations (taken after the previous
 //! primitive ended), so one misread frame does not pick the wrong primitive; the primitive itself
 //! is chosen and checked against the arm by a [`Planner`] (`super::plan`) while the arm holds, and
-//! so is what is left of it when its approach ends. During an approach (before the grasp commits) the watchdog holds the arm when the newest frame
-//! is older than the configured age.
+//! so is what is left of it when its approach ends. During an approach (before the grasp commits)
+//! the watchdog holds the arm when the newest frame is older than the configured age.
 
 use super::perception_stream::Observation;
 use super::plan::{Active, Job, PlanRequest, Planner, RestCheck};

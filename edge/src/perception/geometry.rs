@@ -389,9 +389,7 @@ mod tests {
 
     /// The whole-frame pass the lazy heights replace: every pixel's height, then the 5×5 mean.
     fn whole_frame(depth: &[u16], cam: &MountedCamera, w: usize, h: usize) -> Vec<f64> {
-        let raw: Vec<f64> = (0..depth.len())
-            .map(|i| pixel_height(depth, cam, i))
-            .collect();
+        let raw = height_map(depth, cam);
         let mut out = vec![f64::NAN; raw.len()];
         for y in 0..h {
             for x in 0..w {
