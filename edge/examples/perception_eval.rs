@@ -97,7 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut by_part: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
     let dump = std::env::var_os("DUMP_WRONG").map(std::path::PathBuf::from);
     if let Some(d) = &dump {
-        std::fs::create_dir_all(d)?;
+        std::fs::create_dir_all(d)
+            .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
     }
     println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
