@@ -72,6 +72,11 @@ impl SplineStream {
         self.window[3]
     }
 
+    /// The waypoint before the newest: with [`Self::last_waypoint`], the commanded joint speed.
+    pub fn previous_waypoint(&self) -> Joints {
+        self.window[2]
+    }
+
     /// Whether waypoint `p` keeps every joint within speed `v_max` and acceleration `a_max`.
     pub fn admissible(&self, p: &Joints, v_max: &Joints, a_max: &Joints) -> bool {
         self.check(p, v_max, a_max).is_ok()

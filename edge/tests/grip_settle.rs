@@ -4,30 +4,20 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::agent::gated_arm::GatedArm;
-use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
+use agile_edge::anchoring::{anchor, Primitive};
 use agile_edge::primitives::{GripperCmd, GripperReading, PickPlace, Runner, Status, Tick};
 use agile_edge::servo::SafetyGate;
 use agile_shared::config::{EdgeConfig, SafetyConfig};
 use agile_shared::kinematics::UR5E;
 use agile_shared::tool::TCP_OFFSET_M;
-use agile_shared::Face;
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3};
+
+mod common {
+    pub mod sheet;
+}
+use common::sheet::sheet_at;
 
 const PERIOD_S: f64 = 0.02;
-
-/// A 2.6 mm sheet seen front up at (0.45, 0.05).
-fn sheet() -> AnchorObservation {
-    let c = Point3::new(0.45, 0.05, 0.0026);
-    AnchorObservation {
-        class: Face::Front,
-        anchor: c,
-        centroid: c,
-        yaw_rad: 0.3,
-        tangent: None,
-        normal: Vector3::z(),
-        pivot: None,
-    }
-}
 
 /// Runs a pick of the sheet with a perfectly tracking arm until its grasp phase starts; then
 /// ticks with the measured TCP `lag(k)` above the commanded one at grasp tick `k`. Returns the
@@ -38,7 +28,7 @@ fn ticks_until_close(lag: impl Fn(usize) -> f64) -> usize {
     let q0 = cfg.task.home_q_rad;
     let home = gate.tcp(&q0);
     let arm = GatedArm::new(&gate, q0, PERIOD_S);
-    let Primitive::PickPlace(plan) = anchor(&sheet(), 0.0).unwrap() else {
+    let Primitive::PickPlace(plan) = anchor(&sheet_at(0.0), 0.0).unwrap() else {
         panic!("front up must pick");
     };
     let pick = PickPlace::new(plan, &cfg.primitives, cfg.task.goal_xy_m, home.rotation);

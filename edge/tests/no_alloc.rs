@@ -11,15 +11,24 @@ use agile_shared::kinematics::UR5E;
 use agile_sim::arm::{ArmSim, ServoParams};
 use nalgebra::{Translation3, Vector3};
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Only the cycle's own thread is counted: the test harness's threads allocate when they
+    // please (under load they did, failing a cycle that allocated nothing).
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 // SAFETY: forwards to the system allocator, only counting calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if COUNTED.try_with(Cell::get).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(l) }
     }
@@ -39,6 +48,7 @@ struct Plan {
 
 #[test]
 fn a_control_cycle_allocates_nothing_after_warm_up() {
+    COUNTED.with(|c| c.set(true));
     let q0 = [
         std::f64::consts::PI,
         -1.2,

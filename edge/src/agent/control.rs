@@ -291,7 +291,8 @@ impl Controller {
             self.newest_capture_ns = Some(o.capture_ns);
         }
         let max_age_ns = (self.cfg.watchdog.max_perception_age_ms * 1e6) as u64;
-        let gated = GatedArm::new(&self.gate, self.spline.last_waypoint(), self.period_s);
+        let gated = GatedArm::new(&self.gate, self.spline.last_waypoint(), self.period_s)
+            .after(self.spline.previous_waypoint());
         let cmd = self.task.as_mut().and_then(|t| {
             t.step(
                 now_ns,

@@ -8,7 +8,8 @@ use crate::anchoring::{AnchorError, AnchorObservation};
 use agile_shared::kinematics::Joints;
 use nalgebra::Isometry3;
 
-/// The arm has arrived when the measured TCP is this close to the path's end (m).
+/// The arm has arrived when the measured TCP is this close to the path's end (m) and the
+/// commanded joints are at rest ([`ArmModel::at_rest`]).
 const ARRIVED_M: f64 = 0.002;
 /// Waiting longer than this past a path's end, or for the gripper, is a fault (s).
 const PATIENCE_S: f64 = 3.0;
@@ -47,6 +48,13 @@ pub trait ArmModel {
 
     /// The joints last commanded, which paths start from.
     fn joints(&self) -> Joints;
+
+    /// Whether the joints last commanded have come to rest closely enough that a path timed
+    /// from rest may start there: a move that ends with the TCP on its goal can still end with
+    /// a joint turning (a re-targeted approach near a wrist singularity, where a tenth of a
+    /// degree at the TCP is a fast wrist), and the next path's first step would then be an
+    /// acceleration its time scaling never planned for.
+    fn at_rest(&self) -> bool;
 }
 
 /// Why a primitive cannot be run from where the arm is.
@@ -327,7 +335,14 @@ impl<P: Phases> Runner<P> {
             self.t_s = 0.0;
             self.sent_grip = false;
         }
-        if let Some(obs) = tick.observation {
+        // Observations re-target a path while it runs. Once its time is up it settles on the
+        // goal it has: a goal still moving then keeps the joints from coming to rest (near a
+        // wrist singularity, perception's noise in the yaw alone keeps the wrist turning).
+        let running = match &self.action {
+            Some(Action::Move(path)) => self.t_s < path.duration_s(),
+            _ => true,
+        };
+        if let Some(obs) = tick.observation.filter(|_| running) {
             if let Some(goal) = self.phases.observe(self.index, obs)? {
                 if let Some(Action::Move(Path::Retargetable(l))) = &mut self.action {
                     l.retarget(goal);
@@ -345,7 +360,8 @@ impl<P: Phases> Runner<P> {
                 self.commanded = path.at(self.t_s);
                 let arrived = (tick.tcp.translation.vector - self.commanded.translation.vector)
                     .norm()
-                    < ARRIVED_M;
+                    < ARRIVED_M
+                    && tick.arm.at_rest();
                 if path.finished(self.t_s)
                     && !arrived
                     && self.t_s > path.duration_s() + PATIENCE_S * self.rate
