@@ -24,6 +24,10 @@ pub struct AnchorObservation {
     /// For rim anchors: the far side of the part's footprint along the inward direction, on the
     /// table (z = 0): where the part will pivot.
     pub pivot: Option<Point3<f64>>,
+    /// For centroid anchors: the midpoint of the footprint's extent along the closing axis
+    /// (across the yaw), over the pads' width around the anchor. Closing pads centre the part
+    /// there, so Primitive I grasps there and the part does not slide as the fingers close.
+    pub grip_mid: Option<Point3<f64>>,
 }
 
 /// Primitive I: approach along the surface normal, grasp across the minor axis.
@@ -35,6 +39,8 @@ pub struct PickPlan {
     pub approach: Vector3<f64>,
     /// Height of the part's top surface above the table (m).
     pub part_height_m: f64,
+    /// Centroid of the visible surface: what is set down on the goal.
+    pub centroid: Point3<f64>,
 }
 
 /// Primitive II: tangential approach at a pre-tilt, pinch at the rim, rotate about the far edge.
@@ -157,10 +163,14 @@ pub fn anchor(obs: &AnchorObservation, pre_tilt_rad: f64) -> Result<Primitive, A
             let major = Vector3::new(obs.yaw_rad.cos(), obs.yaw_rad.sin(), 0.0);
             let x = (major - n * major.dot(&n)).normalize();
             let y = z.cross(&x);
+            let at = obs
+                .grip_mid
+                .map_or(obs.anchor, |m| Point3::new(m.x, m.y, obs.anchor.z));
             Ok(Primitive::PickPlace(PickPlan {
-                grasp: frame(x, y, z, obs.anchor),
+                grasp: frame(x, y, z, at),
                 approach: z,
                 part_height_m: obs.centroid.z,
+                centroid: obs.centroid,
             }))
         }
         Face::Back => {

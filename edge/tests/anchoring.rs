@@ -15,6 +15,7 @@ fn obs(class: Face) -> AnchorObservation {
         tangent: Some(Vector3::new(0.0, 1.0, 0.0)),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.50, 0.02, 0.0)),
+        grip_mid: None,
     }
 }
 

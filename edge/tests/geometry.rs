@@ -229,3 +229,76 @@ fn tied_corners_go_to_the_one_nearest_the_robot_unless_snapping_to_the_models_ch
         snap.anchor_px
     );
 }
+
+#[test]
+fn primitive_i_grasps_where_the_closing_pads_centre_an_irregular_part() {
+    use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
+    use agile_sim::world::fingers::{pad_contact, PadContact};
+    use nalgebra::{Isometry3, Translation3, Vector3};
+    // A 70 × 24 mm bar with a 20 × 16 mm tab on one long side: its centroid is 3.2 mm toward
+    // the tab, and pads 22 mm wide closing across the bar over the centroid take in the tab, so
+    // they stop at y −12 and +28 mm and centre the part 4.8 mm off its centroid.
+    let p = prism(
+        "tab",
+        "t_bracket",
+        "[[-35, -12], [35, -12], [35, 12], [15, 12], [15, 28], [-5, 28], [-5, 12], [-35, 12]]",
+    );
+    let pose = PartPose {
+        x_m: 0.46,
+        y_m: -0.02,
+        yaw_rad: 0.5,
+        face: Face::Front,
+    };
+    let look = Look {
+        depth_noise: true,
+        ..Look::default()
+    };
+    let f = cell_renderer().render(
+        &p,
+        &pose,
+        &look,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
+    );
+    let t = &f.truth;
+    let g = measure(&f.depth.data, &cell_camera(), t.anchor_px, None).unwrap();
+    let at = g.world_point.unwrap();
+    let across = Vector3::new(-g.yaw_rad.sin(), g.yaw_rad.cos(), 0.0);
+    let mid = g
+        .span_mid(&at, &across, agile_shared::tool::PAD_HALF_WIDTH_M)
+        .unwrap();
+    let obs = AnchorObservation {
+        class: Face::Front,
+        anchor: at,
+        centroid: g.centroid,
+        yaw_rad: g.yaw_rad,
+        tangent: None,
+        normal: g.normal,
+        pivot: None,
+        grip_mid: Some(mid),
+    };
+    let Primitive::PickPlace(plan) = anchor(&obs, 0.0).unwrap() else {
+        panic!("front up must pick");
+    };
+    // How far the world's closing pads push the part, with the TCP over `xy` as planned.
+    let iso = pose.isometry(p.thickness_m());
+    let push_mm = |x: f64, y: f64| {
+        let tcp = Isometry3::from_parts(
+            Translation3::new(x, y, p.thickness_m() / 2.0 + 0.017),
+            plan.grasp.rotation,
+        );
+        let PadContact::Material { offset_mm, .. } = pad_contact(&p, &iso, &tcp, 0.085, true)
+        else {
+            panic!("expected material between the pads");
+        };
+        offset_mm[0].hypot(offset_mm[1])
+    };
+    let g_xy = plan.grasp.translation.vector;
+    assert!((g_xy.x - mid.x).abs() < 1e-12 && (g_xy.y - mid.y).abs() < 1e-12);
+    let c = t.centroid_world;
+    let at_centroid = push_mm(c.x, c.y);
+    assert!((at_centroid - 4.8).abs() < 1.0, "{at_centroid} mm");
+    let at_mid = push_mm(g_xy.x, g_xy.y);
+    assert!(at_mid < 1.0, "the grasp still pushes the part {at_mid} mm");
+    // And the plan sets the measured centroid, not the grasp point, on the goal.
+    assert_eq!(plan.centroid, g.centroid);
+}

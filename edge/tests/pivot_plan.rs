@@ -25,6 +25,7 @@ fn flip_of_height(h: f64) -> (PivotFlip, PrimitivesConfig) {
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.50, 0.02, 0.0)),
+        grip_mid: None,
     };
     let cfg = PrimitivesConfig::default();
     let Primitive::PivotFlip(plan) = anchor(&obs, cfg.pre_tilt_deg.to_radians()).unwrap() else {

@@ -154,6 +154,7 @@ fn back_up_near_the_border() -> AnchorObservation {
         tangent: Some(Vector3::x()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.42, 0.22, 0.0)),
+        grip_mid: None,
     }
 }
 

@@ -123,3 +123,40 @@ fn closing_pads_stop_at_the_material_and_open_pads_on_it_are_blocked() {
         PadContact::Nothing
     );
 }
+
+#[test]
+fn a_pad_plate_stops_at_the_outermost_material_across_its_width() {
+    // The bracket is an L: a 60 × 18 mm arm along x and an 18 × 60 mm arm along y, re-centred
+    // on its centroid at (21.6, 21.6) mm of the drawing. Pads closing along y over the centroid
+    // are 22 mm wide along x, so their band (x 10.6–32.6 mm) takes in the y arm (x 0–18): the
+    // pads stop at y 0 and 60, not at the x arm's 0 and 18 under their centre line.
+    let part = bracket();
+    let iso = flat(Face::Front).isometry(part.thickness_m());
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let over = |dx_mm: f64| {
+        Isometry3::from_parts(
+            Translation3::new(
+                0.45 + dx_mm / 1000.0,
+                0.0,
+                part.thickness_m() / 2.0 + 0.018 - 0.001,
+            ),
+            down,
+        )
+    };
+    let PadContact::Material {
+        width_m, offset_mm, ..
+    } = pad_contact(&part, &iso, &over(0.0), 0.085, true)
+    else {
+        panic!("expected material between the pads");
+    };
+    assert!((width_m - 0.060).abs() < 1e-6, "{width_m}");
+    // Centred on y = 30 mm of the drawing, 8.4 mm from the centroid: what closing pushes.
+    let c = 30.0 - 21.6;
+    assert!((offset_mm[1].abs() - c).abs() < 0.1, "{offset_mm:?}");
+    // 18.4 mm along x the band (x 29–51 mm) holds the x arm alone.
+    let PadContact::Material { width_m, .. } = pad_contact(&part, &iso, &over(18.4), 0.085, true)
+    else {
+        panic!("expected material between the pads");
+    };
+    assert!((width_m - 0.018).abs() < 1e-6, "{width_m}");
+}

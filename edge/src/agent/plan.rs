@@ -347,6 +347,7 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
     let as_front = AnchorObservation {
         class: Face::Front,
         anchor: obs.centroid,
+        grip_mid: None,
         ..*obs
     };
     let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {

@@ -40,6 +40,27 @@ pub struct PartGeometry {
 }
 
 impl PartGeometry {
+    /// The midpoint of the footprint's extent along the horizontal unit `dir`, over the band
+    /// of half-width `half_width_m` around the line through `from` (what a parallel gripper's
+    /// pads, closing along `dir`, centre between them); `None` without footprint in the band.
+    pub fn span_mid(
+        &self,
+        from: &Point3<f64>,
+        dir: &Vector3<f64>,
+        half_width_m: f64,
+    ) -> Option<Point3<f64>> {
+        let (lo, hi) = self
+            .footprint_xy
+            .iter()
+            .map(|p| (p[0] - from.x, p[1] - from.y))
+            .filter(|(x, y)| (x * dir.y - y * dir.x).abs() <= half_width_m)
+            .map(|(x, y)| x * dir.x + y * dir.y)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+                (lo.min(t), hi.max(t))
+            });
+        (lo <= hi).then(|| from + dir * (0.5 * (lo + hi)))
+    }
+
     /// How far the footprint reaches from `from` along the horizontal unit `dir` (m).
     pub fn reach(&self, from: &Point3<f64>, dir: &Vector3<f64>) -> f64 {
         self.footprint_xy

@@ -72,10 +72,13 @@ impl PickPlace {
 
     fn place_tcp(&self) -> Isometry3<f64> {
         let mut p = self.grasp_tcp();
-        // Set down 1 mm above where it was picked, so it is released, not pressed.
+        // The centroid goes on the goal; the fingers hold the part where they grasped it, off
+        // the centroid by what the grasp point is. Set down 1 mm above where it was picked, so
+        // it is released, not pressed.
+        let (g, c) = (self.plan.grasp.translation.vector, self.plan.centroid);
         p.translation = Translation3::new(
-            self.goal_xy_m[0],
-            self.goal_xy_m[1],
+            self.goal_xy_m[0] + g.x - c.x,
+            self.goal_xy_m[1] + g.y - c.y,
             p.translation.z + 0.001,
         );
         p

@@ -19,6 +19,7 @@ pub fn back_up_at(x: f64) -> AnchorObservation {
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(x + 0.05, 0.0, 0.0)),
+        grip_mid: None,
     }
 }
 

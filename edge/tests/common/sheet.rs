@@ -15,5 +15,6 @@ pub fn sheet_at(dy: f64) -> AnchorObservation {
         tangent: None,
         normal: Vector3::z(),
         pivot: None,
+        grip_mid: None,
     }
 }
