@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_edge::perception::geometry::{measure, RimAnchor};
+use agile_edge::perception::geometry::{measure, PartGeometry, RimAnchor};
 use agile_shared::Face;
 use agile_sim::pose::PartPose;
 use agile_sim::render::Look;
@@ -12,12 +12,18 @@ use rand::SeedableRng;
 
 /// A 6 mm prism of `outline` (mm) in one colour.
 fn prism(name: &str, family: &str, outline: &str) -> Workpiece {
+    prism_with_holes(name, family, outline, "[]")
+}
+
+/// A 6 mm prism of `outline` with `holes` (mm) in one colour.
+fn prism_with_holes(name: &str, family: &str, outline: &str, holes: &str) -> Workpiece {
     Workpiece::from_toml(
         &format!(
             r#"
 name = "{name}"
 family = "{family}"
 outline_mm = {outline}
+holes_mm = {holes}
 thickness_mm = 6.0
 mass_kg = 0.05
 friction_table = 0.5
@@ -31,6 +37,35 @@ side_rgb = [50, 70, 120]
         name,
     )
     .unwrap()
+}
+
+/// `p` rendered front up at (`x`, `y`) with yaw `yaw` and depth noise from `seed`, and the
+/// geometry measured at its true centroid pixel.
+fn front_up(
+    p: &Workpiece,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    seed: u64,
+) -> (PartPose, agile_sim::render::Frame, PartGeometry) {
+    let pose = PartPose {
+        x_m: x,
+        y_m: y,
+        yaw_rad: yaw,
+        face: Face::Front,
+    };
+    let look = Look {
+        depth_noise: true,
+        ..Look::default()
+    };
+    let f = cell_renderer().render(
+        p,
+        &pose,
+        &look,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+    );
+    let g = measure(&f.depth.data, &cell_camera(), f.truth.anchor_px, None).unwrap();
+    (pose, f, g)
 }
 
 fn part() -> Workpiece {
@@ -243,24 +278,8 @@ fn primitive_i_grasps_where_the_closing_pads_centre_an_irregular_part() {
         "t_bracket",
         "[[-35, -12], [35, -12], [35, 12], [15, 12], [15, 28], [-5, 28], [-5, 12], [-35, 12]]",
     );
-    let pose = PartPose {
-        x_m: 0.46,
-        y_m: -0.02,
-        yaw_rad: 0.5,
-        face: Face::Front,
-    };
-    let look = Look {
-        depth_noise: true,
-        ..Look::default()
-    };
-    let f = cell_renderer().render(
-        &p,
-        &pose,
-        &look,
-        &mut rand_chacha::ChaCha8Rng::seed_from_u64(3),
-    );
+    let (pose, f, g) = front_up(&p, 0.46, -0.02, 0.5, 3);
     let t = &f.truth;
-    let g = measure(&f.depth.data, &cell_camera(), t.anchor_px, None).unwrap();
     let at = g.world_point.unwrap();
     let across = Vector3::new(-g.yaw_rad.sin(), g.yaw_rad.cos(), 0.0);
     let mid = g
@@ -301,4 +320,36 @@ fn primitive_i_grasps_where_the_closing_pads_centre_an_irregular_part() {
     assert!(at_mid < 1.0, "the grasp still pushes the part {at_mid} mm");
     // And the plan sets the measured centroid, not the grasp point, on the goal.
     assert_eq!(plan.centroid, g.centroid);
+}
+
+#[test]
+fn a_centroid_in_a_hole_is_anchored_on_the_plane_of_the_parts_top() {
+    // A washer: 60 mm across with a 40 mm hole, so the centroid is 20 mm (15 px) from any
+    // material and no depth of the part lies under it.
+    let circle = |r: f64| {
+        let pts: Vec<String> = (0..24)
+            .map(|k| {
+                let a = f64::from(k) * std::f64::consts::TAU / 24.0;
+                format!("[{:.3}, {:.3}]", r * a.cos(), r * a.sin())
+            })
+            .collect();
+        format!("[{}]", pts.join(", "))
+    };
+    let p = prism_with_holes(
+        "washer",
+        "ring",
+        &circle(30.0),
+        &format!("[{}]", circle(20.0)),
+    );
+    let (_, f, g) = front_up(&p, 0.44, 0.03, 0.2, 5);
+    let t = &f.truth;
+    let w = g
+        .world_point
+        .expect("a world point for the centroid anchor");
+    let c = t.centroid_world;
+    assert!(
+        (w.x - c.x).hypot(w.y - c.y) < 0.002,
+        "{w:?} vs the true centroid {c:?}"
+    );
+    assert!((w.z - 0.006).abs() < 0.001, "on the top at 6 mm: {}", w.z);
 }

@@ -223,8 +223,16 @@ pub fn measure(
         })
         .filter_map(|&i| intr.depth_m(depth[i]))
         .collect();
-    let world_point =
-        median(near).map(|z| cam.deproject_world(&Point2::new(anchor_px[0], anchor_px[1]), z));
+    let px = Point2::new(anchor_px[0], anchor_px[1]);
+    // A centroid in a hole or outside a concave outline (a ring, a bracket's notch) has no
+    // surface under it: it lies on the plane of the part's top, where a grasp across it closes.
+    let world_point = median(near)
+        .map(|z| cam.deproject_world(&px, z))
+        .or_else(|| {
+            let (o, d) = cam.world_ray(&px);
+            let t = (centroid.z - o.z) / d.z;
+            (d.z.abs() > 1e-6 && t > 0.0).then(|| o + d * t)
+        });
     let tangent = if rim.is_some() {
         let boundary: Vec<[f64; 2]> = mask
             .iter()
