@@ -23,8 +23,7 @@ pub struct GatedArm<'a> {
 
 impl<'a> GatedArm<'a> {
     /// The arm behind `gate`, last commanded to joints `from`, streamed one waypoint per
-    /// `period_s`.
-    /// The arm is taken to be at rest there; see [`Self::after`].
+    /// `period_s`, and taken to be at rest there (see [`Self::after`]).
     pub fn new(gate: &'a SafetyGate, from: Joints, period_s: f64) -> Self {
         Self {
             gate,

@@ -20,8 +20,8 @@ pub const WRIST_RADIUS_M: f64 = 0.045;
 const OVERLAP_TOL_MM: f64 = 1.0;
 /// Pad points closer than this to a part's boundary count as touching, not inside (m).
 const SURFACE_TOL_M: f64 = 0.0005;
-/// Closing lines on each side of the pad's centre across its width: 2.75 mm apart over the
-/// 22 mm pad, finer than the smallest feature of a DID-127-sim outline.
+/// Closing lines on each side of the pad's centre across its width (2.75 mm apart over the
+/// 22 mm pad).
 const WIDTH_LINES: i32 = 4;
 
 /// What the closing pads meet.
