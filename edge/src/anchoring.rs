@@ -24,9 +24,10 @@ pub struct AnchorObservation {
     /// For rim anchors: the far side of the part's footprint along the inward direction, on the
     /// table (z = 0): where the part will pivot.
     pub pivot: Option<Point3<f64>>,
-    /// For centroid anchors: the midpoint of the footprint's extent along the closing axis
-    /// (across the yaw), over the pads' width around the anchor. Closing pads centre the part
-    /// there, so Primitive I grasps there and the part does not slide as the fingers close.
+    /// Where Primitive I's closing pads centre the part: the midpoint of the footprint's extent
+    /// along the closing axis (across the yaw), over the pads' width around the point it
+    /// grasps — the anchor of a Front part, the centroid of a Back one (moved before a flip).
+    /// Primitive I grasps there, so the part does not slide as the fingers close.
     pub grip_mid: Option<Point3<f64>>,
 }
 

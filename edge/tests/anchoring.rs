@@ -39,6 +39,21 @@ fn front_maps_to_a_top_down_pick_across_the_minor_axis() {
 }
 
 #[test]
+fn a_front_grasp_goes_where_the_pads_centre_the_part_and_its_centroid_is_set_down() {
+    let mut o = obs(Face::Front);
+    o.grip_mid = Some(Point3::new(0.41, 0.035, 0.004));
+    let Primitive::PickPlace(p) = anchor(&o, 0.3).unwrap() else {
+        panic!("front must pick");
+    };
+    // At the pads' centre in the plane, at the anchor's height (its depth is the part's top).
+    assert_eq!(
+        p.grasp.translation.vector,
+        Point3::new(0.41, 0.035, 0.005).coords
+    );
+    assert_eq!(p.centroid, o.centroid);
+}
+
+#[test]
 fn back_maps_to_a_tilted_pinch_whose_inward_direction_points_at_the_centroid() {
     let Primitive::PivotFlip(p) = anchor(&obs(Face::Back), 20f64.to_radians()).unwrap() else {
         panic!("back must pivot");

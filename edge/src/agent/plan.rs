@@ -343,11 +343,11 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
             directions.push(g);
         }
     }
-    // Primitive I picks the back-up part at its visible centroid, as it would a front-up one.
+    // Primitive I picks the back-up part at its visible centroid, as it would a front-up one
+    // (perception measured where the pads centre it there).
     let as_front = AnchorObservation {
         class: Face::Front,
         anchor: obs.centroid,
-        grip_mid: None,
         ..*obs
     };
     let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {

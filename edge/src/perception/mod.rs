@@ -119,11 +119,15 @@ impl Perception {
                     nalgebra::Point3::new(p.x, p.y, 0.0)
                 })
             });
-            // Primitive I closes across the yaw; the pads are a plate PAD_HALF_WIDTH wide.
-            let grip_mid = (raw.class == Face::Front).then(|| {
-                let across = nalgebra::Vector3::new(-g.yaw_rad.sin(), g.yaw_rad.cos(), 0.0);
-                g.span_mid(&anchor, &across, agile_shared::tool::PAD_HALF_WIDTH_M)
-            });
+            // Primitive I closes across the yaw, at a Front part's anchor or (moving a part
+            // before a flip) a Back part's centroid; the pads are plates PAD_HALF_WIDTH wide.
+            let across = nalgebra::Vector3::new(-g.yaw_rad.sin(), g.yaw_rad.cos(), 0.0);
+            let at = if raw.class == Face::Front {
+                anchor
+            } else {
+                g.centroid
+            };
+            let grip_mid = g.span_mid(&at, &across, agile_shared::tool::PAD_HALF_WIDTH_M);
             out.observation = Some(crate::anchoring::AnchorObservation {
                 class: raw.class,
                 anchor,
@@ -132,7 +136,7 @@ impl Perception {
                 tangent: g.tangent,
                 normal: g.normal,
                 pivot,
-                grip_mid: grip_mid.flatten(),
+                grip_mid,
             });
         }
         out.detection = Some(AnchorDetection {
