@@ -98,7 +98,9 @@ pub struct PlanRequest {
     pub prim: PrimitivesConfig,
     /// The camera, when known: a flip must land the part in its view.
     pub view: Option<MountedCamera>,
-    /// The previous primitive was a flip that left the part back up.
+    /// The previous primitive was a flip, or a relocation after one: a part still back up
+    /// then fell back from that flip, and the next lets go past vertical
+    /// ([`PivotFlip::past_vertical`]).
     pub after_flip: bool,
 }
 
@@ -313,11 +315,16 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
         }
         Primitive::PivotFlip(p) => p,
     };
-    let mut flip = PivotFlip::new(plan, &req.prim, tcp.rotation);
-    if req.after_flip {
-        // Still back up right after a flip: let go short of vertical, it fell back.
-        flip = flip.past_vertical();
-    }
+    // Still back up after a flip: let go short of vertical, it fell back.
+    let flip_of = |plan, reference| {
+        let f = PivotFlip::new(plan, &req.prim, reference);
+        if req.after_flip {
+            f.past_vertical()
+        } else {
+            f
+        }
+    };
+    let flip = flip_of(plan, tcp.rotation);
     let refused = if in_view(req.view.as_ref(), &plan) {
         check_reach(&flip, tcp, arm).map(|_| ())
     } else {
@@ -359,16 +366,11 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
             return None;
         }
         // Most shifts fail at the flip: try it from here first, which needs no move.
-        check_reach(
-            &PivotFlip::new(moved_plan, &req.prim, tcp.rotation),
-            tcp,
-            arm,
-        )
-        .ok()?;
+        check_reach(&flip_of(moved_plan, tcp.rotation), tcp, arm).ok()?;
         let to = [obs.centroid.x + d.x, obs.centroid.y + d.y];
         let pick = PickPlace::new(pick_plan, &req.prim, to, tcp.rotation);
         let end = check_reach(&pick, tcp, arm).ok()?;
-        let moved = PivotFlip::new(moved_plan, &req.prim, end.rotation);
+        let moved = flip_of(moved_plan, end.rotation);
         check_reach(&moved, &end, arm).ok()?;
         Some(Runner::new(pick, *tcp))
     };

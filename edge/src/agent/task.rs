@@ -321,7 +321,13 @@ impl Task {
                     Status::Running => {}
                     Status::Done => {
                         self.expected = active.leaves();
-                        self.after_flip = matches!(**active, Active::Pivot(_));
+                        // A relocation moves the part without turning it over: that the flip
+                        // before it let the part fall back still holds for the next flip.
+                        self.after_flip = match &**active {
+                            Active::Pivot(_) => true,
+                            Active::Pick(_, Face::Back) => self.after_flip,
+                            Active::Pick(..) => false,
+                        };
                         self.look_again(now_ns);
                     }
                     Status::Failed(f) => self.fail(f.into(), emit),
