@@ -315,7 +315,8 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
         }
         Primitive::PivotFlip(p) => p,
     };
-    // Still back up after a flip: let go short of vertical, it fell back.
+    // A part still back up after a flip was let go short of vertical and fell back: the next
+    // flip lets go past vertical.
     let flip_of = |plan, reference| {
         let f = PivotFlip::new(plan, &req.prim, reference);
         if req.after_flip {
