@@ -48,6 +48,56 @@ fn a_model_with_a_face_head_gives_its_logits() {
 }
 
 #[test]
+fn mirrored_views_average_the_face_logits_and_keep_the_frames_own_maps() {
+    use agile_shared::anchor::mirror_input;
+    let mut m =
+        AnchorModel::from_bytes(&face_model_bytes(|_| {}), SessionSettings::default()).unwrap();
+    // An image that is not symmetric, so each mirror is a different input.
+    let n = IN_CH * INPUT_H * INPUT_W;
+    let image: Vec<f32> = (0..n)
+        .map(|i| ((i * 7919) % 1000) as f32 / 400.0 - 1.2)
+        .collect();
+    let alone = m.run(&image).unwrap();
+    let one = m.run_views(&image, 1).unwrap();
+    assert_eq!(one, alone, "one view is the frame alone");
+    let each: Vec<[f32; 2]> = [(false, false), (true, true), (true, false), (false, true)]
+        .iter()
+        .map(|&(fx, fy)| {
+            m.run(&mirror_input(&image, fx, fy))
+                .unwrap()
+                .face_logits
+                .unwrap()
+        })
+        .collect();
+    assert_ne!(each[0], each[1], "the mirror is another input to the head");
+    for views in [2usize, 4] {
+        let out = m.run_views(&image, views).unwrap();
+        assert_eq!(out.maps, alone.maps, "the maps are the frame's own");
+        let got = out.face_logits.unwrap();
+        for k in 0..2 {
+            let want = each[..views].iter().map(|l| l[k]).sum::<f32>() / views as f32;
+            assert!(
+                (got[k] - want).abs() < 1e-5,
+                "{views} views, logit {k}: {} vs mean {want}",
+                got[k]
+            );
+        }
+    }
+    // Asking for more views than there are mirrors asks for all four.
+    assert_eq!(
+        m.run_views(&image, 9).unwrap(),
+        m.run_views(&image, 4).unwrap()
+    );
+    // A model without a face head gives its maps, whatever is asked.
+    let mut plain =
+        AnchorModel::from_bytes(&model_bytes(|_| {}), SessionSettings::default()).unwrap();
+    assert_eq!(
+        plain.run_views(&image, 4).unwrap(),
+        plain.run(&image).unwrap()
+    );
+}
+
+#[test]
 fn a_face_output_of_another_name_or_shape_is_refused() {
     let renamed = face_model_bytes(|m| {
         let g = m.graph.as_mut().unwrap();

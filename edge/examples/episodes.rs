@@ -8,7 +8,8 @@
 //! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
 //! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
 //! Back anchors from the model's pixel (`perception.rim_anchor`); `MODEL=path.onnx` runs another
-//! model than the shipped one.
+//! model than the shipped one; `FACE_VIEWS=4` decides Front/Back on four mirrored views (default 2)
+//! (`perception.face_views`).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -44,6 +45,9 @@ fn main() -> anyhow::Result<()> {
         let ms: f64 = ms.to_string_lossy().parse()?;
         cfg.perception.virtual_latency_ms = Some(ms);
     }
+    if let Some(v) = std::env::var_os("FACE_VIEWS") {
+        cfg.perception.face_views = v.to_string_lossy().parse()?;
+    }
     if let Some(rim) = std::env::var_os("RIM_ANCHOR") {
         cfg.perception.rim_anchor =
             serde_json::from_value(serde_json::Value::String(rim.to_string_lossy().into()))
@@ -53,10 +57,11 @@ fn main() -> anyhow::Result<()> {
         cfg.perception.model = model.into();
     }
     let model = AnchorModel::load(&cfg.perception.model, SessionSettings::default())?;
-    let mut stage = PerceptionStage::new(
-        Perception::new(model, cell_camera(), cfg.perception.min_confidence)
-            .with_rim_anchor(cfg.perception.rim_anchor),
-    );
+    let mut stage = PerceptionStage::new(Perception::configured(
+        model,
+        cell_camera(),
+        &cfg.perception,
+    ));
     let renderer = Arc::new(cell_renderer());
     let parts: Vec<_> = did127(DID127_SEED)?
         .into_iter()

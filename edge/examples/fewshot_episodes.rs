@@ -120,10 +120,8 @@ fn main() -> anyhow::Result<()> {
         }
         for (name, onnx, tune_s) in &models {
             let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
-            let mut stage = PerceptionStage::new(
-                Perception::new(model, camera, cfg.perception.min_confidence)
-                    .with_rim_anchor(cfg.perception.rim_anchor),
-            );
+            let mut stage =
+                PerceptionStage::new(Perception::configured(model, camera, &cfg.perception));
             let (fb, med, p95) = frame_eval(
                 stage.perception_mut(),
                 &p.part,

@@ -112,7 +112,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::path::Path::new(&model_path),
         SessionSettings::default(),
     )?;
-    let mut perception = Perception::new(model, cell_camera(), 0.5);
+    let mut perception = Perception::configured(
+        model,
+        cell_camera(),
+        &agile_shared::config::PerceptionConfig::default(),
+    );
 
     let stop = Arc::new(AtomicBool::new(false));
     let target_x: Arc<Latest<f64>> = Arc::new(Latest::default());

@@ -3,13 +3,16 @@
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
 //! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM]
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS]
 //! ```
 //!
 //! SPLIT is `held-out` (default: the measurement), `train` (training parts at unseen poses and
 //! looks: the calibration set for the confidence threshold) or `catalog-<seed>` (every part of
 //! another generated catalog: unseen parts to choose models on, when training used extra
 //! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
+//!
+//! FACE_VIEWS is `perception.face_views`: how many mirrored views of each frame the face head
+//! decides Front/Back on (1 to 4; default the edge's, 2).
 //!
 //! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
 //! as a PNG (subset, frame number, part and true face in the name), to look at what fails.
@@ -79,10 +82,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map_err(|e| format!("RIM must be model, outline or snap: {e}"))?,
         None => Default::default(),
     };
+    let face_views: usize = args
+        .get(7)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(agile_shared::config::DEFAULT_FACE_VIEWS);
+    if !(1..=agile_edge::perception::MAX_FACE_VIEWS).contains(&face_views) {
+        return Err(format!("FACE_VIEWS must be 1 to 4, not {face_views}").into());
+    }
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
-    let mut perception = Perception::new(model, cell_camera(), min_confidence).with_rim_anchor(rim);
+    let mut perception = Perception::new(model, cell_camera(), min_confidence)
+        .with_rim_anchor(rim)
+        .with_face_views(face_views);
     let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
     let cam = cell_camera();
@@ -100,7 +113,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::create_dir_all(d)
             .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
     }
-    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}");
+    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}; face views {face_views}");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {

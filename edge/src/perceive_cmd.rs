@@ -23,6 +23,11 @@ pub struct Args {
     /// configs/edge.toml).
     #[arg(long, default_value_t = 0.15)]
     min_confidence: f64,
+    /// Views the face head decides Front/Back on: 1 (the frame alone) to 4 (and its three
+    /// mirrors), as `perception.face_views`.
+    #[arg(long, default_value_t = agile_shared::config::DEFAULT_FACE_VIEWS as u8,
+          value_parser = clap::value_parser!(u8).range(1..=4))]
+    face_views: u8,
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -42,7 +47,8 @@ pub fn run(a: &Args) -> Result<()> {
             depth.height
         );
     }
-    let mut p = Perception::new(model, cam, a.min_confidence);
+    let mut p =
+        Perception::new(model, cam, a.min_confidence).with_face_views(usize::from(a.face_views));
     let out = p
         .perceive(&color.data, &depth.data)
         .context("perceiving the frame")?;

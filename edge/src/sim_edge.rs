@@ -101,10 +101,7 @@ pub fn start(cfg: &EdgeConfig) -> Result<SimEdge, StartError> {
     })?;
     let version = model_version(model_path);
     let camera = cell_camera();
-    let stage = PerceptionStage::new(
-        Perception::new(model, camera, cfg.perception.min_confidence)
-            .with_rim_anchor(cfg.perception.rim_anchor),
-    );
+    let stage = PerceptionStage::new(Perception::configured(model, camera, &cfg.perception));
     let parts = catalog_parts()?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.backend.sim_seed);
     let first = parts[rng.gen_range(0..parts.len())].clone();

@@ -68,10 +68,10 @@ const BACK_UP: PartPose = PartPose {
 fn run(part: &Workpiece, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
     let model_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx");
     let model = AnchorModel::load(&model_path, SessionSettings::default()).unwrap();
-    let mut stage = PerceptionStage::new(Perception::new(
+    let mut stage = PerceptionStage::new(Perception::configured(
         model,
         cell_camera(),
-        cfg.perception.min_confidence,
+        &cfg.perception,
     ));
     run_episode(
         &Episode {

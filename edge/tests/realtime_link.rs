@@ -186,7 +186,7 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     // Anchors from the real model on the rendered table, with the model's version.
     let an: Vec<AnchorMsg> = collect(&anchors, 10.0, |v: &[AnchorMsg]| v.len() >= 5).await;
     assert!(an.len() >= 5);
-    assert!(an.iter().all(|a| a.model_version == "anchor-base-4"));
+    assert!(an.iter().all(|a| a.model_version == "anchor-base-5"));
     assert!(an.iter().any(|a| a.detection.is_some()), "the part is seen");
 
     // A JPEG colour frame with its metadata in the attachment.
@@ -207,7 +207,7 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     .await;
     let m = m.iter().find(|m| m.control.cycles > 0).expect("metrics");
     assert_eq!(m.control.rate_hz, 50.0);
-    assert!(m.perception.frames > 0 && m.model_version == "anchor-base-4");
+    assert!(m.perception.frames > 0 && m.model_version == "anchor-base-5");
 
     // Bad requests are refused with a reason, and the agent keeps running.
     let r = raw_cmd(&s, &robot, b"{not json".to_vec()).await;

@@ -164,6 +164,29 @@ pub fn preprocess(
     Ok(out)
 }
 
+/// A preprocessed input (`[4, 120, 160]` flattened) mirrored left–right (`flip_x`) and/or
+/// top–bottom (`flip_y`); both together is a half turn. Which face is up does not change under
+/// a mirror of the overhead view, which is why the face head is trained on mirrored frames and
+/// may be asked again on them. An input of another length comes back unchanged.
+pub fn mirror_input(input: &[f32], flip_x: bool, flip_y: bool) -> Vec<f32> {
+    if input.len() != IN_CH * INPUT_H * INPUT_W {
+        return input.to_vec();
+    }
+    let mut out = Vec::with_capacity(input.len());
+    for plane in input.chunks_exact(INPUT_H * INPUT_W) {
+        for y in 0..INPUT_H {
+            let sy = if flip_y { INPUT_H - 1 - y } else { y };
+            let row = &plane[sy * INPUT_W..(sy + 1) * INPUT_W];
+            if flip_x {
+                out.extend(row.iter().rev());
+            } else {
+                out.extend_from_slice(row);
+            }
+        }
+    }
+    out
+}
+
 /// One decoded anchor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DecodedAnchor {

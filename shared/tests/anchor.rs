@@ -150,3 +150,26 @@ fn bad_face_logits_are_refused() {
         Err(DecodeError::NonFinite)
     );
 }
+
+#[test]
+fn mirror_input_moves_each_pixel_to_its_mirror_and_twice_is_identity() {
+    let plane = INPUT_H * INPUT_W;
+    let input: Vec<f32> = (0..IN_CH * plane).map(|i| i as f32).collect();
+    let at = |v: &[f32], c: usize, y: usize, x: usize| v[(c * INPUT_H + y) * INPUT_W + x];
+    let lr = mirror_input(&input, true, false);
+    let tb = mirror_input(&input, false, true);
+    let half = mirror_input(&input, true, true);
+    for &(c, y, x) in &[(0, 0, 0), (1, 5, 7), (3, INPUT_H - 1, 3)] {
+        assert_eq!(at(&lr, c, y, x), at(&input, c, y, INPUT_W - 1 - x));
+        assert_eq!(at(&tb, c, y, x), at(&input, c, INPUT_H - 1 - y, x));
+        assert_eq!(
+            at(&half, c, y, x),
+            at(&input, c, INPUT_H - 1 - y, INPUT_W - 1 - x)
+        );
+    }
+    assert_eq!(mirror_input(&lr, true, false), input);
+    assert_eq!(mirror_input(&half, true, true), input);
+    assert_eq!(mirror_input(&input, false, false), input);
+    // Channels stay in place: the colour planes are not mixed with depth.
+    assert_eq!(at(&half, 3, 0, 0), at(&input, 3, INPUT_H - 1, INPUT_W - 1));
+}

@@ -17,6 +17,7 @@ fn shipped_configs_load() {
     assert_eq!(e.perception.sync_eps_ms, 10.0);
     assert!(!e.zenoh.multicast_scouting);
     assert_eq!(e.perception.rim_anchor, RimAnchor::Outline);
+    assert_eq!(e.perception.face_views, 2);
     assert_eq!(e.task.place_tolerance_m, 0.008);
     let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
     assert_eq!(s.recorder.flush_ms, 1000);
@@ -74,6 +75,14 @@ fn out_of_range_values_name_key_and_value() {
         (
             "[control]\nservo_gain = 50.0\n",
             "control.servo_gain must be in 100..=2000 (got 50)",
+        ),
+        (
+            "[perception]\nface_views = 0\n",
+            "perception.face_views must be in 1..=4 (got 0)",
+        ),
+        (
+            "[perception]\nface_views = 5\n",
+            "perception.face_views must be in 1..=4 (got 5)",
         ),
         (
             "[perception]\nsync_eps_ms = 0.0\n",

@@ -42,7 +42,7 @@ enum Command {
     },
     /// Train the base anchor model on DID-127-sim training parts, export ONNX and its manifest.
     #[command(
-        after_help = "Examples:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12\n  agile-station train-base --init models/anchor-base.onnx --face-only --version anchor-base-4 \\\n      --out /tmp/anchor-base-4.onnx --frames 8000 --epochs 6 --batch 32"
+        after_help = "Examples:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12\n  agile-station train-base --init models/anchor-base.onnx --face-only --version anchor-base-5 \\\n      --out /tmp/anchor-base-5.onnx --frames 8000 --epochs 6 --batch 32"
     )]
     TrainBase(train_cmd::Args),
     /// Join Zenoh and record every robot's session to MCAP (one file per robot session).
@@ -74,7 +74,7 @@ enum Command {
     Registry(registry_cmd::RegistryCommand),
     /// Push a signed model to a robot; it checks and hot-swaps it, or refuses and keeps its own.
     #[command(
-        after_help = "Examples:\n  agile-station deploy --model anchor-base-4 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
+        after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
     )]
     Deploy(deploy_cmd::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
@@ -88,7 +88,7 @@ enum Command {
     Label(label_cmd::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
-        after_help = "Example:\n  agile-station adapt --base anchor-base-4 --shots shots/labels.json --out bracket-1"
+        after_help = "Example:\n  agile-station adapt --base anchor-base-5 --shots shots/labels.json --out bracket-1"
     )]
     Adapt(adapt_cmd::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.

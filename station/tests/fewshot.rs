@@ -127,7 +127,7 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
         &[
             "adapt",
             "--base",
-            "anchor-base-4",
+            "anchor-base-5",
             "--shots",
             labels_s,
             "--out",
@@ -147,7 +147,7 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
 
     let reg = Registry::open(&dir.join("registry")).unwrap();
     let e = reg.get("part-a-1").unwrap(); // its signature verifies
-    assert_eq!(e.manifest.parent_version.as_deref(), Some("anchor-base-4"));
+    assert_eq!(e.manifest.parent_version.as_deref(), Some("anchor-base-5"));
     let lineage = e.manifest.lineage.as_ref().expect("lineage");
     assert_eq!(lineage.shots.len(), 5);
     for s in &lineage.shots {
@@ -165,7 +165,7 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
         &[
             "adapt",
             "--base",
-            "anchor-base-4",
+            "anchor-base-5",
             "--shots",
             labels_s,
             "--out",
@@ -181,7 +181,7 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
         &[
             "adapt",
             "--base",
-            "anchor-base-4",
+            "anchor-base-5",
             "--shots",
             labels_s,
             "--out",
@@ -201,5 +201,5 @@ fn adapt_writes_a_signed_version_with_lineage_and_nothing_on_failure() {
         .collect();
     let mut names = names;
     names.sort();
-    assert_eq!(names, ["anchor-base-4", "part-a-1"], "nothing half-written");
+    assert_eq!(names, ["anchor-base-5", "part-a-1"], "nothing half-written");
 }

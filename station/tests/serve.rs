@@ -352,7 +352,7 @@ fn status_lists_the_live_robot_with_its_model_and_loop_metrics() {
         );
         let text = String::from_utf8_lossy(&out.stdout).to_string();
         // The edge needs a few seconds to load its model and join.
-        if text.contains("anchor-base-4") || Instant::now() > end {
+        if text.contains("anchor-base-5") || Instant::now() > end {
             break text;
         }
     };
@@ -360,7 +360,7 @@ fn status_lists_the_live_robot_with_its_model_and_loop_metrics() {
         .lines()
         .find(|l| l.starts_with("cell-9"))
         .unwrap_or_else(|| panic!("cell-9 listed:\n{text}"));
-    assert!(line.contains("anchor-base-4"), "{line}");
+    assert!(line.contains("anchor-base-5"), "{line}");
     // Metrics arrive every second: the robot was heard within the listening window.
     let ago: f64 = line
         .split_whitespace()

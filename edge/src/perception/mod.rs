@@ -7,7 +7,7 @@ pub mod geometry;
 pub mod model;
 pub mod runtime;
 
-pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings};
+pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings, MAX_FACE_VIEWS};
 
 use agile_shared::anchor::{self, DecodedAnchor, PreprocessError};
 use agile_shared::camera::MountedCamera;
@@ -40,7 +40,7 @@ pub struct Perceived {
     pub raw: DecodedAnchor,
     /// Why there is no detection, when there is none.
     pub rejected: Option<&'static str>,
-    /// Inference time (µs), preprocessing excluded.
+    /// Inference time (µs) over every view, preprocessing excluded.
     pub t_inf_us: u64,
 }
 
@@ -50,6 +50,7 @@ pub struct Perception {
     camera: MountedCamera,
     min_confidence: f64,
     rim_anchor: geometry::RimAnchor,
+    face_views: usize,
 }
 
 impl Perception {
@@ -60,12 +61,31 @@ impl Perception {
             camera,
             min_confidence,
             rim_anchor: geometry::RimAnchor::default(),
+            face_views: 1,
         }
+    }
+
+    /// The stage as `[perception]` configures it: threshold, Back anchors and face views.
+    pub fn configured(
+        model: AnchorModel,
+        camera: MountedCamera,
+        cfg: &agile_shared::config::PerceptionConfig,
+    ) -> Self {
+        Self::new(model, camera, cfg.min_confidence)
+            .with_rim_anchor(cfg.rim_anchor)
+            .with_face_views(cfg.face_views)
     }
 
     /// The same stage taking Back anchors from `rim` (the default is the depth outline's).
     pub fn with_rim_anchor(mut self, rim: geometry::RimAnchor) -> Self {
         self.rim_anchor = rim;
+        self
+    }
+
+    /// The same stage deciding Front/Back on `views` mirrored views of each frame
+    /// (`AnchorModel::run_views`; 1 is the frame alone).
+    pub fn with_face_views(mut self, views: usize) -> Self {
+        self.face_views = views.clamp(1, model::MAX_FACE_VIEWS);
         self
     }
 
@@ -90,7 +110,7 @@ impl Perception {
             intr.depth_unit_m,
         )?;
         let t0 = Instant::now();
-        let out = self.model.run(&input)?;
+        let out = self.model.run_views(&input, self.face_views)?;
         let t_inf_us = t0.elapsed().as_micros() as u64;
         let raw = anchor::decode_with_face(&out.maps, out.face_logits.as_ref().map(|f| &f[..]))?;
         let mut out = Perceived {

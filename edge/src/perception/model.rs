@@ -1,13 +1,13 @@
-//! The anchor model as an ONNX Runtime session: loading with checks, one-image inference, a
-//! self-test.
+//! The anchor model as an ONNX Runtime session: loading with checks, one-image inference (with
+//! the face head asked again on mirrored views), a self-test.
 
 use super::runtime::{self, RuntimeError};
 use agile_shared::anchor::{
-    FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME,
-    OUT_CH,
+    self, FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH,
+    OUTPUT_NAME, OUT_CH,
 };
 use agile_shared::config::ExecutionProvider;
-use ort::session::Session;
+use ort::session::{HasSelectedOutputs, OutputSelector, RunOptions, Session};
 use ort::value::Tensor;
 
 /// Why a model cannot be used.
@@ -50,6 +50,10 @@ pub enum ModelError {
     NonFiniteOutput,
 }
 
+/// The most views `AnchorModel::run_views` asks the face head on: the image and its three
+/// mirrors.
+pub const MAX_FACE_VIEWS: usize = 4;
+
 /// Session settings.
 #[derive(Debug, Clone, Copy)]
 pub struct SessionSettings {
@@ -71,8 +75,9 @@ impl Default for SessionSettings {
 /// A loaded, interface-checked anchor model.
 pub struct AnchorModel {
     session: Session,
-    /// Whether the graph has the face head's `face_logits` output.
-    has_face: bool,
+    /// With a face head, run options that fetch `face_logits` alone, so ONNX Runtime runs only
+    /// the head's own branch (the mirrored views need nothing else).
+    face_only: Option<RunOptions<HasSelectedOutputs>>,
 }
 
 /// One image's model output.
@@ -113,30 +118,25 @@ impl AnchorModel {
             .with_intra_threads(settings.threads.max(1))
             .map_err(load_err)?;
         let session = builder.commit_from_memory(bytes).map_err(load_err)?;
-        let has_face = check_interface(&session)?;
-        Ok(Self { session, has_face })
+        let face_only = if check_interface(&session)? {
+            let options = RunOptions::new()
+                .map_err(load_err)?
+                .with_outputs(OutputSelector::no_default().with(FACE_OUTPUT_NAME));
+            Some(options)
+        } else {
+            None
+        };
+        Ok(Self { session, face_only })
     }
 
     /// Whether the model decides Front/Back with a face head.
     pub fn has_face_head(&self) -> bool {
-        self.has_face
+        self.face_only.is_some()
     }
 
     /// Runs one image (`[4, 120, 160]` flattened).
     pub fn run(&mut self, input: &[f32]) -> Result<ModelOutput, ModelError> {
-        let expected = IN_CH * INPUT_H * INPUT_W;
-        if input.len() != expected {
-            return Err(ModelError::InputLength {
-                got: input.len(),
-                expected,
-            });
-        }
-        if input.iter().any(|v| !v.is_finite()) {
-            return Err(ModelError::NonFiniteInput);
-        }
-        let shape = [1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64];
-        let tensor = Tensor::from_array((shape, input.to_vec()))
-            .map_err(|e| ModelError::Run(e.to_string()))?;
+        let tensor = input_tensor(input)?;
         let outputs = self
             .session
             .run(ort::inputs![INPUT_NAME => tensor])
@@ -155,24 +155,50 @@ impl AnchorModel {
             return Err(ModelError::NonFiniteOutput);
         }
         let maps = data.to_vec();
-        let face_logits = if self.has_face {
-            let (_, f) = outputs[FACE_OUTPUT_NAME]
-                .try_extract_tensor::<f32>()
-                .map_err(|e| ModelError::Run(e.to_string()))?;
-            let f: [f32; FACE_CH] = f.try_into().map_err(|_| {
-                ModelError::Interface(format!(
-                    "{FACE_OUTPUT_NAME} has {} values, expected {FACE_CH}",
-                    f.len()
-                ))
-            })?;
-            if f.iter().any(|v| !v.is_finite()) {
-                return Err(ModelError::NonFiniteOutput);
-            }
-            Some(f)
+        let face_logits = if self.face_only.is_some() {
+            Some(face_values(&outputs)?)
         } else {
             None
         };
         Ok(ModelOutput { maps, face_logits })
+    }
+
+    /// The face head's logits alone for one image; `None` for a model without the head. One
+    /// image a run, as a graph's batch dimension may be fixed at 1 (batching the views measured
+    /// no faster here).
+    fn run_face(&mut self, input: &[f32]) -> Result<Option<[f32; FACE_CH]>, ModelError> {
+        let Some(options) = &self.face_only else {
+            return Ok(None);
+        };
+        let tensor = input_tensor(input)?;
+        let outputs = self
+            .session
+            .run_with_options(ort::inputs![INPUT_NAME => tensor], options)
+            .map_err(|e| ModelError::Run(e.to_string()))?;
+        face_values(&outputs).map(Some)
+    }
+
+    /// Runs one image, and for a model with a face head asks the head again on the image's
+    /// mirrors, averaging the logits: `views` is 1 (the image alone), 2 (and its half turn) up to
+    /// 4 (and both single mirrors). The maps are the image's own. Which face is up does not
+    /// change under a mirror of the overhead view, and the head was trained on mirrored frames,
+    /// so the views are a small ensemble for the price of `views` inferences.
+    pub fn run_views(&mut self, input: &[f32], views: usize) -> Result<ModelOutput, ModelError> {
+        /// Asked in this order: the half turn first, as it moves every pixel.
+        const MIRRORS: [(bool, bool); 3] = [(true, true), (true, false), (false, true)];
+        let mut out = self.run(input)?;
+        let extra = views.clamp(1, MAX_FACE_VIEWS) - 1;
+        if let (Some(sum), true) = (out.face_logits.as_mut(), extra > 0) {
+            for &(fx, fy) in &MIRRORS[..extra] {
+                let view = anchor::mirror_input(input, fx, fy);
+                if let Some(l) = self.run_face(&view)? {
+                    sum.iter_mut().zip(l).for_each(|(s, l)| *s += l);
+                }
+            }
+            let n = (extra + 1) as f32;
+            sum.iter_mut().for_each(|s| *s /= n);
+        }
+        Ok(out)
     }
 
     /// Runs a neutral input (grey image on a flat table) and requires finite output: the check a
@@ -181,6 +207,39 @@ impl AnchorModel {
         let input = vec![0f32; IN_CH * INPUT_H * INPUT_W];
         self.run(&input).map(|_| ())
     }
+}
+
+/// One image as the model's input tensor, checked for length and finiteness.
+fn input_tensor(input: &[f32]) -> Result<Tensor<f32>, ModelError> {
+    let expected = IN_CH * INPUT_H * INPUT_W;
+    if input.len() != expected {
+        return Err(ModelError::InputLength {
+            got: input.len(),
+            expected,
+        });
+    }
+    if input.iter().any(|v| !v.is_finite()) {
+        return Err(ModelError::NonFiniteInput);
+    }
+    let shape = [1i64, IN_CH as i64, INPUT_H as i64, INPUT_W as i64];
+    Tensor::from_array((shape, input.to_vec())).map_err(|e| ModelError::Run(e.to_string()))
+}
+
+/// The `face_logits` of a run, checked for count and finiteness.
+fn face_values(outputs: &ort::session::SessionOutputs) -> Result<[f32; FACE_CH], ModelError> {
+    let (_, f) = outputs[FACE_OUTPUT_NAME]
+        .try_extract_tensor::<f32>()
+        .map_err(|e| ModelError::Run(e.to_string()))?;
+    let f: [f32; FACE_CH] = f.try_into().map_err(|_| {
+        ModelError::Interface(format!(
+            "{FACE_OUTPUT_NAME} has {} values, expected {FACE_CH}",
+            f.len()
+        ))
+    })?;
+    if f.iter().any(|v| !v.is_finite()) {
+        return Err(ModelError::NonFiniteOutput);
+    }
+    Ok(f)
 }
 
 /// Checks the graph against the anchor contract; returns whether it has the face head's output

@@ -234,21 +234,6 @@ mod tests {
         }
     }
 
-    /// The input mirrored left–right and/or top–bottom.
-    fn flipped(s: &Sample, fx: bool, fy: bool) -> Vec<f32> {
-        let mut out = Vec::with_capacity(s.input.len());
-        for c in 0..IN_CH {
-            for y in 0..INPUT_H {
-                for x in 0..INPUT_W {
-                    let sx = if fx { INPUT_W - 1 - x } else { x };
-                    let sy = if fy { INPUT_H - 1 - y } else { y };
-                    out.push(s.input[(c * INPUT_H + sy) * INPUT_W + sx]);
-                }
-            }
-        }
-        out
-    }
-
     #[test]
     fn mirroring_draws_each_of_the_four_arrangements_and_nothing_else() {
         let s = sample();
@@ -263,7 +248,7 @@ mod tests {
         let arrangements: Vec<Vec<f32>> =
             [(false, false), (true, false), (false, true), (true, true)]
                 .iter()
-                .map(|&(fx, fy)| flipped(&s, fx, fy))
+                .map(|&(fx, fy)| agile_shared::anchor::mirror_input(&s.input, fx, fy))
                 .collect();
         let mut seen = [0usize; 4];
         for r in &rows {

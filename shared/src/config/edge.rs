@@ -119,6 +119,11 @@ pub enum RimAnchor {
     Snap,
 }
 
+/// Views of each frame the face head decides Front/Back on unless configured: the frame and its
+/// half turn (docs/perception.md: fewer misreads on unseen parts for twice the head's time; four
+/// views read slightly better but took T_inf past 10 ms at p99 on a 2-core CPU).
+pub const DEFAULT_FACE_VIEWS: usize = 2;
+
 /// `[perception]`: the anchor model stream.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -141,6 +146,10 @@ pub struct PerceptionConfig {
     /// Where a Back anchor is taken from: the model's pixel, or the depth outline's farthest
     /// corner that the model's anchor points at (docs/perception.md measures both).
     pub rim_anchor: RimAnchor,
+    /// Views of each frame the face head decides Front/Back on, averaging its logits: 1 (the
+    /// frame alone), 2 (and its half turn) up to 4 (and both single mirrors). Each view is one
+    /// more inference (docs/perception.md measures the trade).
+    pub face_views: usize,
 }
 
 impl Default for PerceptionConfig {
@@ -154,6 +163,7 @@ impl Default for PerceptionConfig {
             execution_provider: ExecutionProvider::Cpu,
             virtual_latency_ms: None,
             rim_anchor: RimAnchor::Outline,
+            face_views: DEFAULT_FACE_VIEWS,
         }
     }
 }
@@ -341,6 +351,7 @@ impl EdgeConfig {
         }
         in_range("perception.sync_eps_ms", p.sync_eps_ms, 0.1, 100.0)?;
         in_range("perception.min_confidence", p.min_confidence, 0.0, 1.0)?;
+        in_range("perception.face_views", p.face_views as f64, 1.0, 4.0)?;
         in_range("perception.threads", p.threads as f64, 1.0, 64.0)?;
         if let Some(l) = p.virtual_latency_ms {
             in_range("perception.virtual_latency_ms", l, 0.0, 5000.0)?;
