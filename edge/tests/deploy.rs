@@ -123,17 +123,17 @@ fn a_signed_model_is_swapped_in_between_frames_and_rolled_back() {
     let stream = Stream::start(&m.version, &onnx);
     let key = keypair();
     let (d, events) = deployer(&stream.slot, vec![public(&key)]);
-    let next = next_version(&m, "anchor-base-5");
+    let next = next_version(&m, "anchor-base-next");
 
     let s = d.deploy(&onnx, &push(&next, &key)).unwrap();
-    assert_eq!(s.version, "anchor-base-5");
+    assert_eq!(s.version, "anchor-base-next");
     assert_eq!(s.previous, m.version);
-    assert_eq!(*stream.slot.running(), "anchor-base-5");
+    assert_eq!(*stream.slot.running(), "anchor-base-next");
     let (_, e) = events.pop().expect("a ModelSwapped event");
     assert_eq!(
         e,
         TaskEvent::ModelSwapped {
-            version: "anchor-base-5".into(),
+            version: "anchor-base-next".into(),
             previous: m.version.clone()
         }
     );
@@ -141,11 +141,11 @@ fn a_signed_model_is_swapped_in_between_frames_and_rolled_back() {
     let r = d.rollback().unwrap();
     assert_eq!(
         (r.version.as_str(), r.previous.as_str()),
-        (m.version.as_str(), "anchor-base-5")
+        (m.version.as_str(), "anchor-base-next")
     );
     assert_eq!(*stream.slot.running(), m.version);
     // The rolled-back-from model is kept in turn: rolling back again returns to it.
-    assert_eq!(d.rollback().unwrap().version, "anchor-base-5");
+    assert_eq!(d.rollback().unwrap().version, "anchor-base-next");
 }
 
 #[test]
@@ -155,7 +155,7 @@ fn each_failed_check_is_named_and_the_running_model_stays() {
     let key = keypair();
     let stranger = keypair();
     let (d, _) = deployer(&stream.slot, vec![public(&key)]);
-    let next = next_version(&m, "anchor-base-5");
+    let next = next_version(&m, "anchor-base-next");
     let good = push(&next, &key);
 
     let refused = |onnx: &[u8], p: &ModelPushManifest| d.deploy(onnx, p).unwrap_err().check;
@@ -167,7 +167,7 @@ fn each_failed_check_is_named_and_the_running_model_stays() {
     let mut tampered = good.clone();
     tampered.manifest_json = tampered
         .manifest_json
-        .replace("anchor-base-5", "anchor-base-6");
+        .replace("anchor-base-next", "anchor-base-other");
     assert_eq!(refused(&onnx, &tampered), Check::Signature);
     // A signature that is not hex.
     let mut garbled = good.clone();
