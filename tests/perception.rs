@@ -21,6 +21,7 @@ fn a_station_model_loads_self_tests_and_runs() {
     assert_eq!(out.maps.len(), 4 * 60 * 80);
     assert!(out.maps.iter().all(|v| v.is_finite()));
     assert!(!m.has_face_head());
+    assert!(!m.face_head_pruned());
     assert_eq!(out.face_logits, None);
 }
 
@@ -52,6 +53,10 @@ fn mirrored_views_average_the_face_logits_and_keep_the_frames_own_maps() {
     use agile_shared::anchor::mirror_input;
     let mut m =
         AnchorModel::from_bytes(&face_model_bytes(|_| {}), SessionSettings::default()).unwrap();
+    assert!(
+        m.face_head_pruned(),
+        "the views run on the face head's own graph"
+    );
     // An image that is not symmetric, so each mirror is a different input.
     let n = IN_CH * INPUT_H * INPUT_W;
     let image: Vec<f32> = (0..n)

@@ -93,6 +93,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
+    let head = if model.face_head_pruned() {
+        "its own pruned graph"
+    } else if model.has_face_head() {
+        "the whole graph"
+    } else {
+        "none"
+    };
     let mut perception = Perception::new(model, cell_camera(), min_confidence)
         .with_rim_anchor(rim)
         .with_face_views(face_views);
@@ -113,7 +120,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::create_dir_all(d)
             .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
     }
-    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}; face views {face_views}");
+    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}; face views {face_views} (mirrored views on {head})");
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {

@@ -6,6 +6,7 @@ pub mod config;
 pub mod keyexpr;
 pub mod kinematics;
 pub mod manifest;
+pub mod onnx_proto;
 pub mod signing;
 pub mod tool;
 pub mod wire;

@@ -7,6 +7,7 @@ use agile_shared::anchor::{
     OUTPUT_NAME, OUT_CH,
 };
 use agile_shared::config::ExecutionProvider;
+use agile_shared::onnx_proto::{decode, encode, keep_outputs};
 use ort::session::{HasSelectedOutputs, OutputSelector, RunOptions, Session};
 use ort::value::Tensor;
 
@@ -75,9 +76,19 @@ impl Default for SessionSettings {
 /// A loaded, interface-checked anchor model.
 pub struct AnchorModel {
     session: Session,
-    /// With a face head, run options that fetch `face_logits` alone, so ONNX Runtime runs only
-    /// the head's own branch (the mirrored views need nothing else).
-    face_only: Option<RunOptions<HasSelectedOutputs>>,
+    /// How the mirrored views run the face head, for a model that has one.
+    face: Option<FaceRunner>,
+}
+
+/// How the face head runs alone on a mirrored view.
+enum FaceRunner {
+    /// A second session on the graph pruned to `face_logits`: the head's own branch, a fraction
+    /// of the network's compute (ONNX Runtime runs every node of a graph whatever is fetched).
+    /// (Boxed: a session is large, and a model travels by value through deployment's results.)
+    Pruned(Box<Session>),
+    /// The whole graph, fetching `face_logits` only: where the pruned graph did not load or did
+    /// not reproduce the whole graph's logits.
+    Whole(RunOptions<HasSelectedOutputs>),
 }
 
 /// One image's model output.
@@ -113,25 +124,23 @@ impl AnchorModel {
                 "execution provider not built into this binary; falling back to CPU"
             );
         }
-        let mut builder = Session::builder(env)
-            .map_err(load_err)?
-            .with_intra_threads(settings.threads.max(1))
-            .map_err(load_err)?;
-        let session = builder.commit_from_memory(bytes).map_err(load_err)?;
-        let face_only = if check_interface(&session)? {
-            let options = RunOptions::new()
-                .map_err(load_err)?
-                .with_outputs(OutputSelector::no_default().with(FACE_OUTPUT_NAME));
-            Some(options)
+        let mut session = new_session(env, bytes, settings)?;
+        let face = if check_interface(&session)? {
+            Some(face_runner(env, &mut session, bytes, settings)?)
         } else {
             None
         };
-        Ok(Self { session, face_only })
+        Ok(Self { session, face })
     }
 
     /// Whether the model decides Front/Back with a face head.
     pub fn has_face_head(&self) -> bool {
-        self.face_only.is_some()
+        self.face.is_some()
+    }
+
+    /// Whether the mirrored views run on the pruned face head (rather than the whole graph).
+    pub fn face_head_pruned(&self) -> bool {
+        matches!(self.face, Some(FaceRunner::Pruned(_)))
     }
 
     /// Runs one image (`[4, 120, 160]` flattened).
@@ -155,7 +164,7 @@ impl AnchorModel {
             return Err(ModelError::NonFiniteOutput);
         }
         let maps = data.to_vec();
-        let face_logits = if self.face_only.is_some() {
+        let face_logits = if self.face.is_some() {
             Some(face_values(&outputs)?)
         } else {
             None
@@ -163,18 +172,17 @@ impl AnchorModel {
         Ok(ModelOutput { maps, face_logits })
     }
 
-    /// The face head's logits alone for one image; `None` for a model without the head. One
-    /// image a run, as a graph's batch dimension may be fixed at 1 (batching the views measured
-    /// no faster here).
+    /// The face head's logits alone for one image; `None` for a model without the head.
     fn run_face(&mut self, input: &[f32]) -> Result<Option<[f32; FACE_CH]>, ModelError> {
-        let Some(options) = &self.face_only else {
-            return Ok(None);
-        };
         let tensor = input_tensor(input)?;
-        let outputs = self
-            .session
-            .run_with_options(ort::inputs![INPUT_NAME => tensor], options)
-            .map_err(|e| ModelError::Run(e.to_string()))?;
+        let outputs = match &mut self.face {
+            None => return Ok(None),
+            Some(FaceRunner::Pruned(face)) => face.run(ort::inputs![INPUT_NAME => tensor]),
+            Some(FaceRunner::Whole(options)) => self
+                .session
+                .run_with_options(ort::inputs![INPUT_NAME => tensor], options),
+        }
+        .map_err(|e| ModelError::Run(e.to_string()))?;
         face_values(&outputs).map(Some)
     }
 
@@ -207,6 +215,77 @@ impl AnchorModel {
         let input = vec![0f32; IN_CH * INPUT_H * INPUT_W];
         self.run(&input).map(|_| ())
     }
+}
+
+fn new_session(
+    env: &ort::environment::Environment,
+    bytes: &[u8],
+    settings: SessionSettings,
+) -> Result<Session, ModelError> {
+    let mut builder = Session::builder(env)
+        .map_err(load_err)?
+        .with_intra_threads(settings.threads.max(1))
+        .map_err(load_err)?;
+    builder.commit_from_memory(bytes).map_err(load_err)
+}
+
+/// The face head alone as a second session, checked on two probe images against the whole
+/// graph's logits; the whole graph (fetching the logits only) where that fails.
+fn face_runner(
+    env: &ort::environment::Environment,
+    whole: &mut Session,
+    bytes: &[u8],
+    settings: SessionSettings,
+) -> Result<FaceRunner, ModelError> {
+    let pruned = decode(bytes)
+        .map_err(|e| e.to_string())
+        .and_then(|m| {
+            keep_outputs(&m, &[FACE_OUTPUT_NAME])
+                .ok_or_else(|| "no face_logits output to keep".to_string())
+        })
+        .and_then(|m| new_session(env, &encode(&m), settings).map_err(|e| e.to_string()));
+    let whole_only = || -> Result<FaceRunner, ModelError> {
+        let options = RunOptions::new()
+            .map_err(load_err)?
+            .with_outputs(OutputSelector::no_default().with(FACE_OUTPUT_NAME));
+        Ok(FaceRunner::Whole(options))
+    };
+    let mut face = match pruned {
+        Ok(face) => face,
+        Err(e) => {
+            tracing::warn!("face head not separable ({e}); mirrored views run the whole graph");
+            return whole_only();
+        }
+    };
+    let n = IN_CH * INPUT_H * INPUT_W;
+    // A blank frame and a ramp: different enough to exercise every weight of the head.
+    let probes = [
+        vec![0f32; n],
+        (0..n).map(|i| (i % 97) as f32 / 24.0 - 2.0).collect(),
+    ];
+    for probe in &probes {
+        let run = |s: &mut Session| -> Result<[f32; FACE_CH], ModelError> {
+            let outputs = s
+                .run(ort::inputs![INPUT_NAME => input_tensor(probe)?])
+                .map_err(|e| ModelError::Run(e.to_string()))?;
+            face_values(&outputs)
+        };
+        // A whole graph that fails on a probe is the self-test's to report, not loading's.
+        let Ok(w) = run(whole) else {
+            return whole_only();
+        };
+        let p = run(&mut face);
+        let same = p.is_ok_and(|p| {
+            w.iter()
+                .zip(p)
+                .all(|(a, b)| (a - b).abs() <= 1e-5 * (1.0 + a.abs()))
+        });
+        if !same {
+            tracing::warn!("the pruned face head disagrees with the whole graph; mirrored views run the whole graph");
+            return whole_only();
+        }
+    }
+    Ok(FaceRunner::Pruned(Box::new(face)))
 }
 
 /// One image as the model's input tensor, checked for length and finiteness.

@@ -7,5 +7,5 @@ pub mod im2col;
 pub mod import;
 pub mod loss;
 pub mod net;
-pub mod onnx_proto;
+pub use agile_shared::onnx_proto;
 pub mod train;

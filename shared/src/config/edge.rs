@@ -120,8 +120,8 @@ pub enum RimAnchor {
 }
 
 /// Views of each frame the face head decides Front/Back on unless configured: the frame and its
-/// half turn (docs/perception.md: fewer misreads on unseen parts for twice the head's time; four
-/// views read slightly better but took T_inf past 10 ms at p99 on a 2-core CPU).
+/// half turn (docs/perception.md: fewer misreads on unseen parts for one more face-head run; four
+/// read slightly better, and the closed loop has not been re-measured with them yet).
 pub const DEFAULT_FACE_VIEWS: usize = 2;
 
 /// `[perception]`: the anchor model stream.

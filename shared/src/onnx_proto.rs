@@ -1,6 +1,6 @@
-//! The subset of `onnx.proto` (ONNX IR v8) the exporter writes, as prost messages. Field numbers
-//! follow onnx/onnx.proto exactly; the Python `onnx.checker` test and ONNX Runtime loading the file
-//! guard them.
+//! The subset of `onnx.proto` (ONNX IR v8) the exporter writes, as prost messages, and the one
+//! graph edit the edge makes (`keep_outputs`). Field numbers follow onnx/onnx.proto exactly; the
+//! Python `onnx.checker` test and ONNX Runtime loading the file guard them.
 
 #![allow(missing_docs)] // field-for-field mirror of onnx.proto; the proto is the documentation
 
@@ -164,4 +164,44 @@ pub mod dimension {
 /// Encodes a model to bytes.
 pub fn encode(model: &ModelProto) -> Vec<u8> {
     model.encode_to_vec()
+}
+
+/// Decodes a model from bytes (fields outside this subset are dropped).
+pub fn decode(bytes: &[u8]) -> Result<ModelProto, prost::DecodeError> {
+    ModelProto::decode(bytes)
+}
+
+/// The model with only the outputs named in `keep` and the nodes and initializers they depend on;
+/// `None` when a name is not a graph output. A decoded model keeps only the fields of this
+/// subset (prost drops the others), so a caller running the result must check it against the
+/// original, as the edge does before using a pruned face head.
+pub fn keep_outputs(model: &ModelProto, keep: &[&str]) -> Option<ModelProto> {
+    let graph = model.graph.as_ref()?;
+    if !keep
+        .iter()
+        .all(|k| graph.output.iter().any(|o| o.name == *k))
+    {
+        return None;
+    }
+    // Walk back from the kept outputs: a node is needed when it produces a needed value.
+    let mut needed: std::collections::HashSet<&str> = keep.iter().copied().collect();
+    let mut used = vec![false; graph.node.len()];
+    for (i, node) in graph.node.iter().enumerate().rev() {
+        if node.output.iter().any(|o| needed.contains(o.as_str())) {
+            used[i] = true;
+            needed.extend(node.input.iter().map(String::as_str));
+        }
+    }
+    let mut pruned = model.clone();
+    let g = pruned.graph.as_mut()?;
+    g.node = graph
+        .node
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| **u)
+        .map(|(n, _)| n.clone())
+        .collect();
+    g.initializer.retain(|t| needed.contains(t.name.as_str()));
+    g.output.retain(|o| keep.contains(&o.name.as_str()));
+    Some(pruned)
 }
