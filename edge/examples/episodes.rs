@@ -8,7 +8,7 @@
 //! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
 //! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
 //! Back anchors from the model's pixel (`perception.rim_anchor`); `MODEL=path.onnx` runs another
-//! model than the shipped one; `FACE_VIEWS=4` decides Front/Back on four mirrored views (default 2)
+//! model than the shipped one; `FACE_VIEWS=1` decides Front/Back on the frame alone (default 4 mirrored views)
 //! (`perception.face_views`).
 
 use agile_edge::agent::perception_stream::PerceptionStage;

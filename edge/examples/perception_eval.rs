@@ -12,7 +12,7 @@
 //! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
 //!
 //! FACE_VIEWS is `perception.face_views`: how many mirrored views of each frame the face head
-//! decides Front/Back on (1 to 4; default the edge's, 2).
+//! decides Front/Back on (1 to 4; default the edge's, 4).
 //!
 //! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
 //! as a PNG (subset, frame number, part and true face in the name), to look at what fails.

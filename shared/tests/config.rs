@@ -17,7 +17,7 @@ fn shipped_configs_load() {
     assert_eq!(e.perception.sync_eps_ms, 10.0);
     assert!(!e.zenoh.multicast_scouting);
     assert_eq!(e.perception.rim_anchor, RimAnchor::Outline);
-    assert_eq!(e.perception.face_views, 2);
+    assert_eq!(e.perception.face_views, 4);
     assert_eq!(e.task.place_tolerance_m, 0.008);
     let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
     assert_eq!(s.recorder.flush_ms, 1000);

@@ -120,9 +120,9 @@ pub enum RimAnchor {
 }
 
 /// Views of each frame the face head decides Front/Back on unless configured: the frame and its
-/// half turn (docs/perception.md: fewer misreads on unseen parts for one more face-head run; four
-/// read slightly better, and the closed loop has not been re-measured with them yet).
-pub const DEFAULT_FACE_VIEWS: usize = 2;
+/// three mirrors (docs/perception.md: the fewest misreads on unseen parts, for three runs of the
+/// pruned face head, T_inf p99 7.5 ms on a 2-core CPU).
+pub const DEFAULT_FACE_VIEWS: usize = 4;
 
 /// `[perception]`: the anchor model stream.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
