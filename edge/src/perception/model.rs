@@ -258,7 +258,8 @@ fn face_runner(
         }
     };
     let n = IN_CH * INPUT_H * INPUT_W;
-    // A blank frame and a ramp: different enough to exercise every weight of the head.
+    // A blank frame and a ramp: two unlike inputs, so a pruned graph that computes something
+    // else shows it.
     let probes = [
         vec![0f32; n],
         (0..n).map(|i| (i % 97) as f32 / 24.0 - 2.0).collect(),
