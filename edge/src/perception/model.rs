@@ -51,9 +51,7 @@ pub enum ModelError {
     NonFiniteOutput,
 }
 
-/// The most views `AnchorModel::run_views` asks the face head on: the image and its three
-/// mirrors.
-pub const MAX_FACE_VIEWS: usize = 4;
+pub use agile_shared::config::MAX_FACE_VIEWS;
 
 /// Session settings.
 #[derive(Debug, Clone, Copy)]

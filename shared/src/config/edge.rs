@@ -124,6 +124,9 @@ pub enum RimAnchor {
 /// pruned face head, T_inf p99 7.5 ms on a 2-core CPU).
 pub const DEFAULT_FACE_VIEWS: usize = 4;
 
+/// The most views the face head can be asked on: the frame and its three mirrors.
+pub const MAX_FACE_VIEWS: usize = 4;
+
 /// `[perception]`: the anchor model stream.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -351,7 +354,12 @@ impl EdgeConfig {
         }
         in_range("perception.sync_eps_ms", p.sync_eps_ms, 0.1, 100.0)?;
         in_range("perception.min_confidence", p.min_confidence, 0.0, 1.0)?;
-        in_range("perception.face_views", p.face_views as f64, 1.0, 4.0)?;
+        in_range(
+            "perception.face_views",
+            p.face_views as f64,
+            1.0,
+            MAX_FACE_VIEWS as f64,
+        )?;
         in_range("perception.threads", p.threads as f64, 1.0, 64.0)?;
         if let Some(l) = p.virtual_latency_ms {
             in_range("perception.virtual_latency_ms", l, 0.0, 5000.0)?;
