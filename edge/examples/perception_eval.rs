@@ -15,7 +15,9 @@
 //! decides Front/Back on (1 to 4; default the edge's, 4).
 //!
 //! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
-//! as a PNG (subset, frame number, part and true face in the name), to look at what fails.
+//! as a PNG (subset, frame number, part and true face in the name), to look at what fails; with
+//! `LOG_FAR=1`, every right-class frame more than 8 px off is printed with the outline vertex
+//! its anchor is nearest and the protocol's tied vertices.
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -50,6 +52,50 @@ fn timing(v: &mut [f64]) -> String {
         q(v, 0.99),
         q(v, 1.0)
     )
+}
+
+/// One right-class frame more than 8 px off, for `LOG_FAR=1`: the part, the true anchor, and
+/// the outline vertex nearest the reported pixel with its distance from the centroid as a
+/// fraction of the farthest (≥ 0.98 is the protocol's tie) and from the robot base — whether
+/// the outline took another tied corner, a near-tied one, or no corner at all.
+fn log_far_anchor(
+    part: &agile_sim::workpiece::Workpiece,
+    pose: &agile_sim::pose::PartPose,
+    cam: &agile_shared::camera::MountedCamera,
+    truth: &agile_sim::render::GroundTruth,
+    px: [f64; 2],
+    err: f64,
+) {
+    let o = &part.def.outline_mm;
+    let d: Vec<f64> = o.iter().map(|p| p[0].hypot(p[1])).collect();
+    let max = d.iter().copied().fold(0.0, f64::max);
+    let t = part.thickness_m();
+    let mut best: Option<(usize, f64)> = None;
+    for (i, v) in o.iter().enumerate() {
+        let w = pose.top_point_world(*v, t);
+        if let Some(p) = cam.project_world(&w) {
+            let e = (px[0] - p.x).hypot(px[1] - p.y);
+            if best.is_none_or(|(_, b)| e < b) {
+                best = Some((i, e));
+            }
+        }
+    }
+    let robot = |i: usize| {
+        let w = pose.top_point_world(o[i], t);
+        w.x.hypot(w.y)
+    };
+    let ties: Vec<String> = part
+        .rim_candidates()
+        .into_iter()
+        .map(|i| format!("v{i} {:.3} {:.1}mm", d[i] / max, 1000.0 * robot(i)))
+        .collect();
+    match best {
+        Some((i, e)) => println!(
+            "    far {:?} {} {:?} {:.1} px: reported near v{i} ({e:.1} px; {:.3} of max, {:.1} mm from base); ties [{}]; thickness {:.2} mm",
+            part.def.family, part.def.name, truth.face, err, d[i] / max, 1000.0 * robot(i), ties.join(", "), part.def.thickness_mm
+        ),
+        None => println!("    far {} {err:.1} px: no vertex in view", part.def.name),
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -115,6 +161,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut confidences = Vec::new();
     // Front/Back errors per part (wrong, frames): are the misreads spread or a few parts'?
     let mut by_part: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
+    let far_log = std::env::var_os("LOG_FAR").is_some();
     let dump = std::env::var_os("DUMP_WRONG").map(std::path::PathBuf::from);
     if let Some(d) = &dump {
         std::fs::create_dir_all(d)
@@ -193,6 +240,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     };
                     errs_any.push(any);
                     if e > 8.0 {
+                        if far_log {
+                            log_far_anchor(part, &pose, &cam, &f.truth, d.anchor_px, e);
+                        }
                         *far_by_family.entry(fam.clone()).or_default() += 1;
                         match f.truth.face {
                             agile_shared::Face::Front => far_front += 1,

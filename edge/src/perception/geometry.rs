@@ -14,6 +14,9 @@ const SEED_RADIUS_PX: i64 = 16;
 /// Rim points within this fraction of the farthest one's distance from the centroid tie (the
 /// anchor protocol's tie, sim/src/workpiece.rs `rim_candidates`).
 const RIM_TIE: f64 = 0.98;
+/// Outline points within this many pixels' footprint of the farthest one tie with it too
+/// ([`outline_rim`]).
+const RIM_SLACK_PX: f64 = 1.0;
 /// Tied rim points closer together than this are one corner (m).
 const RIM_CORNER_M: f64 = 0.010;
 
@@ -172,7 +175,8 @@ pub fn measure(
     // crosses half its height exactly at the edge, so the mask neither grows nor shrinks.
     let (first, _) = flood(&mut heights, au, av, MIN_HEIGHT_M)?;
     let part_h = median(first.iter().map(|&i| heights.at(i)).collect()).unwrap_or(MIN_HEIGHT_M);
-    let (mask, in_mask) = flood(&mut heights, au, av, (0.5 * part_h).max(MIN_HEIGHT_M))?;
+    let level = (0.5 * part_h).max(MIN_HEIGHT_M);
+    let (mask, in_mask) = flood(&mut heights, au, av, level)?;
     // World points of the mask where raw depth exists.
     let world = |i: usize| {
         intr.depth_m(depth[i]).map(|z| {
@@ -201,15 +205,9 @@ pub fn measure(
         Some(r @ (RimAnchor::Outline | RimAnchor::Snap)) => {
             let top_m = part_h.max(MIN_HEIGHT_M);
             let near = (r == RimAnchor::Snap).then_some(anchor_px);
-            outline_rim(
-                mask.iter().copied().filter(|&i| is_edge(i)),
-                w,
-                cam,
-                &centroid,
-                top_m,
-                near,
-            )
-            .unwrap_or(anchor_px)
+            let edge: Vec<usize> = mask.iter().copied().filter(|&i| is_edge(i)).collect();
+            let outline = subpixel_outline(&edge, &in_mask, &mut heights, level);
+            outline_rim(&outline, cam, &centroid, top_m, near).unwrap_or(anchor_px)
         }
         _ => anchor_px,
     };
@@ -262,24 +260,64 @@ pub fn measure(
     })
 }
 
-/// The rim anchor by the protocol's rule, on the outline of a mask: of the `edge` pixels (seen
-/// on the part's top surface, `top_m` above the table), those within [`RIM_TIE`] of the
-/// farthest one's distance from `centroid`, or within one pixel's footprint of it, are grouped
-/// into corners ([`RIM_CORNER_M`] apart), each represented by its farthest pixel. The corner
-/// nearest the robot base (the world origin) wins, or with `near_px` the corner nearest that
-/// pixel. `None` without edge pixels.
+/// The mask's outline between pixels: between each `edge` pixel of the mask and each of its
+/// 4-neighbours outside it, the point where the smoothed height crosses `level`, the height the
+/// mask was cut at (halfway where the neighbour has no depth). An edge pixel's centre lies up
+/// to a pixel inside the part, by how much depending on the edge's direction, which made
+/// corners of one part compare unequally; the box-filtered step crosses half height midway
+/// between the last sample on the part and the first off it along a row, and between rows it
+/// follows how much of each window the part covers, so a slanted edge is placed to a fraction
+/// of a pixel. Pixel coordinates (pixel `i`'s centre at `i % w + 0.5`).
+fn subpixel_outline(
+    edge: &[usize],
+    in_mask: &[bool],
+    heights: &mut Heights<'_>,
+    level: f64,
+) -> Vec<[f64; 2]> {
+    let (w, h) = (heights.w, heights.h);
+    let mut out = Vec::with_capacity(edge.len() * 2);
+    for &i in edge {
+        let (x, y) = (i % w, i / w);
+        let hi = heights.at(i);
+        let steps = [
+            (x > 0).then(|| (i - 1, [-1.0, 0.0])),
+            (x + 1 < w).then(|| (i + 1, [1.0, 0.0])),
+            (y > 0).then(|| (i - w, [0.0, -1.0])),
+            (y + 1 < h).then(|| (i + w, [0.0, 1.0])),
+        ];
+        for (j, d) in steps.into_iter().flatten() {
+            if in_mask[j] {
+                continue;
+            }
+            let hj = heights.at(j);
+            let t = if hj.is_finite() && hi > hj {
+                ((hi - level) / (hi - hj)).clamp(0.0, 1.0)
+            } else {
+                0.5
+            };
+            out.push([x as f64 + 0.5 + t * d[0], y as f64 + 0.5 + t * d[1]]);
+        }
+    }
+    out
+}
+
+/// The rim anchor by the protocol's rule, on the sub-pixel `outline` of a mask (pixels, seen on
+/// the part's top surface, `top_m` above the table): the outline points within [`RIM_TIE`] of
+/// the farthest one's distance from `centroid`, or within [`RIM_SLACK_PX`] pixels' footprint of
+/// it, are grouped into corners ([`RIM_CORNER_M`] apart), each represented by its farthest
+/// point. The corner nearest the robot base (the world origin) wins, or with `near_px` the
+/// corner nearest that pixel. `None` without an outline.
 fn outline_rim(
-    edge: impl Iterator<Item = usize>,
-    w: usize,
+    outline: &[[f64; 2]],
     cam: &MountedCamera,
     centroid: &Point3<f64>,
     top_m: f64,
     near_px: Option<[f64; 2]>,
 ) -> Option<[f64; 2]> {
-    // Each edge pixel's ray met with the top surface's plane: the mask's outline on the part.
-    let mut pts: Vec<([f64; 2], [f64; 2], f64)> = edge
-        .filter_map(|i| {
-            let px = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+    // Each outline point's ray met with the top surface's plane: the outline on the part.
+    let mut pts: Vec<([f64; 2], [f64; 2], f64)> = outline
+        .iter()
+        .filter_map(|&px| {
             let (o, d) = cam.world_ray(&Point2::new(px[0], px[1]));
             (d.z.abs() > 1e-9).then(|| {
                 let s = (top_m - o.z) / d.z;
@@ -289,13 +327,14 @@ fn outline_rim(
         })
         .collect();
     let far = pts.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
-    // The outline is a pixel outline: a corner's distance is known to about one pixel's
-    // footprint on the part, so corners within that of the farthest tie as well (the tie the
-    // protocol labels by is between exact vertices). Calibrated on training parts only: one
-    // pixel (~1.1 mm here) put 39 right-class frames beyond 8 px against 63 with no slack and
-    // 44 with 2 mm (docs/perception.md).
-    let pixel_m = (cam.world_from_camera.translation.vector.z - top_m).abs() / cam.intrinsics.fx;
-    pts.retain(|p| p.2 >= (RIM_TIE * far).min(far - pixel_m));
+    // A corner's distance is known to about a pixel's footprint on the part, so corners within
+    // that of the farthest tie as well (the tie the protocol labels by is between exact
+    // vertices). Calibrated on training parts only (`perception_eval -- M 300 7 train 0.15
+    // outline`, docs/perception.md): with the sub-pixel outline, right-class frames beyond 8 px
+    // were 54 with no slack, 47 with half a pixel, 32 with one, 36 with 1.5 and 44 with 2.
+    let slack_m = RIM_SLACK_PX * (cam.world_from_camera.translation.vector.z - top_m).abs()
+        / cam.intrinsics.fx;
+    pts.retain(|p| p.2 >= (RIM_TIE * far).min(far - slack_m));
     pts.sort_by(|a, b| b.2.total_cmp(&a.2));
     let mut corners: Vec<([f64; 2], [f64; 2])> = Vec::new();
     for (px, xy, _) in pts {
@@ -440,13 +479,68 @@ mod tests {
         out
     }
 
-    #[test]
-    fn heights_asked_pixel_by_pixel_equal_a_whole_frame_pass_bit_for_bit() {
+    /// A camera 0.7 m above the table looking straight down, and its image size.
+    fn overhead_camera() -> (MountedCamera, usize, usize) {
         let cam = MountedCamera::overhead(PinholeCamera::default(), Vector3::new(0.5, 0.0, 0.7));
         let (w, h) = (
             cam.intrinsics.width as usize,
             cam.intrinsics.height as usize,
         );
+        (cam, w, h)
+    }
+
+    #[test]
+    fn subpixel_outline_lies_on_the_edge_where_edge_pixel_centres_lie_inside() {
+        let (cam, w, h) = overhead_camera();
+        // A 20 mm block on the table covering pixels x 200..260, y 100..180: its edges lie at
+        // x = 200 and 260, y = 100 and 180 (pixel corners), no noise.
+        let depth: Vec<u16> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                if (200..260).contains(&x) && (100..180).contains(&y) {
+                    680
+                } else {
+                    700
+                }
+            })
+            .collect();
+        let mut heights = Heights::new(&depth, &cam, w, h);
+        let level = 0.01;
+        let (mask, in_mask) = flood(&mut heights, 230, 140, level).unwrap();
+        let edge: Vec<usize> = mask
+            .iter()
+            .copied()
+            .filter(|&i| !in_mask[i - 1] || !in_mask[i + 1] || !in_mask[i - w] || !in_mask[i + w])
+            .collect();
+        let outline = subpixel_outline(&edge, &in_mask, &mut heights, level);
+        // Away from the corners (which the 5×5 mean rounds), every point is on an edge line.
+        let sides: Vec<&[f64; 2]> = outline
+            .iter()
+            .filter(|p| (105.0..175.0).contains(&p[1]) || (205.0..255.0).contains(&p[0]))
+            .collect();
+        assert!(sides.len() > 200, "{} side points", sides.len());
+        for p in sides {
+            let off = [
+                (p[0] - 200.0).abs(),
+                (p[0] - 260.0).abs(),
+                (p[1] - 100.0).abs(),
+                (p[1] - 180.0).abs(),
+            ]
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+            assert!(off < 1e-9, "outline point {p:?} is {off} px off the edge");
+        }
+        // The edge pixels' own centres are half a pixel inside.
+        let centre = |i: usize| [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+        assert!(edge.iter().all(|&i| {
+            let c = centre(i);
+            c[0] > 200.0 && c[0] < 260.0 && c[1] > 100.0 && c[1] < 180.0
+        }));
+    }
+
+    #[test]
+    fn heights_asked_pixel_by_pixel_equal_a_whole_frame_pass_bit_for_bit() {
+        let (cam, w, h) = overhead_camera();
         // A table at 0.7 m with a raised block, holes where depth is missing, and some texture.
         let depth: Vec<u16> = (0..w * h)
             .map(|i| {
