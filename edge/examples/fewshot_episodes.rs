@@ -9,23 +9,24 @@
 //!
 //! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND]`
 //! (defaults: 4 parts, 8 episodes per model and part, seed 1, any kind; KIND = easy|hard takes
-//! only held-out parts of that kind)
+//! only held-out parts of that kind, `family:NAME` every part of a family the base was trained
+//! without). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::shots;
+use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
+use agile_learn::model::file::read_model_with_manifest;
 use agile_shared::config::EdgeConfig;
-use agile_shared::manifest::ModelManifest;
-use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::judge::Outcome;
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Frames of a part the perception stage is measured on.
@@ -74,23 +75,19 @@ fn main() -> anyhow::Result<()> {
     let n_parts: usize = args.first().map_or(Ok(4), |s| s.parse())?;
     let episodes: usize = args.get(1).map_or(Ok(8), |s| s.parse())?;
     let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse())?;
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let base_onnx = std::fs::read(root.join("models/anchor-base.onnx"))?;
-    let base: ModelManifest =
-        serde_json::from_slice(&std::fs::read(root.join("models/anchor-base.json"))?)?;
+    let base_path = std::env::var_os("BASE").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx"),
+        PathBuf::from,
+    );
+    let (base_onnx, base) = read_model_with_manifest(&base_path)?;
     let cfg = EdgeConfig::default();
     let camera = cell_camera();
     let renderer = Arc::new(cell_renderer());
     let settings = AdaptSettings::default();
-    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
-    let parts: Vec<_> = did127(DID127_SEED)?
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
+    let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
+    let parts: Vec<_> = unseen_parts(&base, kind)?
         .into_iter()
-        .filter(|p| p.split == Split::HeldOut)
-        .filter(|p| match args.get(3).map(String::as_str) {
-            Some("easy") => !p.is_hard(),
-            Some("hard") => p.is_hard(),
-            _ => true,
-        })
         .take(n_parts)
         .collect();
     let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));

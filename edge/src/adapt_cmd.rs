@@ -5,8 +5,7 @@
 use agile_learn::fewshot::cli::{adapt_with_progress, TuneArgs};
 use agile_learn::fewshot::shots;
 use agile_learn::memory::keep_freed_memory;
-use agile_shared::manifest::ModelManifest;
-use agile_shared::signing::sha256_hex;
+use agile_learn::model::file::read_model_with_manifest;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -51,23 +50,7 @@ pub fn run(a: &Args) -> Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .context("--out has no file name")?,
     };
-    let base_onnx =
-        std::fs::read(&a.base).with_context(|| format!("reading {}", a.base.display()))?;
-    let base_manifest_path = a.base.with_extension("json");
-    let base_manifest: ModelManifest =
-        serde_json::from_slice(&std::fs::read(&base_manifest_path).with_context(|| {
-            format!("reading the base manifest {}", base_manifest_path.display())
-        })?)
-        .with_context(|| format!("parsing {}", base_manifest_path.display()))?;
-    let sha = sha256_hex(&base_onnx);
-    if sha != base_manifest.sha256 {
-        bail!(
-            "{} has sha256 {sha} but {} says {}: the model and its manifest do not belong together",
-            a.base.display(),
-            base_manifest_path.display(),
-            base_manifest.sha256
-        );
-    }
+    let (base_onnx, base_manifest) = read_model_with_manifest(&a.base)?;
     let camera = crate::camera_arg::overhead(&a.camera_m)?;
     let shots = shots::import(&a.shots, &camera)?;
     let adapted = adapt_with_progress(

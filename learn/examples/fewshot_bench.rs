@@ -5,17 +5,27 @@
 //!
 //! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS]`
 //! (default 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind,
-//! `any` both; the default trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face
-//! head's dense layer, 0 to leave it as the base has it)
+//! `any` both, `family:NAME` every part of a family the base was trained without; the default
+//! trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face head's dense layer, 0 to
+//! leave it as the base has it). The base is `models/anchor-base.onnx`, or the file `BASE` names
+//! (its manifest `<stem>.json` beside it).
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
 use agile_learn::fewshot::shots;
+use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
 use agile_learn::model::dataset::render_sample;
-use agile_shared::manifest::ModelManifest;
-use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_learn::model::file::read_model_with_manifest;
 use agile_sim::scene::{cell_camera, cell_renderer};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// The base model and its manifest: `$BASE` or the shipped one.
+fn base_path() -> PathBuf {
+    std::env::var_os("BASE").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx"),
+        PathBuf::from,
+    )
+}
 
 fn main() -> anyhow::Result<()> {
     // As the `adapt` commands do.
@@ -23,20 +33,12 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let n_parts: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(3);
     let seed: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let base_onnx = std::fs::read(root.join("models/anchor-base.onnx"))?;
-    let base: ModelManifest =
-        serde_json::from_slice(&std::fs::read(root.join("models/anchor-base.json"))?)?;
+    let (base_onnx, base) = read_model_with_manifest(&base_path())?;
     let camera = cell_camera();
     let renderer = cell_renderer();
-    let parts: Vec<_> = did127(DID127_SEED)?
+    let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
+    let parts: Vec<_> = unseen_parts(&base, kind)?
         .into_iter()
-        .filter(|p| p.split == Split::HeldOut)
-        .filter(|p| match args.get(3).map(String::as_str) {
-            Some("easy") => !p.is_hard(),
-            Some("hard") => p.is_hard(),
-            _ => true,
-        })
         .take(n_parts)
         .collect();
     let mut settings = AdaptSettings::default();
@@ -53,7 +55,7 @@ fn main() -> anyhow::Result<()> {
         settings.trainable, settings.face_steps
     );
     let t0 = std::time::Instant::now();
-    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
     let rehearsal_s = t0.elapsed().as_secs_f64();
     println!(
         "{} rehearsal frames rendered in {rehearsal_s:.1} s (once here; added to every tuning time below, as `adapt` renders them each run)",

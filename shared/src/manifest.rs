@@ -55,11 +55,29 @@ pub struct ModelManifest {
     pub created_unix_s: u64,
     /// Seed of the training data.
     pub training_seed: Option<u64>,
+    /// Which parts the base training frames were drawn from, where that is more or less than
+    /// DID-127-sim's training split (absent: exactly that split). An adapted model keeps its
+    /// base's, so that rehearsal frames come from what the base saw and nothing else.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_parts: Option<TrainingParts>,
     /// Measured metrics (name → value).
     pub metrics: BTreeMap<String, f64>,
     /// Where an adapted model came from (absent for base models).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lineage: Option<Lineage>,
+}
+
+/// The parts a base model was trained on, as `train-base` chose them.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingParts {
+    /// Families left out of training entirely (names as part files spell them, `ring`):
+    /// every part of them, in every catalog, is unseen by the model.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub excluded_families: Vec<String>,
+    /// How many extra procedurally generated catalogs (seeds 128, 129, ...) were trained on.
+    #[serde(default)]
+    pub extra_catalogs: u64,
 }
 
 /// One labeled image a model was adapted on.

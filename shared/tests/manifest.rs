@@ -21,6 +21,7 @@ fn with_outputs(outputs: Vec<TensorSpec>) -> ModelManifest {
         },
         created_unix_s: 0,
         training_seed: None,
+        training_parts: None,
         metrics: BTreeMap::new(),
         lineage: None,
     }
@@ -63,4 +64,29 @@ fn a_wrong_or_extra_output_is_named() {
     m.inputs[0].shape = vec![-1, 3, 120, 160];
     let err = m.check_anchor_contract().unwrap_err();
     assert!(err.contains("input `rgbd` [-1, 3, 120, 160]"), "{err}");
+}
+
+#[test]
+fn a_manifest_without_training_parts_reads_and_writes_as_before() {
+    // The shipped manifests predate the field: they must read, and write back byte-identical
+    // (their signatures are over these bytes' fields).
+    let m = with_outputs(vec![anchor_contract().1]);
+    let text = serde_json::to_string(&m).unwrap();
+    assert!(!text.contains("training_parts"), "{text}");
+    let back: ModelManifest = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, m);
+    let mut excluded = m.clone();
+    excluded.training_parts = Some(agile_shared::manifest::TrainingParts {
+        excluded_families: vec!["ring".into()],
+        extra_catalogs: 0,
+    });
+    let text = serde_json::to_string(&excluded).unwrap();
+    assert!(
+        text.contains(r#""training_parts":{"excluded_families":["ring"],"extra_catalogs":0}"#),
+        "{text}"
+    );
+    assert_eq!(
+        serde_json::from_str::<ModelManifest>(&text).unwrap(),
+        excluded
+    );
 }

@@ -67,6 +67,10 @@ fn manifest() -> ModelManifest {
         },
         created_unix_s: 1_765_000_000,
         training_seed: Some(42),
+        training_parts: Some(agile_shared::manifest::TrainingParts {
+            excluded_families: vec!["ring".into()],
+            extra_catalogs: 2,
+        }),
         metrics: BTreeMap::from([("median_px".to_string(), 2.1)]),
         lineage: Some(agile_shared::manifest::Lineage {
             shots: vec![agile_shared::manifest::ShotRecord {

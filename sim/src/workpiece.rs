@@ -35,6 +35,58 @@ pub enum Family {
     Irregular,
 }
 
+impl Family {
+    /// Every family, in declaration order.
+    pub const ALL: [Family; 12] = [
+        Family::Battery,
+        Family::Calculator,
+        Family::Phone,
+        Family::PhoneCase,
+        Family::Chip,
+        Family::Pcb,
+        Family::Stamped,
+        Family::Casting,
+        Family::LBracket,
+        Family::TBracket,
+        Family::Ring,
+        Family::Irregular,
+    ];
+
+    /// The family's name as files and command lines spell it (`phone_case`, `l_bracket`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Battery => "battery",
+            Family::Calculator => "calculator",
+            Family::Phone => "phone",
+            Family::PhoneCase => "phone_case",
+            Family::Chip => "chip",
+            Family::Pcb => "pcb",
+            Family::Stamped => "stamped",
+            Family::Casting => "casting",
+            Family::LBracket => "l_bracket",
+            Family::TBracket => "t_bracket",
+            Family::Ring => "ring",
+            Family::Irregular => "irregular",
+        }
+    }
+}
+
+/// A family name that is not one of [`Family::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown part family `{0}` (known: battery, calculator, phone, phone_case, chip, pcb, stamped, casting, l_bracket, t_bracket, ring, irregular)")]
+pub struct UnknownFamily(pub String);
+
+impl std::str::FromStr for Family {
+    type Err = UnknownFamily;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Family::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| UnknownFamily(s.to_owned()))
+    }
+}
+
 /// A shape drawn on a face, in the part frame (mm).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]

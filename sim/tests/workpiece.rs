@@ -129,3 +129,16 @@ fn unknown_feature_keys_are_refused() {
     let err = Workpiece::from_toml(&text, "bad.toml").unwrap_err();
     assert!(err.to_string().contains("colour"), "{err}");
 }
+
+#[test]
+fn family_names_are_the_file_spelling_and_parse_back() {
+    for f in Family::ALL {
+        // The name a part file (serde, snake_case) uses is the one the command line takes.
+        let serde_name = serde_json::to_value(f).unwrap();
+        assert_eq!(serde_name, serde_json::Value::String(f.name().to_owned()));
+        assert_eq!(f.name().parse::<Family>(), Ok(f));
+    }
+    let err = "washer".parse::<Family>().unwrap_err();
+    assert!(err.to_string().contains("`washer`"), "{err}");
+    assert!(err.to_string().contains("ring"), "{err}");
+}

@@ -42,7 +42,7 @@ enum Command {
     },
     /// Train the base anchor model on DID-127-sim training parts, export ONNX and its manifest.
     #[command(
-        after_help = "Examples:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12\n  agile-station train-base --init models/anchor-base.onnx --face-only --version anchor-base-5 \\\n      --out /tmp/anchor-base-5.onnx --frames 8000 --epochs 6 --batch 32"
+        after_help = "Examples:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12\n  agile-station train-base --init models/anchor-base.onnx --face-only --version anchor-base-5 \\\n      --out /tmp/anchor-base-5.onnx --frames 8000 --epochs 6 --batch 32\n  agile-station train-base --exclude-family ring --version no-ring-1 --out /tmp/no-ring.onnx \\\n      --frames 4000 --epochs 10   # a base for which rings are new parts"
     )]
     TrainBase(train_cmd::Args),
     /// Join Zenoh and record every robot's session to MCAP (one file per robot session).

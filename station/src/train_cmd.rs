@@ -3,10 +3,13 @@
 
 use agile_learn::model::net::{init_face_params, AnchorNet, FaceConfig, NetConfig};
 use agile_learn::model::{dataset, export, face_train, onnx_proto, train};
-use agile_shared::manifest::{anchor_contract, face_contract, ModelManifest, Normalization};
+use agile_shared::manifest::{
+    anchor_contract, face_contract, ModelManifest, Normalization, TrainingParts,
+};
 use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_renderer;
+use agile_sim::workpiece::Family;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
@@ -71,6 +74,12 @@ pub struct Args {
     /// them DID-127-sim's held-out parts, so the network sees more shapes than 102.
     #[arg(long, default_value_t = 0)]
     extra_catalogs: u64,
+    /// Leave every part of these families out of training (comma-separated, as part files
+    /// spell them: `ring`, `phone_case`, `l_bracket`), in DID-127-sim and the extra catalogs:
+    /// a base for which they are new parts. Recorded in the manifest; adapting from it
+    /// rehearses without them too.
+    #[arg(long, value_delimiter = ',')]
+    exclude_family: Vec<Family>,
 }
 
 fn bar(len: usize, what: &str) -> ProgressBar {
@@ -103,6 +112,9 @@ pub fn run(a: &Args) -> Result<()> {
         a.head > 0,
         "--head 0: the decoder head needs at least 1 channel"
     );
+    if let Some(init) = &a.init {
+        refuse_seen_families(init, &a.exclude_family)?;
+    }
     let catalog = did127(DID127_SEED).context("generating DID-127-sim")?;
     let mut extra = Vec::new();
     for k in 0..a.extra_catalogs {
@@ -116,9 +128,16 @@ pub fn run(a: &Args) -> Result<()> {
         .filter(|c| c.split == Split::Train)
         .chain(extra.iter())
         .map(|c| &c.part)
+        .filter(|p| !a.exclude_family.contains(&p.def.family))
         .collect();
+    anyhow::ensure!(
+        !parts.is_empty(),
+        "--exclude-family {:?} leaves no part to train on",
+        family_names(&a.exclude_family)
+    );
     tracing::info!(
         parts = parts.len(),
+        excluded_families = ?family_names(&a.exclude_family),
         frames = a.frames,
         "rendering training frames from training parts only"
     );
@@ -173,6 +192,52 @@ pub fn run(a: &Args) -> Result<()> {
         (_, init) => train_all(&cfg, init, &train_set, &val_set)?,
     };
     write_model(a, &net, &vars, metrics, parent_version)
+}
+
+fn family_names(families: &[Family]) -> Vec<&'static str> {
+    families.iter().map(|f| f.name()).collect()
+}
+
+/// What the manifest says about the parts trained on: absent for exactly DID-127-sim's
+/// training split, as every manifest before the field was.
+fn training_parts(a: &Args) -> Option<TrainingParts> {
+    (a.extra_catalogs > 0 || !a.exclude_family.is_empty()).then(|| TrainingParts {
+        excluded_families: family_names(&a.exclude_family)
+            .into_iter()
+            .map(str::to_owned)
+            .collect(),
+        extra_catalogs: a.extra_catalogs,
+    })
+}
+
+/// A model continued from `init` has seen everything `init` saw: continuing it with a family
+/// left out that `init` was trained on would record a model as new to parts it has learnt.
+/// `init`'s manifest (`<stem>.json` beside it) says what it left out; none means nothing.
+fn refuse_seen_families(init: &std::path::Path, excluded: &[Family]) -> Result<()> {
+    if excluded.is_empty() {
+        return Ok(());
+    }
+    let man_path = init.with_extension("json");
+    let init_excluded: Vec<String> = match std::fs::read(&man_path) {
+        Ok(bytes) => serde_json::from_slice::<ModelManifest>(&bytes)
+            .with_context(|| format!("reading the --init model's manifest {}", man_path.display()))?
+            .training_parts
+            .map(|t| t.excluded_families)
+            .unwrap_or_default(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", man_path.display())),
+    };
+    let seen: Vec<_> = family_names(excluded)
+        .into_iter()
+        .filter(|f| !init_excluded.iter().any(|e| e == f))
+        .collect();
+    anyhow::ensure!(
+        seen.is_empty(),
+        "--exclude-family {seen:?}: the --init model {} was trained on {} (its manifest excludes only {init_excluded:?}); start from a model that never saw them, or without --init",
+        init.display(),
+        if seen.len() == 1 { "that family" } else { "those families" },
+    );
+    Ok(())
 }
 
 /// Trains every parameter (from `init` or a seeded start); returns the manifest's metrics.
@@ -340,6 +405,7 @@ fn write_model(
             .map(|d| d.as_secs())
             .unwrap_or(0),
         training_seed: Some(a.data_seed),
+        training_parts: training_parts(a),
         metrics,
         lineage: None,
     };

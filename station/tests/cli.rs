@@ -142,3 +142,94 @@ fn train_base_refuses_bad_face_head_flags_before_rendering() {
         "{err}"
     );
 }
+
+#[test]
+fn a_base_trained_without_a_family_records_it_and_no_continuation_hides_it() {
+    let err = |out: std::process::Output| {
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let e = err(station()
+        .args(["train-base", "--exclude-family", "ring,donut"])
+        .output()
+        .unwrap());
+    assert!(e.contains("unknown part family `donut`"), "{e}");
+    // The shipped base was trained on rings: a continuation of it is not new to them.
+    let e = err(station()
+        .args([
+            "train-base",
+            "--init",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx"),
+            "--exclude-family",
+            "ring",
+            "--out",
+            "/nonexistent/never-written.onnx",
+        ])
+        .output()
+        .unwrap());
+    assert!(e.contains("was trained on that family"), "{e}");
+    assert!(e.contains("[\"ring\"]"), "{e}");
+
+    let dir = std::env::temp_dir().join(format!("agile-no-ring-{}", std::process::id()));
+    // Trains (a few frames: what is checked is the record) and returns the manifest written.
+    let train = |out: &std::path::Path, args: &[&str]| -> serde_json::Value {
+        let run = station()
+            .args([
+                "train-base",
+                "--exclude-family",
+                "ring",
+                "--val-frames",
+                "2",
+            ])
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        serde_json::from_slice(&std::fs::read(out.with_extension("json")).unwrap()).unwrap()
+    };
+    let first = dir.join("no-ring.onnx");
+    let manifest = train(
+        &first,
+        &[
+            "--version",
+            "no-ring-t",
+            "--frames",
+            "4",
+            "--epochs",
+            "1",
+            "--batch",
+            "2",
+        ],
+    );
+    assert_eq!(
+        manifest["training_parts"],
+        serde_json::json!({"excluded_families": ["ring"], "extra_catalogs": 0})
+    );
+    // Continuing it without rings is fine; the record carries on.
+    let init = first.to_string_lossy().into_owned();
+    let manifest = train(
+        &dir.join("no-ring-2.onnx"),
+        &[
+            "--version",
+            "no-ring-t2",
+            "--frames",
+            "2",
+            "--epochs",
+            "0",
+            "--init",
+            &init,
+        ],
+    );
+    assert_eq!(manifest["parent_version"], "no-ring-t");
+    assert_eq!(
+        manifest["training_parts"]["excluded_families"],
+        serde_json::json!(["ring"])
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

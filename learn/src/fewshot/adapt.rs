@@ -214,19 +214,20 @@ pub struct Adapted {
 }
 
 /// `count` frames of the base model's training distribution (DID-127-sim training parts,
-/// randomised looks), rendered from `seed`: mixed into adaptation so that a few shots of one
-/// face do not make the head forget the other (rehearsal).
-pub fn rehearsal_set(count: usize, seed: u64) -> Result<Vec<Sample>, AdaptError> {
+/// randomised looks, without the families the base's manifest says it left out), rendered from
+/// `seed`: mixed into adaptation so that a few shots of one face do not make the head forget the
+/// other (rehearsal). A family the base never saw stays unseen but for the shots.
+pub fn rehearsal_set(
+    count: usize,
+    seed: u64,
+    base: &ModelManifest,
+) -> Result<Vec<Sample>, AdaptError> {
     if count == 0 {
         return Ok(Vec::new());
     }
-    use agile_sim::catalog::{did127, Split, DID127_SEED};
-    let catalog = did127(DID127_SEED).map_err(|e| AdaptError::Rehearsal(e.to_string()))?;
-    let parts: Vec<_> = catalog
-        .iter()
-        .filter(|p| p.split == Split::Train)
-        .map(|p| &p.part)
-        .collect();
+    let parts =
+        super::unseen::seen_parts(base).map_err(|e| AdaptError::Rehearsal(e.to_string()))?;
+    let parts: Vec<&_> = parts.iter().collect();
     let renderer = agile_sim::scene::cell_renderer();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     crate::model::dataset::render_set(&renderer, &parts, seed, count, threads, &|| {})

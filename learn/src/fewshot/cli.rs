@@ -80,7 +80,7 @@ pub fn adapt_with_progress(
         "rendering {} rehearsal frames of the base training distribution …",
         settings.rehearsal
     );
-    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed)?;
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, base)?;
     let pb = ProgressBar::new(settings.epochs as u64);
     pb.set_style(
         ProgressStyle::with_template("{bar:30} epoch {pos}/{len} {msg} ({elapsed})")

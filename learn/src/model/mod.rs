@@ -3,6 +3,7 @@
 pub mod dataset;
 pub mod export;
 pub mod face_train;
+pub mod file;
 pub mod im2col;
 pub mod import;
 pub mod loss;
