@@ -75,7 +75,8 @@ pub struct TrainingParts {
     /// every part of them, in every catalog, is unseen by the model.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub excluded_families: Vec<String>,
-    /// How many extra procedurally generated catalogs (seeds 128, 129, ...) were trained on.
+    /// How many extra procedurally generated catalogs (seeds 128, 129, ...) this training run
+    /// drew from (a model continued from another also learnt what its parent's manifest says).
     #[serde(default)]
     pub extra_catalogs: u64,
 }

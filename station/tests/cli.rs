@@ -144,7 +144,8 @@ fn train_base_refuses_bad_face_head_flags_before_rendering() {
 }
 
 #[test]
-fn a_base_trained_without_a_family_records_it_and_no_continuation_hides_it() {
+fn a_base_trained_without_a_family_records_it_and_its_extra_catalogs_and_no_continuation_hides_it()
+{
     let err = |out: std::process::Output| {
         assert!(!out.status.success());
         String::from_utf8_lossy(&out.stderr).into_owned()
@@ -205,11 +206,13 @@ fn a_base_trained_without_a_family_records_it_and_no_continuation_hides_it() {
             "1",
             "--batch",
             "2",
+            "--extra-catalogs",
+            "1",
         ],
     );
     assert_eq!(
         manifest["training_parts"],
-        serde_json::json!({"excluded_families": ["ring"], "extra_catalogs": 0})
+        serde_json::json!({"excluded_families": ["ring"], "extra_catalogs": 1})
     );
     // Continuing it without rings is fine; the record carries on.
     let init = first.to_string_lossy().into_owned();
@@ -228,8 +231,8 @@ fn a_base_trained_without_a_family_records_it_and_no_continuation_hides_it() {
     );
     assert_eq!(manifest["parent_version"], "no-ring-t");
     assert_eq!(
-        manifest["training_parts"]["excluded_families"],
-        serde_json::json!(["ring"])
+        manifest["training_parts"],
+        serde_json::json!({"excluded_families": ["ring"], "extra_catalogs": 0})
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
