@@ -3,11 +3,12 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS]`
+//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS] [FACE_EPOCHS]`
 //! (default 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind,
 //! `any` both, `family:NAME` every part of a family the base was trained without; the default
 //! trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face head's dense layer, 0 to
-//! leave it as the base has it). The base is `models/anchor-base.onnx`, or the file `BASE` names
+//! leave it as the base has it; FACE_EPOCHS > 0 trains the whole face head that many epochs
+//! instead). The base is `models/anchor-base.onnx`, or the file `BASE` names
 //! (its manifest `<stem>.json` beside it).
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
@@ -50,9 +51,14 @@ fn main() -> anyhow::Result<()> {
             .parse()
             .map_err(|e| anyhow::anyhow!("FACE_STEPS {steps:?}: {e}"))?;
     }
+    if let Some(epochs) = args.get(6) {
+        settings.face_train_epochs = epochs
+            .parse()
+            .map_err(|e| anyhow::anyhow!("FACE_EPOCHS {epochs:?}: {e}"))?;
+    }
     println!(
-        "trainable layers: {:?}; face head refit steps: {}",
-        settings.trainable, settings.face_steps
+        "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {}",
+        settings.trainable, settings.face_steps, settings.face_train_epochs
     );
     let t0 = std::time::Instant::now();
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;

@@ -154,3 +154,57 @@ fn few_shot_face_refit_fits_the_shots_and_is_undone_when_validation_gets_worse()
     // No steps, no refit.
     assert_eq!(adapt_face(&net, &vars, &train, &[], 0, 2e-2).unwrap(), None);
 }
+
+#[test]
+fn few_shot_whole_face_head_training_moves_its_convolutions_and_only_when_asked() {
+    use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
+    use agile_learn::fewshot::shots;
+    use agile_learn::model::file::read_model_with_manifest;
+    use agile_learn::model::import::import;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (base_onnx, base) =
+        read_model_with_manifest(&root.join("models/no-ring/no-ring-2.onnx")).unwrap();
+    let camera = agile_sim::scene::cell_camera();
+    let ring = agile_learn::fewshot::unseen::unseen_parts(
+        &base,
+        agile_learn::fewshot::unseen::PartKind::Family(agile_sim::workpiece::Family::Ring),
+    )
+    .unwrap()
+    .remove(0);
+    let dir = std::env::temp_dir().join(format!("agile-face-epochs-{}", std::process::id()));
+    let labels = shots::write_simulated(&dir, &ring.part, 1, 3).unwrap();
+    let shots = shots::import(&labels, &camera).unwrap();
+    let dev = Device::Cpu;
+    let weights = |onnx: &[u8]| snapshot(&import(onnx, &dev).unwrap().vars);
+    let base_w = weights(&base_onnx);
+    let mut settings = AdaptSettings {
+        epochs: 1,
+        variants: 3,
+        rehearsal: 4,
+        ..Default::default()
+    };
+    let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base).unwrap();
+    let run = |s: &AdaptSettings| {
+        let a = adapt(
+            &base_onnx,
+            &base,
+            &shots,
+            &rehearsal,
+            "t",
+            &camera,
+            s,
+            &mut |_, _, _| {},
+        );
+        weights(&a.unwrap().onnx)
+    };
+    // The default refits the dense layer alone.
+    let refit = run(&settings);
+    assert_eq!(refit["face1.weight"], base_w["face1.weight"]);
+    settings.face_train_epochs = 1;
+    let trained = run(&settings);
+    assert_ne!(trained["face1.weight"], base_w["face1.weight"]);
+    assert_ne!(trained["face_fc.weight"], base_w["face_fc.weight"]);
+    // The heatmap backbone stays frozen either way.
+    assert_eq!(trained["e1.weight"], base_w["e1.weight"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}

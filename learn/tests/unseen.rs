@@ -96,3 +96,33 @@ fn a_manifest_excluding_an_unknown_family_is_refused_by_name() {
     let text = format!("{:?}", std::error::Error::source(&err));
     assert!(text.contains("donut"), "{text}");
 }
+
+#[test]
+fn the_shipped_bases_without_rings_say_so_and_belong_to_their_manifests() {
+    use agile_learn::model::file::{read_model_with_manifest, ModelFileError};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/no-ring");
+    for name in ["no-ring-1", "no-ring-2"] {
+        let (_, manifest) = read_model_with_manifest(&dir.join(format!("{name}.onnx"))).unwrap();
+        assert_eq!(manifest.version, name);
+        assert_eq!(excluded_families(&manifest).unwrap(), vec![Family::Ring]);
+        assert_eq!(
+            unseen_parts(&manifest, PartKind::Family(Family::Ring))
+                .unwrap()
+                .len(),
+            7
+        );
+    }
+    // A model beside another model's manifest is refused, naming both files.
+    let tmp = std::env::temp_dir().join(format!("agile-mismatch-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    std::fs::copy(dir.join("no-ring-1.onnx"), tmp.join("m.onnx")).unwrap();
+    std::fs::copy(dir.join("no-ring-2.json"), tmp.join("m.json")).unwrap();
+    let err = read_model_with_manifest(&tmp.join("m.onnx")).unwrap_err();
+    assert!(matches!(err, ModelFileError::Mismatch { .. }));
+    assert!(err.to_string().contains("do not belong together"), "{err}");
+    std::fs::remove_file(tmp.join("m.json")).unwrap();
+    let err = read_model_with_manifest(&tmp.join("m.onnx")).unwrap_err();
+    assert!(matches!(err, ModelFileError::Read { .. }));
+    assert!(err.to_string().contains("m.json"), "{err}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}

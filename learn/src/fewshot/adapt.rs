@@ -58,6 +58,19 @@ pub struct AdaptSettings {
     /// Learning rate of those steps.
     #[serde(default = "default_face_lr")]
     pub face_lr: f64,
+    /// Epochs training the whole face head (its convolutions too) on the training samples,
+    /// mirrored at random, instead of refitting its dense layer alone (0: the refit). Slower
+    /// (about 20 ms per sample and epoch here); for parts whose faces the base's features do
+    /// not tell apart (docs/fewshot.md).
+    #[serde(default)]
+    pub face_train_epochs: usize,
+    /// Learning rate of that training.
+    #[serde(default = "default_face_train_lr")]
+    pub face_train_lr: f64,
+}
+
+fn default_face_train_lr() -> f64 {
+    1e-3
 }
 
 fn default_face_steps() -> usize {
@@ -83,6 +96,8 @@ impl Default for AdaptSettings {
             seed: 1,
             face_steps: default_face_steps(),
             face_lr: default_face_lr(),
+            face_train_epochs: 0,
+            face_train_lr: default_face_train_lr(),
         }
     }
 }
@@ -415,14 +430,36 @@ pub fn adapt(
         }
         None => epochs_run,
     };
-    let face = face_adapt::adapt_face(
-        &net,
-        &imported.vars,
-        &train_refs,
-        &val_refs,
-        s.face_steps,
-        s.face_lr,
-    )?;
+    let face = if s.face_train_epochs > 0 && net.has_face_head() {
+        let cfg = crate::model::face_train::FaceTrainConfig {
+            epochs: s.face_train_epochs,
+            batch: s.batch,
+            lr: s.face_train_lr,
+            seed: s.seed,
+            mirror: true,
+            ..Default::default()
+        };
+        // The face parameters are the same variables `net` reads: it sees the trained head.
+        crate::model::face_train::train_face(
+            &cfg,
+            imported.net,
+            &imported.vars,
+            &train_set,
+            &val_set,
+            &mut |_| {},
+            &mut |_| {},
+        )?;
+        None
+    } else {
+        face_adapt::adapt_face(
+            &net,
+            &imported.vars,
+            &train_refs,
+            &val_refs,
+            s.face_steps,
+            s.face_lr,
+        )?
+    };
     let val_face_after = if val_refs.is_empty() {
         None
     } else {

@@ -40,6 +40,10 @@ pub struct TuneArgs {
     /// the base model's face head as it is).
     #[arg(long, default_value_t = AdaptSettings::default().face_steps)]
     pub face_steps: usize,
+    /// Epochs training the whole face head (convolutions too) on the shots instead of that
+    /// refit: slower, for a part whose faces the base cannot tell apart (docs/fewshot.md).
+    #[arg(long, default_value_t = AdaptSettings::default().face_train_epochs)]
+    pub face_train_epochs: usize,
     /// Labeled frames of the part never tuned on (COCO, as `--shots`): the base and the adapted
     /// model are measured on them and the numbers go into the new manifest's metrics.
     #[arg(long)]
@@ -55,6 +59,7 @@ impl TuneArgs {
             rehearsal: self.rehearsal,
             trainable: self.train_layers.clone(),
             face_steps: self.face_steps,
+            face_train_epochs: self.face_train_epochs,
             ..AdaptSettings::default()
         }
     }
