@@ -7,10 +7,11 @@
 //! Front/Back accuracy and anchor error over 50 unseen frames of the part, the same frames for
 //! every model (`EPISODES` = 0 gives only that).
 //!
-//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND]`
+//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND] [FACE_EPOCHS]`
 //! (defaults: 4 parts, 8 episodes per model and part, seed 1, any kind; KIND = easy|hard takes
 //! only held-out parts of that kind, `family:NAME` every part of a family the base was trained
-//! without). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
+//! without; FACE_EPOCHS > 0 trains the whole face head that many epochs instead of refitting its
+//! dense layer, as `--face-train-epochs`). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -83,7 +84,12 @@ fn main() -> anyhow::Result<()> {
     let cfg = EdgeConfig::default();
     let camera = cell_camera();
     let renderer = Arc::new(cell_renderer());
-    let settings = AdaptSettings::default();
+    let mut settings = AdaptSettings::default();
+    if let Some(e) = args.get(4) {
+        settings.face_train_epochs = e
+            .parse()
+            .map_err(|err| anyhow::anyhow!("FACE_EPOCHS {e:?}: {err}"))?;
+    }
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
     let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
     let parts: Vec<_> = unseen_parts(&base, kind)?

@@ -3,13 +3,14 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS] [FACE_EPOCHS]`
+//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS] [FACE_EPOCHS] [FACE_VARIANTS]`
 //! (default 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind,
 //! `any` both, `family:NAME` every part of a family the base was trained without; the default
 //! trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face head's dense layer, 0 to
 //! leave it as the base has it; FACE_EPOCHS > 0 trains the whole face head that many epochs
-//! instead). The base is `models/anchor-base.onnx`, or the file `BASE` names
-//! (its manifest `<stem>.json` beside it).
+//! instead, on FACE_VARIANTS augmented variants per shot). The base is `models/anchor-base.onnx`, or the file `BASE` names
+//! (its manifest `<stem>.json` beside it). `head s` and `face s` are the heatmap head's and the
+//! face head's training, which run side by side (both within `tune s`).
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
@@ -56,9 +57,14 @@ fn main() -> anyhow::Result<()> {
             .parse()
             .map_err(|e| anyhow::anyhow!("FACE_EPOCHS {epochs:?}: {e}"))?;
     }
+    if let Some(v) = args.get(7) {
+        settings.face_train_variants = v
+            .parse()
+            .map_err(|e| anyhow::anyhow!("FACE_VARIANTS {v:?}: {e}"))?;
+    }
     println!(
-        "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {}",
-        settings.trainable, settings.face_steps, settings.face_train_epochs
+        "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {} on {} variants per shot",
+        settings.trainable, settings.face_steps, settings.face_train_epochs, settings.face_train_variants
     );
     let t0 = std::time::Instant::now();
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
@@ -69,7 +75,7 @@ fn main() -> anyhow::Result<()> {
     );
     let work = std::env::temp_dir().join(format!("fewshot-bench-{}", std::process::id()));
     println!(
-        "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8}",
+        "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7}",
         "part",
         "kind",
         "N",
@@ -79,7 +85,9 @@ fn main() -> anyhow::Result<()> {
         "adapt med",
         "adapt p95",
         "adapt F/B",
-        "tune s"
+        "tune s",
+        "head s",
+        "face s"
     );
     for p in &parts {
         let kind = if p.hard.is_empty() { "easy" } else { "hard" };
@@ -104,7 +112,7 @@ fn main() -> anyhow::Result<()> {
             )?;
             let after = eval(&adapted.onnx, &eval_set)?;
             println!(
-                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}% {:>8.1}",
+                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}% {:>8.1} {:>7.1} {:>7.1}",
                 p.part.name(),
                 kind,
                 n,
@@ -114,7 +122,9 @@ fn main() -> anyhow::Result<()> {
                 after.median_px,
                 after.p95_px,
                 after.class_accuracy * 100.0,
-                adapted.report.seconds + rehearsal_s
+                adapted.report.seconds + rehearsal_s,
+                adapted.report.phases.head,
+                adapted.report.phases.face
             );
         }
     }

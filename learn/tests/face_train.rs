@@ -4,7 +4,7 @@
 
 use agile_learn::model::dataset::render_set;
 use agile_learn::model::face_train::{train_face, FaceTrainConfig};
-use agile_learn::model::net::{init_face_params, init_params, FaceConfig, NetConfig};
+use agile_learn::model::net::{init_face_params, init_params, AnchorNet, FaceConfig, NetConfig};
 use agile_learn::model::train::TrainError;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use candle_core::Device;
@@ -45,6 +45,40 @@ fn training_frames(seed: u64, n: usize) -> Vec<agile_learn::model::dataset::Samp
         &|| {},
     )
     .unwrap()
+}
+
+/// A small anchor network with a face head, initialised from `seed`: its configuration,
+/// variables and candle network.
+fn small_net_with_face_head(seed: u64) -> (NetConfig, VarMap, AnchorNet) {
+    let dev = Device::Cpu;
+    let net_cfg = NetConfig {
+        face: Some(FaceConfig { widths: [4, 8, 8] }),
+        ..Default::default()
+    };
+    let vars = VarMap::new();
+    init_params(&net_cfg, &vars, seed, &dev).unwrap();
+    let net = AnchorNet::new(
+        net_cfg,
+        candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &dev),
+    )
+    .unwrap();
+    (net_cfg, vars, net)
+}
+
+/// `set` labelled the other way round.
+fn with_faces_swapped(
+    set: &[agile_learn::model::dataset::Sample],
+) -> Vec<agile_learn::model::dataset::Sample> {
+    set.iter()
+        .map(|s| {
+            let mut s = s.clone();
+            s.class = match s.class {
+                agile_shared::Face::Front => agile_shared::Face::Back,
+                agile_shared::Face::Back => agile_shared::Face::Front,
+            };
+            s
+        })
+        .collect()
 }
 
 #[test]
@@ -92,34 +126,12 @@ fn face_training_lowers_its_loss_and_leaves_the_heatmaps_alone() {
 #[test]
 fn few_shot_face_refit_fits_the_shots_and_is_undone_when_validation_gets_worse() {
     use agile_learn::fewshot::face_adapt::adapt_face;
-    use agile_learn::model::net::AnchorNet;
-    let dev = Device::Cpu;
     let set = training_frames(5, 24);
-    let net_cfg = NetConfig {
-        face: Some(FaceConfig { widths: [4, 8, 8] }),
-        ..Default::default()
-    };
-    let vars = VarMap::new();
-    init_params(&net_cfg, &vars, 3, &dev).unwrap();
-    let net = AnchorNet::new(
-        net_cfg,
-        candle_nn::VarBuilder::from_varmap(&vars, candle_core::DType::F32, &dev),
-    )
-    .unwrap();
+    let (_, vars, net) = small_net_with_face_head(3);
     let train: Vec<_> = set.iter().collect();
     // Validation shots labelled the other way round: fitting the training labels can only
     // make them worse, so the refit must be undone.
-    let flipped: Vec<_> = set
-        .iter()
-        .map(|s| {
-            let mut s = s.clone();
-            s.class = match s.class {
-                agile_shared::Face::Front => agile_shared::Face::Back,
-                agile_shared::Face::Back => agile_shared::Face::Front,
-            };
-            s
-        })
-        .collect();
+    let flipped = with_faces_swapped(&set);
     let before = snapshot(&vars);
     let r = adapt_face(
         &net,
@@ -153,6 +165,51 @@ fn few_shot_face_refit_fits_the_shots_and_is_undone_when_validation_gets_worse()
 
     // No steps, no refit.
     assert_eq!(adapt_face(&net, &vars, &train, &[], 0, 2e-2).unwrap(), None);
+}
+
+#[test]
+fn few_shot_whole_face_head_training_is_undone_when_validation_gets_worse() {
+    use agile_learn::fewshot::face_adapt::train_face_head;
+    let set = training_frames(7, 24);
+    let (net_cfg, vars, net) = small_net_with_face_head(4);
+    let cfg = FaceTrainConfig {
+        epochs: 10,
+        batch: 8,
+        lr: 1e-2,
+        ..Default::default()
+    };
+    let shots: Vec<_> = set.iter().collect();
+    // Validation labelled the other way round: learning the training labels can only make it
+    // worse, so the base head must come back, bit for bit.
+    let flipped = with_faces_swapped(&set);
+    let before = snapshot(&vars);
+    let r = train_face_head(&net, net_cfg, &vars, &cfg, &set, &shots, &flipped)
+        .unwrap()
+        .unwrap();
+    assert_eq!(r.epochs, Some(10));
+    assert_eq!(r.steps, 10 * 3, "24 samples in batches of 8, ten epochs");
+    assert!(r.train_after > r.train_before, "{r:?}");
+    assert!(!r.kept, "{r:?}");
+    assert_eq!(snapshot(&vars), before, "the base head is restored exactly");
+
+    // Validation that agrees with the training labels keeps what was learnt, convolutions too.
+    let r = train_face_head(&net, net_cfg, &vars, &cfg, &set, &shots, &set)
+        .unwrap()
+        .unwrap();
+    assert!(r.kept, "{r:?}");
+    let after = snapshot(&vars);
+    assert_ne!(after["face1.weight"], before["face1.weight"]);
+    assert_eq!(
+        after["e1.weight"], before["e1.weight"],
+        "the backbone stays"
+    );
+
+    // No epochs, nothing.
+    let none = FaceTrainConfig { epochs: 0, ..cfg };
+    assert_eq!(
+        train_face_head(&net, net_cfg, &vars, &none, &set, &shots, &set).unwrap(),
+        None
+    );
 }
 
 #[test]
@@ -194,14 +251,20 @@ fn few_shot_whole_face_head_training_moves_its_convolutions_and_only_when_asked(
             &camera,
             s,
             &mut |_, _, _| {},
-        );
-        weights(&a.unwrap().onnx)
+        )
+        .unwrap();
+        (weights(&a.onnx), a.report.face.unwrap())
     };
-    // The default refits the dense layer alone.
-    let refit = run(&settings);
+    // The default refits the dense layer alone, on every training sample: the shot, its three
+    // variants, the four rehearsal frames.
+    let (refit, r) = run(&settings);
     assert_eq!(refit["face1.weight"], base_w["face1.weight"]);
+    assert_eq!((r.epochs, r.samples), (None, 8), "{r:?}");
     settings.face_train_epochs = 1;
-    let trained = run(&settings);
+    settings.face_train_variants = 2;
+    let (trained, r) = run(&settings);
+    // The whole head sees the shot and its first two variants, and as many rehearsal frames.
+    assert_eq!((r.epochs, r.samples), (Some(1), 6), "{r:?}");
     assert_ne!(trained["face1.weight"], base_w["face1.weight"]);
     assert_ne!(trained["face_fc.weight"], base_w["face_fc.weight"]);
     // The heatmap backbone stays frozen either way.

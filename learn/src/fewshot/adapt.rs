@@ -3,13 +3,16 @@
 //! The backbone stays frozen and runs once per (augmented) shot; only the head — by default
 //! `h1` and `out`, the layers after the decoder — learns, on the cached features, with AdamW
 //! and the base training's loss. Frames of the base training distribution are mixed in
-//! (rehearsal), so that shots of mostly one face do not make the head forget the other. With three shots or more a share of them is held back as a
-//! validation split: training stops when its loss has not improved for `patience` epochs and
-//! keeps the best epoch. The result is exported to ONNX with a manifest whose lineage names the
-//! parent version, every shot's hash and the settings.
+//! (rehearsal), so that shots of mostly one face do not make the head forget the other. With
+//! three shots or more a share of them is held back as a validation split: training stops when
+//! its loss has not improved for `patience` epochs and keeps the best epoch ([`head_adapt`]).
+//! The face head adapts on a thread of its own meanwhile ([`face_adapt`]). The result is
+//! exported to ONNX with a manifest whose lineage names the parent version, every shot's hash
+//! and the settings.
 
 use super::augment::{self, Augment};
 use super::face_adapt::{self, FaceAdaptReport};
+use super::head_adapt;
 use super::shots::Shot;
 use crate::model::dataset::Sample;
 use crate::model::export;
@@ -21,7 +24,7 @@ use agile_shared::camera::MountedCamera;
 use agile_shared::manifest::{Lineage, ModelManifest};
 use agile_shared::signing::sha256_hex;
 use candle_core::{DType, Device, Tensor, Var};
-use candle_nn::{Optimizer, VarBuilder};
+use candle_nn::VarBuilder;
 use rand::seq::SliceRandom;
 use rand_chacha::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
@@ -58,15 +61,26 @@ pub struct AdaptSettings {
     /// Learning rate of those steps.
     #[serde(default = "default_face_lr")]
     pub face_lr: f64,
-    /// Epochs training the whole face head (its convolutions too) on the training samples,
-    /// mirrored at random, instead of refitting its dense layer alone (0: the refit). Slower
-    /// (about 20 ms per sample and epoch here); for parts whose faces the base's features do
-    /// not tell apart (docs/fewshot.md).
+    /// Epochs training the whole face head (its convolutions too) on samples from the shots
+    /// and rehearsal frames, mirrored at random, instead of refitting its dense layer alone (0:
+    /// the refit); undone, as the refit is, when the validation shots get worse. Slower (20–35
+    /// ms per sample and epoch here, beside the heatmap head's training); for parts whose faces
+    /// the base's features do not tell apart (docs/fewshot.md).
     #[serde(default)]
     pub face_train_epochs: usize,
     /// Learning rate of that training.
     #[serde(default = "default_face_train_lr")]
     pub face_train_lr: f64,
+    /// Augmented variants per training shot that whole-face-head training sees (the first of
+    /// the `variants` the heatmap head trains on; random mirroring shows each in four
+    /// arrangements), with as many rehearsal frames as samples from the shots. Its time grows
+    /// with the samples it sees (docs/fewshot.md).
+    #[serde(default = "default_face_train_variants")]
+    pub face_train_variants: usize,
+}
+
+fn default_face_train_variants() -> usize {
+    8
 }
 
 fn default_face_train_lr() -> f64 {
@@ -98,6 +112,7 @@ impl Default for AdaptSettings {
             face_lr: default_face_lr(),
             face_train_epochs: 0,
             face_train_lr: default_face_train_lr(),
+            face_train_variants: default_face_train_variants(),
         }
     }
 }
@@ -129,6 +144,9 @@ pub enum AdaptError {
     /// The rehearsal frames could not be rendered.
     #[error("rendering rehearsal frames: {0}")]
     Rehearsal(String),
+    /// The thread adapting the face head did not finish.
+    #[error("adapting the face head: {0}")]
+    FaceThread(String),
 }
 
 /// What adaptation did.
@@ -157,6 +175,24 @@ pub struct AdaptReport {
     pub held_out: Option<(Metrics, Metrics)>,
     /// What refitting the face head did, for a model with one.
     pub face: Option<FaceAdaptReport>,
+    /// Where the time went.
+    pub phases: Phases,
+}
+
+/// Wall time of each phase of one adaptation (s), in the order they run.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Phases {
+    /// Importing the base, making the samples (shots and their augmented variants).
+    pub samples: f64,
+    /// The frozen backbone's features of every sample, and the validation before.
+    pub features: f64,
+    /// Training the heatmap head (the trainable layers) on those features.
+    pub head: f64,
+    /// Adapting the face head (the dense refit or the whole head), on a thread of its own
+    /// beside the heatmap head's training: the two overlap.
+    pub face: f64,
+    /// Validation after, exporting to ONNX, the manifest.
+    pub export: f64,
 }
 
 impl AdaptReport {
@@ -175,6 +211,12 @@ impl AdaptReport {
             self.epochs_run,
             self.best_epoch
         );
+        let p = &self.phases;
+        s.push_str(&format!(
+            "\ntime: samples {:.1} s, backbone features {:.1} s, heatmap head {:.1} s, \
+             face head {:.1} s, export {:.1} s",
+            p.samples, p.features, p.head, p.face, p.export
+        ));
         if let (Some(b), Some(v)) = (&self.val_before, &self.val_after) {
             s.push_str(&format!(
                 "\nvalidation shots: median {:.2} px → {:.2} px, Front/Back {:.0} % → {:.0} %",
@@ -185,8 +227,12 @@ impl AdaptReport {
             ));
         }
         if let Some(f) = &self.face {
+            let how = match f.epochs {
+                Some(e) => format!("whole face head, {e} epochs"),
+                None => "face head's dense layer".to_string(),
+            };
             s.push_str(&format!(
-                "\nface head: training samples Front/Back {:.0} % → {:.0} %",
+                "\n{how}: training samples Front/Back {:.0} % → {:.0} %",
                 f.train_before * 100.0,
                 f.train_after * 100.0
             ));
@@ -198,7 +244,7 @@ impl AdaptReport {
                 ));
             }
             if !f.kept {
-                s.push_str(" (worse on validation: the base face head kept)");
+                s.push_str(" (worse on validation: the base's face head kept)");
             }
         }
         if let Some((b, v)) = &self.held_out {
@@ -303,6 +349,7 @@ pub fn adapt(
             .flatten()
             .collect()
     };
+    let mut lap = Lap::new(t0);
     let mut train_set = samples_of(train_idx, s.variants, 0x7a11);
     let from_shots = train_set.len();
     train_set.extend_from_slice(rehearsal);
@@ -310,6 +357,15 @@ pub fn adapt(
     if from_shots == 0 {
         return Err(AdaptError::NoSamples);
     }
+    // What whole-face-head training sees: the same seeds give the first variants again.
+    let (face_set, face_from_shots) = if s.face_train_epochs > 0 {
+        let mut v = samples_of(train_idx, s.face_train_variants.min(s.variants), 0x7a11);
+        let n = v.len();
+        v.extend_from_slice(&rehearsal[..n.min(rehearsal.len())]);
+        (v, n)
+    } else {
+        (Vec::new(), 0)
+    };
 
     // The frozen backbone runs once per sample; when the head starts with a convolution, its
     // column extraction on the frozen features does too (and no gradient is made for them).
@@ -330,6 +386,7 @@ pub fn adapt(
         }
         Ok(out)
     };
+    let samples_s = lap.next();
     let train_feats = Tensor::cat(&features(&train_set)?, 0)?;
     let val_feats = if val_set.is_empty() {
         None
@@ -381,85 +438,72 @@ pub fn adapt(
         named.sort_by(|a, b| a.0.cmp(b.0));
         named.into_iter().map(|(_, v)| v.clone()).collect()
     };
-    let mut opt = train::adamw(trainable.clone(), s.lr)?;
+    let features_s = lap.next();
     let train_refs: Vec<&Sample> = train_set.iter().collect();
-    let mut idx: Vec<usize> = (0..train_set.len()).collect();
-    let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
-    let mut epochs_run = 0;
-    for epoch in 1..=s.epochs {
-        idx.shuffle(&mut rng);
-        let mut sum = 0.0;
-        let mut batches = 0usize;
-        for chunk in idx.chunks(s.batch.max(1)) {
-            let ids = Tensor::from_vec(
-                chunk.iter().map(|&i| i as u32).collect::<Vec<_>>(),
-                chunk.len(),
-                &dev,
-            )?;
-            let f = train_feats.index_select(&ids, 0)?;
-            let batch: Vec<&Sample> = chunk.iter().map(|&i| train_refs[i]).collect();
-            let t = train::targets(&batch, 1.0);
-            let l = train::loss(&head(&f)?, &t)?;
-            opt.backward_step(&l)?;
-            sum += f64::from(l.to_scalar::<f32>()?);
-            batches += 1;
-        }
-        epochs_run = epoch;
-        on_epoch(epoch, s.epochs, sum / batches.max(1) as f64);
-        let Some(vf) = &val_feats else { continue };
-        let (vl, _) = evaluate(vf, val_face.as_ref())?;
-        if best.as_ref().is_none_or(|(b, _, _)| vl < *b) {
-            let snap = trainable
-                .iter()
-                .map(|v| v.as_tensor().copy())
-                .collect::<candle_core::Result<Vec<_>>>()?;
-            best = Some((vl, epoch, snap));
-        } else if best
-            .as_ref()
-            .is_some_and(|(_, e, _)| epoch - e >= s.patience.max(1))
-        {
-            break;
-        }
-    }
-    let best_epoch = match &best {
-        Some((_, e, snap)) => {
-            for (v, t) in trainable.iter().zip(snap) {
-                v.set(t)?;
-            }
-            *e
-        }
-        None => epochs_run,
-    };
-    let face = if s.face_train_epochs > 0 && net.has_face_head() {
-        let cfg = crate::model::face_train::FaceTrainConfig {
-            epochs: s.face_train_epochs,
-            batch: s.batch,
-            lr: s.face_train_lr,
-            seed: s.seed,
-            mirror: true,
-            ..Default::default()
+    // The face head shares no parameter with the heatmap head, so it adapts on a thread of its
+    // own beside it (on two cores, about the time of the longer of the two instead of their sum).
+    let face_job = || -> Result<(Option<FaceAdaptReport>, f64), AdaptError> {
+        let t = Instant::now();
+        let report = if s.face_train_epochs > 0 && net.has_face_head() {
+            let cfg = crate::model::face_train::FaceTrainConfig {
+                epochs: s.face_train_epochs,
+                batch: s.batch,
+                lr: s.face_train_lr,
+                seed: s.seed,
+                mirror: true,
+                ..Default::default()
+            };
+            let face_refs: Vec<&Sample> = face_set[..face_from_shots].iter().collect();
+            face_adapt::train_face_head(
+                &net,
+                imported.net,
+                &imported.vars,
+                &cfg,
+                &face_set,
+                &face_refs,
+                &val_set,
+            )?
+        } else {
+            face_adapt::adapt_face(
+                &net,
+                &imported.vars,
+                &train_refs,
+                &val_refs,
+                s.face_steps,
+                s.face_lr,
+            )?
         };
-        // The face parameters are the same variables `net` reads: it sees the trained head.
-        crate::model::face_train::train_face(
-            &cfg,
-            imported.net,
-            &imported.vars,
-            &train_set,
-            &val_set,
-            &mut |_| {},
-            &mut |_| {},
-        )?;
-        None
-    } else {
-        face_adapt::adapt_face(
-            &net,
-            &imported.vars,
-            &train_refs,
-            &val_refs,
-            s.face_steps,
-            s.face_lr,
-        )?
+        Ok((report, t.elapsed().as_secs_f64()))
     };
+    let val_loss = || -> Result<f64, AdaptError> {
+        match &val_feats {
+            Some(f) => Ok(evaluate(f, val_face.as_ref())?.0),
+            None => Ok(f64::NAN),
+        }
+    };
+    let (run, head_s, (face, face_s)) = std::thread::scope(|scope| {
+        let face = scope.spawn(face_job);
+        let t = Instant::now();
+        let run = head_adapt::train_head(
+            &trainable,
+            &train_feats,
+            &train_refs,
+            &head,
+            val_feats
+                .as_ref()
+                .map(|_| &val_loss as &dyn Fn() -> Result<f64, AdaptError>),
+            s,
+            &mut rng,
+            on_epoch,
+        );
+        let head_s = t.elapsed().as_secs_f64();
+        let face = face
+            .join()
+            .map_err(|_| AdaptError::FaceThread("it panicked".into()))?;
+        Ok::<_, AdaptError>((run?, head_s, face?))
+    })?;
+    let (epochs_run, best_epoch) = (run.epochs_run, run.best_epoch);
+    lap.next();
     let val_face_after = if val_refs.is_empty() {
         None
     } else {
@@ -495,6 +539,13 @@ pub fn adapt(
         seconds: t0.elapsed().as_secs_f64(),
         held_out: None,
         face,
+        phases: Phases {
+            samples: samples_s,
+            features: features_s,
+            head: head_s,
+            face: face_s,
+            export: lap.next(),
+        },
     };
     let mut manifest = base.clone();
     manifest.version = version.to_string();
@@ -526,4 +577,20 @@ pub fn adapt(
         manifest,
         report,
     })
+}
+
+/// Seconds between successive calls of [`Lap::next`], from a start.
+struct Lap(Instant);
+
+impl Lap {
+    fn new(start: Instant) -> Self {
+        Self(start)
+    }
+
+    fn next(&mut self) -> f64 {
+        let now = Instant::now();
+        let s = (now - self.0).as_secs_f64();
+        self.0 = now;
+        s
+    }
 }

@@ -44,6 +44,10 @@ pub struct TuneArgs {
     /// refit: slower, for a part whose faces the base cannot tell apart (docs/fewshot.md).
     #[arg(long, default_value_t = AdaptSettings::default().face_train_epochs)]
     pub face_train_epochs: usize,
+    /// Augmented variants per shot that whole-face-head training sees (with as many rehearsal
+    /// frames as samples from the shots).
+    #[arg(long, default_value_t = AdaptSettings::default().face_train_variants)]
+    pub face_train_variants: usize,
     /// Labeled frames of the part never tuned on (COCO, as `--shots`): the base and the adapted
     /// model are measured on them and the numbers go into the new manifest's metrics.
     #[arg(long)]
@@ -60,6 +64,7 @@ impl TuneArgs {
             trainable: self.train_layers.clone(),
             face_steps: self.face_steps,
             face_train_epochs: self.face_train_epochs,
+            face_train_variants: self.face_train_variants,
             ..AdaptSettings::default()
         }
     }

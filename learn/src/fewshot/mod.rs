@@ -1,6 +1,6 @@
 //! Few-shot adaptation: labeled shots of a new part (COCO keypoints, [`shots`]), augmentation
 //! suited to a fixed camera ([`augment`]), and head fine-tuning into a new registry version
-//! ([`adapt`]) with the face head's dense layer refitted ([`face_adapt`]); held-out metrics ([`evaluate`]); which parts are new to a base ([`unseen`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
+//! ([`adapt`]): the heatmap head trained on frozen features ([`head_adapt`]) beside the face head's adaptation ([`face_adapt`]); held-out metrics ([`evaluate`]); which parts are new to a base ([`unseen`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
 
 pub mod adapt;
 pub mod augment;
@@ -8,5 +8,6 @@ pub mod augment;
 pub mod cli;
 pub mod evaluate;
 pub mod face_adapt;
+pub mod head_adapt;
 pub mod shots;
 pub mod unseen;
