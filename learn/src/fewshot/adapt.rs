@@ -441,7 +441,8 @@ pub fn adapt(
     let features_s = lap.next();
     let train_refs: Vec<&Sample> = train_set.iter().collect();
     // The face head shares no parameter with the heatmap head, so it adapts on a thread of its
-    // own beside it (on two cores, about the time of the longer of the two instead of their sum).
+    // own beside it. Both already spread their matrix products over the cores, so on two cores
+    // this saves less than the shorter of the two (docs/fewshot.md); more cores, more saved.
     let face_job = || -> Result<(Option<FaceAdaptReport>, f64), AdaptError> {
         let t = Instant::now();
         let report = if s.face_train_epochs > 0 && net.has_face_head() {
@@ -475,12 +476,10 @@ pub fn adapt(
         };
         Ok((report, t.elapsed().as_secs_f64()))
     };
-    let val_loss = || -> Result<f64, AdaptError> {
-        match &val_feats {
-            Some(f) => Ok(evaluate(f, val_face.as_ref())?.0),
-            None => Ok(f64::NAN),
-        }
-    };
+    let (eval_ref, val_face_ref) = (&evaluate, val_face.as_ref());
+    let val_loss = val_feats
+        .as_ref()
+        .map(|f| move || Ok::<f64, AdaptError>(eval_ref(f, val_face_ref)?.0));
     let (run, head_s, (face, face_s)) = std::thread::scope(|scope| {
         let face = scope.spawn(face_job);
         let t = Instant::now();
@@ -489,9 +488,9 @@ pub fn adapt(
             &train_feats,
             &train_refs,
             &head,
-            val_feats
+            val_loss
                 .as_ref()
-                .map(|_| &val_loss as &dyn Fn() -> Result<f64, AdaptError>),
+                .map(|l| l as &dyn Fn() -> Result<f64, AdaptError>),
             s,
             &mut rng,
             on_epoch,
