@@ -3,7 +3,7 @@
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
 //! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS]
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS] [OUTLINE]
 //! ```
 //!
 //! SPLIT is `held-out` (default: the measurement), `train` (training parts at unseen poses and
@@ -12,7 +12,9 @@
 //! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
 //!
 //! FACE_VIEWS is `perception.face_views`: how many mirrored views of each frame the face head
-//! decides Front/Back on (1 to 4; default the edge's, 4).
+//! decides Front/Back on (1 to 4; default the edge's, 4). OUTLINE is where the outline a Back
+//! anchor is measured on comes from: `colour` (the default, `perception.outline_colour = true`)
+//! or `depth`.
 //!
 //! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
 //! as a PNG (subset, frame number, part and true face in the name), to look at what fails; with
@@ -136,6 +138,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if !(1..=agile_edge::perception::MAX_FACE_VIEWS).contains(&face_views) {
         return Err(format!("FACE_VIEWS must be 1 to 4, not {face_views}").into());
     }
+    let outline_colour = match args.get(8).map(String::as_str) {
+        None | Some("colour") => true,
+        Some("depth") => false,
+        Some(other) => return Err(format!("OUTLINE must be colour or depth, not {other:?}").into()),
+    };
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
@@ -148,6 +155,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut perception = Perception::new(model, cell_camera(), min_confidence)
         .with_rim_anchor(rim)
+        .with_outline_colour(outline_colour)
         .with_face_views(face_views);
     let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
@@ -167,7 +175,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::create_dir_all(d)
             .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
     }
-    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?}; face views {face_views} (mirrored views on {head})");
+    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?} ({}); face views {face_views} (mirrored views on {head})", if outline_colour { "colour outline" } else { "depth outline" });
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {

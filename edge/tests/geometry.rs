@@ -64,7 +64,7 @@ fn front_up(
         &look,
         &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
     );
-    let g = measure(&f.depth.data, &cell_camera(), f.truth.anchor_px, None).unwrap();
+    let g = measure(&f.depth.data, None, &cell_camera(), f.truth.anchor_px, None).unwrap();
     (pose, f, g)
 }
 
@@ -105,6 +105,7 @@ fn geometry_recovers_world_point_yaw_tangent_and_normal() {
         let t = &f.truth;
         let g = measure(
             &f.depth.data,
+            None,
             &cell_camera(),
             t.anchor_px,
             (face == Face::Back).then_some(RimAnchor::Model),
@@ -156,7 +157,7 @@ fn no_part_near_the_anchor_gives_none() {
         &Look::default(),
         &mut rand_chacha::ChaCha8Rng::seed_from_u64(1),
     );
-    assert!(measure(&f.depth.data, &cell_camera(), [20.0, 20.0], None).is_none());
+    assert!(measure(&f.depth.data, None, &cell_camera(), [20.0, 20.0], None).is_none());
 }
 
 fn kite() -> Workpiece {
@@ -203,10 +204,17 @@ fn the_outline_puts_a_rim_anchor_the_model_placed_loosely_on_the_farthest_tip() 
         r[0] + (c[0] - r[0]) * 20.0 / l,
         r[1] + (c[1] - r[1]) * 20.0 / l,
     ];
-    let model = measure(&f.depth.data, &cell_camera(), loose, Some(RimAnchor::Model)).unwrap();
+    let model = measure(
+        &f.depth.data,
+        None,
+        &cell_camera(),
+        loose,
+        Some(RimAnchor::Model),
+    )
+    .unwrap();
     assert_eq!(model.anchor_px, loose, "the model's pixel is kept");
     for rim in [RimAnchor::Outline, RimAnchor::Snap] {
-        let g = measure(&f.depth.data, &cell_camera(), loose, Some(rim)).unwrap();
+        let g = measure(&f.depth.data, None, &cell_camera(), loose, Some(rim)).unwrap();
         // The 5×5 smoothing of the depth mask rounds a sharp tip by a few pixels.
         assert!(
             dist(g.anchor_px, r) < 5.0,
@@ -250,14 +258,14 @@ fn tied_corners_go_to_the_one_nearest_the_robot_unless_snapping_to_the_models_ch
         .max_by(|a, b| dist(**a, t.rim_px).total_cmp(&dist(**b, t.rim_px)))
         .unwrap();
     assert!(dist(other, t.rim_px) > 40.0);
-    let outline = measure(&f.depth.data, &cam, other, Some(RimAnchor::Outline)).unwrap();
+    let outline = measure(&f.depth.data, None, &cam, other, Some(RimAnchor::Outline)).unwrap();
     assert!(
         dist(outline.anchor_px, t.rim_px) < 5.0,
         "{:?} vs the labelled corner {:?}",
         outline.anchor_px,
         t.rim_px
     );
-    let snap = measure(&f.depth.data, &cam, other, Some(RimAnchor::Snap)).unwrap();
+    let snap = measure(&f.depth.data, None, &cam, other, Some(RimAnchor::Snap)).unwrap();
     assert!(
         dist(snap.anchor_px, other) < 5.0,
         "{:?} vs the model's corner {other:?}",
@@ -352,4 +360,63 @@ fn a_centroid_in_a_hole_is_anchored_on_the_plane_of_the_parts_top() {
         "{w:?} vs the true centroid {c:?}"
     );
     assert!((w.z - 0.006).abs() < 0.001, "on the top at 6 mm: {}", w.z);
+}
+
+/// A 1.6 mm board, 80 × 50 mm with its corners rounded a little, dark green on its back: four
+/// corners tied for the rim anchor, as on the catalog's PCBs.
+fn board() -> Workpiece {
+    Workpiece::from_toml(
+        r#"
+name = "board"
+family = "pcb"
+outline_mm = [[-40, -24], [-39.3, -24.7], [-38.6, -25], [38.6, -25], [39.3, -24.7], [40, -24],
+              [40, 24], [39.3, 24.7], [38.6, 25], [-38.6, 25], [-39.3, 24.7], [-40, 24]]
+thickness_mm = 1.6
+mass_kg = 0.03
+friction_table = 0.5
+friction_finger = 0.8
+[appearance]
+front_rgb = [30, 110, 50]
+back_rgb = [25, 90, 40]
+side_rgb = [190, 180, 140]
+"#,
+        "board",
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_colour_outline_settles_a_thin_boards_tied_corners_where_depth_alone_does_not() {
+    // Under randomised lights, tables and sensor noise, back up anywhere in the workspace. The
+    // depth step of 1.6 mm is a few noise σ and its 5×5 mean rounds the corners: their distances
+    // from the centroid come out unequal by more than the tie, and the wrong corner wins.
+    let p = board();
+    let cam = cell_camera();
+    let renderer = cell_renderer();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let (mut frames, mut colour_right, mut depth_right) = (0, 0, 0);
+    while frames < 16 {
+        let pose = agile_sim::scene::random_pose(&mut rng, Some(Face::Back));
+        let look = Look::randomized(&mut rng);
+        let f = renderer.render(&p, &pose, &look, &mut rng);
+        if !f.truth.fully_visible {
+            continue;
+        }
+        frames += 1;
+        let t = &f.truth;
+        let rim = Some(RimAnchor::Outline);
+        let colour = measure(&f.depth.data, Some(&f.color.data), &cam, t.rim_px, rim).unwrap();
+        let depth = measure(&f.depth.data, None, &cam, t.rim_px, rim).unwrap();
+        colour_right += usize::from(dist(colour.anchor_px, t.rim_px) < 3.0);
+        depth_right += usize::from(dist(depth.anchor_px, t.rim_px) < 3.0);
+    }
+    eprintln!("within 3 px of the labelled corner: colour {colour_right}, depth {depth_right} of {frames}");
+    assert!(
+        colour_right >= frames - 1,
+        "colour: {colour_right} of {frames}"
+    );
+    assert!(
+        depth_right + 3 <= colour_right,
+        "depth: {depth_right} of {frames}"
+    );
 }

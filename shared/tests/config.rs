@@ -18,6 +18,7 @@ fn shipped_configs_load() {
     assert!(!e.zenoh.multicast_scouting);
     assert_eq!(e.perception.rim_anchor, RimAnchor::Outline);
     assert_eq!(e.perception.face_views, 4);
+    assert!(e.perception.outline_colour);
     assert_eq!(e.task.place_tolerance_m, 0.008);
     let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
     assert_eq!(s.recorder.flush_ms, 1000);
@@ -59,6 +60,22 @@ fn the_rim_anchor_source_is_one_of_three_names() {
     assert_eq!(e.perception.rim_anchor, RimAnchor::Model);
     let msg = edge_err("[perception]\nrim_anchor = \"corner\"\n");
     assert!(msg.contains("corner") && msg.contains("outline"), "{msg}");
+}
+
+#[test]
+fn the_outline_from_colour_is_on_unless_turned_off_and_takes_only_a_bool() {
+    assert!(EdgeConfig::default().perception.outline_colour);
+    let e = EdgeConfig::parse(
+        "[perception]\noutline_colour = false\n",
+        Path::new("m.toml"),
+    )
+    .unwrap();
+    assert!(!e.perception.outline_colour);
+    let msg = edge_err("[perception]\noutline_colour = \"depth\"\n");
+    assert!(
+        msg.contains("outline_colour") || msg.contains("bool"),
+        "{msg}"
+    );
 }
 
 #[test]

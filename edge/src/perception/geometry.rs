@@ -17,6 +17,12 @@ const RIM_TIE: f64 = 0.98;
 /// Outline points within this many pixels' footprint of the farthest one tie with it too
 /// ([`outline_rim`]).
 const RIM_SLACK_PX: f64 = 1.0;
+/// Parts whose top stands lower than this (m) have the outline of their rim anchor drawn from
+/// colour when a colour frame is given ([`measure`]): there the depth step is a few noise σ
+/// and the depth outline ragged; taller parts keep the depth outline, which colour would widen
+/// by the side wall seen in perspective. Chosen on training parts and a validation catalog
+/// (docs/perception.md, "The outline from colour").
+pub const COLOUR_OUTLINE_MAX_HEIGHT_M: f64 = 0.003;
 /// Tied rim points closer together than this are one corner (m).
 const RIM_CORNER_M: f64 = 0.010;
 
@@ -157,9 +163,13 @@ impl<'a> Heights<'a> {
 }
 
 /// Segments the part connected to the anchor and measures it; `None` when nothing stands above
-/// the table near the anchor.
+/// the table near the anchor. With the colour frame `rgb` (registered to `depth`, 3 bytes a
+/// pixel), the rim anchor of a part under [`COLOUR_OUTLINE_MAX_HEIGHT_M`] is taken on an
+/// outline drawn from colour where the frame's colours tell the part from the table, else on
+/// the depth mask's.
 pub fn measure(
     depth: &[u16],
+    rgb: Option<&[u8]>,
     cam: &MountedCamera,
     anchor_px: [f64; 2],
     rim: Option<RimAnchor>,
@@ -205,8 +215,15 @@ pub fn measure(
         Some(r @ (RimAnchor::Outline | RimAnchor::Snap)) => {
             let top_m = part_h.max(MIN_HEIGHT_M);
             let near = (r == RimAnchor::Snap).then_some(anchor_px);
-            let edge: Vec<usize> = mask.iter().copied().filter(|&i| is_edge(i)).collect();
-            let outline = subpixel_outline(&edge, &in_mask, &mut heights, level);
+            // Colour on thin parts where it tells the part from the table; the depth mask's
+            // outline elsewhere, or where no colour frame is given.
+            let outline = rgb
+                .filter(|_| top_m < COLOUR_OUTLINE_MAX_HEIGHT_M)
+                .and_then(|rgb| super::colour_edge::outline(rgb, w, h, &mask, &in_mask))
+                .unwrap_or_else(|| {
+                    let edge: Vec<usize> = mask.iter().copied().filter(|&i| is_edge(i)).collect();
+                    subpixel_outline(&edge, &in_mask, &mut heights, level)
+                });
             outline_rim(&outline, cam, &centroid, top_m, near).unwrap_or(anchor_px)
         }
         _ => anchor_px,

@@ -3,6 +3,7 @@
 //! A frame with no part, or a detection below the confidence threshold, gives "no anchor", never
 //! a guess.
 
+mod colour_edge;
 pub mod geometry;
 pub mod model;
 pub mod runtime;
@@ -50,6 +51,7 @@ pub struct Perception {
     camera: MountedCamera,
     min_confidence: f64,
     rim_anchor: geometry::RimAnchor,
+    outline_colour: bool,
     face_views: usize,
 }
 
@@ -61,6 +63,7 @@ impl Perception {
             camera,
             min_confidence,
             rim_anchor: geometry::RimAnchor::default(),
+            outline_colour: true,
             face_views: 1,
         }
     }
@@ -73,12 +76,20 @@ impl Perception {
     ) -> Self {
         Self::new(model, camera, cfg.min_confidence)
             .with_rim_anchor(cfg.rim_anchor)
+            .with_outline_colour(cfg.outline_colour)
             .with_face_views(cfg.face_views)
     }
 
     /// The same stage taking Back anchors from `rim` (the default is the depth outline's).
     pub fn with_rim_anchor(mut self, rim: geometry::RimAnchor) -> Self {
         self.rim_anchor = rim;
+        self
+    }
+
+    /// The same stage drawing the Back anchor's outline from colour near the depth mask's edge
+    /// (`true`, the default) or from depth alone (`perception.outline_colour`).
+    pub fn with_outline_colour(mut self, colour: bool) -> Self {
+        self.outline_colour = colour;
         self
     }
 
@@ -125,7 +136,13 @@ impl Perception {
             return Ok(out);
         }
         let rim = (raw.class == Face::Back).then_some(self.rim_anchor);
-        let Some(g) = geometry::measure(depth, &self.camera, raw.anchor_px, rim) else {
+        let Some(g) = geometry::measure(
+            depth,
+            self.outline_colour.then_some(rgb),
+            &self.camera,
+            raw.anchor_px,
+            rim,
+        ) else {
             out.rejected = Some("no part above the table near the anchor");
             return Ok(out);
         };

@@ -149,6 +149,11 @@ pub struct PerceptionConfig {
     /// Where a Back anchor is taken from: the model's pixel, or the depth outline's farthest
     /// corner that the model's anchor points at (docs/perception.md measures both).
     pub rim_anchor: RimAnchor,
+    /// Draw the outline a Back anchor is measured on from the colour image where the part's
+    /// top and the table differ in colour, near the depth mask's edge (the colour frame must be
+    /// registered to depth, as a RealSense's aligned streams are); `false` keeps the depth
+    /// mask's outline (docs/perception.md measures both).
+    pub outline_colour: bool,
     /// Views of each frame the face head decides Front/Back on, averaging its logits: 1 (the
     /// frame alone), 2 (and its half turn) up to 4 (and both single mirrors). Each view is one
     /// more inference (docs/perception.md measures the trade).
@@ -166,6 +171,7 @@ impl Default for PerceptionConfig {
             execution_provider: ExecutionProvider::Cpu,
             virtual_latency_ms: None,
             rim_anchor: RimAnchor::Outline,
+            outline_colour: true,
             face_views: DEFAULT_FACE_VIEWS,
         }
     }
