@@ -12,6 +12,8 @@
 //! only held-out parts of that kind, `family:NAME` every part of a family the base was trained
 //! without; FACE_EPOCHS > 0 trains the whole face head that many epochs instead of refitting its
 //! dense layer, as `--face-train-epochs`). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
+//! `PART=did-041` runs only that part of the PARTS (with the shots and episodes it has among
+//! them); `EPISODE_EVENTS=1` prints every event of failed episodes, as `episodes` does.
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
@@ -102,7 +104,24 @@ fn main() -> anyhow::Result<()> {
         "{:<8} {:<5} {:<6} {:>8} {:>6} {:>15} {:>8} {:>9}  failures",
         "part", "kind", "model", "tune s", "F/B", "px med / p95", "success", "mean s"
     );
+    let only = std::env::var("PART").ok();
+    if let Some(name) = &only {
+        anyhow::ensure!(
+            parts.iter().any(|p| p.part.name() == name),
+            "PART={name} is not among the {} parts asked for ({})",
+            parts.len(),
+            parts
+                .iter()
+                .map(|p| p.part.name().to_owned())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let show_events = std::env::var_os("EPISODE_EVENTS").is_some();
     for (pi, p) in parts.iter().enumerate() {
+        if only.as_ref().is_some_and(|n| n != p.part.name()) {
+            continue;
+        }
         let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0)];
         for n in [1usize, 5, 10] {
             let dir = work.join(format!("{}-{n}", p.part.name()));
@@ -149,6 +168,12 @@ fn main() -> anyhow::Result<()> {
                     &mut stage,
                     &renderer,
                 );
+                if show_events && r.verdict.outcome != Outcome::Success {
+                    println!("    {name}: {:?}", r.verdict);
+                    for (t, e) in &r.events {
+                        println!("      {:7.3} s  {e:?}", *t as f64 / 1e9);
+                    }
+                }
                 if r.verdict.outcome == Outcome::Success {
                     ok += 1;
                     ok_s += r.log.duration_s;
