@@ -309,3 +309,52 @@ fn malformed_frames_are_errors_and_the_stage_keeps_working() {
     ));
     assert!(p.perceive(&rgb, &depth).is_ok());
 }
+
+#[test]
+fn front_anchors_from_the_segmented_centroid_land_nearer_the_truth_than_the_models_pixel() {
+    use agile_edge::perception::{FrontAnchor, Perception};
+    use rand::{Rng, SeedableRng};
+    let cat = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED).unwrap();
+    let parts: Vec<_> = cat
+        .iter()
+        .filter(|c| c.split == agile_sim::catalog::Split::HeldOut)
+        .collect();
+    let stage = |front| {
+        let model = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
+        Perception::new(model, agile_sim::scene::cell_camera(), 0.15).with_front_anchor(front)
+    };
+    let (mut by_model, mut by_centroid) = (stage(FrontAnchor::Model), stage(FrontAnchor::Centroid));
+    let renderer = agile_sim::scene::cell_renderer();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let (mut model_err, mut centroid_err) = (Vec::new(), Vec::new());
+    while model_err.len() < 12 {
+        let part = &parts[rng.gen_range(0..parts.len())].part;
+        let pose = agile_sim::scene::random_pose(&mut rng, Some(agile_shared::Face::Front));
+        let look = agile_sim::render::Look::randomized(&mut rng);
+        let f = renderer.render(part, &pose, &look, &mut rng);
+        if !f.truth.fully_visible {
+            continue;
+        }
+        let err = |p: &mut Perception| {
+            let d = p
+                .perceive(&f.color.data, &f.depth.data)
+                .unwrap()
+                .detection?;
+            let t = f.truth.centroid_px;
+            (d.class == agile_shared::Face::Front)
+                .then(|| (d.anchor_px[0] - t[0]).hypot(d.anchor_px[1] - t[1]))
+        };
+        if let (Some(m), Some(c)) = (err(&mut by_model), err(&mut by_centroid)) {
+            model_err.push(m);
+            centroid_err.push(c);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (m, c) = (median(&mut model_err), median(&mut centroid_err));
+    eprintln!("Front anchor error median: model {m:.2} px, centroid {c:.2} px");
+    assert!(c < 0.6, "centroid: {centroid_err:?}");
+    assert!(c < m, "model {model_err:?} vs centroid {centroid_err:?}");
+}

@@ -7,7 +7,8 @@
 //! up at the start). Prints one line per episode and a summary; with `EPISODE_EVENTS=1` also
 //! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
 //! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
-//! Back anchors from the model's pixel (`perception.rim_anchor`); `MODEL=path.onnx` runs another
+//! Back anchors from the model's pixel (`perception.rim_anchor`), `FRONT_ANCHOR=model` Front
+//! anchors (`perception.front_anchor`); `MODEL=path.onnx` runs another
 //! model than the shipped one; `FACE_VIEWS=1` decides Front/Back on the frame alone (default 4 mirrored views)
 //! (`perception.face_views`).
 
@@ -52,6 +53,11 @@ fn main() -> anyhow::Result<()> {
         cfg.perception.rim_anchor =
             serde_json::from_value(serde_json::Value::String(rim.to_string_lossy().into()))
                 .map_err(|e| anyhow::anyhow!("RIM_ANCHOR must be model, outline or snap: {e}"))?;
+    }
+    if let Some(front) = std::env::var_os("FRONT_ANCHOR") {
+        cfg.perception.front_anchor =
+            serde_json::from_value(serde_json::Value::String(front.to_string_lossy().into()))
+                .map_err(|e| anyhow::anyhow!("FRONT_ANCHOR must be model or centroid: {e}"))?;
     }
     if let Some(model) = std::env::var_os("MODEL") {
         cfg.perception.model = model.into();

@@ -3,7 +3,7 @@
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
 //! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS] [OUTLINE]
+//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS] [OUTLINE] [FRONT]
 //! ```
 //!
 //! SPLIT is `held-out` (default: the measurement), `train` (training parts at unseen poses and
@@ -14,7 +14,8 @@
 //! FACE_VIEWS is `perception.face_views`: how many mirrored views of each frame the face head
 //! decides Front/Back on (1 to 4; default the edge's, 4). OUTLINE is where the outline a Back
 //! anchor is measured on comes from: `colour` (the default, `perception.outline_colour = true`)
-//! or `depth`.
+//! or `depth`. FRONT is where a Front anchor comes from: `model` (the model's pixel) or
+//! `centroid` (the segmented centroid; `perception.front_anchor`); default the edge's.
 //!
 //! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
 //! as a PNG (subset, frame number, part and true face in the name), to look at what fails; with
@@ -143,6 +144,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("depth") => false,
         Some(other) => return Err(format!("OUTLINE must be colour or depth, not {other:?}").into()),
     };
+    let front: agile_shared::config::FrontAnchor = match args.get(9) {
+        Some(r) => serde_json::from_value(serde_json::Value::String(r.clone()))
+            .map_err(|e| format!("FRONT must be model or centroid: {e}"))?,
+        None => agile_shared::config::PerceptionConfig::default().front_anchor,
+    };
     let rss_before = rss_mib();
     let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
     let rss_model = rss_mib();
@@ -156,6 +162,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut perception = Perception::new(model, cell_camera(), min_confidence)
         .with_rim_anchor(rim)
         .with_outline_colour(outline_colour)
+        .with_front_anchor(front)
         .with_face_views(face_views);
     let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
@@ -175,7 +182,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::fs::create_dir_all(d)
             .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
     }
-    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?} ({}); face views {face_views} (mirrored views on {head})", if outline_colour { "colour outline" } else { "depth outline" });
+    println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?} ({}); front anchor {front:?}; face views {face_views} (mirrored views on {head})", if outline_colour { "colour outline" } else { "depth outline" });
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {
@@ -189,6 +196,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // Misreads by true face: is the head biased?
         let (mut front_as_back, mut back_as_front) = (0usize, 0usize);
         let mut errs = Vec::new();
+        // The same, by true face: Front (centroid) and Back (rim) anchors apart.
+        let (mut errs_front, mut errs_back) = (Vec::new(), Vec::new());
         // Back frames: distance to the nearest of all farthest rim vertices (the tie-break among
         // near-equal ones is a labelling convention, not physics).
         let mut errs_any = Vec::new();
@@ -233,6 +242,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     let gt = f.truth.anchor_px;
                     let e = (d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]);
                     errs.push(e);
+                    match f.truth.face {
+                        agile_shared::Face::Front => errs_front.push(e),
+                        agile_shared::Face::Back => errs_back.push(e),
+                    }
                     let any = if f.truth.face == agile_shared::Face::Back {
                         part.rim_candidates()
                             .into_iter()
@@ -292,6 +305,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             q(&mut centroid_mm, 0.5),
             q(&mut centroid_mm, 0.95),
             q(&mut centroid_mm, 1.0)
+        );
+        println!(
+            "  {name}: anchor error median / p95, Front anchors {:.2} / {:.2} px ({} frames), Back anchors {:.2} / {:.2} px ({})",
+            q(&mut errs_front, 0.5),
+            q(&mut errs_front, 0.95),
+            errs_front.len(),
+            q(&mut errs_back, 0.5),
+            q(&mut errs_back, 0.95),
+            errs_back.len()
         );
         println!("  {name}: misread faces: {front_as_back} front up read as back, {back_as_front} back up read as front");
         println!(

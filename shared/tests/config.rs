@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_shared::config::{ConfigError, EdgeConfig, RimAnchor, StationConfig};
+use agile_shared::config::{ConfigError, EdgeConfig, FrontAnchor, RimAnchor, StationConfig};
 use std::path::{Path, PathBuf};
 
 fn repo(p: &str) -> PathBuf {
@@ -19,6 +19,7 @@ fn shipped_configs_load() {
     assert_eq!(e.perception.rim_anchor, RimAnchor::Outline);
     assert_eq!(e.perception.face_views, 4);
     assert!(e.perception.outline_colour);
+    assert_eq!(e.perception.front_anchor, FrontAnchor::Centroid);
     assert_eq!(e.task.place_tolerance_m, 0.008);
     let s = StationConfig::load(&repo("configs/station.toml")).unwrap();
     assert_eq!(s.recorder.flush_ms, 1000);
@@ -60,6 +61,22 @@ fn the_rim_anchor_source_is_one_of_three_names() {
     assert_eq!(e.perception.rim_anchor, RimAnchor::Model);
     let msg = edge_err("[perception]\nrim_anchor = \"corner\"\n");
     assert!(msg.contains("corner") && msg.contains("outline"), "{msg}");
+}
+
+#[test]
+fn the_front_anchor_source_is_the_centroid_unless_the_model_is_named() {
+    assert_eq!(
+        EdgeConfig::default().perception.front_anchor,
+        FrontAnchor::Centroid
+    );
+    let e = EdgeConfig::parse(
+        "[perception]\nfront_anchor = \"model\"\n",
+        Path::new("m.toml"),
+    )
+    .unwrap();
+    assert_eq!(e.perception.front_anchor, FrontAnchor::Model);
+    let msg = edge_err("[perception]\nfront_anchor = \"pixel\"\n");
+    assert!(msg.contains("pixel") && msg.contains("centroid"), "{msg}");
 }
 
 #[test]

@@ -12,6 +12,7 @@ pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings, MAX_FACE_
 
 use agile_shared::anchor::{self, DecodedAnchor, PreprocessError};
 use agile_shared::camera::MountedCamera;
+pub use agile_shared::config::FrontAnchor;
 use agile_shared::wire::AnchorDetection;
 use agile_shared::Face;
 use std::time::Instant;
@@ -51,6 +52,7 @@ pub struct Perception {
     camera: MountedCamera,
     min_confidence: f64,
     rim_anchor: geometry::RimAnchor,
+    front_anchor: FrontAnchor,
     outline_colour: bool,
     face_views: usize,
 }
@@ -63,6 +65,7 @@ impl Perception {
             camera,
             min_confidence,
             rim_anchor: geometry::RimAnchor::default(),
+            front_anchor: FrontAnchor::default(),
             outline_colour: true,
             face_views: 1,
         }
@@ -76,6 +79,7 @@ impl Perception {
     ) -> Self {
         Self::new(model, camera, cfg.min_confidence)
             .with_rim_anchor(cfg.rim_anchor)
+            .with_front_anchor(cfg.front_anchor)
             .with_outline_colour(cfg.outline_colour)
             .with_face_views(cfg.face_views)
     }
@@ -83,6 +87,12 @@ impl Perception {
     /// The same stage taking Back anchors from `rim` (the default is the depth outline's).
     pub fn with_rim_anchor(mut self, rim: geometry::RimAnchor) -> Self {
         self.rim_anchor = rim;
+        self
+    }
+
+    /// The same stage taking Front anchors from `front` (the model's pixel by default).
+    pub fn with_front_anchor(mut self, front: FrontAnchor) -> Self {
+        self.front_anchor = front;
         self
     }
 
@@ -146,7 +156,16 @@ impl Perception {
             out.rejected = Some("no part above the table near the anchor");
             return Ok(out);
         };
-        if let Some(anchor) = g.world_point {
+        // A Front anchor from the segmented centroid: on the plane of the part's top, where the
+        // protocol's centroid lies, and seen where it projects.
+        let centroid_px = (raw.class == Face::Front && self.front_anchor == FrontAnchor::Centroid)
+            .then(|| self.camera.project_world(&g.centroid))
+            .flatten();
+        let (world_point, anchor_px) = match centroid_px {
+            Some(px) => (Some(g.centroid), [px.x, px.y]),
+            None => (g.world_point, g.anchor_px),
+        };
+        if let Some(anchor) = world_point {
             // The pivot: the footprint's far side along the inward direction.
             let pivot = g.tangent.and_then(|t| {
                 let n = crate::anchoring::inward(&t, &anchor, &g.centroid)?;
@@ -178,9 +197,9 @@ impl Perception {
         }
         out.detection = Some(AnchorDetection {
             class: raw.class,
-            anchor_px: g.anchor_px,
+            anchor_px,
             confidence: raw.confidence,
-            world_point_m: g.world_point.map(|p| [p.x, p.y, p.z]),
+            world_point_m: world_point.map(|p| [p.x, p.y, p.z]),
             tangent: g.tangent.map(|t| [t.x, t.y, t.z]),
             yaw_rad: Some(g.yaw_rad),
         });

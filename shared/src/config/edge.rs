@@ -119,6 +119,18 @@ pub enum RimAnchor {
     Snap,
 }
 
+/// Where a Front (centroid) anchor is taken from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrontAnchor {
+    /// The model's pixel as decoded, deprojected on the depth around it.
+    Model,
+    /// The centroid of the part's top as segmented from depth, the mask the model's anchor
+    /// seeds (edge/src/perception/geometry.rs): the protocol's Front anchor, measured.
+    #[default]
+    Centroid,
+}
+
 /// Views of each frame the face head decides Front/Back on unless configured: the frame and its
 /// three mirrors (docs/perception.md: the fewest misreads on unseen parts, for three runs of the
 /// pruned face head, T_inf p99 7.5 ms on a 2-core CPU).
@@ -149,6 +161,9 @@ pub struct PerceptionConfig {
     /// Where a Back anchor is taken from: the model's pixel, or the depth outline's farthest
     /// corner that the model's anchor points at (docs/perception.md measures both).
     pub rim_anchor: RimAnchor,
+    /// Where a Front anchor is taken from: the model's pixel, or the segmented centroid of the
+    /// part the model's anchor points at (docs/perception.md measures both).
+    pub front_anchor: FrontAnchor,
     /// Draw the outline a Back anchor is measured on from the colour image where the part's
     /// top and the table differ in colour, near the depth mask's edge (the colour frame must be
     /// registered to depth, as a RealSense's aligned streams are); `false` keeps the depth
@@ -171,6 +186,7 @@ impl Default for PerceptionConfig {
             execution_provider: ExecutionProvider::Cpu,
             virtual_latency_ms: None,
             rim_anchor: RimAnchor::Outline,
+            front_anchor: FrontAnchor::Centroid,
             outline_colour: true,
             face_views: DEFAULT_FACE_VIEWS,
         }

@@ -11,8 +11,8 @@ mod zenoh;
 
 pub use edge::{
     BackendConfig, BackendKind, ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider,
-    PerceptionConfig, RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS,
-    MAX_FACE_VIEWS,
+    FrontAnchor, PerceptionConfig, RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig,
+    DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
 pub use station::{
     RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
