@@ -90,7 +90,8 @@ impl Perception {
         self
     }
 
-    /// The same stage taking Front anchors from `front` (the model's pixel by default).
+    /// The same stage taking Front anchors from `front` (the segmented centroid by default,
+    /// `perception.front_anchor`).
     pub fn with_front_anchor(mut self, front: FrontAnchor) -> Self {
         self.front_anchor = front;
         self
