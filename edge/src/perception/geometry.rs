@@ -21,7 +21,7 @@ const RIM_SLACK_PX: f64 = 1.0;
 /// colour when a colour frame is given ([`measure`]): there the depth step is a few noise σ
 /// and the depth outline ragged; taller parts keep the depth outline, which colour would widen
 /// by the side wall seen in perspective. Chosen on training parts and a validation catalog
-/// (docs/perception.md, "The outline from colour").
+/// (docs/perception.md, "The outline from colour on thin parts").
 pub const COLOUR_OUTLINE_MAX_HEIGHT_M: f64 = 0.003;
 /// Tied rim points closer together than this are one corner (m).
 const RIM_CORNER_M: f64 = 0.010;
