@@ -14,6 +14,7 @@
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
+use agile_edge::agent::TaskEvent;
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_shared::config::EdgeConfig;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -75,6 +76,7 @@ fn main() -> anyhow::Result<()> {
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut tally: BTreeMap<String, usize> = BTreeMap::new();
+    let mut rechecked: Vec<String> = Vec::new();
     let mut ok_time = Vec::new();
     for i in 0..n {
         let p = &parts[rng.gen_range(0..parts.len())];
@@ -137,6 +139,17 @@ fn main() -> anyhow::Result<()> {
                 );
             }
         }
+        if r.events
+            .iter()
+            .any(|(_, e)| matches!(e, TaskEvent::Rechecking { .. }))
+        {
+            let won = r.verdict.outcome == Outcome::Success;
+            rechecked.push(format!("{i} {} ({:?})", p.part.name(), r.verdict.outcome));
+            println!(
+                "      rechecked after a contradicting look{}",
+                if won { "" } else { ", not won" }
+            );
+        }
         *tally.entry(format!("{:?}", r.verdict.outcome)).or_default() += 1;
         if r.verdict.outcome == Outcome::Success {
             ok_time.push(r.log.duration_s);
@@ -154,6 +167,15 @@ fn main() -> anyhow::Result<()> {
     for (k, v) in &tally {
         println!("{k}: {v}/{n}");
     }
+    println!(
+        "episodes with a recheck (a look contradicting a pick-and-place): {}{}",
+        rechecked.len(),
+        if rechecked.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", rechecked.join(", "))
+        }
+    );
     if !ok_time.is_empty() {
         println!(
             "mean time of successful episodes: {:.1} s",

@@ -20,6 +20,7 @@ use agile_shared::tool::TCP_OFFSET_M;
 use std::time::{Duration, Instant};
 
 #[path = "../tests/common/look.rs"]
+#[allow(dead_code)] // the benchmark looks only at back-up parts
 mod look;
 use look::{back_up_at, look_tick};
 

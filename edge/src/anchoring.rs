@@ -31,6 +31,18 @@ pub struct AnchorObservation {
     pub grip_mid: Option<Point3<f64>>,
 }
 
+impl AnchorObservation {
+    /// The same part taken as front up: Primitive I picks a part at its visible centroid
+    /// whichever face shows (perception measured where the pads centre it there: `grip_mid`).
+    pub fn as_front(&self) -> Self {
+        Self {
+            class: Face::Front,
+            anchor: self.centroid,
+            ..*self
+        }
+    }
+}
+
 /// Primitive I: approach along the surface normal, grasp across the minor axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PickPlan {

@@ -1,6 +1,7 @@
 //! `agile-edge run`: the agent against the simulated cell in real time, served over Zenoh.
 
 use agile_edge::net;
+use agile_edge::servo::steal;
 use agile_edge::sim_edge::{self, SimEdge};
 use agile_shared::config::{BackendKind, EdgeConfig};
 use agile_shared::keyexpr::Topic;
@@ -69,6 +70,12 @@ pub fn run(a: &Args) -> Result<()> {
         .build()
         .context("starting the tokio runtime")?;
     let handle = agent.handle();
+    let (end_stalls, stalls_end) = tokio::sync::watch::channel(false);
+    let stalls = rt.spawn(watch_stalls(
+        agent.handle(),
+        cfg.control.cpu_affinity,
+        stalls_end,
+    ));
     let sent = rt.block_on(async {
         let session = net::open(&cfg.zenoh).await?;
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -109,6 +116,9 @@ pub fn run(a: &Args) -> Result<()> {
         }
         anyhow::Ok(sent)
     })?;
+    // Before the control thread stops, so that its last window counts.
+    let _ = end_stalls.send(true);
+    let stalls = rt.block_on(stalls).context("the stall watch task")?;
     let total = agent.shutdown();
     if let Some(t) = &total {
         println!(
@@ -122,9 +132,20 @@ pub fn run(a: &Args) -> Result<()> {
             t.deadline_misses
         );
     }
+    println!(
+        "late windows (worst wake-up > {:.0} µs): {} of {}, {} of them with steal on {} \
+         (windows with steal: {}; steal over the run {:.0} ms)",
+        steal::LATE_US,
+        stalls.late,
+        stalls.windows,
+        stalls.late_with_steal,
+        stalls.cpu,
+        stalls.windows_with_steal,
+        stalls.steal_ms
+    );
     println!("published: {sent:?}");
     if let Some(path) = &a.report {
-        let json = serde_json::json!({ "control": total, "published": sent });
+        let json = serde_json::json!({ "control": total, "published": sent, "stalls": stalls });
         std::fs::write(path, serde_json::to_vec_pretty(&json)?)
             .with_context(|| format!("writing the report {}", path.display()))?;
     }
@@ -200,6 +221,48 @@ async fn auto_tasks(
         let reply = query(session, robot, command).await?;
         tracing::info!("auto task on {part}: {}", reply.detail);
         fresh_after = epoch_ns() + 100_000_000;
+    }
+}
+
+/// Sets each control window's worst wake-up beside the steal taken meanwhile, until `end`
+/// turns true (docs/control-timing.md). A machine without steal accounting gets an empty report
+/// and one warning.
+async fn watch_stalls(
+    agent: agile_edge::agent::realtime::AgentHandle,
+    cpu: Option<usize>,
+    mut end: tokio::sync::watch::Receiver<bool>,
+) -> steal::StallReport {
+    let mut report = steal::StallReport::new(cpu);
+    let mut last = match steal::read_ms(cpu) {
+        Ok(ms) => ms,
+        Err(e) => {
+            tracing::warn!("no steal beside the control windows: {e}");
+            return report;
+        }
+    };
+    let start = std::time::Instant::now();
+    let mut cycles = agent.shared().control.load().cycles;
+    // A window closes every second; a 20 ms look keeps steal within one period of its window.
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {}
+            _ = end.changed() => return report,
+        }
+        let window = agent.shared().control.load();
+        if window.cycles == cycles {
+            continue;
+        }
+        cycles = window.cycles;
+        let Ok(now) = steal::read_ms(cpu) else {
+            continue;
+        };
+        report.add(steal::Window {
+            at_s: start.elapsed().as_secs_f64(),
+            max_late_us: window.period_error_max_us,
+            steal_ms: now - last,
+        });
+        last = now;
     }
 }
 

@@ -17,6 +17,7 @@ use agile_shared::tool::TCP_OFFSET_M;
 use agile_shared::Face;
 use nalgebra::{Point3, Vector3};
 
+#[allow(dead_code)] // the reach tests look only at back-up parts
 mod common {
     pub mod look;
 }

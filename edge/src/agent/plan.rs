@@ -351,14 +351,7 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
             directions.push(g);
         }
     }
-    // Primitive I picks the back-up part at its visible centroid, as it would a front-up one
-    // (perception measured where the pads centre it there).
-    let as_front = AnchorObservation {
-        class: Face::Front,
-        anchor: obs.centroid,
-        ..*obs
-    };
-    let Ok(Primitive::PickPlace(pick_plan)) = anchor(&as_front, pre_tilt) else {
+    let Ok(Primitive::PickPlace(pick_plan)) = anchor(&obs.as_front(), pre_tilt) else {
         return Err(TaskFault::Unreachable(refused));
     };
     let relocation = |d: Vector3<f64>| -> Option<Runner<PickPlace>> {

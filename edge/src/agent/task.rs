@@ -26,6 +26,9 @@ const LOOK_PATIENCE_S: f64 = 3.0;
 /// Waiting longer than this for a plan ends the task (s): the relocation search takes tens of
 /// milliseconds at worst.
 const PLAN_PATIENCE_S: f64 = 2.0;
+/// A part is carried back to where it was seen front up, to be looked at there, only from this
+/// far (m): nearer, a misread that depends on where the part lies in the image would repeat.
+const RECHECK_MIN_M: f64 = 0.04;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -108,6 +111,23 @@ pub enum TaskEvent {
         /// Why what is left cannot run.
         rest: Unreachable,
     },
+    /// Every vote of a look reads the part back up right after a pick-and-place that carried it
+    /// front up, which does not turn a part over: before a flip is started on that, the part is
+    /// carried back to where it was seen front up and looked at there (a misread can depend on
+    /// where the part lies in the image, and at one place it would repeat).
+    Rechecking {
+        /// Where it is carried (m, base frame x and y).
+        to_m: [f64; 2],
+    },
+    /// The look where the part was carried back decided, without the pick-and-place's face
+    /// counting for either side.
+    Rechecked {
+        /// Front up: the looks that contradicted it are misreads. Back up: it is flipped.
+        front_up: bool,
+    },
+    /// A look reads the part back up after it was seen front up again on the recheck and carried
+    /// by a pick-and-place since: the look is overruled, the part taken as front up.
+    MisreadOverruled,
     /// Front up on the goal.
     Succeeded,
     /// Ended without success.
@@ -165,6 +185,19 @@ enum State {
     Ended,
 }
 
+/// Where a task stands with a look that contradicted a pick-and-place ([`TaskEvent::Rechecking`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Recheck {
+    /// No look has contradicted one.
+    Idle,
+    /// The part is being carried back; the next look decides on its votes alone.
+    Moving,
+    /// Seen front up there: contradicting looks are overruled from now on.
+    Confirmed,
+    /// Seen back up there too: believed, and not rechecked again.
+    Spent,
+}
+
 /// One task.
 #[derive(Debug, Clone)]
 pub struct Task {
@@ -175,6 +208,9 @@ pub struct Task {
     holding: bool,
     expected: Option<Face>,
     after_flip: bool,
+    /// Where the latest pick-and-place of a part seen front up picked it (m).
+    front_seen_at: Option<[f64; 2]>,
+    recheck: Recheck,
     outcome: Option<Result<(), TaskFault>>,
     view: Option<MountedCamera>,
 }
@@ -194,6 +230,8 @@ impl Task {
             holding: false,
             expected: None,
             after_flip: false,
+            front_seen_at: None,
+            recheck: Recheck::Idle,
             outcome: None,
             view: None,
         }
@@ -425,10 +463,54 @@ impl Task {
         planner: &mut dyn Planner,
         emit: &mut impl FnMut(TaskEvent),
     ) {
-        let class = vote(&votes, self.expected);
-        // The newest observation of the winning class.
-        let Some(obs) = votes.iter().rev().find(|o| o.class == class) else {
+        let Some(newest) = votes.last().copied() else {
             return;
+        };
+        let mut class = vote(&votes, self.expected);
+        if self.recheck == Recheck::Moving {
+            class = vote(&votes, None);
+            let front_up = class == Face::Front;
+            self.recheck = if front_up {
+                Recheck::Confirmed
+            } else {
+                Recheck::Spent
+            };
+            emit(TaskEvent::Rechecked { front_up });
+        }
+        let mut overruled = false;
+        if self.expected == Some(Face::Front) && class == Face::Back {
+            match self.recheck {
+                Recheck::Idle => {
+                    let far_enough = self.front_seen_at.filter(|at| {
+                        (newest.centroid.x - at[0]).hypot(newest.centroid.y - at[1])
+                            >= RECHECK_MIN_M
+                    });
+                    if let Some(at) = far_enough {
+                        if self.used < self.cfg.max_primitives {
+                            self.recheck = Recheck::Moving;
+                            emit(TaskEvent::Rechecking { to_m: at });
+                            self.plan(newest.as_front(), at, tcp, arm, planner, emit);
+                            return;
+                        }
+                    }
+                }
+                Recheck::Confirmed => {
+                    emit(TaskEvent::MisreadOverruled);
+                    class = Face::Front;
+                    overruled = true;
+                }
+                Recheck::Moving | Recheck::Spent => {}
+            }
+        }
+        // The newest observation of the winning class (of an overruled look: the newest,
+        // taken as front up).
+        let obs = if overruled {
+            newest.as_front()
+        } else {
+            match votes.iter().rev().find(|o| o.class == class) {
+                Some(o) => *o,
+                None => return,
+            }
         };
         let goal = self.cfg.goal_xy_m;
         if class == Face::Front
@@ -444,9 +526,25 @@ impl Task {
             self.fail(TaskFault::GaveUp(self.used), emit);
             return;
         }
+        if class == Face::Front {
+            self.front_seen_at = Some([obs.centroid.x, obs.centroid.y]);
+        }
+        self.plan(obs, goal, tcp, arm, planner, emit);
+    }
+
+    /// Asks `planner` for the primitive `obs` calls for, toward `goal`.
+    fn plan(
+        &mut self,
+        obs: AnchorObservation,
+        goal: [f64; 2],
+        tcp: &Isometry3<f64>,
+        arm: &dyn ArmModel,
+        planner: &mut dyn Planner,
+        emit: &mut impl FnMut(TaskEvent),
+    ) {
         let id = planner.submit(
             Job::Choose(PlanRequest {
-                obs: *obs,
+                obs,
                 goal,
                 tcp: *tcp,
                 q: arm.joints(),
@@ -491,6 +589,13 @@ impl Task {
                         phase: active.phase(),
                     });
                     self.state = State::Running(active);
+                }
+                Err(TaskFault::Unreachable(_)) if self.recheck == Recheck::Moving => {
+                    // The place it was seen front up cannot be reached from here: the
+                    // contradicting look is believed after all, on a fresh look (nothing has
+                    // moved since the last one, so any new frame will do).
+                    self.recheck = Recheck::Spent;
+                    self.look_again(0);
                 }
                 Err(f) => self.fail(f, emit),
             }

@@ -80,6 +80,41 @@ pub fn to_wire(
                 detail: format!("{rest} after the approach: looking again before the grasp"),
             },
         )],
+        TaskEvent::Rechecking { to_m } => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "recheck".into(),
+                detail: format!(
+                    "every vote reads the part back up after a pick-and-place carried it front \
+                     up: carrying it back to ({:.0}, {:.0}) mm, where it was seen front up, to \
+                     look there before any flip",
+                    to_m[0] * 1000.0,
+                    to_m[1] * 1000.0
+                ),
+            },
+        )],
+        TaskEvent::Rechecked { front_up } => vec![(
+            Level::Info,
+            EventKind::Fault {
+                code: "rechecked".into(),
+                detail: if *front_up {
+                    "front up where it was seen front up before: the contradicting looks were \
+                     misreads"
+                } else {
+                    "back up there too: flipping it"
+                }
+                .into(),
+            },
+        )],
+        TaskEvent::MisreadOverruled => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "misread".into(),
+                detail: "the look reads back up a part the recheck saw front up and a \
+                         pick-and-place carried since: taken as front up"
+                    .into(),
+            },
+        )],
         TaskEvent::Succeeded => vec![(Level::Info, outcome("success"))],
         TaskEvent::Failed(f) => vec![
             (
@@ -91,5 +126,41 @@ pub fn to_wire(
             ),
             (Level::Error, outcome(f.code())),
         ],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn codes(e: &TaskEvent) -> Vec<(Level, String)> {
+        to_wire(e, 3, 0, 1_000_000_000)
+            .into_iter()
+            .map(|(level, kind)| match kind {
+                EventKind::Fault { code, .. } => (level, code),
+                other => (level, format!("{other:?}")),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_recheck_is_told_as_faults_a_person_can_follow() {
+        assert_eq!(
+            codes(&TaskEvent::Rechecking { to_m: [0.4, 0.12] }),
+            [(Level::Warn, "recheck".to_string())]
+        );
+        let to = to_wire(&TaskEvent::Rechecking { to_m: [0.4, 0.12] }, 3, 0, 0);
+        let EventKind::Fault { detail, .. } = &to[0].1 else {
+            panic!("{to:?}");
+        };
+        assert!(detail.contains("(400, 120) mm"), "{detail}");
+        assert_eq!(
+            codes(&TaskEvent::Rechecked { front_up: false }),
+            [(Level::Info, "rechecked".to_string())]
+        );
+        assert_eq!(
+            codes(&TaskEvent::MisreadOverruled),
+            [(Level::Warn, "misread".to_string())]
+        );
     }
 }

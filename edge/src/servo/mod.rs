@@ -3,6 +3,7 @@
 
 pub mod handoff;
 pub mod safety;
+pub mod steal;
 pub mod time_scaling;
 pub mod timing;
 

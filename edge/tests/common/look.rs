@@ -11,15 +11,31 @@ use nalgebra::{Isometry3, Point3, Vector3};
 /// A 100 mm long, 10 mm thick part seen back up with its centroid at (`x`, 0), the rim on the
 /// side toward the base and the pivot on the far side.
 pub fn back_up_at(x: f64) -> AnchorObservation {
+    back_up_at_xy(x, 0.0)
+}
+
+/// [`back_up_at`] with the centroid at (`x`, `y`).
+pub fn back_up_at_xy(x: f64, y: f64) -> AnchorObservation {
     AnchorObservation {
         class: Face::Back,
-        anchor: Point3::new(x - 0.05, 0.0, 0.01),
-        centroid: Point3::new(x, 0.0, 0.01),
+        anchor: Point3::new(x - 0.05, y, 0.01),
+        centroid: Point3::new(x, y, 0.01),
         yaw_rad: 0.0,
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
-        pivot: Some(Point3::new(x + 0.05, 0.0, 0.0)),
+        pivot: Some(Point3::new(x + 0.05, y, 0.0)),
         grip_mid: None,
+    }
+}
+
+/// The same part seen front up, its centroid (the anchor) at (`x`, `y`).
+pub fn front_up_at(x: f64, y: f64) -> AnchorObservation {
+    AnchorObservation {
+        class: Face::Front,
+        anchor: Point3::new(x, y, 0.01),
+        tangent: None,
+        pivot: None,
+        ..back_up_at_xy(x, y)
     }
 }
 
