@@ -9,7 +9,8 @@
 //! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
 //! Back anchors from the model's pixel (`perception.rim_anchor`), `FRONT_ANCHOR=model` Front
 //! anchors (`perception.front_anchor`); `MODEL=path.onnx` runs another
-//! model than the shipped one; `FACE_VIEWS=1` decides Front/Back on the frame alone (default 4 mirrored views)
+//! model than the shipped one; `RECHECK=off` believes a look contradicting a pick-and-place at
+//! once (`task.recheck`); `FACE_VIEWS=1` decides Front/Back on the frame alone (default 4 mirrored views)
 //! (`perception.face_views`).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
@@ -59,6 +60,9 @@ fn main() -> anyhow::Result<()> {
         cfg.perception.front_anchor =
             serde_json::from_value(serde_json::Value::String(front.to_string_lossy().into()))
                 .map_err(|e| anyhow::anyhow!("FRONT_ANCHOR must be model or centroid: {e}"))?;
+    }
+    if std::env::var_os("RECHECK").is_some_and(|v| v == "off") {
+        cfg.task.recheck = false;
     }
     if let Some(model) = std::env::var_os("MODEL") {
         cfg.perception.model = model.into();

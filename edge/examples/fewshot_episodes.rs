@@ -13,10 +13,14 @@
 //! without; FACE_EPOCHS > 0 trains the whole face head that many epochs instead of refitting its
 //! dense layer, as `--face-train-epochs`). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
 //! `PART=did-041` runs only that part of the PARTS (with the shots and episodes it has among
-//! them); `EPISODE_EVENTS=1` prints every event of failed episodes, as `episodes` does.
+//! them); `EPISODE_EVENTS=1` prints every event of failed episodes, as `episodes` does;
+//! `RECHECK=off` believes a look contradicting a pick-and-place at once (`task.recheck`). The
+//! failures column ends with how many episodes were rechecked at a third place, and how many
+//! of those succeeded.
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::virtual_time::{run_episode, Episode};
+use agile_edge::agent::TaskEvent;
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::shots;
@@ -83,7 +87,8 @@ fn main() -> anyhow::Result<()> {
         PathBuf::from,
     );
     let (base_onnx, base) = read_model_with_manifest(&base_path)?;
-    let cfg = EdgeConfig::default();
+    let mut cfg = EdgeConfig::default();
+    cfg.task.recheck = std::env::var_os("RECHECK").is_none_or(|v| v != "off");
     let camera = cell_camera();
     let renderer = Arc::new(cell_renderer());
     let mut settings = AdaptSettings::default();
@@ -154,6 +159,7 @@ fn main() -> anyhow::Result<()> {
             let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + pi as u64);
             let (mut ok, mut ok_s) = (0usize, 0.0);
             let mut fails: BTreeMap<String, usize> = BTreeMap::new();
+            let (mut rechecked, mut rechecked_ok) = (0usize, 0usize);
             for _ in 0..episodes {
                 let pose = random_pose(&mut rng, None);
                 let look = Look::randomized(&mut rng);
@@ -174,7 +180,15 @@ fn main() -> anyhow::Result<()> {
                         println!("      {:7.3} s  {e:?}", *t as f64 / 1e9);
                     }
                 }
-                if r.verdict.outcome == Outcome::Success {
+                let won = r.verdict.outcome == Outcome::Success;
+                if r.events
+                    .iter()
+                    .any(|(_, e)| matches!(e, TaskEvent::Rechecking { .. }))
+                {
+                    rechecked += 1;
+                    rechecked_ok += usize::from(won);
+                }
+                if won {
                     ok += 1;
                     ok_s += r.log.duration_s;
                 } else {
@@ -205,6 +219,10 @@ fn main() -> anyhow::Result<()> {
                 fails
                     .iter()
                     .map(|(k, v)| format!("{v} {k}"))
+                    .chain(
+                        (rechecked > 0)
+                            .then(|| format!("rechecked {rechecked} ({rechecked_ok} won)"))
+                    )
                     .collect::<Vec<_>>()
                     .join(", ")
             );

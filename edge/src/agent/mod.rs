@@ -9,6 +9,7 @@ pub mod homing;
 pub mod perception_stream;
 pub mod plan;
 pub mod realtime;
+pub mod recheck;
 pub mod sim;
 pub mod sync;
 pub mod task;

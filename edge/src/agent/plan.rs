@@ -30,7 +30,7 @@ const RELOCATE_STEP_M: f64 = 0.03;
 const RELOCATE_MAX_M: f64 = 0.15;
 /// A flip must leave the part this far inside the image (px): the next look segments the whole
 /// part, and a footprint cut by the border gives a wrong centroid and rim.
-const VIEW_MARGIN_PX: f64 = 12.0;
+pub const VIEW_MARGIN_PX: f64 = 12.0;
 
 /// The primitive a task runs.
 #[derive(Debug, Clone)]

@@ -9,6 +9,7 @@
 
 use super::perception_stream::Observation;
 use super::plan::{Active, Job, PlanRequest, Planner, RestCheck};
+use super::recheck::{Places, Recheck};
 use crate::anchoring::AnchorObservation;
 use crate::primitives::{
     ArmModel, Command, GripperReading, PrimitiveFault, Status, Tick, Unreachable,
@@ -26,9 +27,6 @@ const LOOK_PATIENCE_S: f64 = 3.0;
 /// Waiting longer than this for a plan ends the task (s): the relocation search takes tens of
 /// milliseconds at worst.
 const PLAN_PATIENCE_S: f64 = 2.0;
-/// A part is carried back to where it was seen front up, to be looked at there, only from this
-/// far (m): nearer, a misread that depends on where the part lies in the image would repeat.
-const RECHECK_MIN_M: f64 = 0.04;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -112,20 +110,22 @@ pub enum TaskEvent {
         rest: Unreachable,
     },
     /// Every vote of a look reads the part back up right after a pick-and-place that carried it
-    /// front up, which does not turn a part over: before a flip is started on that, the part is
-    /// carried back to where it was seen front up and looked at there (a misread can depend on
-    /// where the part lies in the image, and at one place it would repeat).
+    /// front up, which does not turn a part over: one of the two places misread it. Before a
+    /// flip is started on that, the part is carried to a third place, away from both, and
+    /// looked at there (`super::recheck`; a misread can depend on where the part lies in the
+    /// image, and at either place it would repeat). Told again for the next place when one
+    /// cannot be reached.
     Rechecking {
         /// Where it is carried (m, base frame x and y).
         to_m: [f64; 2],
     },
-    /// The look where the part was carried back decided, without the pick-and-place's face
-    /// counting for either side.
+    /// The look at the third place decided, without the pick-and-place's face counting for
+    /// either side.
     Rechecked {
         /// Front up: the looks that contradicted it are misreads. Back up: it is flipped.
         front_up: bool,
     },
-    /// A look reads the part back up after it was seen front up again on the recheck and carried
+    /// A look reads the part back up after it was seen front up at the third place and carried
     /// by a pick-and-place since: the look is overruled, the part taken as front up.
     MisreadOverruled,
     /// Front up on the goal.
@@ -183,19 +183,6 @@ enum State {
     },
     Running(Box<Active>),
     Ended,
-}
-
-/// Where a task stands with a look that contradicted a pick-and-place ([`TaskEvent::Rechecking`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Recheck {
-    /// No look has contradicted one.
-    Idle,
-    /// The part is being carried back; the next look decides on its votes alone.
-    Moving,
-    /// Seen front up there: contradicting looks are overruled from now on.
-    Confirmed,
-    /// Seen back up there too: believed, and not rechecked again.
-    Spent,
 }
 
 /// One task.
@@ -293,7 +280,7 @@ impl Task {
         match &mut self.state {
             State::Ended => None,
             State::Planning { .. } => {
-                self.await_plan(dt_s, planner, emit);
+                self.await_plan(dt_s, commanded, arm, planner, emit);
                 None
             }
             State::Looking {
@@ -467,7 +454,7 @@ impl Task {
             return;
         };
         let mut class = vote(&votes, self.expected);
-        if self.recheck == Recheck::Moving {
+        if matches!(self.recheck, Recheck::Moving { .. }) {
             class = vote(&votes, None);
             let front_up = class == Face::Front;
             self.recheck = if front_up {
@@ -481,17 +468,20 @@ impl Task {
         if self.expected == Some(Face::Front) && class == Face::Back {
             match self.recheck {
                 Recheck::Idle => {
-                    let far_enough = self.front_seen_at.filter(|at| {
-                        (newest.centroid.x - at[0]).hypot(newest.centroid.y - at[1])
-                            >= RECHECK_MIN_M
-                    });
-                    if let Some(at) = far_enough {
-                        if self.used < self.cfg.max_primitives {
-                            self.recheck = Recheck::Moving;
-                            emit(TaskEvent::Rechecking { to_m: at });
-                            self.plan(newest.as_front(), at, tcp, arm, planner, emit);
-                            return;
-                        }
+                    let places = self
+                        .front_seen_at
+                        .map(|at| Places::around(&newest, at, self.view.as_ref()))
+                        .filter(|_| self.cfg.recheck && self.used < self.cfg.max_primitives);
+                    if let Some((places, to)) = places.and_then(|p| Some((p, p.get(0)?))) {
+                        let obs = newest.as_front();
+                        self.recheck = Recheck::Moving {
+                            obs,
+                            places,
+                            next: 0,
+                        };
+                        emit(TaskEvent::Rechecking { to_m: to });
+                        self.plan(obs, to, tcp, arm, planner, emit);
+                        return;
                     }
                 }
                 Recheck::Confirmed => {
@@ -499,7 +489,7 @@ impl Task {
                     class = Face::Front;
                     overruled = true;
                 }
-                Recheck::Moving | Recheck::Spent => {}
+                Recheck::Moving { .. } | Recheck::Spent => {}
             }
         }
         // The newest observation of the winning class (of an overruled look: the newest,
@@ -556,7 +546,7 @@ impl Task {
         );
         self.state = State::Planning { id, since_s: 0.0 };
         // A planner in the cycle has answered already: start the primitive in this one.
-        self.await_plan(0.0, planner, emit);
+        self.await_plan(0.0, tcp, arm, planner, emit);
     }
 
     /// Takes the planner's reply to the pending request, if it has come: the primitive starts,
@@ -564,6 +554,8 @@ impl Task {
     fn await_plan(
         &mut self,
         dt_s: f64,
+        tcp: &Isometry3<f64>,
+        arm: &dyn ArmModel,
         planner: &mut dyn Planner,
         emit: &mut impl FnMut(TaskEvent),
     ) {
@@ -590,12 +582,28 @@ impl Task {
                     });
                     self.state = State::Running(active);
                 }
-                Err(TaskFault::Unreachable(_)) if self.recheck == Recheck::Moving => {
-                    // The place it was seen front up cannot be reached from here: the
-                    // contradicting look is believed after all, on a fresh look (nothing has
-                    // moved since the last one, so any new frame will do).
-                    self.recheck = Recheck::Spent;
-                    self.look_again(0);
+                Err(TaskFault::Unreachable(_))
+                    if matches!(self.recheck, Recheck::Moving { .. }) =>
+                {
+                    let Recheck::Moving { obs, places, next } = self.recheck else {
+                        return;
+                    };
+                    if let Some(to) = places.get(next + 1) {
+                        // Nothing has moved: the same part, toward the next place.
+                        self.recheck = Recheck::Moving {
+                            obs,
+                            places,
+                            next: next + 1,
+                        };
+                        emit(TaskEvent::Rechecking { to_m: to });
+                        self.plan(obs, to, tcp, arm, planner, emit);
+                    } else {
+                        // No third place can be reached from here: the contradicting look is
+                        // believed after all, on a fresh look (nothing has moved since the
+                        // last one, so any new frame will do).
+                        self.recheck = Recheck::Spent;
+                        self.look_again(0);
+                    }
                 }
                 Err(f) => self.fail(f, emit),
             }

@@ -86,8 +86,8 @@ pub fn to_wire(
                 code: "recheck".into(),
                 detail: format!(
                     "every vote reads the part back up after a pick-and-place carried it front \
-                     up: carrying it back to ({:.0}, {:.0}) mm, where it was seen front up, to \
-                     look there before any flip",
+                     up, so one of the two places misread it: carrying it to ({:.0}, {:.0}) mm, \
+                     away from both, to look there before any flip",
                     to_m[0] * 1000.0,
                     to_m[1] * 1000.0
                 ),
@@ -98,10 +98,9 @@ pub fn to_wire(
             EventKind::Fault {
                 code: "rechecked".into(),
                 detail: if *front_up {
-                    "front up where it was seen front up before: the contradicting looks were \
-                     misreads"
+                    "front up at the third place: the contradicting looks were misreads"
                 } else {
-                    "back up there too: flipping it"
+                    "back up at the third place too: flipping it"
                 }
                 .into(),
             },
@@ -110,8 +109,8 @@ pub fn to_wire(
             Level::Warn,
             EventKind::Fault {
                 code: "misread".into(),
-                detail: "the look reads back up a part the recheck saw front up and a \
-                         pick-and-place carried since: taken as front up"
+                detail: "the look reads back up a part seen front up at the third place and \
+                         carried by a pick-and-place since: taken as front up"
                     .into(),
             },
         )],

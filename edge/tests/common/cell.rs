@@ -5,9 +5,9 @@
 use agile_edge::agent::gated_arm::GatedArm;
 use agile_edge::agent::perception_stream::Observation;
 use agile_edge::agent::plan::{InlinePlanner, Job, PlanReply, Planner};
-use agile_edge::agent::{Task, TaskEvent};
+use agile_edge::agent::{Task, TaskEvent, TaskFault};
 use agile_edge::anchoring::AnchorObservation;
-use agile_edge::primitives::{ArmModel, GripperCmd, GripperReading};
+use agile_edge::primitives::{ArmModel, GripperCmd, GripperReading, Unreachable};
 use agile_edge::servo::SafetyGate;
 use agile_shared::config::{EdgeConfig, SafetyConfig};
 use agile_shared::kinematics::{Joints, UR5E};
@@ -17,8 +17,11 @@ use nalgebra::Isometry3;
 pub const PERIOD_S: f64 = 0.02;
 pub const PERIOD_NS: u64 = 20_000_000;
 
+/// Which goals a [`Noting`] planner answers as out of reach.
+pub type Refusal = Box<dyn Fn([f64; 2]) -> bool>;
+
 /// The in-cycle planner, noting what each choice was told about the flip before it and where
-/// it was to take the part.
+/// it was to take the part; choices toward a goal `refuse` names are answered as out of reach.
 #[derive(Default)]
 pub struct Noting {
     inner: InlinePlanner,
@@ -26,18 +29,37 @@ pub struct Noting {
     pub after_flip: Vec<bool>,
     /// The goal of every choice, in order (m).
     pub goals: Vec<[f64; 2]>,
+    /// Goals out of reach, whatever the arm says.
+    pub refuse: Option<Refusal>,
+    refused: Vec<u64>,
 }
 
 impl Planner for Noting {
     fn submit(&mut self, job: Job, arm: &dyn ArmModel) -> u64 {
-        if let Job::Choose(r) = &job {
-            self.after_flip.push(r.after_flip);
-            self.goals.push(r.goal);
+        let refused = match &job {
+            Job::Choose(r) => {
+                self.after_flip.push(r.after_flip);
+                self.goals.push(r.goal);
+                self.refuse.as_ref().is_some_and(|f| f(r.goal))
+            }
+            _ => false,
+        };
+        let id = self.inner.submit(job, arm);
+        if refused {
+            self.refused.push(id);
         }
-        self.inner.submit(job, arm)
+        id
     }
     fn poll(&mut self) -> Option<PlanReply> {
-        self.inner.poll()
+        let mut reply = self.inner.poll()?;
+        if self.refused.contains(&reply.id) {
+            reply.result = Err(TaskFault::Unreachable(Unreachable {
+                primitive: "pick_place",
+                phase: "transfer",
+                why: "workspace",
+            }));
+        }
+        Some(reply)
     }
 }
 

@@ -61,6 +61,11 @@ pub struct TaskConfig {
     pub place_tolerance_m: f64,
     /// Primitives tried before a task is given up.
     pub max_primitives: u32,
+    /// A look that reads a part back up right after a pick-and-place carried it front up (one
+    /// of the two places misread it) is settled by carrying the part to a third place and
+    /// looking there before any flip (docs/closed-loop.md, "A contradicting look settled at a
+    /// third place"); false believes the contradicting look at once and flips.
+    pub recheck: bool,
     /// Joint positions the arm starts from and returns to (rad).
     pub home_q_rad: [f64; 6],
 }
@@ -71,6 +76,7 @@ impl Default for TaskConfig {
             goal_xy_m: [0.45, 0.0],
             place_tolerance_m: 0.008,
             max_primitives: 4,
+            recheck: true,
             // Elbow up, tool pointing down, TCP at (0.40, 0, 0.30) m.
             home_q_rad: [2.802, -1.844, 1.839, -1.566, -1.571, -1.911],
         }
