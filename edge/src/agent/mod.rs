@@ -13,6 +13,7 @@ pub mod recheck;
 pub mod sim;
 pub mod sync;
 pub mod task;
+pub mod task_event;
 pub mod virtual_time;
 
 pub use control::{Channels, Controller};
