@@ -207,3 +207,12 @@ fn a_spin_that_would_take_half_a_core_is_refused() {
         "{msg}"
     );
 }
+
+#[test]
+fn the_recheck_is_on_unless_turned_off_and_takes_only_a_bool() {
+    assert!(EdgeConfig::default().task.recheck);
+    let e = EdgeConfig::parse("[task]\nrecheck = false\n", Path::new("r.toml")).unwrap();
+    assert!(!e.task.recheck);
+    let msg = edge_err("[task]\nrecheck = \"maybe\"\n");
+    assert!(msg.contains("recheck") && msg.contains("boolean"), "{msg}");
+}

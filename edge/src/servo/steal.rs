@@ -27,7 +27,7 @@ pub enum StealError {
 
 /// Steal in `stat` (the text of `/proc/stat`) in clock ticks: of CPU `cpu`, or of all CPUs.
 pub fn parse_ticks(stat: &str, cpu: Option<usize>) -> Result<u64, StealError> {
-    let name = cpu.map_or_else(|| "cpu".to_string(), |c| format!("cpu{c}"));
+    let name = line_name(cpu);
     stat.lines()
         .find_map(|line| {
             let mut fields = line.split_whitespace();
@@ -37,6 +37,11 @@ pub fn parse_ticks(stat: &str, cpu: Option<usize>) -> Result<u64, StealError> {
                 .flatten()
         })
         .ok_or(StealError::NoLine(name))
+}
+
+/// The `/proc/stat` line of CPU `cpu` (`cpuN`), or of all CPUs (`cpu`).
+fn line_name(cpu: Option<usize>) -> String {
+    cpu.map_or_else(|| "cpu".to_string(), |c| format!("cpu{c}"))
 }
 
 /// Steal so far (ms) of CPU `cpu`, or of all CPUs together.
@@ -91,7 +96,7 @@ impl StallReport {
     /// An empty report for steal of `cpu` (`None`: all CPUs).
     pub fn new(cpu: Option<usize>) -> Self {
         Self {
-            cpu: cpu.map_or_else(|| "cpu".to_string(), |c| format!("cpu{c}")),
+            cpu: line_name(cpu),
             ..Self::default()
         }
     }
