@@ -134,18 +134,26 @@ pub fn run(a: &Args) -> Result<()> {
     }
     println!(
         "late windows (worst wake-up > {:.0} µs): {} of {}, {} of them with steal on {} \
-         (windows with steal: {}; steal over the run {:.0} ms)",
+         (windows with steal: {}; steal over the run {:.0} ms){}",
         steal::LATE_US,
         stalls.late,
         stalls.windows,
         stalls.late_with_steal,
         stalls.cpu,
         stalls.windows_with_steal,
-        stalls.steal_ms
+        stalls.steal_ms,
+        stalls.steal_lift().map_or(String::new(), |lift| format!(
+            "; a late window is {lift:.1}× as likely as any to have steal"
+        ))
     );
     println!("published: {sent:?}");
     if let Some(path) = &a.report {
-        let json = serde_json::json!({ "control": total, "published": sent, "stalls": stalls });
+        let json = serde_json::json!({
+            "control": total,
+            "published": sent,
+            "stalls": stalls,
+            "steal_lift": stalls.steal_lift(),
+        });
         std::fs::write(path, serde_json::to_vec_pretty(&json)?)
             .with_context(|| format!("writing the report {}", path.display()))?;
     }

@@ -10,7 +10,10 @@
 //! leave it as the base has it; FACE_EPOCHS > 0 trains the whole face head that many epochs
 //! instead, on FACE_VARIANTS augmented variants per shot). The base is `models/anchor-base.onnx`, or the file `BASE` names
 //! (its manifest `<stem>.json` beside it). `head s` and `face s` are the heatmap head's and the
-//! face head's training, which run side by side (both within `tune s`).
+//! face head's training, which run side by side (both within `tune s`). `NS=5,50` adapts on
+//! those shot counts instead of 1, 5 and 10. `REFERENCE=models/anchor-base.onnx` also measures
+//! that model on each part's unseen frames (one trained on the part's family, say: what the
+//! network can do on it).
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
@@ -27,6 +30,19 @@ fn base_path() -> PathBuf {
         || Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx"),
         PathBuf::from,
     )
+}
+
+/// The shot counts to adapt on: `$NS` (comma-separated, e.g. `5,50`) or 1, 5 and 10.
+fn shot_counts() -> anyhow::Result<Vec<usize>> {
+    let Ok(ns) = std::env::var("NS") else {
+        return Ok(vec![1, 5, 10]);
+    };
+    ns.split(',')
+        .map(|n| match n.trim().parse::<usize>() {
+            Ok(n) if n > 0 => Ok(n),
+            _ => Err(anyhow::anyhow!("NS {ns:?}: {n:?} is not a shot count > 0")),
+        })
+        .collect()
 }
 
 fn main() -> anyhow::Result<()> {
@@ -73,6 +89,15 @@ fn main() -> anyhow::Result<()> {
         "{} rehearsal frames rendered in {rehearsal_s:.1} s (once here; added to every tuning time below, as `adapt` renders them each run)",
         rehearsal.len()
     );
+    let shot_counts = shot_counts()?;
+    let reference = match std::env::var_os("REFERENCE").map(PathBuf::from) {
+        Some(path) => {
+            let bytes = std::fs::read(&path)
+                .map_err(|e| anyhow::anyhow!("REFERENCE {}: {e}", path.display()))?;
+            Some((path, bytes))
+        }
+        None => None,
+    };
     let work = std::env::temp_dir().join(format!("fewshot-bench-{}", std::process::id()));
     println!(
         "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7}",
@@ -96,7 +121,18 @@ fn main() -> anyhow::Result<()> {
             .map(|i| render_sample(&renderer, &[&p.part], seed ^ 0xe7a1, i))
             .collect::<Result<_, _>>()?;
         let before = eval(&base_onnx, &eval_set)?;
-        for n in [1usize, 5, 10] {
+        if let Some((path, reference)) = &reference {
+            let r = eval(reference, &eval_set)?;
+            println!(
+                "{:<8} reference {}: median {:.2} px, p95 {:.2} px, Front/Back {:.0} %",
+                p.part.name(),
+                path.display(),
+                r.median_px,
+                r.p95_px,
+                r.class_accuracy * 100.0
+            );
+        }
+        for &n in &shot_counts {
             let dir = work.join(format!("{}-{n}", p.part.name()));
             let labels = shots::write_simulated(&dir, &p.part, n, seed ^ (p.index as u64) << 8)?;
             let shots = shots::import(&labels, &camera)?;

@@ -242,12 +242,7 @@ fn face_runner(
                 .ok_or_else(|| "no face_logits output to keep".to_string())
         })
         .and_then(|m| new_session(env, &encode(&m), settings).map_err(|e| e.to_string()));
-    let whole_only = || -> Result<FaceRunner, ModelError> {
-        let options = RunOptions::new()
-            .map_err(load_err)?
-            .with_outputs(OutputSelector::no_default().with(FACE_OUTPUT_NAME));
-        Ok(FaceRunner::Whole(options))
-    };
+    let whole_only = whole_graph_runner;
     let mut face = match pruned {
         Ok(face) => face,
         Err(e) => {
@@ -285,6 +280,14 @@ fn face_runner(
         }
     }
     Ok(FaceRunner::Pruned(Box::new(face)))
+}
+
+/// The face head run as part of the whole graph, fetching its logits only.
+fn whole_graph_runner() -> Result<FaceRunner, ModelError> {
+    let options = RunOptions::new()
+        .map_err(load_err)?
+        .with_outputs(OutputSelector::no_default().with(FACE_OUTPUT_NAME));
+    Ok(FaceRunner::Whole(options))
 }
 
 /// One image as the model's input tensor, checked for length and finiteness.
@@ -376,4 +379,44 @@ fn check_outlet(what: &str, outlet: &ort::value::Outlet, want: &[i64]) -> Result
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code may panic
+
+    use super::*;
+
+    /// The shipped model (it has a face head).
+    fn shipped() -> AnchorModel {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx");
+        AnchorModel::load(&path, SessionSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn the_whole_graph_fallback_gives_the_pruned_heads_views() {
+        let mut m = shipped();
+        assert!(m.face_head_pruned());
+        let n = IN_CH * INPUT_H * INPUT_W;
+        // Not symmetric, so every mirror is another input.
+        let image: Vec<f32> = (0..n)
+            .map(|i| ((i * 7919) % 1000) as f32 / 400.0 - 1.2)
+            .collect();
+        let pruned = m.run_views(&image, MAX_FACE_VIEWS).unwrap();
+        m.face = Some(whole_graph_runner().unwrap());
+        assert!(!m.face_head_pruned());
+        let whole = m.run_views(&image, MAX_FACE_VIEWS).unwrap();
+        assert_eq!(whole.maps, pruned.maps);
+        let (w, p) = (whole.face_logits.unwrap(), pruned.face_logits.unwrap());
+        for (a, b) in w.iter().zip(p) {
+            assert!(
+                (a - b).abs() <= 1e-5 * (1.0 + a.abs()),
+                "{w:?} against {p:?}"
+            );
+        }
+        // And the views do change the logits: the mirrors were run, not skipped.
+        let alone = m.run(&image).unwrap().face_logits.unwrap();
+        assert_ne!(alone, w);
+    }
 }
