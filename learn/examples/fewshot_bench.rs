@@ -13,7 +13,7 @@
 //! face head's training, which run side by side (both within `tune s`). `NS=5,50` adapts on
 //! those shot counts instead of 1, 5 and 10. `REFERENCE=models/anchor-base.onnx` also measures
 //! that model on each part's unseen frames (one trained on the part's family, say: what the
-//! network can do on it). `SPIN_DEG=0` adapts without turning the part where it lies.
+//! network can do on it).
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::evaluate_samples as eval;
@@ -78,18 +78,9 @@ fn main() -> anyhow::Result<()> {
             .parse()
             .map_err(|e| anyhow::anyhow!("FACE_VARIANTS {v:?}: {e}"))?;
     }
-    if let Ok(spin) = std::env::var("SPIN_DEG") {
-        settings.augment.spin_deg = spin
-            .parse()
-            .map_err(|e| anyhow::anyhow!("SPIN_DEG {spin:?}: {e}"))?;
-    }
     println!(
-        "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {} on {} variants per shot; spin up to {}°",
-        settings.trainable,
-        settings.face_steps,
-        settings.face_train_epochs,
-        settings.face_train_variants,
-        settings.augment.spin_deg
+        "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {} on {} variants per shot",
+        settings.trainable, settings.face_steps, settings.face_train_epochs, settings.face_train_variants
     );
     let t0 = std::time::Instant::now();
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;

@@ -1,5 +1,5 @@
 //! Few-shot adaptation: labeled shots of a new part (COCO keypoints, [`shots`]), augmentation
-//! suited to a fixed camera ([`augment`]; the part turned where it lies, [`spin`]), and head fine-tuning into a new registry version
+//! suited to a fixed camera ([`augment`]), and head fine-tuning into a new registry version
 //! ([`adapt`]): the heatmap head trained on frozen features ([`head_adapt`]) beside the face head's adaptation ([`face_adapt`]); held-out metrics ([`evaluate`]); which parts are new to a base ([`unseen`]); with the `cli` feature, what the `adapt` commands share ([`cli`]).
 
 pub mod adapt;
@@ -10,5 +10,4 @@ pub mod evaluate;
 pub mod face_adapt;
 pub mod head_adapt;
 pub mod shots;
-pub mod spin;
 pub mod unseen;
