@@ -49,7 +49,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", agile_shared::error_chain::one_line(e.as_ref()));
             ExitCode::FAILURE
         }
     }

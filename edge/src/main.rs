@@ -83,7 +83,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", agile_shared::error_chain::one_line(e.as_ref()));
             ExitCode::FAILURE
         }
     }

@@ -3,6 +3,7 @@
 pub mod anchor;
 pub mod camera;
 pub mod config;
+pub mod error_chain;
 pub mod keyexpr;
 pub mod kinematics;
 pub mod manifest;
