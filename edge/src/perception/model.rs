@@ -242,12 +242,11 @@ fn face_runner(
                 .ok_or_else(|| "no face_logits output to keep".to_string())
         })
         .and_then(|m| new_session(env, &encode(&m), settings).map_err(|e| e.to_string()));
-    let whole_only = whole_graph_runner;
     let mut face = match pruned {
         Ok(face) => face,
         Err(e) => {
             tracing::warn!("face head not separable ({e}); mirrored views run the whole graph");
-            return whole_only();
+            return whole_graph_runner();
         }
     };
     let n = IN_CH * INPUT_H * INPUT_W;
@@ -266,7 +265,7 @@ fn face_runner(
         };
         // A whole graph that fails on a probe is the self-test's to report, not loading's.
         let Ok(w) = run(whole) else {
-            return whole_only();
+            return whole_graph_runner();
         };
         let p = run(&mut face);
         let same = p.is_ok_and(|p| {
@@ -276,7 +275,7 @@ fn face_runner(
         });
         if !same {
             tracing::warn!("the pruned face head disagrees with the whole graph; mirrored views run the whole graph");
-            return whole_only();
+            return whole_graph_runner();
         }
     }
     Ok(FaceRunner::Pruned(Box::new(face)))
