@@ -352,8 +352,8 @@ impl Task {
                 Recheck::Idle => {
                     let places = self
                         .front_seen_at
-                        .map(|at| Places::around(&newest, at, self.view.as_ref()))
-                        .filter(|_| self.cfg.recheck && self.used < self.cfg.max_primitives);
+                        .filter(|_| self.cfg.recheck && self.used < self.cfg.max_primitives)
+                        .map(|at| Places::around(&newest, at, self.view.as_ref()));
                     if let Some((places, to)) = places.and_then(|p| Some((p, p.get(0)?))) {
                         let obs = newest.as_front();
                         self.recheck = Recheck::Moving {
@@ -464,10 +464,9 @@ impl Task {
                     });
                     self.state = State::Running(active);
                 }
-                Err(TaskFault::Unreachable(_))
-                    if matches!(self.recheck, Recheck::Moving { .. }) =>
-                {
+                Err(f @ TaskFault::Unreachable(_)) => {
                     let Recheck::Moving { obs, places, next } = self.recheck else {
+                        self.fail(f, emit);
                         return;
                     };
                     if let Some(to) = places.get(next + 1) {
