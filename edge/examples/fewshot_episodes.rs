@@ -14,7 +14,9 @@
 //! dense layer, as `--face-train-epochs`). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
 //! `PART=did-041` runs only that part of the PARTS (with the shots and episodes it has among
 //! them); `EPISODE_EVENTS=1` prints every event of failed episodes, as `episodes` does;
-//! `RECHECK=off` believes a look contradicting a pick-and-place at once (`task.recheck`). The
+//! `RECHECK=off` believes a look contradicting a pick-and-place at once (`task.recheck`);
+//! `FACE_MEMORY=off` adapts without the shots' face memory. Where an adapted model carries a
+//! memory, its Front/Back is followed by the model's alone on the same frames, in brackets. The
 //! failures column ends with how many episodes were rechecked at a third place, and how many
 //! of those succeeded.
 
@@ -91,7 +93,10 @@ fn main() -> anyhow::Result<()> {
     cfg.task.recheck = std::env::var_os("RECHECK").is_none_or(|v| v != "off");
     let camera = cell_camera();
     let renderer = Arc::new(cell_renderer());
-    let mut settings = AdaptSettings::default();
+    let mut settings = AdaptSettings {
+        face_memory: std::env::var_os("FACE_MEMORY").is_none_or(|v| v != "off"),
+        ..Default::default()
+    };
     if let Some(e) = args.get(4) {
         settings.face_train_epochs = e
             .parse()
@@ -106,7 +111,7 @@ fn main() -> anyhow::Result<()> {
     let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));
     let mut totals: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     println!(
-        "{:<8} {:<5} {:<6} {:>8} {:>6} {:>15} {:>8} {:>9}  failures",
+        "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>8} {:>9}  failures",
         "part", "kind", "model", "tune s", "F/B", "px med / p95", "success", "mean s"
     );
     let only = std::env::var("PART").ok();
@@ -127,7 +132,7 @@ fn main() -> anyhow::Result<()> {
         if only.as_ref().is_some_and(|n| n != p.part.name()) {
             continue;
         }
-        let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0)];
+        let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0, false)];
         for n in [1usize, 5, 10] {
             let dir = work.join(format!("{}-{n}", p.part.name()));
             let labels = shots::write_simulated(&dir, &p.part, n, seed + 1000 * n as u64)?;
@@ -143,9 +148,21 @@ fn main() -> anyhow::Result<()> {
                 &settings,
                 &mut |_, _, _| {},
             )?;
-            models.push((format!("N={n}"), a.onnx, t0.elapsed().as_secs_f64()));
+            let kept = a.report.face_memory.as_ref().is_some_and(|m| m.kept);
+            models.push((format!("N={n}"), a.onnx, t0.elapsed().as_secs_f64(), kept));
         }
-        for (name, onnx, tune_s) in &models {
+        for (name, onnx, tune_s, memory) in &models {
+            // Front/Back by the model alone, on the same frames, where it carries a memory.
+            let without = if *memory {
+                let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
+                let mut alone =
+                    Perception::configured(model, camera, &cfg.perception).with_face_memory(false);
+                let (fb, _, _) =
+                    frame_eval(&mut alone, &p.part, &renderer, seed * 104_729 + pi as u64)?;
+                format!(" ({:.0} %)", fb * 100.0)
+            } else {
+                String::new()
+            };
             let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
             let mut stage =
                 PerceptionStage::new(Perception::configured(model, camera, &cfg.perception));
@@ -199,7 +216,7 @@ fn main() -> anyhow::Result<()> {
             t.0 += ok;
             t.1 += episodes;
             println!(
-                "{:<8} {:<5} {:<6} {:>8} {:>6} {:>15} {:>8} {:>9}  {}",
+                "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>8} {:>9}  {}",
                 p.part.name(),
                 if p.is_hard() { "hard" } else { "easy" },
                 name,
@@ -208,7 +225,7 @@ fn main() -> anyhow::Result<()> {
                 } else {
                     "-".into()
                 },
-                format!("{:.0} %", fb * 100.0),
+                format!("{:.0} %{without}", fb * 100.0),
                 format!("{med:.2} / {p95:.1}"),
                 format!("{ok}/{episodes}"),
                 if ok > 0 {

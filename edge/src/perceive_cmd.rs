@@ -56,6 +56,7 @@ pub fn run(a: &Args) -> Result<()> {
         "detection": out.detection,
         "rejected": out.rejected,
         "raw": out.raw,
+        "memory_face": out.memory_face,
         "t_inf_us": out.t_inf_us,
     });
     println!("{}", serde_json::to_string_pretty(&json)?);

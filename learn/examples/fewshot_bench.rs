@@ -13,14 +13,17 @@
 //! face head's training, which run side by side (both within `tune s`). `NS=5,50` adapts on
 //! those shot counts instead of 1, 5 and 10. `REFERENCE=models/anchor-base.onnx` also measures
 //! that model on each part's unseen frames (one trained on the part's family, say: what the
-//! network can do on it).
+//! network can do on it). Where an adapted model carries the shots' face memory, its Front/Back
+//! is decided as the edge decides it (each frame's part segmented at its true anchor), and the
+//! network's own follows in brackets.
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
-use agile_learn::fewshot::evaluate::evaluate_samples as eval;
+use agile_learn::fewshot::evaluate::{evaluate_samples as eval, evaluate_with_memory};
 use agile_learn::fewshot::shots;
 use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
-use agile_learn::model::dataset::render_sample;
+use agile_learn::model::dataset::render_frame;
 use agile_learn::model::file::read_model_with_manifest;
+use agile_shared::face_memory::describe_at;
 use agile_sim::scene::{cell_camera, cell_renderer};
 use std::path::{Path, PathBuf};
 
@@ -117,9 +120,15 @@ fn main() -> anyhow::Result<()> {
     for p in &parts {
         let kind = if p.hard.is_empty() { "easy" } else { "hard" };
         // 50 unseen frames of this part (their own seed).
-        let eval_set: Vec<_> = (0..50)
-            .map(|i| render_sample(&renderer, &[&p.part], seed ^ 0xe7a1, i))
+        let frames: Vec<_> = (0..50)
+            .map(|i| render_frame(&renderer, &[&p.part], seed ^ 0xe7a1, i))
             .collect::<Result<_, _>>()?;
+        // Each frame's part described where it lies, for a model carrying a face memory.
+        let descriptors: Vec<_> = frames
+            .iter()
+            .map(|(f, _)| describe_at(&f.color.data, &f.depth.data, &camera, f.truth.anchor_px))
+            .collect();
+        let eval_set: Vec<_> = frames.into_iter().map(|(_, s)| s).collect();
         let before = eval(&base_onnx, &eval_set)?;
         if let Some((path, reference)) = &reference {
             let r = eval(reference, &eval_set)?;
@@ -146,9 +155,19 @@ fn main() -> anyhow::Result<()> {
                 &settings,
                 &mut |_, _, _| {},
             )?;
-            let after = eval(&adapted.onnx, &eval_set)?;
+            let after = evaluate_with_memory(&adapted.onnx, &eval_set, &descriptors)?;
+            let memory = adapted.report.face_memory.as_ref().is_some_and(|m| m.kept);
+            // Front/Back by the network alone, where the memory decided.
+            let alone = if memory {
+                format!(
+                    " ({:.0} %)",
+                    eval(&adapted.onnx, &eval_set)?.class_accuracy * 100.0
+                )
+            } else {
+                String::new()
+            };
             println!(
-                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}% {:>8.1} {:>7.1} {:>7.1}",
+                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}%{alone} {:>8.1} {:>7.1} {:>7.1}",
                 p.part.name(),
                 kind,
                 n,

@@ -4,13 +4,10 @@
 
 use agile_shared::camera::MountedCamera;
 pub use agile_shared::config::RimAnchor;
+use agile_shared::segment::{self, median, Heights};
+pub use agile_shared::segment::{height_map, MIN_HEIGHT_M};
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
-/// Heights above the table (m) at or above this count as part, after a 5×5 mean (which brings
-/// the D435's ~1.3 mm noise at 0.7 m down to ~0.3 mm).
-pub const MIN_HEIGHT_M: f64 = 0.0008;
-/// Radius (px) around the anchor searched for the part.
-const SEED_RADIUS_PX: i64 = 16;
 /// Rim points within this fraction of the farthest one's distance from the centroid tie (the
 /// anchor protocol's tie, sim/src/workpiece.rs `rim_candidates`).
 const RIM_TIE: f64 = 0.98;
@@ -79,89 +76,6 @@ impl PartGeometry {
     }
 }
 
-/// Heights above the table plane z = 0 of every pixel (NaN where depth is missing).
-pub fn height_map(depth: &[u16], cam: &MountedCamera) -> Vec<f64> {
-    (0..depth.len())
-        .map(|i| pixel_height(depth, cam, i))
-        .collect()
-}
-
-/// Height above the table plane of pixel `i` (row-major; NaN where depth is missing).
-fn pixel_height(depth: &[u16], cam: &MountedCamera, i: usize) -> f64 {
-    let intr = &cam.intrinsics;
-    let w = intr.width as usize;
-    match intr.depth_m(depth[i]) {
-        Some(z) => {
-            let px = Point2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            cam.deproject_world(&px, z).z
-        }
-        None => f64::NAN,
-    }
-}
-
-/// Not computed yet (a height is finite or NaN, never infinite).
-const UNSET: f64 = f64::INFINITY;
-
-/// The 5×5 mean of heights over valid samples (NaN where a window has none), computed where
-/// the segmentation asks and kept: the part and its border are a few thousand of the frame's
-/// 307,200 pixels, and a whole-frame map was most of the perception stage's time
-/// (docs/perception.md). Each value is the one a whole-frame pass gives, bit for bit (the same
-/// samples summed in the same order).
-struct Heights<'a> {
-    depth: &'a [u16],
-    cam: &'a MountedCamera,
-    w: usize,
-    h: usize,
-    raw: Vec<f64>,
-    smooth: Vec<f64>,
-}
-
-impl<'a> Heights<'a> {
-    fn new(depth: &'a [u16], cam: &'a MountedCamera, w: usize, h: usize) -> Self {
-        Self {
-            depth,
-            cam,
-            w,
-            h,
-            raw: vec![UNSET; w * h],
-            smooth: vec![UNSET; w * h],
-        }
-    }
-
-    fn raw(&mut self, i: usize) -> f64 {
-        if self.raw[i] == UNSET {
-            self.raw[i] = pixel_height(self.depth, self.cam, i);
-        }
-        self.raw[i]
-    }
-
-    /// The smoothed height at pixel `i`.
-    fn at(&mut self, i: usize) -> f64 {
-        if self.smooth[i] == UNSET {
-            let (w, h) = (self.w, self.h);
-            let (x, y) = (i % w, i / w);
-            let (mut s, mut n) = (0.0, 0u32);
-            for yy in y.saturating_sub(2)..(y + 3).min(h) {
-                for xx in x.saturating_sub(2)..(x + 3).min(w) {
-                    let v = self.raw(yy * w + xx);
-                    if v.is_finite() {
-                        s += v;
-                        n += 1;
-                    }
-                }
-            }
-            self.smooth[i] = if n > 0 { s / f64::from(n) } else { f64::NAN };
-        }
-        self.smooth[i]
-    }
-
-    /// Whether pixel `i` stands at least `min_h` above the table.
-    fn above(&mut self, i: usize, min_h: f64) -> bool {
-        let v = self.at(i);
-        v.is_finite() && v >= min_h
-    }
-}
-
 /// Segments the part connected to the anchor and measures it; `None` when nothing stands above
 /// the table near the anchor. With the colour frame `rgb` (registered to `depth`, 3 bytes a
 /// pixel), the rim anchor of a part under [`COLOUR_OUTLINE_MAX_HEIGHT_M`] is taken on an
@@ -176,17 +90,13 @@ pub fn measure(
 ) -> Option<PartGeometry> {
     let intr = &cam.intrinsics;
     let (w, h) = (intr.width as usize, intr.height as usize);
-    if depth.len() != w * h {
-        return None;
-    }
-    let mut heights = Heights::new(depth, cam, w, h);
-    let (au, av) = (anchor_px[0].floor() as i64, anchor_px[1].floor() as i64);
-    // First pass at the noise floor, then again at half the part's height: a box-filtered step
-    // crosses half its height exactly at the edge, so the mask neither grows nor shrinks.
-    let (first, _) = flood(&mut heights, au, av, MIN_HEIGHT_M)?;
-    let part_h = median(first.iter().map(|&i| heights.at(i)).collect()).unwrap_or(MIN_HEIGHT_M);
-    let level = (0.5 * part_h).max(MIN_HEIGHT_M);
-    let (mask, in_mask) = flood(&mut heights, au, av, level)?;
+    let segment::Top {
+        mut heights,
+        mask,
+        in_mask,
+        part_h,
+        level,
+    } = segment::top(depth, cam, anchor_px)?;
     // World points of the mask where raw depth exists.
     let world = |i: usize| {
         intr.depth_m(depth[i]).map(|z| {
@@ -291,7 +201,7 @@ fn subpixel_outline(
     heights: &mut Heights<'_>,
     level: f64,
 ) -> Vec<[f64; 2]> {
-    let (w, h) = (heights.w, heights.h);
+    let (w, h) = (heights.width(), heights.height());
     let mut out = Vec::with_capacity(edge.len() * 2);
     for &i in edge {
         let (x, y) = (i % w, i / w);
@@ -372,61 +282,6 @@ fn outline_rim(
         .map(|(px, _)| px)
 }
 
-/// Pixels connected to the one nearest `(au, av)` whose height is at least `min_h`.
-fn flood(
-    heights: &mut Heights<'_>,
-    au: i64,
-    av: i64,
-    min_h: f64,
-) -> Option<(Vec<usize>, Vec<bool>)> {
-    let (w, h) = (heights.w, heights.h);
-    let mut seed: Option<(i64, usize)> = None;
-    for dy in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
-        for dx in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
-            let (x, y) = (au + dx, av + dy);
-            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
-                continue;
-            }
-            let i = y as usize * w + x as usize;
-            let d2 = dx * dx + dy * dy;
-            if heights.above(i, min_h) && seed.is_none_or(|(b, _)| d2 < b) {
-                seed = Some((d2, i));
-            }
-        }
-    }
-    let (_, start) = seed?;
-    let mut in_mask = vec![false; w * h];
-    let mut stack = vec![start];
-    let mut mask = Vec::new();
-    in_mask[start] = true;
-    while let Some(i) = stack.pop() {
-        mask.push(i);
-        let (x, y) = (i % w, i / w);
-        let neighbours = [
-            (x > 0).then(|| i - 1),
-            (x + 1 < w).then(|| i + 1),
-            (y > 0).then(|| i - w),
-            (y + 1 < h).then(|| i + w),
-        ];
-        for j in neighbours.into_iter().flatten() {
-            if !in_mask[j] && heights.above(j, min_h) {
-                in_mask[j] = true;
-                stack.push(j);
-            }
-        }
-    }
-    Some((mask, in_mask))
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
-}
-
 /// Angle of the major principal axis of 2-D points.
 pub fn principal_yaw(points: impl Iterator<Item = [f64; 2]>) -> f64 {
     let pts: Vec<[f64; 2]> = points.collect();
@@ -472,30 +327,6 @@ mod tests {
     use super::*;
     use agile_shared::camera::PinholeCamera;
 
-    /// The whole-frame pass the lazy heights replace: every pixel's height, then the 5×5 mean.
-    fn whole_frame(depth: &[u16], cam: &MountedCamera, w: usize, h: usize) -> Vec<f64> {
-        let raw = height_map(depth, cam);
-        let mut out = vec![f64::NAN; raw.len()];
-        for y in 0..h {
-            for x in 0..w {
-                let (mut s, mut n) = (0.0, 0u32);
-                for yy in y.saturating_sub(2)..(y + 3).min(h) {
-                    for xx in x.saturating_sub(2)..(x + 3).min(w) {
-                        let v = raw[yy * w + xx];
-                        if v.is_finite() {
-                            s += v;
-                            n += 1;
-                        }
-                    }
-                }
-                if n > 0 {
-                    out[y * w + x] = s / f64::from(n);
-                }
-            }
-        }
-        out
-    }
-
     /// A camera 0.7 m above the table looking straight down, and its image size.
     fn overhead_camera() -> (MountedCamera, usize, usize) {
         let cam = MountedCamera::overhead(PinholeCamera::default(), Vector3::new(0.5, 0.0, 0.7));
@@ -523,7 +354,7 @@ mod tests {
             .collect();
         let mut heights = Heights::new(&depth, &cam, w, h);
         let level = 0.01;
-        let (mask, in_mask) = flood(&mut heights, 230, 140, level).unwrap();
+        let (mask, in_mask) = segment::flood(&mut heights, 230, 140, level).unwrap();
         let edge: Vec<usize> = mask
             .iter()
             .copied()
@@ -553,41 +384,5 @@ mod tests {
             let c = centre(i);
             c[0] > 200.0 && c[0] < 260.0 && c[1] > 100.0 && c[1] < 180.0
         }));
-    }
-
-    #[test]
-    fn heights_asked_pixel_by_pixel_equal_a_whole_frame_pass_bit_for_bit() {
-        let (cam, w, h) = overhead_camera();
-        // A table at 0.7 m with a raised block, holes where depth is missing, and some texture.
-        let depth: Vec<u16> = (0..w * h)
-            .map(|i| {
-                let (x, y) = (i % w, i / w);
-                if (x * 7 + y * 13) % 29 == 0 || (x < 3 && y < 3) {
-                    0
-                } else if (200..260).contains(&x) && (100..180).contains(&y) {
-                    680 + ((x + y) % 3) as u16
-                } else {
-                    700 + ((x * y) % 2) as u16
-                }
-            })
-            .collect();
-        let want = whole_frame(&depth, &cam, w, h);
-        let mut lazy = Heights::new(&depth, &cam, w, h);
-        // Corners, borders, the block's edge and its inside, in no particular order.
-        for i in [
-            0,
-            w - 1,
-            w * h - 1,
-            (h - 1) * w,
-            1,
-            w + 1,
-            140 * w + 199,
-            140 * w + 200,
-        ]
-        .into_iter()
-        .chain((0..w * h).step_by(997))
-        {
-            assert_eq!(lazy.at(i).to_bits(), want[i].to_bits(), "pixel {i}");
-        }
     }
 }

@@ -44,6 +44,9 @@ pub struct Perceived {
     pub rejected: Option<&'static str>,
     /// Inference time (µs) over every view, preprocessing excluded.
     pub t_inf_us: u64,
+    /// The face the model's face memory read, when it decided one (the detection's class then
+    /// is this, whatever `raw` says).
+    pub memory_face: Option<Face>,
 }
 
 /// The perception stage of the edge.
@@ -55,6 +58,7 @@ pub struct Perception {
     front_anchor: FrontAnchor,
     outline_colour: bool,
     face_views: usize,
+    face_memory: bool,
 }
 
 impl Perception {
@@ -68,6 +72,7 @@ impl Perception {
             front_anchor: FrontAnchor::default(),
             outline_colour: true,
             face_views: 1,
+            face_memory: true,
         }
     }
 
@@ -82,6 +87,7 @@ impl Perception {
             .with_front_anchor(cfg.front_anchor)
             .with_outline_colour(cfg.outline_colour)
             .with_face_views(cfg.face_views)
+            .with_face_memory(cfg.face_memory)
     }
 
     /// The same stage taking Back anchors from `rim` (the default is the depth outline's).
@@ -108,6 +114,13 @@ impl Perception {
     /// (`AnchorModel::run_views`; 1 is the frame alone).
     pub fn with_face_views(mut self, views: usize) -> Self {
         self.face_views = views.clamp(1, model::MAX_FACE_VIEWS);
+        self
+    }
+
+    /// The same stage deciding Front/Back by the model's face memory when it carries one
+    /// (`true`, the default), or by the model alone (`perception.face_memory`).
+    pub fn with_face_memory(mut self, use_it: bool) -> Self {
+        self.face_memory = use_it;
         self
     }
 
@@ -141,25 +154,49 @@ impl Perception {
             raw,
             rejected: None,
             t_inf_us,
+            memory_face: None,
         };
         if raw.confidence < self.min_confidence {
             out.rejected = Some("confidence below threshold");
             return Ok(out);
         }
-        let rim = (raw.class == Face::Back).then_some(self.rim_anchor);
-        let Some(g) = geometry::measure(
-            depth,
-            self.outline_colour.then_some(rgb),
-            &self.camera,
-            raw.anchor_px,
-            rim,
-        ) else {
+        let measure = |class: Face| {
+            geometry::measure(
+                depth,
+                self.outline_colour.then_some(rgb),
+                &self.camera,
+                raw.anchor_px,
+                (class == Face::Back).then_some(self.rim_anchor),
+            )
+        };
+        let Some(mut g) = measure(raw.class) else {
             out.rejected = Some("no part above the table near the anchor");
             return Ok(out);
         };
+        // The shots' memory reads the part's top at full resolution, where the model sees it
+        // at a quarter; when it reads the other face, the part is measured for that one.
+        let mut class = raw.class;
+        out.memory_face = self
+            .model
+            .face_memory()
+            .filter(|_| self.face_memory)
+            .and_then(|m| {
+                let d = agile_shared::face_memory::describe(
+                    rgb,
+                    intr.width as usize,
+                    intr.height as usize,
+                    &g.mask,
+                )?;
+                m.classify(&d)
+            });
+        if let Some(face) = out.memory_face.filter(|&f| f != class) {
+            if let Some(other) = measure(face) {
+                (class, g) = (face, other);
+            }
+        }
         // A Front anchor from the segmented centroid: on the plane of the part's top, where the
         // protocol's centroid lies, and seen where it projects.
-        let centroid_px = (raw.class == Face::Front && self.front_anchor == FrontAnchor::Centroid)
+        let centroid_px = (class == Face::Front && self.front_anchor == FrontAnchor::Centroid)
             .then(|| self.camera.project_world(&g.centroid))
             .flatten();
         let (world_point, anchor_px) = match centroid_px {
@@ -179,14 +216,14 @@ impl Perception {
             // Primitive I closes across the yaw, at a Front part's anchor or (moving a part
             // before a flip) a Back part's centroid; the pads are plates PAD_HALF_WIDTH wide.
             let across = nalgebra::Vector3::new(-g.yaw_rad.sin(), g.yaw_rad.cos(), 0.0);
-            let at = if raw.class == Face::Front {
+            let at = if class == Face::Front {
                 anchor
             } else {
                 g.centroid
             };
             let grip_mid = g.span_mid(&at, &across, agile_shared::tool::PAD_HALF_WIDTH_M);
             out.observation = Some(crate::anchoring::AnchorObservation {
-                class: raw.class,
+                class,
                 anchor,
                 centroid: g.centroid,
                 yaw_rad: g.yaw_rad,
@@ -197,7 +234,7 @@ impl Perception {
             });
         }
         out.detection = Some(AnchorDetection {
-            class: raw.class,
+            class,
             anchor_px,
             confidence: raw.confidence,
             world_point_m: world_point.map(|p| [p.x, p.y, p.z]),

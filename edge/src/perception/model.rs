@@ -7,6 +7,7 @@ use agile_shared::anchor::{
     OUTPUT_NAME, OUT_CH,
 };
 use agile_shared::config::ExecutionProvider;
+use agile_shared::face_memory::{carried, FaceMemory, FaceMemoryError};
 use agile_shared::onnx_proto::{decode, encode, keep_outputs};
 use ort::session::{HasSelectedOutputs, OutputSelector, RunOptions, Session};
 use ort::value::Tensor;
@@ -49,6 +50,9 @@ pub enum ModelError {
     /// The model produced NaN or infinity.
     #[error("model output contains non-finite values")]
     NonFiniteOutput,
+    /// The face memory in the model's metadata is not readable.
+    #[error(transparent)]
+    FaceMemory(#[from] FaceMemoryError),
 }
 
 pub use agile_shared::config::MAX_FACE_VIEWS;
@@ -76,6 +80,9 @@ pub struct AnchorModel {
     session: Session,
     /// How the mirrored views run the face head, for a model that has one.
     face: Option<FaceRunner>,
+    /// The face memory few-shot adaptation wrote into the model, if it did (boxed: a model
+    /// travels by value through deployment's results).
+    memory: Option<Box<FaceMemory>>,
 }
 
 /// How the face head runs alone on a mirrored view.
@@ -128,7 +135,18 @@ impl AnchorModel {
         } else {
             None
         };
-        Ok(Self { session, face })
+        let memory = face_memory(bytes)?.map(Box::new);
+        Ok(Self {
+            session,
+            face,
+            memory,
+        })
+    }
+
+    /// The face memory of the shots the model was adapted on, when adaptation kept one
+    /// (`agile_shared::face_memory`).
+    pub fn face_memory(&self) -> Option<&FaceMemory> {
+        self.memory.as_deref()
     }
 
     /// Whether the model decides Front/Back with a face head.
@@ -229,6 +247,15 @@ fn new_session(
 
 /// The face head alone as a second session, checked on two probe images against the whole
 /// graph's logits; the whole graph (fetching the logits only) where that fails.
+/// The face memory in the model's `metadata_props`, if any; a model ONNX Runtime loaded but
+/// whose protobuf this crate cannot read has none (the runtime's reader is the authority).
+fn face_memory(bytes: &[u8]) -> Result<Option<FaceMemory>, ModelError> {
+    let Ok(model) = decode(bytes) else {
+        return Ok(None);
+    };
+    Ok(carried(&model)?)
+}
+
 fn face_runner(
     env: &ort::environment::Environment,
     whole: &mut Session,

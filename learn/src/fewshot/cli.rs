@@ -48,6 +48,10 @@ pub struct TuneArgs {
     /// frames as samples from the shots).
     #[arg(long, default_value_t = AdaptSettings::default().face_train_variants)]
     pub face_train_variants: usize,
+    /// Do not build the shots' face memory (by default it goes into the adapted model when,
+    /// on the shots, it reads their faces better than the base model; docs/fewshot.md).
+    #[arg(long)]
+    pub no_face_memory: bool,
     /// Labeled frames of the part never tuned on (COCO, as `--shots`): the base and the adapted
     /// model are measured on them and the numbers go into the new manifest's metrics.
     #[arg(long)]
@@ -65,6 +69,7 @@ impl TuneArgs {
             face_steps: self.face_steps,
             face_train_epochs: self.face_train_epochs,
             face_train_variants: self.face_train_variants,
+            face_memory: !self.no_face_memory,
             ..AdaptSettings::default()
         }
     }

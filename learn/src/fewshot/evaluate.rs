@@ -7,36 +7,61 @@ use super::shots::Shot;
 use crate::model::dataset::Sample;
 use crate::model::import::import;
 use crate::model::net::AnchorNet;
-use crate::model::train::{metrics, predict, Metrics};
+use crate::model::train::{metrics, predict_with_faces, Metrics};
 use agile_shared::camera::MountedCamera;
+use agile_shared::face_memory::{describe_at, Descriptor};
 use agile_shared::manifest::ModelManifest;
+use agile_shared::Face;
 use candle_core::{DType, Device};
 use candle_nn::VarBuilder;
 
 /// Metrics of the ONNX model `onnx` (read back into candle: the network ONNX Runtime runs) on
-/// `samples`.
+/// `samples`, Front/Back decided by the network.
 pub fn evaluate_samples(onnx: &[u8], samples: &[Sample]) -> Result<Metrics, AdaptError> {
-    let dev = Device::Cpu;
-    let m = import(onnx, &dev)?;
-    let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;
-    let refs: Vec<&Sample> = samples.iter().collect();
-    Ok(metrics(&refs, &predict(&net, &refs, &dev)?, 0.0))
+    evaluate_with_memory(onnx, samples, &[])
 }
 
-/// Metrics of `onnx` on labeled shots (a held-out set, as imported from COCO).
+/// [`evaluate_samples`] with Front/Back decided as the edge decides it: by the face memory the
+/// model carries, where it reads sample `i`'s part (`descriptors[i]`, from the full-resolution
+/// frame), by the network elsewhere.
+pub fn evaluate_with_memory(
+    onnx: &[u8],
+    samples: &[Sample],
+    descriptors: &[Option<Descriptor>],
+) -> Result<Metrics, AdaptError> {
+    let dev = Device::Cpu;
+    let m = import(onnx, &dev)?;
+    let faces: Vec<Option<Face>> = match &m.face_memory {
+        Some(memory) => descriptors
+            .iter()
+            .map(|d| d.as_ref().and_then(|d| memory.classify(d)))
+            .collect(),
+        None => Vec::new(),
+    };
+    let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;
+    let refs: Vec<&Sample> = samples.iter().collect();
+    let preds = predict_with_faces(&net, &refs, &faces, &dev)?;
+    Ok(metrics(&refs, &preds, 0.0))
+}
+
+/// Metrics of `onnx` on labeled shots (a held-out set, as imported from COCO), Front/Back
+/// decided as the edge decides it ([`evaluate_with_memory`]; each part segmented at its label).
 pub fn evaluate_shots(
     onnx: &[u8],
     shots: &[Shot],
     camera: &MountedCamera,
 ) -> Result<Metrics, AdaptError> {
-    let samples: Vec<Sample> = shots
+    let (samples, descriptors): (Vec<Sample>, Vec<Option<Descriptor>>) = shots
         .iter()
-        .filter_map(|s| augment::sample(s, camera))
-        .collect();
+        .filter_map(|s| {
+            let d = describe_at(&s.color.data, &s.depth.data, camera, s.anchor_px);
+            augment::sample(s, camera).map(|x| (x, d))
+        })
+        .unzip();
     if samples.is_empty() {
         return Err(AdaptError::NoSamples);
     }
-    evaluate_samples(onnx, &samples)
+    evaluate_with_memory(onnx, &samples, &descriptors)
 }
 
 /// Writes the held-out metrics of the adapted model (`heldout_*`) and of its base

@@ -4,7 +4,7 @@
 
 use agile_shared::anchor::{self, encode_target};
 use agile_shared::Face;
-use agile_sim::render::{Look, Renderer};
+use agile_sim::render::{Frame, Look, Renderer};
 use agile_sim::scene::random_pose;
 use agile_sim::workpiece::Workpiece;
 use rand::{Rng, SeedableRng};
@@ -65,6 +65,17 @@ pub fn render_sample(
     seed: u64,
     index: usize,
 ) -> Result<Sample, DatasetError> {
+    Ok(render_frame(renderer, parts, seed, index)?.1)
+}
+
+/// Frame `index` of the set `(seed, parts)` as rendered, with the sample
+/// [`render_sample`] makes of it: for measurements that need the full-resolution frame too.
+pub fn render_frame(
+    renderer: &Renderer,
+    parts: &[&Workpiece],
+    seed: u64,
+    index: usize,
+) -> Result<(Frame, Sample), DatasetError> {
     if parts.is_empty() {
         return Err(DatasetError::NoParts);
     }
@@ -92,14 +103,15 @@ pub fn render_sample(
             intr.depth_unit_m,
         )
         .map_err(|source| DatasetError::Preprocess { index, source })?;
-        return Ok(Sample {
+        let sample = Sample {
             input,
             class: t.face,
             anchor_px: t.anchor_px,
             cell: (gy, gx),
             offset: (ox, oy),
             part: part_i,
-        });
+        };
+        return Ok((frame, sample));
     }
     Err(DatasetError::NoUsablePose {
         index,

@@ -30,6 +30,9 @@ pub enum ImportError {
     /// candle refused a tensor.
     #[error("candle: {0}")]
     Candle(#[from] candle_core::Error),
+    /// The face memory the model carries is unreadable.
+    #[error(transparent)]
+    FaceMemory(#[from] agile_shared::face_memory::FaceMemoryError),
 }
 
 /// An imported model.
@@ -40,6 +43,8 @@ pub struct Imported {
     pub vars: VarMap,
     /// The `agile.version` metadata, if present.
     pub version: Option<String>,
+    /// The shots' face memory, when few-shot adaptation left one in the model.
+    pub face_memory: Option<agile_shared::face_memory::FaceMemory>,
 }
 
 /// Decodes an ONNX file written by our exporter into its network description and variables.
@@ -107,5 +112,11 @@ pub fn import(bytes: &[u8], dev: &Device) -> Result<Imported, ImportError> {
         .iter()
         .find(|p| p.key == "agile.version")
         .map(|p| p.value.clone());
-    Ok(Imported { net, vars, version })
+    let face_memory = agile_shared::face_memory::carried(&model)?;
+    Ok(Imported {
+        net,
+        vars,
+        version,
+        face_memory,
+    })
 }

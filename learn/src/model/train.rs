@@ -7,6 +7,7 @@ use super::net::{AnchorNet, NetConfig};
 use agile_shared::anchor::{
     self, DecodedAnchor, FACE_CH, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH,
 };
+use agile_shared::Face;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
@@ -161,11 +162,40 @@ pub fn predict(
     samples: &[&Sample],
     dev: &Device,
 ) -> Result<Vec<DecodedAnchor>, TrainError> {
+    predict_with_faces(net, samples, &[], dev)
+}
+
+/// [`predict`], with the face of sample `i` decided as `faces[i]` says where it says one (the
+/// face memory's reading; the anchor is then that face's map's strongest cell), by the network
+/// elsewhere; `faces` may be shorter than `samples`.
+pub fn predict_with_faces(
+    net: &AnchorNet,
+    samples: &[&Sample],
+    faces: &[Option<Face>],
+    dev: &Device,
+) -> Result<Vec<DecodedAnchor>, TrainError> {
     let mut out = Vec::with_capacity(samples.len());
-    for chunk in samples.chunks(32) {
+    for (c, chunk) in samples.chunks(32).enumerate() {
         let x = input_tensor(chunk, dev)?;
         let face = net.forward_face(&x)?;
-        out.extend(decode_batch_with_face(&net.forward(&x)?, face.as_ref())?);
+        let maps = net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+        let logits = face
+            .map(|f| f.flatten_all().and_then(|f| f.to_vec1::<f32>()))
+            .transpose()?;
+        let per = OUT_CH * GRID_H * GRID_W;
+        for b in 0..chunk.len() {
+            let forced = faces.get(c * 32 + b).copied().flatten().map(|f| match f {
+                Face::Front => [1.0, 0.0],
+                Face::Back => [0.0, 1.0],
+            });
+            let l = match &forced {
+                Some(l) => Some(&l[..]),
+                None => logits
+                    .as_ref()
+                    .map(|l| l.get(b * FACE_CH..(b + 1) * FACE_CH).unwrap_or_default()),
+            };
+            out.push(anchor::decode_with_face(&maps[b * per..(b + 1) * per], l)?);
+        }
     }
     Ok(out)
 }

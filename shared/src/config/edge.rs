@@ -173,6 +173,10 @@ pub struct PerceptionConfig {
     /// frame alone), 2 (and its half turn) up to 4 (and both single mirrors). Each view is one
     /// more inference (docs/perception.md measures the trade).
     pub face_views: usize,
+    /// Decide Front/Back by the shots' face memory when the model carries one (few-shot
+    /// adaptation writes it when, on the shots, it reads the faces better than the model);
+    /// `false` leaves the decision to the model (docs/fewshot.md measures both).
+    pub face_memory: bool,
 }
 
 impl Default for PerceptionConfig {
@@ -189,6 +193,7 @@ impl Default for PerceptionConfig {
             front_anchor: FrontAnchor::Centroid,
             outline_colour: true,
             face_views: DEFAULT_FACE_VIEWS,
+            face_memory: true,
         }
     }
 }
