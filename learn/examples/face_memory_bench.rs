@@ -2,7 +2,10 @@
 //! set, N labeled shots (rendered, the renderer's truth) make a memory, and it reads 50 unseen
 //! frames of the part (each part segmented from depth at its true anchor, as adaptation
 //! segments shots). Reports, per N, on how many parts the shots showed both faces and the
-//! memory's Front/Back accuracy over the frames of those parts.
+//! memory's Front/Back accuracy over the frames of those parts; then the median, over the
+//! parts' faces, of each descriptor number's spread over one face's frames (what the look and
+//! pose alone move it by: `SPREAD_FLOOR` in `agile_shared::face_memory` is this on the first
+//! 40 training parts, `PARTS=40 … -- train`).
 //!
 //! `cargo run -p agile-learn --example face_memory_bench -- [SET] [SEED]`
 //! SET: `train` (DID-127-sim's training parts but the rings: what a design of the memory may
@@ -67,8 +70,25 @@ fn main() -> anyhow::Result<()> {
     // Per N: parts with both faces among the shots, frames read, frames right.
     let mut totals = [(0usize, 0usize, 0usize); NS.len()];
     let mut worst: Vec<(f64, String, usize)> = Vec::new();
+    let mut spreads: Vec<Vec<f64>> = vec![Vec::new(); 7];
     for p in &parts {
         let unseen = described(&p.part, FRAMES, seed * 104_729 + p.index as u64);
+        // Each face's spread of each number over the part's frames (the look and pose alone).
+        for face in [Face::Front, Face::Back] {
+            let ds: Vec<[f64; 7]> = unseen
+                .iter()
+                .filter(|(f, _)| *f == face)
+                .filter_map(|(_, d)| *d)
+                .collect();
+            if ds.len() < 5 {
+                continue;
+            }
+            for (k, s) in spreads.iter_mut().enumerate() {
+                let m = ds.iter().map(|d| d[k]).sum::<f64>() / ds.len() as f64;
+                let v = ds.iter().map(|d| (d[k] - m).powi(2)).sum::<f64>() / ds.len() as f64;
+                s.push(v.sqrt());
+            }
+        }
         for (k, &n) in NS.iter().enumerate() {
             let shots = described(&p.part, n, seed + 1000 * n as u64 + p.index as u64);
             let memory = FaceMemory::new(
@@ -107,6 +127,17 @@ fn main() -> anyhow::Result<()> {
             100.0 * right as f64 / frames.max(1) as f64
         );
     }
+    let medians: Vec<String> = spreads
+        .iter_mut()
+        .map(|s| {
+            s.sort_by(f64::total_cmp);
+            format!("{:.4}", s.get(s.len() / 2).copied().unwrap_or(f64::NAN))
+        })
+        .collect();
+    println!(
+        "median within-face spread of each number over a part's frames: [{}]",
+        medians.join(", ")
+    );
     worst.sort_by(|a, b| a.0.total_cmp(&b.0));
     let list: Vec<String> = worst
         .iter()

@@ -25,8 +25,15 @@ pub const DESCRIPTOR_LEN: usize = 7;
 pub const ERODE_PX: usize = 2;
 /// Fewer pixels than this left after erosion give no descriptor.
 pub const MIN_PIXELS: usize = 30;
-/// Least spread (per number) a descriptor's distance is scaled by.
-const MIN_SCALE: f64 = 1e-3;
+/// Least spread of each number a distance is scaled by: the median, over DID-127-sim training
+/// parts' faces, of its spread over one face's frames — what the look and the pose alone move
+/// it by (`face_memory_bench -- train`, first 40 parts). Without it a number the few shots
+/// happen to agree on would outweigh the rest.
+const SPREAD_FLOOR: [f64; DESCRIPTOR_LEN] =
+    [0.0172, 0.0169, 0.0161, 0.0068, 0.0065, 0.0114, 0.0094];
+/// A number adds at most this many spreads (squared) to a distance: a frame unlike every shot
+/// along one number (a mark the shots did not show) is decided by the others.
+const MAX_SPREADS: f64 = 3.0;
 
 /// Appearance statistics of a part's top face: median chromaticity (r, g), the luminance's 2nd,
 /// 10th, 90th and 98th percentiles as log ratios to its median, and the mean luminance gradient
@@ -168,8 +175,9 @@ impl FaceMemory {
         has(Face::Front) && has(Face::Back)
     }
 
-    /// The face of the shot nearest `d`, distances scaled per number by the shots' spread;
-    /// `None` unless the memory knows both faces.
+    /// The face of the shot nearest `d`, distances scaled per number by the shots' spread (at
+    /// least `SPREAD_FLOOR`) and each number's share capped at `MAX_SPREADS`; `None`
+    /// unless the memory knows both faces.
     pub fn classify(&self, d: &Descriptor) -> Option<Face> {
         self.classify_without(d, usize::MAX)
     }
@@ -196,11 +204,15 @@ impl FaceMemory {
                 .map(|r| (r.descriptor[k] - mean).powi(2))
                 .sum::<f64>()
                 / count;
-            *s = var.sqrt().max(MIN_SCALE);
+            *s = var.sqrt().max(SPREAD_FLOOR[k]);
         }
         let dist = |r: &Remembered| -> f64 {
             (0..DESCRIPTOR_LEN)
-                .map(|k| ((r.descriptor[k] - d[k]) / scale[k]).powi(2))
+                .map(|k| {
+                    ((r.descriptor[k] - d[k]) / scale[k])
+                        .powi(2)
+                        .min(MAX_SPREADS * MAX_SPREADS)
+                })
                 .sum()
         };
         kept.iter()

@@ -265,7 +265,7 @@ mod tests {
     fn heights_asked_pixel_by_pixel_equal_a_whole_frame_pass_bit_for_bit() {
         let (cam, w, h) = overhead_camera();
         // A table at 0.7 m with a raised block, holes where depth is missing, and some texture.
-        let missing = |x: usize, y: usize| (x * 7 + y * 13) % 29 == 0 || (x < 3 && y < 3);
+        let missing = |x: usize, y: usize| (x * 7 + y * 13).is_multiple_of(29) || (x < 3 && y < 3);
         let depth = block(
             w,
             h,
