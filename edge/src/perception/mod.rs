@@ -190,6 +190,8 @@ impl Perception {
                 m.classify(&d)
             });
         if let Some(face) = out.memory_face.filter(|&f| f != class) {
+            // The face changes only the rim step, so where the first measure found the part
+            // this one does too; were it not to, the model's face and measure would stand.
             if let Some(other) = measure(face) {
                 (class, g) = (face, other);
             }
