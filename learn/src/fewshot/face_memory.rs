@@ -99,10 +99,7 @@ pub fn build(
         })
         .collect();
     let refs: Vec<&crate::model::dataset::Sample> = samples.iter().map(|(_, s)| s).collect();
-    let x = train::input_tensor(&refs, &Device::Cpu)?;
-    let out = net.forward(&x)?;
-    let face = net.forward_face(&x)?;
-    let preds = train::decode_batch_with_face(&out, face.as_ref())?;
+    let preds = train::predict(net, &refs, &Device::Cpu)?;
     let model_right: usize = samples
         .iter()
         .zip(&preds)

@@ -109,6 +109,16 @@ pub fn decode_batch_with_face(
     out: &Tensor,
     face: Option<&Tensor>,
 ) -> Result<Vec<DecodedAnchor>, TrainError> {
+    decode_batch_with_faces(out, face, &[])
+}
+
+/// [`decode_batch_with_face`], the face of sample `b` decided as `faces[b]` says where it says
+/// one (the anchor then that face's map's strongest cell); `faces` may be shorter.
+fn decode_batch_with_faces(
+    out: &Tensor,
+    face: Option<&Tensor>,
+    faces: &[Option<Face>],
+) -> Result<Vec<DecodedAnchor>, TrainError> {
     let n = out.dim(0)?;
     let flat = out.flatten_all()?.to_vec1::<f32>()?;
     let logits = face
@@ -117,9 +127,16 @@ pub fn decode_batch_with_face(
     let per = OUT_CH * GRID_H * GRID_W;
     (0..n)
         .map(|b| {
-            let l = logits
-                .as_ref()
-                .map(|l| l.get(b * FACE_CH..(b + 1) * FACE_CH).unwrap_or_default());
+            let forced = faces.get(b).copied().flatten().map(|f| match f {
+                Face::Front => [1.0, 0.0],
+                Face::Back => [0.0, 1.0],
+            });
+            let l = match &forced {
+                Some(l) => Some(&l[..]),
+                None => logits
+                    .as_ref()
+                    .map(|l| l.get(b * FACE_CH..(b + 1) * FACE_CH).unwrap_or_default()),
+            };
             Ok(anchor::decode_with_face(&flat[b * per..(b + 1) * per], l)?)
         })
         .collect()
@@ -178,24 +195,12 @@ pub fn predict_with_faces(
     for (c, chunk) in samples.chunks(32).enumerate() {
         let x = input_tensor(chunk, dev)?;
         let face = net.forward_face(&x)?;
-        let maps = net.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
-        let logits = face
-            .map(|f| f.flatten_all().and_then(|f| f.to_vec1::<f32>()))
-            .transpose()?;
-        let per = OUT_CH * GRID_H * GRID_W;
-        for b in 0..chunk.len() {
-            let forced = faces.get(c * 32 + b).copied().flatten().map(|f| match f {
-                Face::Front => [1.0, 0.0],
-                Face::Back => [0.0, 1.0],
-            });
-            let l = match &forced {
-                Some(l) => Some(&l[..]),
-                None => logits
-                    .as_ref()
-                    .map(|l| l.get(b * FACE_CH..(b + 1) * FACE_CH).unwrap_or_default()),
-            };
-            out.push(anchor::decode_with_face(&maps[b * per..(b + 1) * per], l)?);
-        }
+        let forced = faces.get(c * 32..).unwrap_or_default();
+        out.extend(decode_batch_with_faces(
+            &net.forward(&x)?,
+            face.as_ref(),
+            forced,
+        )?);
     }
     Ok(out)
 }
