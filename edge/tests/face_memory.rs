@@ -41,19 +41,19 @@ fn frames(part: &Workpiece, n: usize, seed: u64) -> Vec<Frame> {
     out
 }
 
-/// The memory of `shots`, each remembered with the face `label` gives it (a shot whose part
-/// the segmentation misses — a depth speck in a ring's hole can seed it — is left out, as
-/// adaptation leaves it out).
+/// The memory of `shots`, each remembered with the face `label` gives it; every shot's part is
+/// segmented at its label (a depth speck in a ring's hole, where a Front label lies, once
+/// seeded the segmentation and lost a shot; specks are passed over since).
 fn memory_of(shots: &[Frame], label: impl Fn(Face) -> Face) -> FaceMemory {
     let cam = cell_camera();
     FaceMemory::new(
         shots
             .iter()
-            .filter_map(|f| {
-                Some(Remembered {
-                    face: label(f.truth.face),
-                    descriptor: describe_at(&f.color.data, &f.depth.data, &cam, f.truth.anchor_px)?,
-                })
+            .enumerate()
+            .map(|(i, f)| Remembered {
+                face: label(f.truth.face),
+                descriptor: describe_at(&f.color.data, &f.depth.data, &cam, f.truth.anchor_px)
+                    .unwrap_or_else(|| panic!("shot {i}: no part segmented at its label")),
             })
             .collect(),
     )

@@ -15,7 +15,8 @@
 //! that model on each part's unseen frames (one trained on the part's family, say: what the
 //! network can do on it). Where an adapted model carries the shots' face memory, its Front/Back
 //! is decided as the edge decides it (each frame's part segmented at its true anchor), and the
-//! network's own follows in brackets.
+//! network's own follows in brackets. The last two columns split the medians by face (Front:
+//! the centroid; Back: the rim point), base | adapted.
 
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::{evaluate_samples as eval, evaluate_with_memory};
@@ -25,15 +26,11 @@ use agile_learn::model::dataset::render_frame;
 use agile_learn::model::file::read_model_with_manifest;
 use agile_shared::face_memory::describe_at;
 use agile_sim::scene::{cell_camera, cell_renderer};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// The base model and its manifest: `$BASE` or the shipped one.
-fn base_path() -> PathBuf {
-    std::env::var_os("BASE").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx"),
-        PathBuf::from,
-    )
-}
+#[path = "common/base.rs"]
+mod base;
+use base::base_path;
 
 /// The shot counts to adapt on: `$NS` (comma-separated, e.g. `5,50`) or 1, 5 and 10.
 fn shot_counts() -> anyhow::Result<Vec<usize>> {
@@ -103,7 +100,7 @@ fn main() -> anyhow::Result<()> {
     };
     let work = std::env::temp_dir().join(format!("fewshot-bench-{}", std::process::id()));
     println!(
-        "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7}",
+        "{:<8} {:<5} {:>3} {:>9} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7} {:>7} {:>13} {:>13}",
         "part",
         "kind",
         "N",
@@ -115,7 +112,9 @@ fn main() -> anyhow::Result<()> {
         "adapt F/B",
         "tune s",
         "head s",
-        "face s"
+        "face s",
+        "F med b|a",
+        "B med b|a"
     );
     for p in &parts {
         let kind = if p.hard.is_empty() { "easy" } else { "hard" };
@@ -167,7 +166,7 @@ fn main() -> anyhow::Result<()> {
                 String::new()
             };
             println!(
-                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}%{alone} {:>8.1} {:>7.1} {:>7.1}",
+                "{:<8} {:<5} {:>3} {:>9.2} {:>9.2} {:>7.0}% {:>9.2} {:>9.2} {:>8.0}%{alone} {:>8.1} {:>7.1} {:>7.1} {:>6.2}|{:<6.2} {:>6.2}|{:<6.2}",
                 p.part.name(),
                 kind,
                 n,
@@ -179,7 +178,11 @@ fn main() -> anyhow::Result<()> {
                 after.class_accuracy * 100.0,
                 adapted.report.seconds + rehearsal_s,
                 adapted.report.phases.head,
-                adapted.report.phases.face
+                adapted.report.phases.face,
+                before.front_median_px,
+                after.front_median_px,
+                before.back_median_px,
+                after.back_median_px
             );
         }
     }

@@ -146,7 +146,15 @@ pub fn top<'a>(depth: &'a [u16], cam: &'a MountedCamera, px: [f64; 2]) -> Option
     })
 }
 
-/// Pixels connected to the one nearest `(au, av)` whose height is at least `min_h`.
+/// A connected patch above the height threshold smaller than this (px) is depth noise, not a
+/// part: the 5×5 mean leaves such specks barely over the noise floor (a ring's hole showed one
+/// of 2 px, 0.9 mm high), while a part covers over a hundred (the catalog's smallest top,
+/// 16 × 11 mm, about 130 px from the cell's camera; a 5 mm square still about 20).
+pub const MIN_PART_PX: usize = 16;
+
+/// Pixels connected to the one nearest `(au, av)` whose height is at least `min_h`, skipping
+/// specks of fewer than [`MIN_PART_PX`] pixels (the next nearest pixel above `min_h` is tried);
+/// `None` when no patch of that size lies within the seed radius.
 pub fn flood(
     heights: &mut Heights<'_>,
     au: i64,
@@ -154,7 +162,8 @@ pub fn flood(
     min_h: f64,
 ) -> Option<(Vec<usize>, Vec<bool>)> {
     let (w, h) = (heights.w, heights.h);
-    let mut seed: Option<(i64, usize)> = None;
+    // Candidate seeds nearest first; among equally near ones, in scan order (a stable sort).
+    let mut seeds: Vec<(i64, usize)> = Vec::new();
     for dy in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
         for dx in -SEED_RADIUS_PX..=SEED_RADIUS_PX {
             let (x, y) = (au + dx, av + dy);
@@ -162,14 +171,34 @@ pub fn flood(
                 continue;
             }
             let i = y as usize * w + x as usize;
-            let d2 = dx * dx + dy * dy;
-            if heights.above(i, min_h) && seed.is_none_or(|(b, _)| d2 < b) {
-                seed = Some((d2, i));
+            if heights.above(i, min_h) {
+                seeds.push((dx * dx + dy * dy, i));
             }
         }
     }
-    let (_, start) = seed?;
+    seeds.sort_by_key(|&(d2, _)| d2);
     let mut in_mask = vec![false; w * h];
+    let mut specks: Vec<usize> = Vec::new();
+    for (_, start) in seeds {
+        if in_mask[start] {
+            continue;
+        }
+        let mask = grow(heights, &mut in_mask, start, min_h);
+        if mask.len() >= MIN_PART_PX {
+            // Specks are not connected to the part: clearing them leaves its mask exact.
+            for i in specks {
+                in_mask[i] = false;
+            }
+            return Some((mask, in_mask));
+        }
+        specks.extend(mask);
+    }
+    None
+}
+
+/// The pixels connected to `start` at or above `min_h`, marked in `in_mask`.
+fn grow(heights: &mut Heights<'_>, in_mask: &mut [bool], start: usize, min_h: f64) -> Vec<usize> {
+    let (w, h) = (heights.w, heights.h);
     let mut stack = vec![start];
     let mut mask = Vec::new();
     in_mask[start] = true;
@@ -189,7 +218,7 @@ pub fn flood(
             }
         }
     }
-    Some((mask, in_mask))
+    mask
 }
 
 /// The median of `v` (the upper one of an even count); `None` when empty.
@@ -324,5 +353,55 @@ mod tests {
         // Nothing stands above the table far from the block, nor in a frame of the wrong size.
         assert!(top(&depth, &cam, [30.0, 30.0]).is_none());
         assert!(top(&depth[1..], &cam, [230.0, 140.0]).is_none());
+    }
+
+    #[test]
+    fn a_speck_of_depth_noise_in_a_rings_hole_is_passed_over_for_the_ring() {
+        let (cam, w, h) = overhead_camera();
+        // A 20 mm ring (the block with a hole) and, at the hole's centre, a 4×3 patch 2 mm
+        // up: after the 5×5 mean, six pixels just under 1 mm, over the noise floor.
+        let hole = |x: usize, y: usize| (218..243).contains(&x) && (115..165).contains(&y);
+        let speck = |x: usize, y: usize| (229..233).contains(&x) && (139..142).contains(&y);
+        let depth = block(
+            w,
+            h,
+            |x, y| match (hole(x, y), speck(x, y)) {
+                (true, true) => 698,
+                (true, false) => 700,
+                _ => 680,
+            },
+            |_, _| 700,
+        );
+        let mut heights = Heights::new(&depth, &cam, w, h);
+        let (speck_mask, _) = {
+            let mut in_mask = vec![false; w * h];
+            let start = 140 * w + 230;
+            assert!(
+                heights.above(start, MIN_HEIGHT_M),
+                "the speck stands over the floor"
+            );
+            (
+                grow(&mut heights, &mut in_mask, start, MIN_HEIGHT_M),
+                in_mask,
+            )
+        };
+        assert!(
+            (1..MIN_PART_PX).contains(&speck_mask.len()),
+            "speck of {} px",
+            speck_mask.len()
+        );
+        let t = top(&depth, &cam, [230.5, 140.5]).expect("the ring is there");
+        assert!((t.part_h - 0.020).abs() < 5e-4, "part height {}", t.part_h);
+        assert!(t.mask.len() > 60 * 80 - 25 * 50 - 200, "{}", t.mask.len());
+        assert!(t
+            .mask
+            .iter()
+            .all(|&i| !hole(i % w, i / w) || !speck(i % w, i / w)));
+        assert!(speck_mask.iter().all(|&i| !t.in_mask[i]));
+        // The speck alone, with no part near: nothing.
+        let alone: Vec<u16> = (0..w * h)
+            .map(|i| if speck(i % w, i / w) { 698 } else { 700 })
+            .collect();
+        assert!(top(&alone, &cam, [230.5, 140.5]).is_none());
     }
 }

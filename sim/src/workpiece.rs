@@ -481,6 +481,11 @@ impl Workpiece {
     /// vertices within 2 % of the maximum distance, `tie_break` picks one (the renderer chooses
     /// the one nearest the robot, so symmetric parts have a well-defined anchor).
     pub fn rim_candidates(&self) -> Vec<usize> {
+        self.far_vertices(0.98)
+    }
+
+    /// The outer vertices at least `fraction` of the farthest one's distance from the centroid.
+    pub fn far_vertices(&self, fraction: f64) -> Vec<usize> {
         let d: Vec<f64> = self
             .def
             .outline_mm
@@ -488,7 +493,7 @@ impl Workpiece {
             .map(|p| p[0].hypot(p[1]))
             .collect();
         let max = d.iter().cloned().fold(0.0, f64::max);
-        (0..d.len()).filter(|&i| d[i] >= 0.98 * max).collect()
+        (0..d.len()).filter(|&i| d[i] >= fraction * max).collect()
     }
 
     /// Unit tangent of the outline at vertex `i` (direction from the previous to the next vertex).

@@ -65,7 +65,8 @@ pub fn evaluate_shots(
 }
 
 /// Writes the held-out metrics of the adapted model (`heldout_*`) and of its base
-/// (`base_heldout_*`) into the adapted model's manifest.
+/// (`base_heldout_*`) into the adapted model's manifest, each face's median among them where
+/// the frames show that face.
 pub fn record_held_out(manifest: &mut ModelManifest, base: &Metrics, adapted: &Metrics) {
     for (prefix, m) in [("heldout", adapted), ("base_heldout", base)] {
         let mut put = |k: &str, v: f64| manifest.metrics.insert(format!("{prefix}_{k}"), v);
@@ -74,5 +75,14 @@ pub fn record_held_out(manifest: &mut ModelManifest, base: &Metrics, adapted: &M
         put("median_px", m.median_px);
         put("p95_px", m.p95_px);
         put("misses", m.misses as f64);
+        // A face the held-out frames do not show has no median; JSON has no NaN.
+        for (k, v) in [
+            ("front_median_px", m.front_median_px),
+            ("back_median_px", m.back_median_px),
+        ] {
+            if v.is_finite() {
+                put(k, v);
+            }
+        }
     }
 }

@@ -66,6 +66,11 @@ pub struct Metrics {
     pub median_px: f64,
     /// 95th percentile anchor error.
     pub p95_px: f64,
+    /// Median anchor error over the Front frames read Front (NaN without any): the centroid.
+    pub front_median_px: f64,
+    /// Median anchor error over the Back frames read Back (NaN without any): the rim point, where
+    /// a network that finds the rim may still pick another point of it than the label's.
+    pub back_median_px: f64,
     /// Frames whose confidence was below the threshold.
     pub misses: usize,
 }
@@ -144,7 +149,8 @@ fn decode_batch_with_faces(
 
 /// Accuracy of predictions against samples.
 pub fn metrics(samples: &[&Sample], preds: &[DecodedAnchor], min_confidence: f64) -> Metrics {
-    let mut errs = Vec::new();
+    // Errors per true face, over the frames read right.
+    let mut errs: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let (mut right, mut misses) = (0usize, 0usize);
     for (s, p) in samples.iter().zip(preds) {
         if p.confidence < min_confidence {
@@ -153,22 +159,27 @@ pub fn metrics(samples: &[&Sample], preds: &[DecodedAnchor], min_confidence: f64
         }
         if p.class == s.class {
             right += 1;
-            errs.push((p.anchor_px[0] - s.anchor_px[0]).hypot(p.anchor_px[1] - s.anchor_px[1]));
+            let e = (p.anchor_px[0] - s.anchor_px[0]).hypot(p.anchor_px[1] - s.anchor_px[1]);
+            errs[usize::from(s.class == Face::Back)].push(e);
         }
     }
-    errs.sort_by(f64::total_cmp);
-    let q = |f: f64| {
+    let q = |errs: &mut Vec<f64>, f: f64| {
+        errs.sort_by(f64::total_cmp);
         if errs.is_empty() {
             f64::NAN
         } else {
             errs[((errs.len() - 1) as f64 * f).round() as usize]
         }
     };
+    let mut all: Vec<f64> = errs.concat();
+    let [mut front, mut back] = errs;
     Metrics {
         frames: samples.len(),
         class_accuracy: right as f64 / (samples.len() - misses).max(1) as f64,
-        median_px: q(0.5),
-        p95_px: q(0.95),
+        median_px: q(&mut all, 0.5),
+        p95_px: q(&mut all, 0.95),
+        front_median_px: q(&mut front, 0.5),
+        back_median_px: q(&mut back, 0.5),
         misses,
     }
 }
@@ -284,4 +295,66 @@ pub fn train(
         reports.push(report);
     }
     Ok((varmap, net, reports))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(class: Face, anchor_px: [f64; 2]) -> Sample {
+        Sample {
+            input: Vec::new(),
+            class,
+            anchor_px,
+            cell: (0, 0),
+            offset: (0.0, 0.0),
+            part: 0,
+        }
+    }
+
+    fn read(class: Face, anchor_px: [f64; 2]) -> DecodedAnchor {
+        DecodedAnchor {
+            class,
+            anchor_px,
+            confidence: 0.9,
+        }
+    }
+
+    #[test]
+    fn metrics_give_each_face_its_own_median_over_frames_read_right() {
+        let s = [
+            sample(Face::Front, [100.0, 100.0]),
+            sample(Face::Front, [100.0, 100.0]),
+            sample(Face::Front, [100.0, 100.0]),
+            sample(Face::Back, [200.0, 200.0]),
+            sample(Face::Back, [200.0, 200.0]),
+            sample(Face::Back, [200.0, 200.0]),
+        ];
+        let p = [
+            read(Face::Front, [101.0, 100.0]),
+            read(Face::Front, [102.0, 100.0]),
+            // Read Back: counts against accuracy, not in either median.
+            read(Face::Back, [100.0, 100.0]),
+            read(Face::Back, [200.0, 230.0]),
+            read(Face::Back, [200.0, 240.0]),
+            read(Face::Back, [200.0, 250.0]),
+        ];
+        let refs: Vec<&Sample> = s.iter().collect();
+        let m = metrics(&refs, &p, 0.0);
+        assert_eq!(m.frames, 6);
+        assert!((m.class_accuracy - 5.0 / 6.0).abs() < 1e-12);
+        assert_eq!(m.front_median_px, 2.0);
+        assert_eq!(m.back_median_px, 40.0);
+        // All five right: 1, 2, 30, 40, 50.
+        assert_eq!(m.median_px, 30.0);
+    }
+
+    #[test]
+    fn metrics_without_frames_of_a_face_give_no_median_for_it() {
+        let s = [sample(Face::Front, [10.0, 10.0])];
+        let p = [read(Face::Front, [13.0, 14.0])];
+        let m = metrics(&[&s[0]], &p, 0.0);
+        assert_eq!(m.front_median_px, 5.0);
+        assert!(m.back_median_px.is_nan());
+    }
 }
