@@ -40,33 +40,32 @@ fn median(v: &mut [f64]) -> f64 {
     v[((v.len() - 1) as f64 * 0.5).round() as usize]
 }
 
-/// The pixels of the part's far rim points in `frame` (outline vertices at ≥ 90 % of the
-/// farthest one's distance from the centroid).
-fn far_rim_px(part: &Workpiece, frame: &Frame) -> Vec<[f64; 2]> {
+/// The pixels of the part's outline vertices `vertices` in `frame`.
+fn outline_px(part: &Workpiece, frame: &Frame, vertices: &[usize]) -> Vec<[f64; 2]> {
     let cam = cell_camera();
-    part.far_vertices(0.9)
-        .into_iter()
-        .filter_map(|i| {
-            let p = part.def.outline_mm[i];
-            let w = frame.truth.pose.top_point_world(p, part.thickness_m());
+    vertices
+        .iter()
+        .filter_map(|&i| {
+            let w = frame
+                .truth
+                .pose
+                .top_point_world(part.def.outline_mm[i], part.thickness_m());
             cam.project_world(&w).map(|q| [q.x, q.y])
         })
         .collect()
 }
 
+/// The pixels of the part's far rim points in `frame` (outline vertices at ≥ 90 % of the
+/// farthest one's distance from the centroid).
+fn far_rim_px(part: &Workpiece, frame: &Frame) -> Vec<[f64; 2]> {
+    outline_px(part, frame, &part.far_vertices(0.9))
+}
+
 /// The distance (px) from `q` to the part's projected outline in `frame`, and `q`'s distance from
 /// the centroid as a fraction of the rim anchor's.
 fn to_outline(part: &Workpiece, frame: &Frame, q: [f64; 2]) -> (f64, f64) {
-    let cam = cell_camera();
-    let o: Vec<[f64; 2]> = part
-        .def
-        .outline_mm
-        .iter()
-        .filter_map(|p| {
-            let w = frame.truth.pose.top_point_world(*p, part.thickness_m());
-            cam.project_world(&w).map(|q| [q.x, q.y])
-        })
-        .collect();
+    let all: Vec<usize> = (0..part.def.outline_mm.len()).collect();
+    let o = outline_px(part, frame, &all);
     let seg = |a: [f64; 2], b: [f64; 2]| {
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let l2 = (dx * dx + dy * dy).max(1e-12);
