@@ -3,8 +3,9 @@
 //! primitives run), the session recorded to MCAP with its Rerun dashboard as `.rrd`, and a
 //! summary table. Infrastructure failures exit non-zero; a failed episode is a result.
 
+use agile_edge::harness::sim_edge;
 use agile_edge::net;
-use agile_edge::sim_edge;
+use agile_edge::servo::timing::epoch_ns;
 use agile_shared::config::{EdgeConfig, RerunMode, StationConfig, ZenohConfig};
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{self, CmdReply, Command, EventKind, EventMsg, MetricsMsg, StateMsg};
@@ -147,7 +148,11 @@ pub fn run(a: &Args) -> Result<()> {
         let (episodes, metrics) = run?;
         anyhow::Ok((episodes, metrics, recorded))
     })?;
-    let total = edge.agent.shutdown();
+    let stopped = edge.agent.shutdown();
+    for e in &stopped.stop_errors {
+        tracing::warn!("{}", agile_shared::error_chain::one_line(e));
+    }
+    let total = stopped.control;
 
     println!(
         "\n{:<3} {:<8} {:<9} {:<6} {:<24} {:<16} {:>7}",
@@ -245,12 +250,6 @@ fn plan(n: usize, seed: u64) -> Result<Vec<(String, &'static str, Face)>> {
 
 async fn query(op: &zenoh::Session, robot: &RobotId, c: Command) -> Result<CmdReply> {
     Ok(net::client::command(op, robot, c, Duration::from_secs(5)).await?)
-}
-
-fn epoch_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// Sends the arm home and waits until it is idle again (at most 60 s).
@@ -407,6 +406,22 @@ async fn operate(
             if let Ok(m) = wire::decode::<MetricsMsg>(&m.payload().to_bytes()) {
                 last_metrics = Some(m);
             }
+        }
+        // One line per episode, above the bar (or alone where there is no terminal).
+        let line = format!(
+            "episode {}/{}: {} {:?} up, {} → {} in {:.1} s",
+            out.len() + 1,
+            plan.len(),
+            ep.part,
+            ep.face,
+            ep.primitives.join(" + "),
+            ep.outcome,
+            ep.time_s
+        );
+        if progress.is_hidden() {
+            eprintln!("{line}");
+        } else {
+            progress.println(line);
         }
         out.push(ep);
         progress.inc(1);

@@ -5,7 +5,7 @@
 
 use agile_edge::perception::{AnchorModel, ModelError, SessionSettings};
 use agile_learn::model::{export, net::NetConfig, onnx_proto};
-use agile_shared::anchor::{INPUT_H, INPUT_W, IN_CH};
+use agile_vision::anchor::{INPUT_H, INPUT_W, IN_CH};
 
 fn model_bytes(edit: impl FnOnce(&mut onnx_proto::ModelProto)) -> Vec<u8> {
     let mut m = export::export_initialized(&NetConfig::default(), 5).unwrap();
@@ -50,7 +50,7 @@ fn a_model_with_a_face_head_gives_its_logits() {
 
 #[test]
 fn mirrored_views_average_the_face_logits_and_keep_the_frames_own_maps() {
-    use agile_shared::anchor::mirror_input;
+    use agile_vision::anchor::mirror_input;
     let mut m =
         AnchorModel::from_bytes(&face_model_bytes(|_| {}), SessionSettings::default()).unwrap();
     assert!(

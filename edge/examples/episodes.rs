@@ -1,72 +1,96 @@
 //! Closed-loop episodes in virtual time on DID-127-sim parts: the real ONNX model on rendered
 //! frames, the agent's two streams, the simulated arm, gripper and contact model, and the
-//! judge's verdict per episode.
-//!
-//! `cargo run -p agile-edge --example episodes -- [EPISODES] [SEED] [sync|async] [SPLIT] [FACE]`
-//! (defaults: 20 episodes, seed 1, async, held_out, any face; FACE = front|back forces the face
-//! up at the start). Prints one line per episode and a summary; with `EPISODE_EVENTS=1` also
-//! every event of failed episodes; `VIRTUAL_LATENCY_MS=100` delivers every inference that late
-//! (an emulated slower accelerator, `perception.virtual_latency_ms`); `RIM_ANCHOR=model` takes
-//! Back anchors from the model's pixel (`perception.rim_anchor`), `FRONT_ANCHOR=model` Front
-//! anchors (`perception.front_anchor`); `MODEL=path.onnx` runs another
-//! model than the shipped one; `RECHECK=off` believes a look contradicting a pick-and-place at
-//! once (`task.recheck`); `FACE_VIEWS=1` decides Front/Back on the frame alone (default 4 mirrored views)
-//! (`perception.face_views`).
+//! judge's verdict per episode. Prints one line per episode and a summary (docs/closed-loop.md).
 
 use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::agent::virtual_time::{run_episode, Episode};
 use agile_edge::agent::TaskEvent;
+use agile_edge::harness::virtual_time::{run_episode, Episode};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
-use agile_shared::config::EdgeConfig;
+use agile_shared::config::{EdgeConfig, Override};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::judge::Outcome;
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use clap::Parser;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 
+/// Closed-loop episodes in virtual time, judged.
+#[derive(Parser)]
+#[command(after_help = "Examples:
+  cargo run -p agile-edge --example episodes -- --episodes 20 --seed 1 --split held-out
+  cargo run -p agile-edge --example episodes -- --mode sync --set perception.virtual_latency_ms=100
+  cargo run -p agile-edge --example episodes -- --set task.recheck=false --events")]
+struct Args {
+    /// How many episodes.
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Seed of the parts, poses, looks and sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// `async`: the two decoupled streams; `sync`: perception inside the control cycle (the
+    /// ablation; sets control.synchronous).
+    #[arg(long, value_enum, default_value_t = Mode::Async)]
+    mode: Mode,
+    /// Which DID-127-sim parts.
+    #[arg(long, value_enum, default_value_t = SplitArg::HeldOut)]
+    split: SplitArg,
+    /// Force this face up at the start (default: either, from the seed).
+    #[arg(long, value_enum)]
+    face: Option<FaceArg>,
+    /// An edge config to start from (default: the built-in defaults, which the measurements in
+    /// docs/closed-loop.md use).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override a config value, validated as in the file: `perception.face_views=1`,
+    /// `perception.rim_anchor=model`, `perception.front_anchor=model`, `task.recheck=false`,
+    /// `perception.virtual_latency_ms=100`, `perception.model=path.onnx`. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<Override>,
+    /// Print every event of a failed episode, its releases and where the TCP ended.
+    #[arg(long)]
+    events: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum Mode {
+    Async,
+    Sync,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SplitArg {
+    HeldOut,
+    Train,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum FaceArg {
+    Front,
+    Back,
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let n: usize = args.first().map_or(Ok(20), |s| s.parse())?;
-    let seed: u64 = args.get(1).map_or(Ok(1), |s| s.parse())?;
-    let sync = args.get(2).is_some_and(|s| s == "sync");
-    let split = match args.get(3).map(String::as_str) {
-        Some("train") => Split::Train,
-        _ => Split::HeldOut,
+    let a = Args::parse();
+    let (n, seed, sync) = (a.episodes, a.seed, a.mode == Mode::Sync);
+    let split = match a.split {
+        SplitArg::HeldOut => Split::HeldOut,
+        SplitArg::Train => Split::Train,
     };
-    let face = match args.get(4).map(String::as_str) {
-        Some("front") => Some(agile_shared::Face::Front),
-        Some("back") => Some(agile_shared::Face::Back),
-        _ => None,
+    let face = a.face.map(|f| match f {
+        FaceArg::Front => agile_shared::Face::Front,
+        FaceArg::Back => agile_shared::Face::Back,
+    });
+    let show_events = a.events;
+    let mut overrides = a.overrides.clone();
+    overrides.push(format!("control.synchronous={sync}").parse()?);
+    let cfg = match &a.config {
+        Some(path) => EdgeConfig::load_with(path, &overrides)?,
+        None => EdgeConfig::defaults_with(std::path::Path::new("(defaults)"), &overrides)?,
     };
-    let show_events = std::env::var_os("EPISODE_EVENTS").is_some();
-    let mut cfg = EdgeConfig::default();
-    cfg.control.synchronous = sync;
-    if let Some(ms) = std::env::var_os("VIRTUAL_LATENCY_MS") {
-        let ms: f64 = ms.to_string_lossy().parse()?;
-        cfg.perception.virtual_latency_ms = Some(ms);
-    }
-    if let Some(v) = std::env::var_os("FACE_VIEWS") {
-        cfg.perception.face_views = v.to_string_lossy().parse()?;
-    }
-    if let Some(rim) = std::env::var_os("RIM_ANCHOR") {
-        cfg.perception.rim_anchor =
-            serde_json::from_value(serde_json::Value::String(rim.to_string_lossy().into()))
-                .map_err(|e| anyhow::anyhow!("RIM_ANCHOR must be model, outline or snap: {e}"))?;
-    }
-    if let Some(front) = std::env::var_os("FRONT_ANCHOR") {
-        cfg.perception.front_anchor =
-            serde_json::from_value(serde_json::Value::String(front.to_string_lossy().into()))
-                .map_err(|e| anyhow::anyhow!("FRONT_ANCHOR must be model or centroid: {e}"))?;
-    }
-    if std::env::var_os("RECHECK").is_some_and(|v| v == "off") {
-        cfg.task.recheck = false;
-    }
-    if let Some(model) = std::env::var_os("MODEL") {
-        cfg.perception.model = model.into();
-    }
     let model = AnchorModel::load(&cfg.perception.model, SessionSettings::default())?;
     let mut stage = PerceptionStage::new(Perception::configured(
         model,

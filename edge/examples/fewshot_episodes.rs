@@ -21,8 +21,8 @@
 //! of those succeeded.
 
 use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::agent::virtual_time::{run_episode, Episode};
 use agile_edge::agent::TaskEvent;
+use agile_edge::harness::virtual_time::{run_episode, Episode};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::shots;

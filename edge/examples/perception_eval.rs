@@ -64,7 +64,7 @@ fn timing(v: &mut [f64]) -> String {
 fn log_far_anchor(
     part: &agile_sim::workpiece::Workpiece,
     pose: &agile_sim::pose::PartPose,
-    cam: &agile_shared::camera::MountedCamera,
+    cam: &agile_vision::camera::MountedCamera,
     truth: &agile_sim::render::GroundTruth,
     px: [f64; 2],
     err: f64,

@@ -1,11 +1,7 @@
-//! `agile-edge`: the edge agent — `run` (the two streams against the simulated cell, served
-//! over Zenoh), one-frame perception, and configuration checking.
+//! `agile-edge`: the edge agent — `run` (the two streams on the configured cell, served over
+//! Zenoh), one-frame perception, and configuration checking.
 
-#[cfg(feature = "adapt")]
-mod adapt_cmd;
-mod camera_arg;
-mod perceive_cmd;
-mod run_cmd;
+mod cmd;
 
 use agile_shared::config::EdgeConfig;
 use anyhow::{Context, Result};
@@ -31,27 +27,27 @@ enum Command {
     #[command(after_help = "Example:\n  agile-edge check-config --config configs/edge.toml")]
     CheckConfig {
         /// The edge TOML file.
-        #[arg(long)]
+        #[arg(long, default_value = "configs/edge.toml")]
         config: PathBuf,
     },
     /// Run one RGB-D frame through the anchor model and print the anchor as JSON.
     #[command(
         after_help = "Example:\n  agile-edge perceive --model models/anchor-base.onnx --color out/sim-show/color_back.png --depth out/sim-show/depth_back.png"
     )]
-    Perceive(perceive_cmd::Args),
-    /// Run the agent against the simulated cell in real time, publishing over Zenoh and
-    /// answering start/stop/e-stop on its `cmd` queryable.
+    Perceive(cmd::perceive::Args),
+    /// Run the agent on the configured cell (`backend.kind`) in real time, publishing over
+    /// Zenoh and answering start/stop/e-stop on its `cmd` queryable.
     #[command(
         after_help = "Examples:\n  agile-edge run --config configs/edge.toml\n  agile-edge run --config configs/edge.toml --duration-s 600 --auto-task --report out/soak.json"
     )]
-    Run(run_cmd::Args),
+    Run(cmd::run::Args),
     /// Fine-tune a model's head on a few labeled shots of a new part, here on the edge
     /// (feature `adapt`), writing `X.onnx` + `X.json` for `[perception] model`.
     #[cfg(feature = "adapt")]
     #[command(
         after_help = "Example:\n  agile-edge adapt --base models/anchor-base.onnx --shots shots/part-x/labels.json --out models/part-x.onnx"
     )]
-    Adapt(adapt_cmd::Args),
+    Adapt(cmd::adapt::Args),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -65,21 +61,15 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::Perceive(args) => perceive_cmd::run(&args),
-        Command::Run(args) => run_cmd::run(&args),
+        Command::Perceive(args) => cmd::perceive::run(&args),
+        Command::Run(args) => cmd::run::run(&args),
         #[cfg(feature = "adapt")]
-        Command::Adapt(args) => adapt_cmd::run(&args),
+        Command::Adapt(args) => cmd::adapt::run(&args),
     }
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn,zenoh=warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    agile_shared::cli::init_tracing();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

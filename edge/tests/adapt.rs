@@ -8,6 +8,7 @@ use agile_learn::fewshot::shots;
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
+use agile_vision::CheckAnchorContract;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

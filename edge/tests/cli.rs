@@ -169,3 +169,23 @@ fn perceive_names_bad_inputs() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.png"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn check_config_defaults_to_the_shipped_config_and_names_it_when_missing() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let cases = [
+        (root, true, "# configs/edge.toml is valid"),
+        ("/", false, "cannot read config configs/edge.toml"),
+    ];
+    for (dir, ok, says) in cases {
+        let out = edge()
+            .current_dir(dir)
+            .arg("check-config")
+            .output()
+            .unwrap();
+        let mut said = String::from_utf8_lossy(&out.stdout).into_owned();
+        said += &String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.success(), ok, "in {dir}: {said}");
+        assert!(said.contains(says), "in {dir}: {said}");
+    }
+}

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::agent::virtual_time::{run_episode, Episode, EpisodeReport};
 use agile_edge::agent::TaskEvent;
+use agile_edge::harness::virtual_time::{run_episode, Episode, EpisodeReport};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_shared::config::EdgeConfig;
 use agile_shared::Face;

@@ -6,12 +6,12 @@
 
 use agile_edge::perception::{AnchorModel, ModelError, Perception, SessionSettings};
 use agile_shared::config::PerceptionConfig;
-use agile_shared::face_memory::{describe_at, FaceMemory, Remembered, METADATA_KEY};
-use agile_shared::onnx_proto::{decode, encode, StringStringEntryProto};
 use agile_shared::Face;
 use agile_sim::render::{Frame, Look};
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
 use agile_sim::workpiece::Workpiece;
+use agile_vision::face_memory::{describe_at, FaceMemory, Remembered, METADATA_KEY};
+use agile_vision::onnx_proto::{decode, encode, StringStringEntryProto};
 use rand::SeedableRng;
 use std::path::Path;
 

@@ -10,11 +10,11 @@ use agile_edge::agent::{Task, TaskEvent};
 use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
 use agile_edge::primitives::{check_reach, PivotFlip};
 use agile_edge::servo::SafetyGate;
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::{EdgeConfig, SafetyConfig};
 use agile_shared::kinematics::UR5E;
 use agile_shared::tool::TCP_OFFSET_M;
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
 use nalgebra::{Point3, Vector3};
 
 #[allow(dead_code)] // the reach tests look only at back-up parts

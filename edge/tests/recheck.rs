@@ -13,8 +13,8 @@ mod common {
 use agile_edge::agent::plan::VIEW_MARGIN_PX;
 use agile_edge::agent::recheck::{Places, MIN_APART_M, SHIFT_M};
 use agile_edge::agent::TaskEvent;
-use agile_shared::camera::{MountedCamera, PinholeCamera};
 use agile_shared::config::EdgeConfig;
+use agile_vision::camera::{MountedCamera, PinholeCamera};
 use common::cell::Cell;
 use common::look::{back_up_at_xy, front_up_at};
 use nalgebra::{Point3, Vector3};

@@ -22,6 +22,23 @@ fn percentiles_come_from_the_histogram() {
     assert_eq!(s.summary(false).cycles, 101, "totals keep counting");
 }
 
+#[test]
+fn no_percentile_is_above_the_maximum_seen() {
+    // 14.3 µs lies in the 14..15 µs bucket, whose upper edge is 15: p99 must say 14.3, as max.
+    let mut s = PeriodStats::new(50.0);
+    for _ in 0..50 {
+        s.record(2_000, false);
+    }
+    s.record(14_300, false);
+    let w = s.summary(false);
+    assert_eq!(w.period_error_max_us, 14.3);
+    assert_eq!(w.period_error_p99_us, 14.3);
+    assert_eq!(w.period_error_p50_us, 2.0);
+    let t = s.total();
+    assert!(t.period_error_p99_us <= t.period_error_max_us, "{t:?}");
+    assert_eq!(t.period_error_p99_us, 14.3);
+}
+
 struct Count(u64, u64);
 impl Cycle for Count {
     fn cycle(&mut self, _deadline_ns: u64) -> bool {

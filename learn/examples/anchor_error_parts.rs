@@ -19,11 +19,11 @@ use agile_learn::model::file::read_model_with_manifest;
 use agile_learn::model::import::import;
 use agile_learn::model::net::AnchorNet;
 use agile_learn::model::train::input_tensor;
-use agile_shared::anchor::{CELL_PX, GRID_H, GRID_W, OUT_CH};
 use agile_shared::Face;
 use agile_sim::render::Frame;
 use agile_sim::scene::{cell_camera, cell_renderer};
 use agile_sim::workpiece::Workpiece;
+use agile_vision::anchor::{CELL_PX, GRID_H, GRID_W, OUT_CH};
 use candle_core::{DType, Device};
 use candle_nn::VarBuilder;
 

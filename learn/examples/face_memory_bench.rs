@@ -1,10 +1,10 @@
-//! The shots' face memory alone (`agile_shared::face_memory`), no model: for each part of a
+//! The shots' face memory alone (`agile_vision::face_memory`), no model: for each part of a
 //! set, N labeled shots (rendered, the renderer's truth) make a memory, and it reads 50 unseen
 //! frames of the part (each part segmented from depth at its true anchor, as adaptation
 //! segments shots). Reports, per N, on how many parts the shots showed both faces and the
 //! memory's Front/Back accuracy over the frames of those parts; then the median, over the
 //! parts' faces, of each descriptor number's spread over one face's frames (what the look and
-//! pose alone move it by: `SPREAD_FLOOR` in `agile_shared::face_memory` is this on the first
+//! pose alone move it by: `SPREAD_FLOOR` in `agile_vision::face_memory` is this on the first
 //! 40 training parts, `PARTS=40 … -- train`).
 //!
 //! `cargo run -p agile-learn --example face_memory_bench -- [SET] [SEED]`
@@ -12,12 +12,12 @@
 //! be chosen on), `held-out` (its held-out parts), `family:ring` (the rings); seed 1.
 //! `PARTS=12` takes the first twelve of the set.
 
-use agile_shared::face_memory::{describe_at, FaceMemory, Remembered};
 use agile_shared::Face;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
 use agile_sim::workpiece::{Family, Workpiece};
+use agile_vision::face_memory::{describe_at, FaceMemory, Remembered};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

@@ -24,8 +24,8 @@ use agile_learn::fewshot::shots;
 use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
 use agile_learn::model::dataset::render_frame;
 use agile_learn::model::file::read_model_with_manifest;
-use agile_shared::face_memory::describe_at;
 use agile_sim::scene::{cell_camera, cell_renderer};
+use agile_vision::face_memory::describe_at;
 use std::path::PathBuf;
 
 #[path = "common/base.rs"]

@@ -5,6 +5,7 @@
 //! (`agile-station`) wraps it with its registry and deployment; the edge links it only behind its
 //! `adapt` feature, so the default edge binary carries no trainer.
 
+pub mod base;
 pub mod fewshot;
 pub mod memory;
 pub mod model;

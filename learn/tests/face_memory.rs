@@ -7,9 +7,9 @@ use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::shots;
 use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
 use agile_learn::model::file::read_model_with_manifest;
-use agile_shared::face_memory::{FaceMemory, METADATA_KEY};
-use agile_shared::onnx_proto::decode;
 use agile_shared::Face;
+use agile_vision::face_memory::{FaceMemory, METADATA_KEY};
+use agile_vision::onnx_proto::decode;
 
 /// The face memory an ONNX model carries, if any.
 fn carried(onnx: &[u8]) -> Option<FaceMemory> {

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_learn::model::{export, net, onnx_proto};
-use agile_shared::anchor::{
+use agile_vision::anchor::{
     FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME, OUT_CH,
 };
 use candle_core::{DType, Device, Tensor};

@@ -216,3 +216,64 @@ fn the_recheck_is_on_unless_turned_off_and_takes_only_a_bool() {
     let msg = edge_err("[task]\nrecheck = \"maybe\"\n");
     assert!(msg.contains("recheck") && msg.contains("boolean"), "{msg}");
 }
+
+fn set(s: &str) -> agile_shared::config::Override {
+    s.parse().unwrap()
+}
+
+#[test]
+fn overrides_set_values_that_are_validated_like_the_file() {
+    let shipped = repo("configs/edge.toml");
+    let e = EdgeConfig::load_with(
+        &shipped,
+        &[
+            set("perception.face_views=1"),
+            set("perception.rim_anchor=model"),
+            set("task.recheck=false"),
+            set("perception.virtual_latency_ms = 100"),
+            set("task.goal_xy_m=[0.40, 0.05]"),
+        ],
+    )
+    .unwrap();
+    assert_eq!(e.perception.face_views, 1);
+    assert_eq!(e.perception.rim_anchor, RimAnchor::Model);
+    assert!(!e.task.recheck);
+    assert_eq!(e.perception.virtual_latency_ms, Some(100.0));
+    assert_eq!(e.task.goal_xy_m, [0.40, 0.05]);
+    // Everything else as in the file.
+    assert_eq!(e.control.rate_hz, 50.0);
+
+    let err = EdgeConfig::load_with(&shipped, &[set("control.rate_hz=5000")])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("control.rate_hz") && err.contains("5000"),
+        "{err}"
+    );
+    let err = EdgeConfig::load_with(&shipped, &[set("perception.face_veiws=1")])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("face_veiws"), "{err}");
+    let err = EdgeConfig::load_with(&shipped, &[set("task.recheck=maybe")])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("recheck"), "{err}");
+    let err = EdgeConfig::load_with(&shipped, &[set("robot_id.x=1")])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("`robot_id` is a value, not a section"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_override_is_key_equals_value() {
+    let e = "perception.face_views".parse::<agile_shared::config::Override>();
+    assert!(e.unwrap_err().to_string().contains("expected KEY=VALUE"));
+    let e = "perception..face_views=1".parse::<agile_shared::config::Override>();
+    assert!(e.unwrap_err().to_string().contains("empty part"));
+    let o = set("perception.model=models/x.onnx");
+    assert_eq!(o.value, toml::Value::String("models/x.onnx".into()));
+    assert_eq!(set("a.b=2").value, toml::Value::Integer(2));
+}

@@ -3,8 +3,8 @@
 use crate::pose::PartPose;
 use crate::render::Renderer;
 use crate::workpiece::Workpiece;
-use agile_shared::camera::{MountedCamera, PinholeCamera};
 use agile_shared::Face;
+use agile_vision::camera::{MountedCamera, PinholeCamera};
 use nalgebra::Vector3;
 use rand::Rng;
 

@@ -1,17 +1,7 @@
 //! `agile-station`: the workstation — `serve` (fleet sessions recorded to MCAP), fleet status,
 //! the signed model registry and deployment, base-model training, configuration checking.
 
-mod adapt_cmd;
-mod capture_cmd;
-mod deploy_cmd;
-mod label_cmd;
-mod registry_cmd;
-mod replay_cmd;
-mod serve_cmd;
-mod sessions_cmd;
-mod status_cmd;
-mod stop;
-mod train_cmd;
+mod cmd;
 
 use agile_shared::config::StationConfig;
 use anyhow::{Context, Result};
@@ -37,63 +27,63 @@ enum Command {
     #[command(after_help = "Example:\n  agile-station check-config --config configs/station.toml")]
     CheckConfig {
         /// The station TOML file.
-        #[arg(long)]
+        #[arg(long, default_value = "configs/station.toml")]
         config: PathBuf,
     },
     /// Train the base anchor model on DID-127-sim training parts, export ONNX and its manifest.
     #[command(
         after_help = "Examples:\n  agile-station train-base --out models/anchor-base.onnx --frames 6000 --epochs 12\n  agile-station train-base --init models/anchor-base.onnx --face-only --version anchor-base-5 \\\n      --out /tmp/anchor-base-5.onnx --frames 8000 --epochs 6 --batch 32\n  agile-station train-base --exclude-family ring --version no-ring-1 --out /tmp/no-ring.onnx \\\n      --frames 4000 --epochs 10   # a base for which rings are new parts"
     )]
-    TrainBase(train_cmd::Args),
+    TrainBase(cmd::train::Args),
     /// Join Zenoh and record every robot's session to MCAP (one file per robot session).
     #[command(
         after_help = "Examples:\n  agile-station serve --config configs/station.toml\n  agile-station serve --config configs/station.toml --duration-s 60"
     )]
-    Serve(serve_cmd::Args),
+    Serve(cmd::serve::Args),
     /// List recorded sessions: robot, duration, message count, gaps, closed or cut short.
     #[command(
         after_help = "Examples:\n  agile-station sessions --config configs/station.toml\n  agile-station sessions --dir recordings"
     )]
-    Sessions(sessions_cmd::Args),
+    Sessions(cmd::sessions::Args),
     /// List the robots alive now (liveliness tokens) with model version and loop metrics.
     #[command(after_help = "Example:\n  agile-station status --config configs/station.toml")]
-    Status(status_cmd::Args),
+    Status(cmd::status::Args),
     /// Draw a recorded session (MCAP) into the Rerun dashboard, saved as .rrd.
     #[command(
         after_help = "Example:\n  agile-station replay recordings/cell-1-1797000000000.mcap --rrd cell-1.rrd"
     )]
-    Replay(replay_cmd::Args),
+    Replay(cmd::replay::Args),
     /// Print the station's ed25519 public key (creating the key, 0600, on first use).
     #[command(after_help = "Example:\n  agile-station key --config configs/station.toml")]
-    Key(registry_cmd::KeyArgs),
+    Key(cmd::registry::KeyArgs),
     /// The model registry: list entries, sign and add a model file.
     #[command(
         subcommand,
         after_help = "Examples:\n  agile-station registry add models/anchor-base.onnx\n  agile-station registry list"
     )]
-    Registry(registry_cmd::RegistryCommand),
+    Registry(cmd::registry::RegistryCommand),
     /// Push a signed model to a robot; it checks and hot-swaps it, or refuses and keeps its own.
     #[command(
         after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
     )]
-    Deploy(deploy_cmd::DeployArgs),
+    Deploy(cmd::deploy::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
     #[command(
         after_help = "Example:\n  agile-station capture --robot cell-1 --count 5 --out shots/part-a"
     )]
-    Capture(capture_cmd::Args),
+    Capture(cmd::capture::Args),
     /// Serve a page on localhost to label captured shots: click the anchor, `t` toggles
     /// front/back; writes COCO `labels.json` into the folder on every change.
     #[command(after_help = "Example:\n  agile-station label shots/part-a --port 8765")]
-    Label(label_cmd::Args),
+    Label(cmd::label::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
         after_help = "Example:\n  agile-station adapt --base anchor-base-5 --shots shots/labels.json --out bracket-1"
     )]
-    Adapt(adapt_cmd::Args),
+    Adapt(cmd::adapt::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.
     #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
-    Rollback(deploy_cmd::RollbackArgs),
+    Rollback(cmd::deploy::RollbackArgs),
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -107,29 +97,23 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Command::TrainBase(args) => train_cmd::run(&args),
-        Command::Serve(args) => serve_cmd::run(&args),
-        Command::Sessions(args) => sessions_cmd::run(&args),
-        Command::Status(args) => status_cmd::run(&args),
-        Command::Key(args) => registry_cmd::key(&args),
-        Command::Registry(c) => registry_cmd::run(&c),
-        Command::Deploy(args) => deploy_cmd::run_deploy(&args),
-        Command::Rollback(args) => deploy_cmd::run_rollback(&args),
-        Command::Replay(args) => replay_cmd::run(&args),
-        Command::Adapt(args) => adapt_cmd::run(&args),
-        Command::Capture(args) => capture_cmd::run(&args),
-        Command::Label(args) => label_cmd::run(&args),
+        Command::TrainBase(args) => cmd::train::run(&args),
+        Command::Serve(args) => cmd::serve::run(&args),
+        Command::Sessions(args) => cmd::sessions::run(&args),
+        Command::Status(args) => cmd::status::run(&args),
+        Command::Key(args) => cmd::registry::key(&args),
+        Command::Registry(c) => cmd::registry::run(&c),
+        Command::Deploy(args) => cmd::deploy::run_deploy(&args),
+        Command::Rollback(args) => cmd::deploy::run_rollback(&args),
+        Command::Replay(args) => cmd::replay::run(&args),
+        Command::Adapt(args) => cmd::adapt::run(&args),
+        Command::Capture(args) => cmd::capture::run(&args),
+        Command::Label(args) => cmd::label::run(&args),
     }
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,ort=warn,zenoh=warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    agile_shared::cli::init_tracing();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

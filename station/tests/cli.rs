@@ -236,3 +236,19 @@ fn a_base_trained_without_a_family_records_it_and_its_extra_catalogs_and_no_cont
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn check_config_defaults_to_the_shipped_config_like_the_other_commands() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let out = station()
+        .current_dir(root)
+        .arg("check-config")
+        .output()
+        .unwrap();
+    let said =
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && said.starts_with("# configs/station.toml is valid"),
+        "{said}"
+    );
+}

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
+use common::{edge_binary, free_port, interrupt, terminate, test_dir, wait_exit, write, Proc};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -84,12 +84,13 @@ fn the_station_records_the_edge_session_completely() {
     let (mut edge, mut station, dir) = cell("serve", 10);
     let report = dir.join("edge.json");
     assert!(wait_exit(&mut edge, 60).success(), "the edge ran");
-    // The edge's token went with it; give the station a moment to close the file, then stop it.
+    // The edge's token went with it; give the station a moment to close the file, then stop it
+    // as a service manager would: SIGTERM.
     std::thread::sleep(Duration::from_secs(2));
-    interrupt(&station);
+    terminate(&station);
     assert!(
         wait_exit(&mut station, 20).success(),
-        "the station stopped cleanly"
+        "the station stopped cleanly on SIGTERM"
     );
 
     let sent: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();

@@ -4,13 +4,13 @@
 //! I/O beyond the backends, takes no lock an I/O thread holds for long, and allocates nothing in
 //! steady state (events are rare and bounded).
 
-use super::backend::{Arm, Gripper, ServoSettings};
 use super::gated_arm::GatedArm;
 use super::homing::{Homing, HomingError, HomingStep};
 use super::perception_stream::Observation;
 use super::plan::{InlinePlanner, Planner};
 use super::sync::StateSample;
 use super::task::{Task, TaskEvent, TaskFault};
+use crate::drivers::{Arm, Gripper, ServoSettings};
 use crate::primitives::{GripperCmd, GripperReading};
 use crate::servo::{DropOldest, Latest, SafetyGate};
 use crate::spline::SplineStream;
@@ -69,7 +69,7 @@ pub struct Controller {
     newest_capture_ns: Option<u64>,
     stopped: bool,
     homing: Option<Homing>,
-    view: Option<agile_shared::camera::MountedCamera>,
+    view: Option<agile_vision::camera::MountedCamera>,
     planner: Box<dyn Planner + Send>,
 }
 
@@ -116,7 +116,7 @@ impl Controller {
 
     /// Tells the tasks started from now on the camera's calibration, so that a flip which would
     /// land the part out of its view moves the part first ([`Task::with_view`]).
-    pub fn set_view(&mut self, camera: agile_shared::camera::MountedCamera) {
+    pub fn set_view(&mut self, camera: agile_vision::camera::MountedCamera) {
         self.view = Some(camera);
     }
 
@@ -267,7 +267,7 @@ impl Controller {
         let mut emit = |e| events.push((now_ns, e));
         if self.ch.estop.load(Ordering::Acquire) {
             if !self.stopped {
-                arm.stop();
+                arm.stop_j();
                 self.stopped = true;
                 self.homing = None;
                 if let Some(t) = &mut self.task {

@@ -2,9 +2,9 @@
 //! geometry, paired with the robot state by soft sync, into the observation the control stream
 //! reads through a lock-free swap.
 
-use super::backend::Capture;
 use super::sync::StateHistory;
 use crate::anchoring::AnchorObservation;
+use crate::drivers::Capture;
 use crate::perception::{Perceived, Perception, PerceptionError};
 
 /// What the control stream reads: the newest frame's result.

@@ -7,17 +7,17 @@
 //! and tests plan in the cycle that asks ([`InlinePlanner`]), which keeps them deterministic.
 
 use super::gated_arm::GatedArm;
-use super::task::{TaskEvent, TaskFault};
+use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
 use crate::primitives::{
     check_reach, check_reach_from, ArmModel, Command, PickPlace, PivotFlip, Runner, Status, Tick,
     Unreachable,
 };
 use crate::servo::SafetyGate;
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::PrimitivesConfig;
 use agile_shared::kinematics::Joints;
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
 use nalgebra::{Isometry3, Vector3};
 use std::sync::mpsc;
 

@@ -6,8 +6,9 @@
 //!   states, events and loop statistics out without locks or allocation;
 //! - perception thread: capture → model → geometry → soft sync every perception period, the
 //!   observation through the lock-free swap, anchors and JPEG frames out for telemetry;
-//! - the simulated hardware (arm controller, gripper, physics) on a third thread, stepped along
-//!   the wall clock as a real controller would run beside us.
+//!
+//! The hardware is a [`Rig`] of drivers, brought up before the threads start and stopped as the
+//! thread that owns each device ends; which backend it is, nothing here knows.
 //!
 //! With `control.synchronous` (the ablation) there is no perception thread: the control cycle
 //! captures and perceives every perception period itself and waits for it, as in virtual time.
@@ -15,30 +16,23 @@
 //! Telemetry (Zenoh, tokio) only ever reads the queues here: it can stall without the control
 //! stream noticing.
 
-use super::backend::{Arm, Camera, Gripper};
 use super::perception_stream::PerceptionStage;
 use super::plan::ThreadPlanner;
-use super::sim::SimCell;
 use super::sync::{StateHistory, StateSample};
+pub use super::telemetry::{encode_jpeg, AnchorOut, JpegFrame, LoopStats};
 use super::{Channels, Controller};
 use crate::deploy::slot::ModelSlot;
+use crate::drivers::{Arm, Camera, Capture, DriverError, Gripper, Lifecycle, Rig};
 use crate::servo::timing::{
     apply_realtime, monotonic_ns, run_deadline_loop, sleep_until_ns, Cycle, PeriodStats,
 };
 use crate::servo::DropOldest;
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::EdgeConfig;
 use agile_shared::kinematics::UR5E;
-use agile_shared::wire::{AnchorDetection, ControlStats, PerceptionStats};
-use agile_sim::pose::PartPose;
-use agile_sim::render::{Look, Renderer};
-use agile_sim::workpiece::Workpiece;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use agile_shared::wire::{ControlStats, PerceptionStats};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-
-/// The simulated hardware ticks every 2 ms, as the arm model integrates.
-const SIM_TICK_S: f64 = 0.002;
 
 /// An operator request for the control thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,71 +50,6 @@ pub enum Request {
     OpenGripper,
     /// Move home (refused by the caller while a task runs).
     Home,
-}
-
-/// Control-loop statistics of the latest window, as f64 bits in atomics: the control thread
-/// stores, telemetry loads, neither locks nor allocates.
-#[derive(Debug, Default)]
-pub struct LoopStats {
-    rate_hz: AtomicU64,
-    p50_us: AtomicU64,
-    p99_us: AtomicU64,
-    max_us: AtomicU64,
-    misses: AtomicU64,
-    cycles: AtomicU64,
-}
-
-impl LoopStats {
-    fn store(&self, s: &ControlStats) {
-        let st = |a: &AtomicU64, v: f64| a.store(v.to_bits(), Ordering::Relaxed);
-        st(&self.rate_hz, s.rate_hz);
-        st(&self.p50_us, s.period_error_p50_us);
-        st(&self.p99_us, s.period_error_p99_us);
-        st(&self.max_us, s.period_error_max_us);
-        self.misses.store(s.deadline_misses, Ordering::Relaxed);
-        // Written last, read first: a reader that sees the new count sees the new window.
-        self.cycles.store(s.cycles, Ordering::Release);
-    }
-
-    /// The latest window (zeros before the first one closes).
-    pub fn load(&self) -> ControlStats {
-        let cycles = self.cycles.load(Ordering::Acquire);
-        let ld = |a: &AtomicU64| f64::from_bits(a.load(Ordering::Relaxed));
-        ControlStats {
-            rate_hz: ld(&self.rate_hz),
-            period_error_p50_us: ld(&self.p50_us),
-            period_error_p99_us: ld(&self.p99_us),
-            period_error_max_us: ld(&self.max_us),
-            deadline_misses: self.misses.load(Ordering::Relaxed),
-            cycles,
-        }
-    }
-}
-
-/// One perception result for telemetry.
-#[derive(Debug, Clone)]
-pub struct AnchorOut {
-    /// Exposure time (ns, agent clock).
-    pub capture_ns: u64,
-    /// The detection, or `None`.
-    pub detection: Option<AnchorDetection>,
-    /// Inference time (µs).
-    pub t_inf_us: u64,
-    /// Version of the model that perceived it.
-    pub model_version: Arc<String>,
-}
-
-/// One colour frame, JPEG-encoded on the perception thread.
-#[derive(Debug, Clone)]
-pub struct JpegFrame {
-    /// Exposure time (ns, agent clock).
-    pub capture_ns: u64,
-    /// Width (px).
-    pub width: u32,
-    /// Height (px).
-    pub height: u32,
-    /// The JPEG file.
-    pub jpeg: Vec<u8>,
 }
 
 /// Perception counters over a metrics window.
@@ -146,10 +75,12 @@ pub struct Shared {
     /// Set by a `frame` query: the perception thread hands its next frame over, whole.
     pub frame_wanted: AtomicBool,
     /// Full-resolution frames handed over on request.
-    pub captures: DropOldest<super::backend::Capture>,
+    pub captures: DropOldest<Capture>,
     window: Mutex<PerceptionWindow>,
     /// Every control cycle since start, written when the control thread ends.
     control_total: Mutex<Option<ControlStats>>,
+    /// What the drivers' `stop` said, as each thread ended.
+    stop_errors: Mutex<Vec<DriverError>>,
     /// The perception model and its hot-swap handoff.
     pub models: Arc<ModelSlot>,
     /// Set to end every thread.
@@ -191,26 +122,18 @@ pub enum AgentError {
     /// A thread could not be spawned.
     #[error("spawning the {0} thread: {1}")]
     Spawn(&'static str, std::io::Error),
-    /// The simulated cell refused a part.
-    #[error("loading part `{part}` into the simulated cell: {detail}")]
-    Place {
-        /// Part name.
-        part: String,
-        /// Why.
-        detail: String,
-    },
+    /// The hardware could not be brought up.
+    #[error("bringing up the cell: {0}")]
+    Driver(#[source] DriverError),
 }
 
-/// The simulated hardware the agent drives in real time.
-pub struct SimRig {
-    /// The world.
-    pub cell: SimCell,
-    /// The camera's renderer.
-    pub renderer: Arc<Renderer>,
-    /// Lighting and appearance.
-    pub look: Look,
-    /// Sensor-noise seed.
-    pub seed: u64,
+/// How a run ended, from [`Agent::shutdown`].
+#[derive(Debug)]
+pub struct Stopped {
+    /// The control loop's statistics over the whole run (`None` if it never closed a window).
+    pub control: Option<ControlStats>,
+    /// What the drivers' `stop` reported (empty when every device stopped cleanly).
+    pub stop_errors: Vec<DriverError>,
 }
 
 /// The running agent: owns the threads; stopping or dropping it joins them.
@@ -223,7 +146,6 @@ pub struct Agent {
 #[derive(Clone)]
 pub struct AgentHandle {
     shared: Arc<Shared>,
-    cell: SimCell,
 }
 
 struct ControlBody<A, G, C> {
@@ -282,17 +204,52 @@ impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
     }
 }
 
+impl Shared {
+    /// Stops `device`, keeping what its `stop` said for [`Agent::shutdown`].
+    fn stop_device(&self, device: &mut dyn Lifecycle) {
+        if let Err(e) = device.stop() {
+            tracing::error!("{e}");
+            let mut errors = self.stop_errors.lock().unwrap_or_else(|p| p.into_inner());
+            errors.push(e);
+        }
+    }
+}
+
 impl Agent {
-    /// Starts the three threads on `rig` with `stage` as the perception pipeline (running model
-    /// `model_version`); the camera's calibration `camera` sizes the JPEG frames.
-    pub fn spawn(
+    /// Brings `rig` up and starts the control and perception threads on it, with `stage` as the
+    /// perception pipeline (running model `model_version`). The camera's calibration sets the
+    /// controller's view and sizes the JPEG frames.
+    pub fn spawn<A, G, C>(
         cfg: &EdgeConfig,
-        rig: SimRig,
+        mut rig: Rig<A, G, C>,
         stage: PerceptionStage,
-        camera: MountedCamera,
         model_version: String,
-    ) -> Result<Self, AgentError> {
-        let q0 = rig.cell.lock().q();
+    ) -> Result<Self, AgentError>
+    where
+        A: Arm + Send + 'static,
+        G: Gripper + Send + 'static,
+        C: Camera + Send + 'static,
+    {
+        rig.bring_up().map_err(AgentError::Driver)?;
+        let camera = rig.camera.calibration();
+        let q0 = match rig.arm.read() {
+            Ok(s) => s.q,
+            Err(e) => {
+                let devices: [&mut dyn Lifecycle; 3] =
+                    [&mut rig.camera, &mut rig.gripper, &mut rig.arm];
+                for d in devices {
+                    if let Err(stop) = d.stop() {
+                        tracing::error!("stopping after a failed first read: {stop}");
+                    }
+                }
+                return Err(AgentError::Driver(e));
+            }
+        };
+        let Rig {
+            arm,
+            gripper,
+            camera: camera_driver,
+        } = rig;
         let shared = Arc::new(Shared {
             ch: Channels::new(256, 256),
             requests: DropOldest::new(16),
@@ -303,6 +260,7 @@ impl Agent {
             captures: DropOldest::new(2),
             window: Mutex::new(PerceptionWindow::default()),
             control_total: Mutex::new(None),
+            stop_errors: Mutex::new(Vec::new()),
             models: Arc::new(ModelSlot::new(model_version)),
             shutdown: AtomicBool::new(false),
             start_ns: monotonic_ns(),
@@ -310,21 +268,12 @@ impl Agent {
         let mut agent = Agent {
             handle: AgentHandle {
                 shared: shared.clone(),
-                cell: rig.cell.clone(),
             },
             threads: Vec::new(),
         };
-        let cell = rig.cell.clone();
-        let sh = shared.clone();
-        agent.spawn_thread("sim-clock", move || {
-            cell.run_clock(SIM_TICK_S, &sh.shutdown)
-        })?;
-
         let perception = PerceptionLoop {
             stage,
-            camera: rig
-                .cell
-                .camera(rig.renderer.clone(), rig.look.clone(), rig.seed),
+            camera: camera_driver,
             history: StateHistory::new(256, cfg.perception.sync_eps_ms),
             shared: shared.clone(),
             period_ns: (1e9 / cfg.perception.rate_hz).round() as u64,
@@ -358,8 +307,8 @@ impl Agent {
         let spin_ns = (cfg.control.spin_us * 1000.0) as u64;
         let mut body = ControlBody {
             ctrl,
-            arm: rig.cell.arm(),
-            gripper: rig.cell.gripper(),
+            arm,
+            gripper,
             shared: shared.clone(),
             inline,
             k: 0,
@@ -383,9 +332,18 @@ impl Agent {
                 &mut |s| sh.control.store(&s),
             );
             *sh.control_total.lock().unwrap_or_else(|p| p.into_inner()) = Some(stats.total());
+            sh.stop_device(&mut body.arm);
+            sh.stop_device(&mut body.gripper);
+            if let Some(inline) = &mut body.inline {
+                sh.stop_device(&mut inline.perception.camera);
+            }
         })?;
         if let Some(mut perception) = perception {
-            agent.spawn_thread("perception", move || perception.run())?;
+            agent.spawn_thread("perception", move || {
+                perception.run();
+                let sh = perception.shared.clone();
+                sh.stop_device(&mut perception.camera);
+            })?;
         }
         Ok(agent)
     }
@@ -426,11 +384,18 @@ impl Agent {
         }
     }
 
-    /// Stops and joins every thread; returns the control loop's statistics over the whole run.
-    pub fn shutdown(mut self) -> Option<ControlStats> {
+    /// Stops and joins every thread (each stops the devices it drove); returns the control
+    /// loop's statistics over the whole run and what the drivers' `stop` reported.
+    pub fn shutdown(mut self) -> Stopped {
         self.stop_threads();
-        let total = self.handle.shared.control_total.lock();
-        *total.unwrap_or_else(|p| p.into_inner())
+        let sh = &self.handle.shared;
+        let control = *sh.control_total.lock().unwrap_or_else(|p| p.into_inner());
+        let stop_errors =
+            std::mem::take(&mut *sh.stop_errors.lock().unwrap_or_else(|p| p.into_inner()));
+        Stopped {
+            control,
+            stop_errors,
+        }
     }
 }
 
@@ -454,23 +419,6 @@ impl AgentHandle {
     pub fn reset(&self) {
         self.shared.ch.estop.store(false, Ordering::Release);
         self.request(Request::Reset);
-    }
-
-    /// Loads `part` at `pose` into the simulated cell (the operator putting a part down).
-    pub fn place_part(&self, part: Workpiece, pose: PartPose) -> Result<(), AgentError> {
-        let name = part.name().to_string();
-        self.cell
-            .lock()
-            .place(part, pose)
-            .map_err(|e| AgentError::Place {
-                part: name,
-                detail: e.to_string(),
-            })
-    }
-
-    /// The simulated cell (for the judge and for tests).
-    pub fn cell(&self) -> &SimCell {
-        &self.cell
     }
 }
 
@@ -567,16 +515,4 @@ impl<C: Camera> PerceptionLoop<C> {
             }
         }
     }
-}
-
-/// Encodes an RGB8 image as JPEG.
-pub fn encode_jpeg(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<Vec<u8>, String> {
-    let (Ok(w), Ok(h)) = (u16::try_from(width), u16::try_from(height)) else {
-        return Err(format!("{width}x{height} is too large for JPEG"));
-    };
-    let mut out = Vec::with_capacity(rgb.len() / 8);
-    jpeg_encoder::Encoder::new(&mut out, quality.clamp(1, 100))
-        .encode(rgb, w, h, jpeg_encoder::ColorType::Rgb)
-        .map_err(|e| e.to_string())?;
-    Ok(out)
 }

@@ -10,7 +10,7 @@
 
 use super::plan::VIEW_MARGIN_PX;
 use crate::anchoring::AnchorObservation;
-use agile_shared::camera::MountedCamera;
+use agile_vision::camera::MountedCamera;
 use nalgebra::Vector3;
 
 /// How far from where the part lies the third places are (m): well beyond a misread's reach,

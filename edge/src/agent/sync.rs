@@ -33,7 +33,7 @@ pub struct StateSample {
 impl StateSample {
     /// The sample of arm reading `a` taken at `stamp_ns`, for soft sync only (the synchronous
     /// mode reads the arm with each frame): no command, gripper or mode is known there.
-    pub fn of_reading(stamp_ns: u64, a: &super::backend::ArmState) -> Self {
+    pub fn of_reading(stamp_ns: u64, a: &crate::drivers::ArmState) -> Self {
         let tool = nalgebra::Translation3::new(0.0, 0.0, agile_shared::tool::TCP_OFFSET_M);
         let tcp = agile_shared::kinematics::UR5E.fk(&a.q) * tool;
         let q = tcp.rotation.quaternion();

@@ -10,18 +10,17 @@
 use super::perception_stream::Observation;
 use super::plan::{Active, Job, PlanRequest, Planner, RestCheck};
 use super::recheck::{Places, Recheck};
+use super::task_event::LOOK_PATIENCE_S;
 pub use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::AnchorObservation;
 use crate::primitives::{ArmModel, Command, GripperReading, Status, Tick};
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::{PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
 use nalgebra::Isometry3;
 
 /// Observations voted over before choosing a primitive.
 pub const VOTES: usize = 3;
-/// Waiting longer than this for a part to be seen ends the task (s).
-pub(super) const LOOK_PATIENCE_S: f64 = 3.0;
 /// Waiting longer than this for a plan ends the task (s): the relocation search takes tens of
 /// milliseconds at worst.
 const PLAN_PATIENCE_S: f64 = 2.0;

@@ -1,9 +1,12 @@
 //! What a task tells while it runs — its events, for the wire and the recorder — and the faults
 //! that end it without success.
 
-use super::task::LOOK_PATIENCE_S;
 use crate::primitives::{PrimitiveFault, Unreachable};
 use crate::servo::Fault;
+
+/// Waiting longer than this for a part to be seen ends the task with
+/// [`TaskFault::PartNotFound`] (s).
+pub const LOOK_PATIENCE_S: f64 = 3.0;
 
 /// Why a task ended without success.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -16,6 +16,7 @@ use agile_shared::config::DeployConfig;
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::{self, PublicKey};
 use agile_shared::wire::ModelPushManifest;
+use agile_vision::CheckAnchorContract;
 use slot::{Loaded, ModelSlot};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

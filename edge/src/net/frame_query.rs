@@ -4,8 +4,8 @@
 //! perception thread hands the frame over only when asked, so steady state copies nothing.
 
 use crate::agent::realtime::Shared;
-use agile_shared::camera::MountedCamera;
 use agile_shared::wire::{self, CameraFrameMeta, Header, WireMessage};
+use agile_vision::camera::MountedCamera;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -41,7 +41,7 @@ pub async fn answer_frame(q: Query, shared: Arc<Shared>, camera: MountedCamera) 
         return;
     };
     let c = &camera.intrinsics;
-    let stamp_ns = super::link::epoch_now_ns().max(0) as u64;
+    let stamp_ns = crate::servo::timing::epoch_ns();
     let meta = |encoding: &str| CameraFrameMeta {
         header: Header {
             schema: CameraFrameMeta::SCHEMA,

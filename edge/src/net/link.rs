@@ -10,21 +10,19 @@ use super::session::NetError;
 use crate::agent::realtime::{AgentHandle, Request};
 use crate::agent::sync::StateSample;
 use crate::deploy::Deployer;
-use agile_shared::camera::MountedCamera;
+use crate::drivers::CellOperator;
+use crate::servo::timing::{epoch_ns, monotonic_ns};
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
     self, AnchorMsg, CameraFrameMeta, CmdReply, CmdRequest, Command, EventMsg, GripperState,
     Header, MetricsMsg, Pose, RobotMode, StateMsg, WireMessage, Wrench,
 };
-use agile_sim::scene::random_pose;
-use agile_sim::workpiece::Workpiece;
+use agile_vision::camera::MountedCamera;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
-use rand_chacha::rand_core::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
@@ -32,6 +30,9 @@ use zenoh::Session;
 
 /// A metrics window whose worst wake-up is later than this is logged (µs): the goal's limit.
 const LATE_WARN_US: f64 = 1000.0;
+/// After the first late window is logged, later ones are summed up at most this often (s): on
+/// a shared VM they come from the host, and the run's summary counts every one.
+const LATE_LOG_EVERY_S: u64 = 60;
 
 /// How often the queues are drained (s): one control period at 50 Hz.
 const FLUSH_S: f64 = 0.02;
@@ -42,10 +43,9 @@ pub struct LinkSettings {
     pub robot: RobotId,
     /// The camera calibration, for the frames' metadata.
     pub camera: MountedCamera,
-    /// Parts the simulated operator can load on `start_task` (the catalog).
-    pub parts: Vec<Workpiece>,
-    /// Seed of the poses the simulated operator puts parts down at.
-    pub sim_seed: u64,
+    /// Sets the cell up for `start_task` where the cell has an operator (the simulator puts the
+    /// part named down); `None` on a cell where a person does.
+    pub operator: Option<Box<dyn CellOperator>>,
     /// Goals outside this box are refused.
     pub safety: SafetyConfig,
     /// The force the controller closes the gripper with (N), reported while it holds a part.
@@ -75,7 +75,55 @@ struct Link {
     task_id: u64,
     task_started_ns: u64,
     last_state: Option<StateSample>,
-    rng: ChaCha8Rng,
+    late: LateLog,
+}
+
+/// Late control windows, logged once and then summed up at most every [`LATE_LOG_EVERY_S`].
+#[derive(Default)]
+struct LateLog {
+    logged_at: Option<tokio::time::Instant>,
+    since: u64,
+    worst_us: f64,
+}
+
+impl LateLog {
+    fn window(&mut self, c: &agile_shared::wire::ControlStats) {
+        if c.period_error_max_us <= LATE_WARN_US {
+            return;
+        }
+        let now = tokio::time::Instant::now();
+        match self.logged_at {
+            None => {
+                tracing::warn!(
+                    "control loop woke up to {:.0} µs late in the last second (p99 {:.0} µs, {} misses \
+                     since start); on a shared VM that is the host (docs/control-timing.md). Later \
+                     late windows are summed up here at most every {LATE_LOG_EVERY_S} s",
+                    c.period_error_max_us,
+                    c.period_error_p99_us,
+                    c.deadline_misses
+                );
+                self.logged_at = Some(now);
+            }
+            Some(at) => {
+                self.since += 1;
+                self.worst_us = self.worst_us.max(c.period_error_max_us);
+                if now.duration_since(at) >= Duration::from_secs(LATE_LOG_EVERY_S) {
+                    tracing::warn!(
+                        "{} more late control windows in the last {} s, worst {:.0} µs ({} misses \
+                         since start)",
+                        self.since,
+                        now.duration_since(at).as_secs(),
+                        self.worst_us,
+                        c.deadline_misses
+                    );
+                    *self = LateLog {
+                        logged_at: Some(now),
+                        ..LateLog::default()
+                    };
+                }
+            }
+        }
+    }
 }
 
 /// Serves the agent behind `handle` on `session` until `stop` turns true; returns what was sent.
@@ -134,10 +182,9 @@ pub async fn serve(
         .declare_queryable(frame_key.clone())
         .await
         .map_err(declare("queryable", &frame_key))?;
-    let epoch_offset_ns = epoch_now_ns() - i128::from(crate::servo::timing::monotonic_ns());
+    let epoch_offset_ns = i128::from(epoch_ns()) - i128::from(monotonic_ns());
     let mut link = Link {
         pubs,
-        rng: ChaCha8Rng::seed_from_u64(s.sim_seed),
         handle,
         s,
         epoch_offset_ns,
@@ -145,6 +192,7 @@ pub async fn serve(
         task_id: 0,
         task_started_ns: 0,
         last_state: None,
+        late: LateLog::default(),
     };
     tracing::info!("serving {} on zenoh", link.s.robot);
     let mut flush = tokio::time::interval(Duration::from_secs_f64(FLUSH_S));
@@ -181,13 +229,6 @@ pub async fn serve(
     }
     link.flush().await;
     Ok(link.seq)
-}
-
-/// Now, Unix-epoch nanoseconds.
-pub(crate) fn epoch_now_ns() -> i128 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as i128)
 }
 
 impl Link {
@@ -308,16 +349,9 @@ impl Link {
 
     async fn metrics(&mut self) {
         let shared = self.handle.shared().clone();
-        let now = crate::servo::timing::monotonic_ns();
+        let now = monotonic_ns();
         let control = shared.control.load();
-        if control.period_error_max_us > LATE_WARN_US {
-            tracing::warn!(
-                "control loop woke up to {:.0} µs late in the last second (p99 {:.0} µs, {} misses since start)",
-                control.period_error_max_us,
-                control.period_error_p99_us,
-                control.deadline_misses
-            );
-        }
+        self.late.window(&control);
         let perception = shared.take_perception_stats();
         let model_version = shared.model_version();
         let uptime_s = now.saturating_sub(shared.start_ns) as f64 / 1e9;
@@ -359,7 +393,7 @@ impl Link {
             Some(Err(e)) => (false, format!("refused: {e}")),
             Some(Ok(req)) => self.command(req.command).await,
         };
-        let now = crate::servo::timing::monotonic_ns();
+        let now = monotonic_ns();
         let stamp_ns = self.epoch(now);
         let reply = CmdReply {
             header: Header {
@@ -459,7 +493,7 @@ impl Link {
                 // Events still queued belong to the previous task.
                 self.flush().await;
                 self.task_id += 1;
-                let now = crate::servo::timing::monotonic_ns();
+                let now = monotonic_ns();
                 self.task_started_ns = now;
                 self.handle.request(Request::Start { goal_xy_m });
                 let task_id = self.task_id;
@@ -483,23 +517,18 @@ impl Link {
         }
     }
 
-    /// Puts `part` on the table (with `face` up when given) unless it is already the part there
-    /// and no face is asked for (the simulated operator).
+    /// Has the operator put `part` down (with `face` up when given); a cell without one starts
+    /// on whatever is on the table, and cannot choose a face.
     fn load(&mut self, part: &str, face: Option<agile_shared::Face>) -> Result<(), String> {
-        let on_table = self.handle.cell().lock().part().name().to_string();
-        if on_table == part && face.is_none() {
-            return Ok(());
+        match (&mut self.s.operator, face) {
+            (Some(op), _) => op.set_up(part, face).map_err(|e| e.to_string()),
+            (None, Some(_)) => Err(
+                "place_face needs a cell that puts parts down itself (the simulated cell); \
+                 this cell starts on the part on the table"
+                    .into(),
+            ),
+            (None, None) => Ok(()),
         }
-        let Some(p) = self.s.parts.iter().find(|p| p.name() == part) else {
-            return Err(format!(
-                "unknown part `{part}`: the simulated cell knows did-000..did-{:03}",
-                self.s.parts.len().saturating_sub(1)
-            ));
-        };
-        let pose = random_pose(&mut self.rng, face);
-        self.handle
-            .place_part(p.clone(), pose)
-            .map_err(|e| e.to_string())
     }
 }
 

@@ -10,7 +10,7 @@ use zenoh::query::Query;
 fn header<T: WireMessage>() -> Header {
     Header {
         schema: T::SCHEMA,
-        stamp_ns: super::link::epoch_now_ns().max(0) as u64,
+        stamp_ns: crate::servo::timing::epoch_ns(),
         seq: 0,
     }
 }

@@ -2,10 +2,10 @@
 //! anchor's world point, the part's yaw (principal axis), the edge tangent at a rim anchor and the
 //! surface normal. Uses only what a real cell has: the depth frame and the calibrated camera.
 
-use agile_shared::camera::MountedCamera;
 pub use agile_shared::config::RimAnchor;
-use agile_shared::segment::{self, median, Heights};
-pub use agile_shared::segment::{height_map, MIN_HEIGHT_M};
+use agile_vision::camera::MountedCamera;
+use agile_vision::segment::{self, median, Heights};
+pub use agile_vision::segment::{height_map, MIN_HEIGHT_M};
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
 /// Rim points within this fraction of the farthest one's distance from the centroid tie (the
@@ -325,7 +325,7 @@ fn plane_normal(pts: &[Point3<f64>]) -> Vector3<f64> {
 mod tests {
     #![allow(clippy::unwrap_used)] // test helpers may panic
     use super::*;
-    use agile_shared::camera::PinholeCamera;
+    use agile_vision::camera::PinholeCamera;
 
     /// A camera 0.7 m above the table looking straight down, and its image size.
     fn overhead_camera() -> (MountedCamera, usize, usize) {

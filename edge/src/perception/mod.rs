@@ -10,11 +10,11 @@ pub mod runtime;
 
 pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings, MAX_FACE_VIEWS};
 
-use agile_shared::anchor::{self, DecodedAnchor, PreprocessError};
-use agile_shared::camera::MountedCamera;
 pub use agile_shared::config::FrontAnchor;
 use agile_shared::wire::AnchorDetection;
 use agile_shared::Face;
+use agile_vision::anchor::{self, DecodedAnchor, PreprocessError};
+use agile_vision::camera::MountedCamera;
 use std::time::Instant;
 
 /// Why a frame could not be perceived.
@@ -181,7 +181,7 @@ impl Perception {
             .face_memory()
             .filter(|_| self.face_memory)
             .and_then(|m| {
-                let d = agile_shared::face_memory::describe(
+                let d = agile_vision::face_memory::describe(
                     rgb,
                     intr.width as usize,
                     intr.height as usize,

@@ -2,13 +2,13 @@
 //! the face head asked again on mirrored views), a self-test.
 
 use super::runtime::{self, RuntimeError};
-use agile_shared::anchor::{
+use agile_shared::config::ExecutionProvider;
+use agile_vision::anchor::{
     self, FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH,
     OUTPUT_NAME, OUT_CH,
 };
-use agile_shared::config::ExecutionProvider;
-use agile_shared::face_memory::{carried, FaceMemory, FaceMemoryError};
-use agile_shared::onnx_proto::{decode, encode, keep_outputs};
+use agile_vision::face_memory::{carried, FaceMemory, FaceMemoryError};
+use agile_vision::onnx_proto::{decode, encode, keep_outputs};
 use ort::session::{HasSelectedOutputs, OutputSelector, RunOptions, Session};
 use ort::value::Tensor;
 
@@ -144,7 +144,7 @@ impl AnchorModel {
     }
 
     /// The face memory of the shots the model was adapted on, when adaptation kept one
-    /// (`agile_shared::face_memory`).
+    /// (`agile_vision::face_memory`).
     pub fn face_memory(&self) -> Option<&FaceMemory> {
         self.memory.as_deref()
     }

@@ -15,6 +15,13 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Wall-clock time, Unix-epoch nanoseconds (0 before 1970): what wire stamps carry.
+pub fn epoch_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// Sleeps until the absolute monotonic time `t_ns`, resuming after signals.
 pub fn sleep_until_ns(t_ns: u64) {
     let ts = libc::timespec {
@@ -183,8 +190,9 @@ impl PeriodStats {
     }
 }
 
-/// Percentile `p` of a histogram of `count` samples: the bucket's upper edge (µs), the maximum
-/// for the overflow bucket.
+/// Percentile `p` of a histogram of `count` samples: the bucket's upper edge (µs), never above
+/// the maximum seen (the edge of the maximum's own bucket is above it), the maximum for the
+/// overflow bucket.
 fn percentile(hist: &[u32], count: u64, p: f64, max_us: f64) -> f64 {
     if count == 0 {
         return 0.0;
@@ -194,7 +202,11 @@ fn percentile(hist: &[u32], count: u64, p: f64, max_us: f64) -> f64 {
     for (i, &n) in hist.iter().enumerate() {
         seen += u64::from(n);
         if seen >= target {
-            return if i == BUCKETS { max_us } else { (i + 1) as f64 };
+            return if i == BUCKETS {
+                max_us
+            } else {
+                ((i + 1) as f64).min(max_us)
+            };
         }
     }
     max_us

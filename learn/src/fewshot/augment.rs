@@ -4,8 +4,8 @@
 
 use super::shots::Shot;
 use crate::model::dataset::Sample;
-use agile_shared::anchor::{self, encode_target};
-use agile_shared::camera::MountedCamera;
+use agile_vision::anchor::{self, encode_target};
+use agile_vision::camera::MountedCamera;
 use rand::Rng;
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -4,8 +4,8 @@
 use super::adapt::{adapt, rehearsal_set, AdaptError, AdaptSettings, Adapted};
 use super::evaluate::{evaluate_shots, record_held_out};
 use super::shots::{self, Shot, ShotsError};
-use agile_shared::camera::MountedCamera;
 use agile_shared::manifest::ModelManifest;
+use agile_vision::camera::MountedCamera;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 

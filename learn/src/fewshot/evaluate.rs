@@ -1,17 +1,17 @@
 //! How good a model is on labeled frames it was not tuned on: the held-out check `adapt` records
 //! in the new version's manifest, and what the benchmarks measure.
 
-use super::adapt::AdaptError;
 use super::augment;
+use super::settings::AdaptError;
 use super::shots::Shot;
 use crate::model::dataset::Sample;
 use crate::model::import::import;
 use crate::model::net::AnchorNet;
 use crate::model::train::{metrics, predict_with_faces, Metrics};
-use agile_shared::camera::MountedCamera;
-use agile_shared::face_memory::{describe_at, Descriptor};
 use agile_shared::manifest::ModelManifest;
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
+use agile_vision::face_memory::{describe_at, Descriptor};
 use candle_core::{DType, Device};
 use candle_nn::VarBuilder;
 

@@ -3,7 +3,7 @@
 //! features of its frozen convolutions (computed once per sample); optionally the whole head,
 //! convolutions too, trained on the shots ([`train_face_head`]).
 
-use super::adapt::AdaptError;
+use super::settings::AdaptError;
 use crate::model::dataset::Sample;
 use crate::model::face_train::{face_accuracy, train_face, FaceTrainConfig};
 use crate::model::net::{AnchorNet, NetConfig, FACE_PREFIX};

@@ -1,4 +1,4 @@
-//! The face memory of the shots (`agile_shared::face_memory`): each shot's part segmented from
+//! The face memory of the shots (`agile_vision::face_memory`): each shot's part segmented from
 //! its depth as the edge segments it, described, and the memory kept only when, on the shots
 //! themselves, it tells the faces apart better than the base model reads them.
 //!
@@ -10,8 +10,8 @@ use super::augment;
 use super::shots::Shot;
 use crate::model::net::AnchorNet;
 use crate::model::train::{self, TrainError};
-use agile_shared::camera::MountedCamera;
-use agile_shared::face_memory::{describe_at, FaceMemory, Remembered};
+use agile_vision::camera::MountedCamera;
+use agile_vision::face_memory::{describe_at, FaceMemory, Remembered};
 use candle_core::Device;
 use serde::Serialize;
 

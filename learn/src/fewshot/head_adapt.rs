@@ -2,7 +2,7 @@
 //! the backbone's features computed once per sample, with early stopping on the validation
 //! shots' loss and the best epoch kept.
 
-use super::adapt::{AdaptError, AdaptSettings};
+use super::settings::{AdaptError, AdaptSettings};
 use crate::model::dataset::Sample;
 use crate::model::train;
 use candle_core::{Device, Tensor, Var};

@@ -5,12 +5,12 @@
 //! Importing checks everything before anything is trained on, and reports every bad entry by
 //! image and field at once.
 
-use agile_shared::anchor::{self, HEIGHT_SCALE_M, INPUT_H, INPUT_W};
-use agile_shared::camera::MountedCamera;
 use agile_shared::manifest::ShotRecord;
 use agile_shared::signing::sha256_hex;
 use agile_shared::Face;
 use agile_sim::render::{DepthImage, RgbImage};
+use agile_vision::anchor::{self, HEIGHT_SCALE_M, INPUT_H, INPUT_W};
+use agile_vision::camera::MountedCamera;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -2,11 +2,11 @@
 //! model inputs and targets. Frame `i` of a set depends only on `(seed, i)`, so a set is the same
 //! whatever the thread count.
 
-use agile_shared::anchor::{self, encode_target};
 use agile_shared::Face;
 use agile_sim::render::{Frame, Look, Renderer};
 use agile_sim::scene::random_pose;
 use agile_sim::workpiece::Workpiece;
+use agile_vision::anchor::{self, encode_target};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

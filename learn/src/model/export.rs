@@ -3,7 +3,7 @@
 
 use super::net::{NetConfig, Op};
 use super::onnx_proto::*;
-use agile_shared::anchor::{
+use agile_vision::anchor::{
     FACE_CH, FACE_OUTPUT_NAME, GRID_H, GRID_W, INPUT_H, INPUT_NAME, INPUT_W, IN_CH, OUTPUT_NAME,
     OUT_CH,
 };

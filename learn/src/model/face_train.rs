@@ -5,8 +5,8 @@
 use super::dataset::Sample;
 use super::net::{AnchorNet, NetConfig, FACE_PREFIX};
 use super::train::{adamw, cosine_lr, input_tensor, TrainError};
-use agile_shared::anchor::{INPUT_H, INPUT_W, IN_CH};
 use agile_shared::Face;
+use agile_vision::anchor::{INPUT_H, INPUT_W, IN_CH};
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{Optimizer, VarBuilder, VarMap};
 use rand::seq::SliceRandom;
@@ -248,7 +248,7 @@ mod tests {
         let arrangements: Vec<Vec<f32>> =
             [(false, false), (true, false), (false, true), (true, true)]
                 .iter()
-                .map(|&(fx, fy)| agile_shared::anchor::mirror_input(&s.input, fx, fy))
+                .map(|&(fx, fy)| agile_vision::anchor::mirror_input(&s.input, fx, fy))
                 .collect();
         let mut seen = [0usize; 4];
         for r in &rows {

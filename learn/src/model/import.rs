@@ -32,7 +32,7 @@ pub enum ImportError {
     Candle(#[from] candle_core::Error),
     /// The face memory the model carries is unreadable.
     #[error(transparent)]
-    FaceMemory(#[from] agile_shared::face_memory::FaceMemoryError),
+    FaceMemory(#[from] agile_vision::face_memory::FaceMemoryError),
 }
 
 /// An imported model.
@@ -44,7 +44,7 @@ pub struct Imported {
     /// The `agile.version` metadata, if present.
     pub version: Option<String>,
     /// The shots' face memory, when few-shot adaptation left one in the model.
-    pub face_memory: Option<agile_shared::face_memory::FaceMemory>,
+    pub face_memory: Option<agile_vision::face_memory::FaceMemory>,
 }
 
 /// Decodes an ONNX file written by our exporter into its network description and variables.
@@ -112,7 +112,7 @@ pub fn import(bytes: &[u8], dev: &Device) -> Result<Imported, ImportError> {
         .iter()
         .find(|p| p.key == "agile.version")
         .map(|p| p.value.clone());
-    let face_memory = agile_shared::face_memory::carried(&model)?;
+    let face_memory = agile_vision::face_memory::carried(&model)?;
     Ok(Imported {
         net,
         vars,

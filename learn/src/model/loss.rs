@@ -7,8 +7,8 @@
 
 use super::dataset::Sample;
 use super::im2col::contiguous_f32;
-use agile_shared::anchor::{GRID_H, GRID_W, OUT_CH};
 use agile_shared::Face;
+use agile_vision::anchor::{GRID_H, GRID_W, OUT_CH};
 use candle_core::{CpuStorage, CustomOp1, Device, Layout, Shape, Tensor};
 use std::sync::Arc;
 

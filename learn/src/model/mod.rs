@@ -8,5 +8,5 @@ pub mod im2col;
 pub mod import;
 pub mod loss;
 pub mod net;
-pub use agile_shared::onnx_proto;
+pub use agile_vision::onnx_proto;
 pub mod train;

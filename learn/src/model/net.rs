@@ -1,7 +1,7 @@
 //! The anchor network: a small encoder–decoder CNN, described once as a list of operations that
 //! both the candle forward pass and the ONNX exporter walk, so the two cannot drift apart.
 
-use agile_shared::anchor::{FACE_CH, IN_CH, OUT_CH};
+use agile_vision::anchor::{FACE_CH, IN_CH, OUT_CH};
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};

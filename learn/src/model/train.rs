@@ -4,10 +4,10 @@
 
 use super::dataset::Sample;
 use super::net::{AnchorNet, NetConfig};
-use agile_shared::anchor::{
+use agile_shared::Face;
+use agile_vision::anchor::{
     self, DecodedAnchor, FACE_CH, GRID_H, GRID_W, INPUT_H, INPUT_W, IN_CH, OUT_CH,
 };
-use agile_shared::Face;
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use rand::seq::SliceRandom;

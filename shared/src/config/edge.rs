@@ -338,6 +338,19 @@ impl EdgeConfig {
         load_toml(path, Self::validate)
     }
 
+    /// Loads `path` with `--set` overrides applied before parsing and validation.
+    pub fn load_with(path: &Path, overrides: &[super::Override]) -> Result<Self, ConfigError> {
+        super::load_toml_with(path, overrides, Self::validate)
+    }
+
+    /// The defaults with `--set` overrides applied, validated (`origin` names them in errors).
+    pub fn defaults_with(
+        origin: &Path,
+        overrides: &[super::Override],
+    ) -> Result<Self, ConfigError> {
+        super::parse_toml_with("", origin, overrides, Self::validate)
+    }
+
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         parse_toml(text, origin, Self::validate)

@@ -5,6 +5,7 @@
 //! of anything out of range. Errors always name the file.
 
 mod edge;
+mod overrides;
 mod station;
 mod task;
 mod zenoh;
@@ -14,6 +15,7 @@ pub use edge::{
     FrontAnchor, PerceptionConfig, RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig,
     DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
+pub use overrides::{apply as apply_overrides, Override, OverrideError};
 pub use station::{
     RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
 };
@@ -42,6 +44,15 @@ pub enum ConfigError {
         /// toml's message, which names the key and line.
         #[source]
         source: toml::de::Error,
+    },
+    /// A `--set` override could not be applied.
+    #[error("config {file}: --set {source}")]
+    Override {
+        /// The file.
+        file: PathBuf,
+        /// Why.
+        #[source]
+        source: OverrideError,
     },
     /// A value is out of range.
     #[error("config {file}: {key} {message}")]
@@ -90,11 +101,50 @@ pub(crate) fn load_toml<T: serde::de::DeserializeOwned>(
     path: &Path,
     validate: impl FnOnce(&T) -> Result<(), Invalid>,
 ) -> Result<T, ConfigError> {
+    load_toml_with(path, &[], validate)
+}
+
+/// Reads a TOML config, applies `overrides`, then parses and validates the result as one.
+pub(crate) fn load_toml_with<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    overrides: &[Override],
+    validate: impl FnOnce(&T) -> Result<(), Invalid>,
+) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
         file: path.to_owned(),
         source,
     })?;
-    parse_toml(&text, path, validate)
+    parse_toml_with(&text, path, overrides, validate)
+}
+
+/// Parses TOML text, applies `overrides`, and validates the result; `path` names it in errors.
+pub(crate) fn parse_toml_with<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &Path,
+    overrides: &[Override],
+    validate: impl FnOnce(&T) -> Result<(), Invalid>,
+) -> Result<T, ConfigError> {
+    let parse = |source| ConfigError::Parse {
+        file: path.to_owned(),
+        source,
+    };
+    // Without overrides, straight from the text: toml's errors then point at the file's line.
+    let cfg: T = if overrides.is_empty() {
+        toml::from_str(text).map_err(parse)?
+    } else {
+        let mut table: toml::Table = text.parse().map_err(parse)?;
+        overrides::apply(&mut table, overrides).map_err(|source| ConfigError::Override {
+            file: path.to_owned(),
+            source,
+        })?;
+        toml::Value::Table(table).try_into().map_err(parse)?
+    };
+    validate(&cfg).map_err(|e| ConfigError::Invalid {
+        file: path.to_owned(),
+        key: e.key,
+        message: e.message,
+    })?;
+    Ok(cfg)
 }
 
 /// Parses and validates TOML text; `path` only names the source in errors.
@@ -103,14 +153,5 @@ pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
     path: &Path,
     validate: impl FnOnce(&T) -> Result<(), Invalid>,
 ) -> Result<T, ConfigError> {
-    let cfg: T = toml::from_str(text).map_err(|source| ConfigError::Parse {
-        file: path.to_owned(),
-        source,
-    })?;
-    validate(&cfg).map_err(|e| ConfigError::Invalid {
-        file: path.to_owned(),
-        key: e.key,
-        message: e.message,
-    })?;
-    Ok(cfg)
+    parse_toml_with(text, path, &[], validate)
 }

@@ -2,12 +2,11 @@
 //! extruded part, Lambert + Blinn–Phong shading with a cast shadow, the stereo depth noise model,
 //! depth dropouts on reflective edges, and per-frame ground truth.
 
-mod image;
 mod look;
 mod noise;
 mod truth;
 
-pub use image::{DepthImage, ImageError, RgbImage};
+pub use agile_vision::image::{DepthImage, ImageError, RgbImage};
 pub use look::Look;
 pub use noise::{depth_std_m, standard_normal, value_noise};
 pub use truth::GroundTruth;
@@ -15,8 +14,8 @@ pub use truth::GroundTruth;
 use crate::geometry;
 use crate::pose::PartPose;
 use crate::workpiece::{FeatureKind, FeatureShape, Workpiece};
-use agile_shared::camera::MountedCamera;
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
 use nalgebra::{Point2, Point3, Vector3};
 use rand::Rng;
 

@@ -2,8 +2,8 @@
 
 use crate::pose::PartPose;
 use crate::workpiece::Workpiece;
-use agile_shared::camera::MountedCamera;
 use agile_shared::Face;
+use agile_vision::camera::MountedCamera;
 use nalgebra::{Point3, Vector3};
 
 /// What is really in a frame.

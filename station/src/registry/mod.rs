@@ -17,6 +17,7 @@ pub mod key;
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::{self, PublicKey};
 use agile_shared::wire::{Header, ModelPushManifest, WireMessage};
+use agile_vision::CheckAnchorContract;
 use key::StationKey;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -13,12 +13,12 @@
 pub mod blueprint;
 pub mod replay;
 
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::{RerunConfig, RerunMode};
 use agile_shared::keyexpr::Topic;
 use agile_shared::wire::{
     self, AnchorMsg, CameraFrameMeta, EventKind, EventMsg, Face, Level, MetricsMsg, StateMsg,
 };
+use agile_vision::camera::MountedCamera;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 

@@ -3,9 +3,9 @@
 //! skipped, except the image channel that holds the JPEG bytes).
 
 use super::{Visualizer, VizCounts, VizError};
-use agile_shared::camera::MountedCamera;
 use agile_shared::config::{RerunConfig, RerunMode};
 use agile_shared::wire::{self, AnchorMsg, CameraFrameMeta, EventMsg, MetricsMsg, StateMsg};
+use agile_vision::camera::MountedCamera;
 use base64::Engine;
 use std::path::{Path, PathBuf};
 

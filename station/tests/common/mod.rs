@@ -76,6 +76,14 @@ pub fn interrupt(p: &Proc) {
     }
 }
 
+/// Sends SIGTERM, what systemd, docker and podman stop a service with.
+pub fn terminate(p: &Proc) {
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe {
+        libc::kill(p.0.id() as i32, libc::SIGTERM);
+    }
+}
+
 /// A fresh folder for one test.
 pub fn test_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("agile-{name}-{}", std::process::id()));

@@ -1,9 +1,8 @@
 //! The anchor contract a manifest must declare: one input, the heatmaps, optionally the face
 //! head's logits.
 
-use agile_shared::manifest::{
-    anchor_contract, face_contract, DType, ModelManifest, Normalization, TensorSpec,
-};
+use agile_shared::manifest::{DType, ModelManifest, Normalization, TensorSpec};
+use agile_vision::contract::{anchor_contract, face_contract, CheckAnchorContract};
 use std::collections::BTreeMap;
 
 fn with_outputs(outputs: Vec<TensorSpec>) -> ModelManifest {

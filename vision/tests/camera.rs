@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_shared::camera::{MountedCamera, PinholeCamera};
+use agile_vision::camera::{MountedCamera, PinholeCamera};
 use nalgebra::{Point2, Point3, Vector3};
 
 #[test]

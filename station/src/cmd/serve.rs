@@ -29,7 +29,7 @@ pub fn run(a: &Args) -> Result<()> {
             let cfg = cfg.clone();
             async move { serve(&cfg, rx).await }
         });
-        crate::stop::until_stopped(a.duration_s).await;
+        agile_shared::cli::until_stopped(a.duration_s).await;
         tracing::info!("closing sessions");
         let _ = tx.send(true);
         server

@@ -31,13 +31,13 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    let color = agile_sim::render::RgbImage::load_png(&a.color)
+    let color = agile_vision::image::RgbImage::load_png(&a.color)
         .with_context(|| format!("reading colour frame {}", a.color.display()))?;
-    let depth = agile_sim::render::DepthImage::load_png(&a.depth)
+    let depth = agile_vision::image::DepthImage::load_png(&a.depth)
         .with_context(|| format!("reading depth frame {}", a.depth.display()))?;
     let model = AnchorModel::load(&a.model, SessionSettings::default())
         .with_context(|| format!("loading model {}", a.model.display()))?;
-    let cam = crate::camera_arg::overhead(&a.camera_m)?;
+    let cam = crate::cmd::camera_arg::overhead(&a.camera_m)?;
     if (color.width, color.height) != (depth.width, depth.height) {
         anyhow::bail!(
             "colour is {}×{} but depth is {}×{}: frames must be aligned",

@@ -51,7 +51,7 @@ pub fn run(a: &Args) -> Result<()> {
             .context("--out has no file name")?,
     };
     let (base_onnx, base_manifest) = read_model_with_manifest(&a.base)?;
-    let camera = crate::camera_arg::overhead(&a.camera_m)?;
+    let camera = crate::cmd::camera_arg::overhead(&a.camera_m)?;
     let shots = shots::import(&a.shots, &camera)?;
     let adapted = adapt_with_progress(
         &base_onnx,

@@ -9,12 +9,11 @@
 //! in the synchronous mode (the ablation) the control cycle that takes the frame waits for the
 //! inference, and deadlines that pass meanwhile are missed.
 
-use super::backend::Arm;
-use super::backend::Camera;
-use super::perception_stream::PerceptionStage;
-use super::sim::SimCell;
-use super::sync::{StateHistory, StateSample};
-use super::{Channels, Controller, TaskEvent, TaskFault};
+use crate::agent::perception_stream::{Observation, PerceptionStage};
+use crate::agent::sync::{StateHistory, StateSample};
+use crate::agent::{Channels, Controller, TaskEvent, TaskFault};
+use crate::drivers::sim::SimCell;
+use crate::drivers::{Arm, Camera};
 use crate::servo::Fault;
 use agile_shared::config::EdgeConfig;
 use agile_shared::kinematics::UR5E;
@@ -113,7 +112,7 @@ pub fn run_episode(
     };
     ctrl.start_task(0);
     let (mut next_ctrl, mut next_cam) = (0u64, CAMERA_PHASE_NS);
-    let mut pending: Option<(u64, super::perception_stream::Observation)> = None;
+    let mut pending: Option<(u64, Observation)> = None;
     let timeout_ns = (CRITERIA.timeout_s * 1e9) as u64 + period_ns;
     let mut end_ns: Option<u64> = None;
     let drain = |history: &mut StateHistory, report: &mut EpisodeReport| {
@@ -126,7 +125,7 @@ pub fn run_episode(
     let mut perceive = |t_ns: u64,
                         history: &mut StateHistory,
                         report: &mut EpisodeReport|
-     -> Option<(super::perception_stream::Observation, u64)> {
+     -> Option<(Observation, u64)> {
         let frame = camera.capture(t_ns).ok().flatten()?;
         let r = stage.process(&frame, history).ok()?;
         report.frames += 1;

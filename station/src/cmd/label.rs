@@ -39,7 +39,7 @@ pub fn run(a: &Args) -> Result<()> {
         .enable_all()
         .build()
         .context("starting the tokio runtime")?;
-    rt.block_on(crate::stop::until_stopped(a.duration_s));
+    rt.block_on(agile_shared::cli::until_stopped(a.duration_s));
     stop.store(true, Ordering::Relaxed);
     match worker.join() {
         Ok(r) => r.context("the labeling server")?,

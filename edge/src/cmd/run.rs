@@ -1,8 +1,9 @@
-//! `agile-edge run`: the agent against the simulated cell in real time, served over Zenoh.
+//! `agile-edge run`: the agent on the configured cell in real time, served over Zenoh.
 
+use agile_edge::bringup::Edge;
 use agile_edge::net;
 use agile_edge::servo::steal;
-use agile_edge::sim_edge::{self, SimEdge};
+use agile_edge::servo::timing::epoch_ns;
 use agile_shared::config::{BackendKind, EdgeConfig};
 use agile_shared::keyexpr::Topic;
 use agile_shared::wire::{self, Command, RobotMode, StateMsg};
@@ -31,6 +32,27 @@ pub struct Args {
     report: Option<PathBuf>,
 }
 
+/// The agent on the cell `cfg.backend.kind` names.
+fn start(cfg: &EdgeConfig, path: &Path) -> Result<Edge> {
+    match cfg.backend.kind {
+        #[cfg(feature = "sim")]
+        BackendKind::Sim => agile_edge::harness::sim_edge::start(cfg)
+            .with_context(|| format!("starting from {}", path.display())),
+        #[cfg(not(feature = "sim"))]
+        BackendKind::Sim => bail!(
+            "{}: backend.kind = \"sim\", but this agile-edge was built without the simulator \
+             (cargo feature `sim`)",
+            path.display()
+        ),
+        BackendKind::Real => bail!(
+            "{}: backend.kind = \"real\" needs the UR RTDE, Robotiq and RealSense drivers, which \
+             this build does not carry yet; use kind = \"sim\"",
+            path.display()
+        ),
+    }
+}
+
+/// Runs `agile-edge run`.
 pub fn run(a: &Args) -> Result<()> {
     let cfg = EdgeConfig::load(&a.config)?;
     // The report's folder now, not after a ten-minute run.
@@ -43,26 +65,25 @@ pub fn run(a: &Args) -> Result<()> {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating the report folder {}", dir.display()))?;
     }
-    if cfg.backend.kind == BackendKind::Real {
-        bail!(
-            "{}: backend.kind = \"real\" needs the UR RTDE, Robotiq and RealSense drivers, which \
-             this build does not carry yet; use kind = \"sim\"",
-            a.config.display()
-        );
-    }
     if cfg.control.lock_memory {
         match agile_edge::servo::timing::lock_memory() {
             Ok(()) => tracing::info!("memory locked (mlockall)"),
             Err(e) => tracing::warn!("running without locked memory: {e}"),
         }
     }
-    let SimEdge {
+    let Edge {
         agent,
         link: settings,
         ..
-    } = sim_edge::start(&cfg).with_context(|| format!("starting from {}", a.config.display()))?;
+    } = start(&cfg, &a.config)?;
     let robot = settings.robot.clone();
-    let parts = settings.parts.clone();
+    let parts = match (&settings.operator, a.auto_task) {
+        (Some(op), _) => op.parts(),
+        (None, false) => Vec::new(),
+        (None, true) => {
+            bail!("--auto-task needs a cell that puts parts down itself (backend.kind = \"sim\")")
+        }
+    };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("zenoh-io")
@@ -83,24 +104,9 @@ pub fn run(a: &Args) -> Result<()> {
             let session = session.clone();
             tokio::spawn(async move { net::serve(&session, handle, settings, stop_rx).await })
         };
-        // Ctrl-C (SIGINT) ends the run cleanly, with or without a duration.
-        let stopper = async {
-            let timer = async {
-                match a.duration_s {
-                    Some(s) => tokio::time::sleep(Duration::from_secs_f64(s.max(0.0))).await,
-                    None => std::future::pending().await,
-                }
-            };
-            tokio::select! {
-                _ = timer => {},
-                r = tokio::signal::ctrl_c() => {
-                    if let Err(e) = r {
-                        tracing::error!("waiting for Ctrl-C: {e}");
-                    }
-                    tracing::info!("interrupted: stopping");
-                }
-            }
-        };
+        // Ctrl-C or SIGTERM ends the run cleanly (its report written), with or without a
+        // duration.
+        let stopper = agile_shared::cli::until_stopped(a.duration_s);
         if a.auto_task {
             tokio::select! {
                 _ = stopper => {},
@@ -119,7 +125,11 @@ pub fn run(a: &Args) -> Result<()> {
     // Before the control thread stops, so that its last window counts.
     let _ = end_stalls.send(true);
     let stalls = rt.block_on(stalls).context("the stall watch task")?;
-    let total = agent.shutdown();
+    let stopped = agent.shutdown();
+    let total = stopped.control;
+    for e in &stopped.stop_errors {
+        eprintln!("warning: {}", agile_shared::error_chain::one_line(e));
+    }
     if let Some(t) = &total {
         println!(
             "control loop over the run: {} cycles at {} Hz, period error p50 {:.0} µs, p99 {:.0} µs, \
@@ -165,7 +175,7 @@ pub fn run(a: &Args) -> Result<()> {
 async fn auto_tasks(
     session: &zenoh::Session,
     robot: &agile_shared::keyexpr::RobotId,
-    parts: &[agile_sim::workpiece::Workpiece],
+    parts: &[String],
     goal_xy_m: [f64; 2],
     seed: u64,
 ) -> Result<()> {
@@ -219,7 +229,7 @@ async fn auto_tasks(
             continue;
         }
         homed = false;
-        let part = parts[rng.gen_range(0..parts.len())].name().to_string();
+        let part = parts[rng.gen_range(0..parts.len())].clone();
         let command = Command::StartTask {
             part: part.clone(),
             goal_xy_m,
@@ -272,12 +282,6 @@ async fn watch_stalls(
         });
         last = now;
     }
-}
-
-fn epoch_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// One request to the robot's `cmd` queryable, and its reply.

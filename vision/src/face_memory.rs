@@ -13,7 +13,7 @@
 
 use crate::camera::MountedCamera;
 use crate::onnx_proto::ModelProto;
-use crate::wire::Face;
+use agile_shared::wire::Face;
 use serde::{Deserialize, Serialize};
 
 /// Key of the memory in an ONNX model's `metadata_props` (JSON of [`FaceMemory`]).

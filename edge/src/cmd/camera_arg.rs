@@ -1,6 +1,6 @@
 //! The `--camera-m x,y,z` flag the debugging and adaptation commands share.
 
-use agile_shared::camera::{MountedCamera, PinholeCamera};
+use agile_vision::camera::{MountedCamera, PinholeCamera};
 use nalgebra::Vector3;
 
 /// The overhead camera at `camera_m` (three finite values, m). clap's `num_args = 3` counted a

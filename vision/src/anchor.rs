@@ -11,7 +11,7 @@
 //! 0..1). The anchor is the cell with the largest logit over both class channels; its class is
 //! that channel, its confidence the logit's sigmoid.
 
-use crate::wire::Face;
+use agile_shared::wire::Face;
 use serde::{Deserialize, Serialize};
 
 /// Camera pixels per model input pixel.

@@ -2,8 +2,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_shared::anchor::*;
 use agile_shared::Face;
+use agile_vision::anchor::*;
 
 fn flat_frame(table_mm: u16) -> (Vec<u8>, Vec<u16>) {
     (

@@ -2,7 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_shared::onnx_proto::*;
+use agile_vision::onnx_proto::*;
 
 fn node(name: &str, inputs: &[&str], outputs: &[&str]) -> NodeProto {
     NodeProto {

@@ -1,0 +1,7 @@
+//! The `agile-edge` subcommands, one file each.
+
+#[cfg(feature = "adapt")]
+pub mod adapt;
+pub mod camera_arg;
+pub mod perceive;
+pub mod run;

@@ -1,0 +1,12 @@
+//! The edge agent brought up against the simulated cell: a DID-127-sim part on the table, the
+//! simulated drivers, and the simulated operator for later tasks.
+
+use crate::bringup::{self, Edge, StartError};
+use crate::drivers::sim::realtime_cell;
+use agile_shared::config::EdgeConfig;
+
+/// Starts the agent on a simulated cell as `cfg` says.
+pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
+    let (rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
+    bringup::start(cfg, rig, Some(Box::new(operator)))
+}

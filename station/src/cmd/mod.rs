@@ -1,0 +1,12 @@
+//! The `agile-station` subcommands, one file each.
+
+pub mod adapt;
+pub mod capture;
+pub mod deploy;
+pub mod label;
+pub mod registry;
+pub mod replay;
+pub mod serve;
+pub mod sessions;
+pub mod status;
+pub mod train;

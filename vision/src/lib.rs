@@ -1,0 +1,12 @@
+#![doc = include_str!("../README.md")]
+
+pub mod anchor;
+pub mod camera;
+pub mod contract;
+pub mod face_memory;
+pub mod image;
+pub mod onnx_proto;
+pub mod segment;
+
+pub use camera::{MountedCamera, PinholeCamera};
+pub use contract::CheckAnchorContract;
