@@ -7,18 +7,10 @@
 //! Front/Back accuracy and anchor error over 50 unseen frames of the part, the same frames for
 //! every model (`EPISODES` = 0 gives only that).
 //!
-//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- [PARTS] [EPISODES] [SEED] [KIND] [FACE_EPOCHS]`
-//! (defaults: 4 parts, 8 episodes per model and part, seed 1, any kind; KIND = easy|hard takes
-//! only held-out parts of that kind, `family:NAME` every part of a family the base was trained
-//! without; FACE_EPOCHS > 0 trains the whole face head that many epochs instead of refitting its
-//! dense layer, as `--face-train-epochs`). The base is `models/anchor-base.onnx`, or the file `BASE` names (manifest beside it).
-//! `PART=did-041` runs only that part of the PARTS (with the shots and episodes it has among
-//! them); `EPISODE_EVENTS=1` prints every event of failed episodes, as `episodes` does;
-//! `RECHECK=off` believes a look contradicting a pick-and-place at once (`task.recheck`);
-//! `FACE_MEMORY=off` adapts without the shots' face memory. Where an adapted model carries a
-//! memory, its Front/Back is followed by the model's alone on the same frames, in brackets. The
-//! failures column ends with how many episodes were rechecked at a third place, and how many
-//! of those succeeded.
+//! `cargo run -p agile-edge --features adapt --example fewshot_episodes -- --help` lists the
+//! flags. Where an adapted model carries a face memory, its Front/Back is followed by the model's
+//! alone on the same frames, in brackets. The failures column ends with how many episodes were
+//! rechecked at a third place, and how many of those succeeded.
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::TaskEvent;
@@ -28,15 +20,60 @@ use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::shots;
 use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
 use agile_learn::model::file::read_model_with_manifest;
-use agile_shared::config::EdgeConfig;
+use agile_shared::config::{EdgeConfig, Override};
 use agile_sim::judge::Outcome;
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use clap::Parser;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// Closed-loop success with few-shot adapted models.
+#[derive(Parser)]
+#[command(after_help = "Examples:
+  cargo run -p agile-edge --features adapt --example fewshot_episodes -- --parts 4 --episodes 8 --kind easy
+  cargo run -p agile-edge --features adapt --example fewshot_episodes -- \\
+      --base models/no-ring/no-ring-2.onnx --parts 7 --episodes 4 --kind family:ring
+  cargo run -p agile-edge --features adapt --example fewshot_episodes -- --part did-041 --events \\
+      --set task.recheck=false")]
+struct Args {
+    /// How many unseen parts (the first of those `--kind` takes).
+    #[arg(long, default_value_t = 4)]
+    parts: usize,
+    /// Episodes per model and part (0: only the frame-by-frame measurement).
+    #[arg(long, default_value_t = 8)]
+    episodes: usize,
+    /// Seed of the shots, frames and episodes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Which unseen parts: `any`, `easy` or `hard` held-out parts, or `family:NAME`, every part
+    /// of a family the base was trained without.
+    #[arg(long, default_value = "any")]
+    kind: PartKind,
+    /// The base model (its manifest beside it).
+    #[arg(long)]
+    base: Option<PathBuf>,
+    /// Only this part of the ones asked for (with the shots and episodes it has among them).
+    #[arg(long)]
+    part: Option<String>,
+    /// Train the whole face head this many epochs instead of refitting its dense layer, as
+    /// `--face-train-epochs` of the `adapt` commands (0: refit).
+    #[arg(long, default_value_t = 0)]
+    face_train_epochs: usize,
+    /// Adapt without the shots' face memory.
+    #[arg(long)]
+    no_face_memory: bool,
+    /// Override an edge config value of the episodes, validated as in a config file
+    /// (`task.recheck=false`, `perception.face_views=1`). Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<Override>,
+    /// Print every event of a failed episode, as `episodes --events` does.
+    #[arg(long)]
+    events: bool,
+}
 
 /// Frames of a part the perception stage is measured on.
 const EVAL_FRAMES: usize = 50;
@@ -80,30 +117,22 @@ fn frame_eval(
 fn main() -> anyhow::Result<()> {
     // As the `adapt` commands do.
     agile_learn::memory::keep_freed_memory();
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let n_parts: usize = args.first().map_or(Ok(4), |s| s.parse())?;
-    let episodes: usize = args.get(1).map_or(Ok(8), |s| s.parse())?;
-    let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse())?;
-    let base_path = std::env::var_os("BASE").map_or_else(
-        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx"),
-        PathBuf::from,
-    );
+    let a = Args::parse();
+    let (n_parts, episodes, seed) = (a.parts, a.episodes, a.seed);
+    let base_path = a.base.clone().unwrap_or_else(|| {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx")
+    });
     let (base_onnx, base) = read_model_with_manifest(&base_path)?;
-    let mut cfg = EdgeConfig::default();
-    cfg.task.recheck = std::env::var_os("RECHECK").is_none_or(|v| v != "off");
+    let cfg = EdgeConfig::defaults_with(Path::new("(defaults)"), &a.overrides)?;
     let camera = cell_camera();
     let renderer = Arc::new(cell_renderer());
-    let mut settings = AdaptSettings {
-        face_memory: std::env::var_os("FACE_MEMORY").is_none_or(|v| v != "off"),
+    let settings = AdaptSettings {
+        face_memory: !a.no_face_memory,
+        face_train_epochs: a.face_train_epochs,
         ..Default::default()
     };
-    if let Some(e) = args.get(4) {
-        settings.face_train_epochs = e
-            .parse()
-            .map_err(|err| anyhow::anyhow!("FACE_EPOCHS {e:?}: {err}"))?;
-    }
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
-    let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
+    let kind = a.kind;
     let parts: Vec<_> = unseen_parts(&base, kind)?
         .into_iter()
         .take(n_parts)
@@ -114,11 +143,11 @@ fn main() -> anyhow::Result<()> {
         "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>8} {:>9}  failures",
         "part", "kind", "model", "tune s", "F/B", "px med / p95", "success", "mean s"
     );
-    let only = std::env::var("PART").ok();
+    let only = a.part.clone();
     if let Some(name) = &only {
         anyhow::ensure!(
             parts.iter().any(|p| p.part.name() == name),
-            "PART={name} is not among the {} parts asked for ({})",
+            "--part {name} is not among the {} parts asked for ({})",
             parts.len(),
             parts
                 .iter()
@@ -127,7 +156,7 @@ fn main() -> anyhow::Result<()> {
                 .join(", ")
         );
     }
-    let show_events = std::env::var_os("EPISODE_EVENTS").is_some();
+    let show_events = a.events;
     for (pi, p) in parts.iter().enumerate() {
         if only.as_ref().is_some_and(|n| n != p.part.name()) {
             continue;

@@ -2,11 +2,7 @@
 //! full cycle (spline, safety gate with IK, simulated servoJ arm, state hand-off) while a
 //! perception thread runs the ONNX model on camera frames at 10 Hz and a telemetry thread
 //! JSON-encodes every state message. Prints the control period error p50/p99/max and deadline
-//! misses, and T_inf. Run:
-//!
-//! ```text
-//! cargo run -p agile-edge --example loop_jitter -- [SECONDS] [RATE_HZ] [MODEL] [SPIN_US]
-//! ```
+//! misses, and T_inf. `cargo run -p agile-edge --example loop_jitter -- --help` lists the flags.
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_edge::servo::timing::{
@@ -79,17 +75,33 @@ impl Cycle for Body {
 
 #[path = "common/quantile.rs"]
 mod quantile;
+use clap::Parser;
 use quantile::q;
 
+/// The control loop's period error under perception and telemetry load, in real time.
+#[derive(Parser)]
+#[command(after_help = "Examples:
+  cargo run -p agile-edge --example loop_jitter -- --seconds 600
+  cargo run -p agile-edge --example loop_jitter -- --seconds 60 --rate-hz 500 --spin-us 50")]
+struct Args {
+    /// How long to run (s).
+    #[arg(long, default_value_t = 600.0)]
+    seconds: f64,
+    /// Control rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    rate_hz: f64,
+    /// The ONNX anchor model the perception thread runs.
+    #[arg(long, default_value = "models/anchor-base.onnx")]
+    model: String,
+    /// Spin this long before each deadline instead of sleeping (µs).
+    #[arg(long, default_value_t = 0.0)]
+    spin_us: f64,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let seconds: f64 = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(600.0);
-    let rate_hz: f64 = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(50.0);
-    let model_path = args
-        .get(3)
-        .cloned()
-        .unwrap_or_else(|| "models/anchor-base.onnx".into());
-    let spin_us: f64 = args.get(4).map(|s| s.parse()).transpose()?.unwrap_or(0.0);
+    let a = Args::parse();
+    let (seconds, rate_hz, spin_us) = (a.seconds, a.rate_hz, a.spin_us);
+    let model_path = a.model.clone();
     let period_ns = (1e9 / rate_hz) as u64;
     let cycles = (seconds * rate_hz) as u64;
 

@@ -2,31 +2,23 @@
 //! the edge runs it: Front/Back accuracy, anchor pixel error, miss rate (easy and hard apart),
 //! inference latency T_inf p50/p99 and the process RSS with the model loaded.
 //!
-//! ```text
-//! cargo run -p agile-edge --example perception_eval -- [MODEL] [FRAMES_PER_SUBSET] [SEED] [SPLIT] [MIN_CONFIDENCE] [RIM] [FACE_VIEWS] [OUTLINE] [FRONT]
-//! ```
-//!
-//! SPLIT is `held-out` (default: the measurement), `train` (training parts at unseen poses and
-//! looks: the calibration set for the confidence threshold) or `catalog-<seed>` (every part of
-//! another generated catalog: unseen parts to choose models on, when training used extra
-//! catalogs — `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them).
-//!
-//! FACE_VIEWS is `perception.face_views`: how many mirrored views of each frame the face head
-//! decides Front/Back on (1 to 4; default the edge's, 4). OUTLINE is where the outline a Back
-//! anchor is measured on comes from: `colour` (the default, `perception.outline_colour = true`)
-//! or `depth`. FRONT is where a Front anchor comes from: `model` (the model's pixel) or
-//! `centroid` (the segmented centroid; `perception.front_anchor`); default the edge's.
-//!
-//! With `DUMP_WRONG=DIR` in the environment, every frame whose face is misread is written to DIR
-//! as a PNG (subset, frame number, part and true face in the name), to look at what fails; with
-//! `LOG_FAR=1`, every right-class frame more than 8 px off is printed with the outline vertex
-//! its anchor is nearest and the protocol's tied vertices.
+//! `cargo run -p agile-edge --example perception_eval -- --help` lists the flags. `--split` is
+//! `held-out` (the measurement), `train` (training parts at unseen poses and looks: the
+//! calibration set for the confidence threshold) or `catalog-<seed>` (every part of another
+//! generated catalog: unseen parts to choose models on, when training used extra catalogs —
+//! `train-base --extra-catalogs` takes seeds 128 on, so pick one far from them). The perception
+//! stage is configured from the edge's `[perception]` defaults with `--set` overrides
+//! (`perception.face_views`, `perception.rim_anchor`, `perception.outline_colour`,
+//! `perception.front_anchor`, `perception.min_confidence`), validated as in a config file.
 
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_shared::config::{EdgeConfig, Override};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use clap::Parser;
 use rand::{Rng, SeedableRng};
+use std::path::PathBuf;
 
 fn rss_mib() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -101,17 +93,46 @@ fn log_far_anchor(
     }
 }
 
+/// Perception on unseen parts through ONNX Runtime, as the edge runs it.
+#[derive(Parser)]
+#[command(after_help = "Examples:
+  cargo run -p agile-edge --example perception_eval
+  cargo run -p agile-edge --example perception_eval -- --set perception.face_views=1
+  cargo run -p agile-edge --example perception_eval -- --frames 150 --seed 7 --split train \\
+      --set perception.min_confidence=0")]
+struct Args {
+    /// The ONNX anchor model.
+    #[arg(long, default_value = "models/anchor-base.onnx")]
+    model: PathBuf,
+    /// Frames per subset (easy, hard).
+    #[arg(long, default_value_t = 300)]
+    frames: usize,
+    /// Seed of the poses, looks and noise.
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+    /// `held-out`, `train` or `catalog-<seed>`.
+    #[arg(long, default_value = "held-out")]
+    split: String,
+    /// Override a `[perception]` value, validated as in a config file. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<Override>,
+    /// Write every frame whose face is misread to this folder as a PNG (subset, frame number,
+    /// part and true face in the name).
+    #[arg(long)]
+    dump_wrong: Option<PathBuf>,
+    /// Print every right-class frame more than 8 px off, with the outline vertex its anchor is
+    /// nearest and the protocol's tied vertices.
+    #[arg(long)]
+    log_far: bool,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let model_path = args
-        .get(1)
-        .map(String::as_str)
-        .unwrap_or("models/anchor-base.onnx");
-    let frames: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(300);
-    let seed: u64 = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(2026);
+    let a = Args::parse();
+    let model_path = a.model.display().to_string();
+    let (frames, seed) = (a.frames, a.seed);
     // `catalog-<seed>`: every part of another procedurally generated catalog — unseen parts for
     // choosing between models without looking at DID-127-sim's held-out ones.
-    let split_arg = args.get(4).map(String::as_str).unwrap_or("held-out");
+    let split_arg = a.split.as_str();
     let (catalog_seed, split) = match split_arg {
         "held-out" => (DID127_SEED, Some(Split::HeldOut)),
         "train" => (DID127_SEED, Some(Split::Train)),
@@ -119,38 +140,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Some(Ok(s)) => (s, None),
             _ => {
                 return Err(format!(
-                    "SPLIT must be held-out, train or catalog-<seed>, not {other:?}"
+                    "--split must be held-out, train or catalog-<seed>, not {other:?}"
                 )
                 .into())
             }
         },
     };
-    let min_confidence: f64 = args.get(5).map(|s| s.parse()).transpose()?.unwrap_or(0.15);
-    let rim: agile_shared::config::RimAnchor = match args.get(6) {
-        Some(r) => serde_json::from_value(serde_json::Value::String(r.clone()))
-            .map_err(|e| format!("RIM must be model, outline or snap: {e}"))?,
-        None => Default::default(),
-    };
-    let face_views: usize = args
-        .get(7)
-        .map(|s| s.parse())
-        .transpose()?
-        .unwrap_or(agile_shared::config::DEFAULT_FACE_VIEWS);
-    if !(1..=agile_edge::perception::MAX_FACE_VIEWS).contains(&face_views) {
-        return Err(format!("FACE_VIEWS must be 1 to 4, not {face_views}").into());
-    }
-    let outline_colour = match args.get(8).map(String::as_str) {
-        None | Some("colour") => true,
-        Some("depth") => false,
-        Some(other) => return Err(format!("OUTLINE must be colour or depth, not {other:?}").into()),
-    };
-    let front: agile_shared::config::FrontAnchor = match args.get(9) {
-        Some(r) => serde_json::from_value(serde_json::Value::String(r.clone()))
-            .map_err(|e| format!("FRONT must be model or centroid: {e}"))?,
-        None => agile_shared::config::PerceptionConfig::default().front_anchor,
-    };
+    let cfg = EdgeConfig::defaults_with(std::path::Path::new("(defaults)"), &a.overrides)?;
+    let p = &cfg.perception;
+    let (min_confidence, rim, face_views, outline_colour, front) = (
+        p.min_confidence,
+        p.rim_anchor,
+        p.face_views,
+        p.outline_colour,
+        p.front_anchor,
+    );
     let rss_before = rss_mib();
-    let model = AnchorModel::load(std::path::Path::new(model_path), SessionSettings::default())?;
+    let model = AnchorModel::load(&a.model, SessionSettings::default())?;
     let rss_model = rss_mib();
     let head = if model.face_head_pruned() {
         "its own pruned graph"
@@ -163,7 +169,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .with_rim_anchor(rim)
         .with_outline_colour(outline_colour)
         .with_front_anchor(front)
-        .with_face_views(face_views);
+        .with_face_views(face_views)
+        .with_face_memory(p.face_memory);
     let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
     let cam = cell_camera();
@@ -176,11 +183,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut confidences = Vec::new();
     // Front/Back errors per part (wrong, frames): are the misreads spread or a few parts'?
     let mut by_part: std::collections::BTreeMap<String, (usize, usize)> = Default::default();
-    let far_log = std::env::var_os("LOG_FAR").is_some();
-    let dump = std::env::var_os("DUMP_WRONG").map(std::path::PathBuf::from);
+    let far_log = a.log_far;
+    let dump = a.dump_wrong.clone();
     if let Some(d) = &dump {
         std::fs::create_dir_all(d)
-            .map_err(|e| format!("DUMP_WRONG: cannot create {}: {e}", d.display()))?;
+            .map_err(|e| format!("--dump-wrong: cannot create {}: {e}", d.display()))?;
     }
     println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?} ({}); front anchor {front:?}; face views {face_views} (mirrored views on {head})", if outline_colour { "colour outline" } else { "depth outline" });
     println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");

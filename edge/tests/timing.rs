@@ -33,7 +33,8 @@ fn no_percentile_is_above_the_maximum_seen() {
     let w = s.summary(false);
     assert_eq!(w.period_error_max_us, 14.3);
     assert_eq!(w.period_error_p99_us, 14.3);
-    assert_eq!(w.period_error_p50_us, 2.0);
+    // A percentile is its bucket's upper edge where that is below the maximum: 2 µs → 3.
+    assert_eq!(w.period_error_p50_us, 3.0);
     let t = s.total();
     assert!(t.period_error_p99_us <= t.period_error_max_us, "{t:?}");
     assert_eq!(t.period_error_p99_us, 14.3);

@@ -10,8 +10,8 @@
 //! fraction of the rim anchor's (the rim anchor is the outline point farthest from the
 //! centroid, near-ties going to the one nearest the robot base).
 //!
-//! `cargo run -p agile-learn --example anchor_error_parts -- [PARTS] [SEED] [KIND]`
-//! (as `fewshot_bench`: default 8 parts, seed 1, `easy|hard|any|family:NAME`; `BASE` the model).
+//! `cargo run -p agile-learn --example anchor_error_parts -- --parts 4 --kind easy` (the flags of
+//! `fewshot_bench`'s part set; default 8 parts; `--help` lists them).
 
 use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
 use agile_learn::model::dataset::{render_frame, Sample};
@@ -29,7 +29,14 @@ use candle_nn::VarBuilder;
 
 #[path = "common/base.rs"]
 mod base;
-use base::base_path;
+use clap::Parser;
+
+/// Where a model's own anchor error comes from, part by part and face by face.
+#[derive(Parser)]
+struct Args {
+    #[command(flatten)]
+    set: base::PartsArgs,
+}
 
 /// The median as `fewshot_bench` takes it (the upper of an even count's two).
 fn median(v: &mut [f64]) -> f64 {
@@ -121,11 +128,11 @@ fn breakdown(maps: &[f32], s: &Sample) -> (bool, f64, f64, f64, [f64; 2]) {
 }
 
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let n_parts: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(8);
-    let seed: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
-    let (onnx, manifest) = read_model_with_manifest(&base_path())?;
+    let a = Args::parse();
+    let n_parts = a.set.parts.unwrap_or(8);
+    let seed = a.set.seed;
+    let kind: PartKind = a.set.kind;
+    let (onnx, manifest) = read_model_with_manifest(&a.set.base_path())?;
     let dev = Device::Cpu;
     let m = import(&onnx, &dev)?;
     let net = AnchorNet::new(m.net, VarBuilder::from_varmap(&m.vars, DType::F32, &dev))?;

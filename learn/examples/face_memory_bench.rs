@@ -5,12 +5,10 @@
 //! memory's Front/Back accuracy over the frames of those parts; then the median, over the
 //! parts' faces, of each descriptor number's spread over one face's frames (what the look and
 //! pose alone move it by: `SPREAD_FLOOR` in `agile_vision::face_memory` is this on the first
-//! 40 training parts, `PARTS=40 … -- train`).
+//! 40 training parts, `… -- --set train --parts 40`).
 //!
-//! `cargo run -p agile-learn --example face_memory_bench -- [SET] [SEED]`
-//! SET: `train` (DID-127-sim's training parts but the rings: what a design of the memory may
-//! be chosen on), `held-out` (its held-out parts), `family:ring` (the rings); seed 1.
-//! `PARTS=12` takes the first twelve of the set.
+//! `cargo run -p agile-learn --example face_memory_bench -- --set train` (`--help` lists the
+//! flags).
 
 use agile_shared::Face;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
@@ -18,6 +16,7 @@ use agile_sim::render::Look;
 use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
 use agile_sim::workpiece::{Family, Workpiece};
 use agile_vision::face_memory::{describe_at, FaceMemory, Remembered};
+use clap::Parser;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -48,11 +47,26 @@ fn described(part: &Workpiece, n: usize, seed: u64) -> Vec<(Face, Option<[f64; 7
     out
 }
 
+/// The shots' face memory alone, no model, on a set of parts.
+#[derive(Parser)]
+struct Args {
+    /// `train` (DID-127-sim's training parts but the rings: what a design of the memory may be
+    /// chosen on), `held-out` (its held-out parts) or `family:ring` (the rings).
+    #[arg(long, default_value = "train")]
+    set: String,
+    /// Seed of the shots and frames.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Only the first this many parts of the set.
+    #[arg(long)]
+    parts: Option<usize>,
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let set = args.first().map_or("train", String::as_str);
-    let seed: u64 = args.get(1).map_or(Ok(1), |s| s.parse())?;
-    let take: usize = std::env::var("PARTS").map_or(Ok(usize::MAX), |s| s.parse())?;
+    let a = Args::parse();
+    let set = a.set.as_str();
+    let seed = a.seed;
+    let take = a.parts.unwrap_or(usize::MAX);
     let parts: Vec<_> = did127(DID127_SEED)?
         .into_iter()
         .filter(|p| match set {

@@ -3,18 +3,10 @@
 //! click them, written and read back as COCO) adapt the base model; anchor error and Front/Back
 //! accuracy on 50 unseen frames of the same part, before and after, and the tuning time.
 //!
-//! `cargo run -p agile-learn --example fewshot_bench -- [PARTS] [SEED] [KIND] [LAYERS] [FACE_STEPS] [FACE_EPOCHS] [FACE_VARIANTS]`
-//! (default 3 parts, seed 1, any kind; KIND = easy|hard takes only held-out parts of that kind,
-//! `any` both, `family:NAME` every part of a family the base was trained without; the default
-//! trainable layers, LAYERS like `h1,out`; FACE_STEPS refits of the face head's dense layer, 0 to
-//! leave it as the base has it; FACE_EPOCHS > 0 trains the whole face head that many epochs
-//! instead, on FACE_VARIANTS augmented variants per shot). The base is `models/anchor-base.onnx`, or the file `BASE` names
-//! (its manifest `<stem>.json` beside it). `head s` and `face s` are the heatmap head's and the
-//! face head's training, which run side by side (both within `tune s`). `NS=5,50` adapts on
-//! those shot counts instead of 1, 5 and 10. `REFERENCE=models/anchor-base.onnx` also measures
-//! that model on each part's unseen frames (one trained on the part's family, say: what the
-//! network can do on it). Where an adapted model carries the shots' face memory, its Front/Back
-//! is decided as the edge decides it (each frame's part segmented at its true anchor), and the
+//! `cargo run -p agile-learn --example fewshot_bench -- --help` lists the flags. `head s` and
+//! `face s` are the heatmap head's and the face head's training, which run side by side (both
+//! within `tune s`). Where an adapted model carries the shots' face memory, its Front/Back is
+//! decided as the edge decides it (each frame's part segmented at its true anchor), and the
 //! network's own follows in brackets. The last two columns split the medians by face (Front:
 //! the centroid; Back: the rim point), base | adapted.
 
@@ -26,57 +18,68 @@ use agile_learn::model::dataset::render_frame;
 use agile_learn::model::file::read_model_with_manifest;
 use agile_sim::scene::{cell_camera, cell_renderer};
 use agile_vision::face_memory::describe_at;
+use clap::Parser;
 use std::path::PathBuf;
 
 #[path = "common/base.rs"]
 mod base;
-use base::base_path;
 
-/// The shot counts to adapt on: `$NS` (comma-separated, e.g. `5,50`) or 1, 5 and 10.
-fn shot_counts() -> anyhow::Result<Vec<usize>> {
-    let Ok(ns) = std::env::var("NS") else {
-        return Ok(vec![1, 5, 10]);
-    };
-    ns.split(',')
-        .map(|n| match n.trim().parse::<usize>() {
-            Ok(n) if n > 0 => Ok(n),
-            _ => Err(anyhow::anyhow!("NS {ns:?}: {n:?} is not a shot count > 0")),
-        })
-        .collect()
+/// Few-shot adaptation on unseen parts: anchor error, Front/Back and tuning time, N shots each.
+#[derive(Parser)]
+#[command(after_help = "Examples:
+  cargo run -p agile-learn --example fewshot_bench -- --parts 4 --kind easy
+  cargo run -p agile-learn --example fewshot_bench -- --base models/no-ring/no-ring-2.onnx \\
+      --parts 7 --kind family:ring --reference models/anchor-base.onnx --shots 5,50")]
+struct Args {
+    #[command(flatten)]
+    set: base::PartsArgs,
+    /// Shot counts to adapt on.
+    #[arg(long, value_delimiter = ',', default_values_t = [1usize, 5, 10])]
+    shots: Vec<usize>,
+    /// Layers that learn, a suffix of the network (default the adaptation's).
+    #[arg(long, value_delimiter = ',')]
+    train_layers: Option<Vec<String>>,
+    /// Refits of the face head's dense layer (0: leave it as the base has it).
+    #[arg(long)]
+    face_steps: Option<usize>,
+    /// Train the whole face head this many epochs instead of refitting its dense layer.
+    #[arg(long)]
+    face_train_epochs: Option<usize>,
+    /// Augmented variants per shot when the whole face head trains.
+    #[arg(long)]
+    face_train_variants: Option<usize>,
+    /// Also measure this model on each part's unseen frames (one trained on the part's family,
+    /// say: what the network can do on it).
+    #[arg(long)]
+    reference: Option<PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
     // As the `adapt` commands do.
     agile_learn::memory::keep_freed_memory();
-    let args: Vec<String> = std::env::args().collect();
-    let n_parts: usize = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(3);
-    let seed: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let (base_onnx, base) = read_model_with_manifest(&base_path())?;
+    let a = Args::parse();
+    let n_parts = a.set.parts.unwrap_or(3);
+    let seed = a.set.seed;
+    let (base_onnx, base) = read_model_with_manifest(&a.set.base_path())?;
     let camera = cell_camera();
     let renderer = cell_renderer();
-    let kind: PartKind = args.get(3).map_or(Ok(PartKind::Any), |k| k.parse())?;
+    let kind: PartKind = a.set.kind;
     let parts: Vec<_> = unseen_parts(&base, kind)?
         .into_iter()
         .take(n_parts)
         .collect();
     let mut settings = AdaptSettings::default();
-    if let Some(layers) = args.get(4) {
-        settings.trainable = layers.split(',').map(str::to_string).collect();
+    if let Some(layers) = &a.train_layers {
+        settings.trainable = layers.clone();
     }
-    if let Some(steps) = args.get(5) {
-        settings.face_steps = steps
-            .parse()
-            .map_err(|e| anyhow::anyhow!("FACE_STEPS {steps:?}: {e}"))?;
+    if let Some(steps) = a.face_steps {
+        settings.face_steps = steps;
     }
-    if let Some(epochs) = args.get(6) {
-        settings.face_train_epochs = epochs
-            .parse()
-            .map_err(|e| anyhow::anyhow!("FACE_EPOCHS {epochs:?}: {e}"))?;
+    if let Some(epochs) = a.face_train_epochs {
+        settings.face_train_epochs = epochs;
     }
-    if let Some(v) = args.get(7) {
-        settings.face_train_variants = v
-            .parse()
-            .map_err(|e| anyhow::anyhow!("FACE_VARIANTS {v:?}: {e}"))?;
+    if let Some(v) = a.face_train_variants {
+        settings.face_train_variants = v;
     }
     println!(
         "trainable layers: {:?}; face head refit steps: {}; whole face head epochs: {} on {} variants per shot",
@@ -89,12 +92,17 @@ fn main() -> anyhow::Result<()> {
         "{} rehearsal frames rendered in {rehearsal_s:.1} s (once here; added to every tuning time below, as `adapt` renders them each run)",
         rehearsal.len()
     );
-    let shot_counts = shot_counts()?;
-    let reference = match std::env::var_os("REFERENCE").map(PathBuf::from) {
+    anyhow::ensure!(
+        a.shots.iter().all(|&n| n > 0),
+        "--shots {:?}: every shot count must be at least 1",
+        a.shots
+    );
+    let shot_counts = a.shots.clone();
+    let reference = match &a.reference {
         Some(path) => {
-            let bytes = std::fs::read(&path)
-                .map_err(|e| anyhow::anyhow!("REFERENCE {}: {e}", path.display()))?;
-            Some((path, bytes))
+            let bytes = std::fs::read(path)
+                .map_err(|e| anyhow::anyhow!("--reference {}: {e}", path.display()))?;
+            Some((path.clone(), bytes))
         }
         None => None,
     };
