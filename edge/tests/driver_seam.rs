@@ -53,6 +53,8 @@ struct Cell {
     gripper_commands: Vec<f64>,
     /// Every lifecycle call, in order: `arm.connect`, …
     lifecycle: Vec<String>,
+    /// The lifecycle call that fails (a device that does not come up), if any.
+    fail: Option<&'static str>,
 }
 
 type Shared = Arc<Mutex<Cell>>;
@@ -130,23 +132,30 @@ struct TestCamera {
     cam: MountedCamera,
 }
 
-fn lifecycle(cell: &Shared, what: &str) -> Result<(), DriverError> {
-    lock(cell).lifecycle.push(what.to_string());
+fn lifecycle(cell: &Shared, device: Device, what: &'static str) -> Result<(), DriverError> {
+    let mut c = lock(cell);
+    c.lifecycle.push(what.to_string());
+    if c.fail == Some(what) {
+        return Err(DriverError::Timeout {
+            device,
+            waited_ms: 500,
+        });
+    }
     Ok(())
 }
 
 /// Each device records its lifecycle calls in the cell, as `device.call`.
 macro_rules! recorded_lifecycle {
-    ($($t:ident: $name:literal),*) => {$(
+    ($($t:ident: $name:literal $device:expr),*) => {$(
         impl Lifecycle for $t {
             fn connect(&mut self) -> Result<(), DriverError> {
-                lifecycle(self.cell(), concat!($name, ".connect"))
+                lifecycle(self.cell(), $device, concat!($name, ".connect"))
             }
             fn start(&mut self) -> Result<(), DriverError> {
-                lifecycle(self.cell(), concat!($name, ".start"))
+                lifecycle(self.cell(), $device, concat!($name, ".start"))
             }
             fn stop(&mut self) -> Result<(), DriverError> {
-                lifecycle(self.cell(), concat!($name, ".stop"))
+                lifecycle(self.cell(), $device, concat!($name, ".stop"))
             }
         }
     )*};
@@ -167,7 +176,11 @@ impl TestCamera {
         &self.cell
     }
 }
-recorded_lifecycle!(TestArm: "arm", TestGripper: "gripper", TestCamera: "camera");
+recorded_lifecycle!(
+    TestArm: "arm" Device::Arm,
+    TestGripper: "gripper" Device::Gripper,
+    TestCamera: "camera" Device::Camera
+);
 
 impl Arm for TestArm {
     fn read(&mut self) -> Result<ArmState, DriverError> {
@@ -323,11 +336,13 @@ goal_xy_m = [{}, {}]
     EdgeConfig::load(&path).unwrap()
 }
 
-/// Runs one task on a box lying at `xy`, `yaw`, face up as `front_up`; returns the task's
-/// events and the cell after the run.
-fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) {
-    let goal = [0.45, 0.08];
-    let cfg = config(goal);
+/// A cell with the box lying at `xy`, `yaw`, face up as `front_up`, and its three drivers.
+fn test_cell(
+    cfg: &EdgeConfig,
+    xy: [f64; 2],
+    yaw: f64,
+    front_up: bool,
+) -> (Shared, Rig<TestArm, TestGripper, TestCamera>) {
     let cell: Shared = Arc::new(Mutex::new(Cell {
         q: cfg.task.home_q_rad,
         qd: [0.0; 6],
@@ -337,6 +352,7 @@ fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) 
         servo_calls: 0,
         gripper_commands: Vec::new(),
         lifecycle: Vec::new(),
+        fail: None,
     }));
     let cam = MountedCamera::overhead(PinholeCamera::default(), Vector3::new(0.45, 0.0, 0.70));
     let rig = Rig {
@@ -347,6 +363,15 @@ fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) 
             cam,
         },
     };
+    (cell, rig)
+}
+
+/// Runs one task on a box lying at `xy`, `yaw`, face up as `front_up`; returns the task's
+/// events and the cell after the run.
+fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) {
+    let goal = [0.45, 0.08];
+    let cfg = config(goal);
+    let (cell, rig) = test_cell(&cfg, xy, yaw, front_up);
     let edge = bringup::start(&cfg, rig, None).unwrap();
     let handle = edge.agent.handle();
     // A second of frames before the task, as a station's start would come.
@@ -424,4 +449,34 @@ fn a_backend_of_its_own_is_driven_through_a_pick_and_place_by_the_traits_alone()
     assert!(!events
         .iter()
         .any(|e| matches!(e, TaskEvent::Failed(TaskFault::Backend(_)))));
+}
+
+#[test]
+fn a_device_that_does_not_come_up_stops_the_ones_that_did_and_is_named() {
+    let cfg = config([0.45, 0.08]);
+    let (cell, rig) = test_cell(&cfg, [0.40, -0.06], 0.6, true);
+    lock(&cell).fail = Some("camera.start");
+    let err = match bringup::start(&cfg, rig, None) {
+        Ok(_) => panic!("the agent started on a camera that did not"),
+        Err(e) => e,
+    };
+    let chain = agile_shared::error_chain::one_line(&err);
+    assert!(
+        chain.contains("bringing up the cell") && chain.contains("camera: no answer within 500 ms"),
+        "{chain}"
+    );
+    assert_eq!(
+        lock(&cell).lifecycle,
+        [
+            "arm.connect",
+            "arm.start",
+            "gripper.connect",
+            "gripper.start",
+            "camera.connect",
+            "camera.start",
+            "camera.stop",
+            "gripper.stop",
+            "arm.stop"
+        ]
+    );
 }
