@@ -212,6 +212,31 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     // Bad requests are refused with a reason, and the agent keeps running.
     let r = raw_cmd(&s, &robot, b"{not json".to_vec()).await;
     assert!(!r.ok && r.detail.contains("cmd message"), "{}", r.detail);
+    let mut extra: serde_json::Value = serde_json::from_slice(
+        &wire::encode(&wire::CmdRequest {
+            header: wire::Header {
+                schema: 1,
+                stamp_ns: 0,
+                seq: 0,
+            },
+            command: Command::Stop,
+        })
+        .unwrap(),
+    )
+    .unwrap();
+    extra["command"]["force"] = true.into();
+    let r = raw_cmd(&s, &robot, serde_json::to_vec(&extra).unwrap()).await;
+    assert!(
+        !r.ok && r.detail == "refused: unknown field `command.force`",
+        "{}",
+        r.detail
+    );
+    let r = start(&s, &robot, &"p".repeat(100_000), [0.45, 0.0]).await;
+    assert!(
+        !r.ok && r.detail.contains("a cmd request is at most 4096") && r.detail.len() < 100,
+        "{}",
+        r.detail
+    );
     let r = start(&s, &robot, "no-such-part", [0.45, 0.0]).await;
     assert!(!r.ok && r.detail.contains("unknown part"), "{}", r.detail);
     let r = start(&s, &robot, "did-032", [3.0, 0.0]).await;

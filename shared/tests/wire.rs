@@ -285,3 +285,76 @@ fn pose_converts_to_isometry_and_back() {
     assert!((back.translation.vector - iso.translation.vector).norm() < 1e-15);
     assert!(back.rotation.angle_to(&iso.rotation) < 1e-12);
 }
+
+fn start(part: &str, goal_yaw_rad: f64) -> CmdRequest {
+    CmdRequest {
+        header: h(0),
+        command: Command::StartTask {
+            part: part.into(),
+            goal_xy_m: [0.45, 0.0],
+            goal_yaw_rad,
+            place_face: None,
+        },
+    }
+}
+
+fn refusal(bytes: &[u8]) -> String {
+    decode_cmd(bytes).unwrap_err().to_string()
+}
+
+#[test]
+fn the_edge_takes_a_cmd_request_only_as_the_protocol_writes_it() {
+    // What the station sends is accepted as it is.
+    let ok = encode(&start("did-012", 1.0)).unwrap();
+    assert_eq!(decode_cmd(&ok).unwrap(), start("did-012", 1.0));
+    let stop = encode(&CmdRequest {
+        header: h(3),
+        command: Command::Stop,
+    })
+    .unwrap();
+    assert_eq!(decode_cmd(&stop).unwrap().command, Command::Stop);
+
+    // Unknown fields, at the top and in a command, are named.
+    let mut v: serde_json::Value = serde_json::from_slice(&ok).unwrap();
+    v["speed"] = 2.into();
+    let e = refusal(&serde_json::to_vec(&v).unwrap());
+    assert_eq!(e, "unknown field `speed`");
+    let mut v: serde_json::Value = serde_json::from_slice(&ok).unwrap();
+    v["command"]["force_n"] = 300.into();
+    let e = refusal(&serde_json::to_vec(&v).unwrap());
+    assert_eq!(e, "unknown field `command.force_n`");
+    let mut v: serde_json::Value = serde_json::from_slice(&stop).unwrap();
+    v["command"]["part"] = "did-001".into();
+    let e = refusal(&serde_json::to_vec(&v).unwrap());
+    assert_eq!(e, "unknown field `command.part`");
+
+    // Bounded strings and numbers, the field named; nothing echoed back.
+    let e = refusal(&encode(&start(&"x".repeat(65), 0.0)).unwrap());
+    assert!(
+        e.starts_with("`command.part` must be 1 to 64 bytes (got 65)"),
+        "{e}"
+    );
+    let e = refusal(&encode(&start("", 0.0)).unwrap());
+    assert!(
+        e.starts_with("`command.part` must be 1 to 64 bytes (got 0)"),
+        "{e}"
+    );
+    let e = refusal(&encode(&start("did\u{7}", 0.0)).unwrap());
+    assert!(e.contains("control characters"), "{e}");
+    let e = refusal(&encode(&start("did-001", 1e308)).unwrap());
+    assert!(
+        e.starts_with("`command.goal_yaw_rad` must be within"),
+        "{e}"
+    );
+    assert!(decode_cmd(&encode(&start("did-001", -12.0)).unwrap()).is_ok());
+
+    // A 10 MB request is refused unread, with a short answer.
+    let huge = encode(&start(&"p".repeat(10_000_000), 0.0)).unwrap();
+    let e = refusal(&huge);
+    assert!(
+        e.starts_with("the request is 10000") && e.len() < 100,
+        "{e}"
+    );
+    // Malformed stays the codec's own error.
+    assert!(refusal(b"{").starts_with("cmd message:"));
+}

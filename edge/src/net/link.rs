@@ -372,7 +372,7 @@ impl Link {
 
     async fn answer(&mut self, q: Query) {
         let bytes = q.payload().map(|p| p.to_bytes().into_owned());
-        let req = bytes.as_deref().map(wire::decode::<CmdRequest>);
+        let req = bytes.as_deref().map(wire::decode_cmd);
         if let Some(Ok(CmdRequest {
             command: Command::RollbackModel,
             ..

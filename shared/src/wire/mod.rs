@@ -5,11 +5,13 @@
 //! Images and models travel as raw bytes; their JSON metadata ([`CameraFrameMeta`],
 //! [`ModelPushManifest`]) goes in the Zenoh attachment.
 
+mod cmd_check;
 mod codec;
 mod common;
 mod edge_to_station;
 mod station_to_edge;
 
+pub use cmd_check::{decode_cmd, CmdError, MAX_CMD_BYTES, MAX_GOAL_YAW_RAD, MAX_PART_NAME_BYTES};
 pub use codec::{decode, encode, WireError, WireMessage};
 pub use common::{Face, Header, Pose, Wrench};
 pub use edge_to_station::{
