@@ -112,6 +112,22 @@ fn adapt_on_the_edge_writes_a_model_with_lineage_that_its_perception_runs() {
         );
     }
     assert!(m.check_anchor_contract().is_ok());
+    // Valid ONNX to the reference checker (full check: duplicate metadata keys fail it).
+    let check = Command::new(env!("AGILE_VENV_PYTHON"))
+        .args([
+            "-c",
+            "import onnx, sys; m = onnx.load(sys.argv[1]); onnx.checker.check_model(m, full_check=True); \
+             print(sorted(p.key for p in m.metadata_props))",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(check.status.success(), "onnx.checker: {}", text(&check));
+    assert!(
+        String::from_utf8_lossy(&check.stdout).contains("['agile.net', 'agile.version']"),
+        "{}",
+        text(&check)
+    );
 
     // The edge's own perception (ONNX Runtime) loads and runs the adapted model.
     let o = edge(&[

@@ -10,7 +10,7 @@ use agile_vision::anchor::{
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{VarBuilder, VarMap};
 use rand::{Rng, SeedableRng};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 fn exported(seed: u64) -> (net::AnchorNet, Vec<u8>) {
     exported_as(net::NetConfig::default(), seed)
@@ -47,6 +47,51 @@ fn a_model_with_a_face_head_passes_the_onnx_checker() {
     check_with_onnx(
         &exported_as(with_face(), 1).1,
         "['rgbd'] ['anchor_maps', 'face_logits'] 17",
+    );
+}
+
+#[test]
+fn every_shipped_model_passes_the_full_onnx_check() {
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let mut found = Vec::new();
+    for dir in [models.clone(), models.join("no-ring")] {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "onnx") {
+                found.push(p);
+            }
+        }
+    }
+    assert!(found.len() >= 3, "{found:?}");
+    for p in found {
+        check_with_onnx(&std::fs::read(&p).unwrap(), "['rgbd']");
+    }
+}
+
+#[test]
+fn a_metadata_key_is_set_once_the_last_value_winning() {
+    let cfg = with_face();
+    let vars = VarMap::new();
+    net::init_params(&cfg, &vars, 1, &Device::Cpu).unwrap();
+    let net_json = serde_json::to_string(&cfg).unwrap();
+    let model = export::export(
+        &cfg,
+        &vars,
+        &[
+            ("agile.version", "a".into()),
+            ("agile.net", net_json.clone()),
+            ("agile.version", "b".into()),
+        ],
+    )
+    .unwrap();
+    let props: Vec<(&str, &str)> = model
+        .metadata_props
+        .iter()
+        .map(|p| (p.key.as_str(), p.value.as_str()))
+        .collect();
+    assert_eq!(
+        props,
+        [("agile.net", net_json.as_str()), ("agile.version", "b")]
     );
 }
 

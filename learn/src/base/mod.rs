@@ -477,17 +477,7 @@ pub fn write_model(
         let path = path.to_owned();
         move |source| BaseError::Io { path, source }
     };
-    let model = export::export(
-        &t.net,
-        &t.vars,
-        &[
-            ("agile.version", s.version.clone()),
-            (
-                "agile.net",
-                serde_json::to_string(&t.net).map_err(BaseError::Json)?,
-            ),
-        ],
-    )?;
+    let model = export::export(&t.net, &t.vars, &[("agile.version", s.version.clone())])?;
     let bytes = onnx_proto::encode(&model);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io(dir))?;

@@ -287,13 +287,9 @@ pub fn adapt(
         None => None,
     };
 
-    let net_json =
-        serde_json::to_string(&imported.net).map_err(|e| AdaptError::Export(e.to_string()))?;
-    // `agile.net` lets the adapted model be imported again (adapted further, or evaluated).
-    let mut metadata = vec![
-        ("agile.version", version.to_string()),
-        ("agile.net", net_json),
-    ];
+    // The exporter writes `agile.net`, which lets the adapted model be imported again (adapted
+    // further, or evaluated).
+    let mut metadata = vec![("agile.version", version.to_string())];
     if let Some(m) = &memory {
         metadata.push((agile_vision::face_memory::METADATA_KEY, m.to_json()));
     }

@@ -279,7 +279,9 @@ impl Graph<'_> {
 }
 
 /// Builds the ONNX model for `cfg` with the parameters in `vars`; `metadata` goes into the
-/// model's `metadata_props` after `agile.net` (the network description import needs).
+/// model's `metadata_props` after `agile.net` (the network description import needs). A key is
+/// set once: a later pair with the same key replaces the earlier value (ONNX refuses duplicate
+/// keys), so passing `agile.net` again changes nothing but its value.
 pub fn export(
     cfg: &NetConfig,
     vars: &VarMap,
@@ -355,16 +357,28 @@ pub fn export(
             domain: String::new(),
             version: OPSET,
         }],
-        metadata_props: std::iter::once(StringStringEntryProto {
-            key: "agile.net".into(),
-            value: serde_json::to_string(cfg).unwrap_or_default(),
-        })
-        .chain(metadata.iter().map(|(k, v)| StringStringEntryProto {
-            key: (*k).into(),
-            value: v.clone(),
-        }))
-        .collect(),
+        metadata_props: metadata_props(
+            std::iter::once(("agile.net", serde_json::to_string(cfg).unwrap_or_default()))
+                .chain(metadata.iter().map(|(k, v)| (*k, v.clone()))),
+        ),
     })
+}
+
+/// The entries in order of each key's first appearance, each key once with its last value.
+fn metadata_props<'a>(
+    pairs: impl Iterator<Item = (&'a str, String)>,
+) -> Vec<StringStringEntryProto> {
+    let mut out: Vec<StringStringEntryProto> = Vec::new();
+    for (key, value) in pairs {
+        match out.iter_mut().find(|e| e.key == key) {
+            Some(e) => e.value = value,
+            None => out.push(StringStringEntryProto {
+                key: key.into(),
+                value,
+            }),
+        }
+    }
+    out
 }
 
 /// Exports a freshly initialised (untrained) network: interface tests and deployment checks use
