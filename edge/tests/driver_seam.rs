@@ -329,11 +329,7 @@ goal_xy_m = [{}, {}]
 "#,
         goal_xy_m[0], goal_xy_m[1]
     );
-    let dir = std::env::temp_dir().join(format!("agile-seam-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("edge.toml");
-    std::fs::write(&path, text).unwrap();
-    EdgeConfig::load(&path).unwrap()
+    EdgeConfig::parse(&text, std::path::Path::new("driver_seam.toml")).unwrap()
 }
 
 /// A cell with the box lying at `xy`, `yaw`, face up as `front_up`, and its three drivers.
