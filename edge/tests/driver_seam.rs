@@ -394,6 +394,15 @@ fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) 
     (events, cell)
 }
 
+/// The rig brought up in order (every device connected, then started), then `after`.
+fn lifecycle_of(after: &[&str]) -> Vec<String> {
+    ["arm", "gripper", "camera"]
+        .iter()
+        .flat_map(|d| [format!("{d}.connect"), format!("{d}.start")])
+        .chain(after.iter().map(|s| s.to_string()))
+        .collect()
+}
+
 fn primitives(events: &[TaskEvent]) -> Vec<&'static str> {
     events
         .iter()
@@ -408,19 +417,11 @@ fn primitives(events: &[TaskEvent]) -> Vec<&'static str> {
 fn a_backend_of_its_own_is_driven_through_a_pick_and_place_by_the_traits_alone() {
     let (events, cell) = run_task([0.40, -0.06], 0.6, true);
     let c = lock(&cell);
+    // Up in rig order; each thread stops what it drove (control: arm and gripper; then
+    // perception: the camera).
     assert_eq!(
         c.lifecycle,
-        [
-            "arm.connect",
-            "arm.start",
-            "gripper.connect",
-            "gripper.start",
-            "camera.connect",
-            "camera.start",
-            "arm.stop",
-            "gripper.stop",
-            "camera.stop"
-        ],
+        lifecycle_of(&["arm.stop", "gripper.stop", "camera.stop"]),
         "lifecycle"
     );
     assert!(
@@ -461,18 +462,9 @@ fn a_device_that_does_not_come_up_stops_the_ones_that_did_and_is_named() {
         chain.contains("bringing up the cell") && chain.contains("camera: no answer within 500 ms"),
         "{chain}"
     );
+    // Each connected and started (the camera's start failing), then stopped in reverse.
     assert_eq!(
         lock(&cell).lifecycle,
-        [
-            "arm.connect",
-            "arm.start",
-            "gripper.connect",
-            "gripper.start",
-            "camera.connect",
-            "camera.start",
-            "camera.stop",
-            "gripper.stop",
-            "arm.stop"
-        ]
+        lifecycle_of(&["camera.stop", "gripper.stop", "arm.stop"])
     );
 }
