@@ -165,12 +165,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         "none"
     };
-    let mut perception = Perception::new(model, cell_camera(), min_confidence)
-        .with_rim_anchor(rim)
-        .with_outline_colour(outline_colour)
-        .with_front_anchor(front)
-        .with_face_views(face_views)
-        .with_face_memory(p.face_memory);
+    let mut perception = Perception::configured(model, cell_camera(), p);
     let catalog = did127(catalog_seed)?;
     let renderer = cell_renderer();
     let cam = cell_camera();

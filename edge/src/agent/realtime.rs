@@ -22,7 +22,7 @@ use super::sync::{StateHistory, StateSample};
 pub use super::telemetry::{encode_jpeg, AnchorOut, JpegFrame, LoopStats};
 use super::{Channels, Controller};
 use crate::deploy::slot::ModelSlot;
-use crate::drivers::{Arm, Camera, Capture, DriverError, Gripper, Lifecycle, Rig};
+use crate::drivers::{stop_logged, Arm, Camera, Capture, DriverError, Gripper, Lifecycle, Rig};
 use crate::servo::timing::{
     apply_realtime, monotonic_ns, run_deadline_loop, sleep_until_ns, Cycle, PeriodStats,
 };
@@ -238,9 +238,7 @@ impl Agent {
                 let devices: [&mut dyn Lifecycle; 3] =
                     [&mut rig.camera, &mut rig.gripper, &mut rig.arm];
                 for d in devices {
-                    if let Err(stop) = d.stop() {
-                        tracing::error!("stopping after a failed first read: {stop}");
-                    }
+                    stop_logged(d);
                 }
                 return Err(AgentError::Driver(e));
             }

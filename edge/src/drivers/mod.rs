@@ -72,7 +72,8 @@ impl<A: Arm, G: Gripper, C: Camera> Rig<A, G, C> {
     }
 }
 
-fn stop_logged(d: &mut dyn Lifecycle) {
+/// Stops `d` on the way out of a failed start, logging what its `stop` says.
+pub(crate) fn stop_logged(d: &mut dyn Lifecycle) {
     if let Err(e) = d.stop() {
         tracing::error!("stopping after a failed start: {e}");
     }

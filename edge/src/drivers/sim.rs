@@ -135,22 +135,26 @@ impl Lifecycle for SimArm {
 
     fn stop(&mut self) -> Result<(), DriverError> {
         self.cell.lock().stop_j();
+        self.stop_clock();
+        Ok(())
+    }
+}
+
+impl SimArm {
+    /// Ends the world's clock thread, if it runs.
+    fn stop_clock(&mut self) {
         if let Some((flag, h)) = self.clock.take() {
             flag.store(true, Ordering::Relaxed);
             if h.join().is_err() {
                 tracing::error!("the simulated controller's clock thread panicked");
             }
         }
-        Ok(())
     }
 }
 
 impl Drop for SimArm {
     fn drop(&mut self) {
-        if let Some((flag, h)) = self.clock.take() {
-            flag.store(true, Ordering::Relaxed);
-            let _ = h.join();
-        }
+        self.stop_clock();
     }
 }
 
