@@ -70,6 +70,9 @@ pub enum ArmFault {
     /// The arm is stopped; clear it before commanding.
     #[error("arm is in a protective stop: {0}")]
     Stopped(String),
+    /// Protective stop raised from outside the servo model (a simulated safety event).
+    #[error("protective stop: {0}")]
+    External(String),
 }
 
 /// The simulated arm.
@@ -134,6 +137,17 @@ impl ArmSim {
     /// The protective stop in force, if any.
     pub fn fault(&self) -> Option<&ArmFault> {
         self.fault.as_ref()
+    }
+
+    /// The servo target last accepted (rad): what RTDE reports as `target_q`.
+    pub fn target(&self) -> Joints {
+        self.target
+    }
+
+    /// Puts the arm in a protective stop for a reason outside the servo model (fault
+    /// injection): it decelerates and refuses commands until cleared.
+    pub fn protective_stop(&mut self, reason: &str) {
+        self.stop(ArmFault::External(reason.to_owned()));
     }
 
     /// Clears a protective stop (the operator's "unlock").

@@ -3,6 +3,7 @@
 pub mod arm;
 pub mod catalog;
 pub mod contact;
+pub mod controller;
 pub mod geometry;
 pub mod gripper;
 pub mod judge;

@@ -15,6 +15,7 @@ mod gripper;
 mod operator;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod ur;
 
 pub use arm::{Arm, ArmState, ServoSettings};
 pub use camera::{Camera, Capture};

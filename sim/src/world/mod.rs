@@ -212,6 +212,26 @@ impl World {
         self.arm.stop_j();
     }
 
+    /// The servo target last accepted (rad).
+    pub fn target_q(&self) -> Joints {
+        self.arm.target()
+    }
+
+    /// A protective stop from outside the servo model (a simulated safety event).
+    pub fn protective_stop(&mut self, reason: &str) {
+        self.arm.protective_stop(reason);
+        if !self.has_stop_incident() {
+            self.log.incidents.push(Incident::ProtectiveStop {
+                detail: reason.to_owned(),
+            });
+        }
+    }
+
+    /// Clears the arm's protective stop (the operator's unlock on the teach pendant).
+    pub fn clear_arm_fault(&mut self) {
+        self.arm.clear_fault();
+    }
+
     /// Gripper move request (width mm, speed mm/s, force N).
     pub fn grip(
         &mut self,

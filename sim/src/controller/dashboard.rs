@@ -1,0 +1,141 @@
+//! The dashboard server (TCP 29999): one command per line, one answer per line, in the words of
+//! UR's dashboard server for the commands an operator uses to recover a cell, plus `sim …`
+//! commands that only the simulator has (fault injection).
+
+use super::{Fault, Shared};
+use agile_shared::rtde::{RobotMode, RuntimeState, SafetyMode};
+use std::io::{BufRead, BufReader, Write};
+use std::net::TcpStream;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Serves one dashboard client until it quits or closes.
+pub(crate) fn serve(stream: TcpStream, shared: Arc<Shared>, _id: u64) {
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
+    let Ok(mut out) = stream.try_clone() else {
+        return;
+    };
+    if writeln!(out, "Connected: Universal Robots Dashboard Server").is_err() {
+        return;
+    }
+    let mut reader = BufReader::new(stream);
+    let mut line = String::new();
+    while !shared.stop.load(Ordering::Relaxed) {
+        match reader.read_line(&mut line) {
+            Ok(0) => return,
+            Ok(_) if line.ends_with('\n') => {}
+            // A timeout mid-line keeps what came; a line over 1 KiB is not a command.
+            Ok(_) | Err(_) if line.len() < 1024 => continue,
+            _ => return,
+        }
+        let cmd = line.trim().to_owned();
+        line.clear();
+        let (answer, quit) = answer(&shared, &cmd);
+        if writeln!(out, "{answer}").is_err() || quit {
+            return;
+        }
+    }
+}
+
+/// The answer to one command, and whether the connection ends.
+fn answer(shared: &Shared, cmd: &str) -> (String, bool) {
+    if let Some(sim) = cmd.strip_prefix("sim ") {
+        return (sim_command(shared, sim), false);
+    }
+    let mut core = shared.core();
+    let a = match cmd {
+        "quit" => return ("Disconnected".into(), true),
+        "robotmode" => format!("Robotmode: {}", core.robot_mode.name()),
+        "safetymode" => format!("Safetymode: {}", core.safety.name()),
+        "safetystatus" => format!("Safetystatus: {}", core.safety.name()),
+        "programState" => {
+            let name = core
+                .program
+                .as_ref()
+                .map_or("<unnamed>", |p| p.name.as_str());
+            format!("{} {name}", core.runtime.name())
+        }
+        "running" => format!("Program running: {}", core.runtime == RuntimeState::Playing),
+        "PolyscopeVersion" => {
+            let [a, b, c, d] = core.identity.version;
+            format!("URSoftware {a}.{b}.{c}.{d} (simulated controller)")
+        }
+        "get serial number" => core.identity.serial.clone(),
+        "is in remote control" => "true".into(),
+        "power on" => {
+            if core.safety.allows_motion() && core.robot_mode == RobotMode::PowerOff {
+                core.robot_mode = RobotMode::Idle;
+            }
+            "Powering on".into()
+        }
+        "power off" => {
+            core.end_program("power off");
+            core.robot_mode = RobotMode::PowerOff;
+            "Powering off".into()
+        }
+        "brake release" => {
+            if core.robot_mode == RobotMode::Idle && core.safety.allows_motion() {
+                core.robot_mode = RobotMode::Running;
+            }
+            "Brake releasing".into()
+        }
+        "unlock protective stop" => {
+            if core.safety == SafetyMode::ProtectiveStop {
+                if core.time_s - core.safety_since_s < core.identity.unlock_delay_s {
+                    return (
+                        "Cannot unlock protective stop until 5s after occurrence. Always inspect \
+                         cause of protective stop before unlocking"
+                            .into(),
+                        false,
+                    );
+                }
+                core.world.clear_arm_fault();
+                core.set_safety(SafetyMode::Normal, "unlocked");
+            }
+            "Protective stop releasing".into()
+        }
+        "close safety popup" => "closing safety popup".into(),
+        "close popup" => "closing popup".into(),
+        "play" => {
+            if core.play() {
+                "Starting program".into()
+            } else {
+                "Failed to execute: play".into()
+            }
+        }
+        "stop" => {
+            if core.runtime == RuntimeState::Playing {
+                core.end_program("stop on the dashboard");
+                "Stopped".into()
+            } else {
+                "Failed to execute: stop".into()
+            }
+        }
+        other => format!("could not understand: '{other}'"),
+    };
+    (a, false)
+}
+
+fn sim_command(shared: &Shared, cmd: &str) -> String {
+    let mut words = cmd.split_whitespace();
+    let fault = match (words.next(), words.next()) {
+        (Some("protective_stop"), _) => Fault::ProtectiveStop,
+        (Some("estop"), _) => Fault::EmergencyStop,
+        (Some("estop_release"), _) => Fault::EmergencyStopRelease,
+        (Some("drop_connections"), secs) => {
+            let refuse_s = secs.and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+            if !(refuse_s.is_finite() && (0.0..=600.0).contains(&refuse_s)) {
+                return format!("sim: refusal {refuse_s} s is outside 0..=600");
+            }
+            Fault::DropConnections { refuse_s }
+        }
+        _ => {
+            return "sim: expected protective_stop | estop | estop_release | \
+                    drop_connections [seconds]"
+                .into()
+        }
+    };
+    shared.inject(fault);
+    "sim: ok".into()
+}
