@@ -23,14 +23,9 @@ pub enum GripperError {
 }
 
 /// Converts an opening (mm) to the 2F-85 position request byte (0 = open, 255 = closed).
-pub fn width_to_request(width_mm: f64) -> u8 {
-    ((STROKE_MM - width_mm.clamp(0.0, STROKE_MM)) / STROKE_MM * 255.0).round() as u8
-}
-
+pub use agile_shared::robotiq::position_byte as width_to_request;
 /// Converts a position byte back to an opening (mm).
-pub fn request_to_width(req: u8) -> f64 {
-    STROKE_MM * (1.0 - f64::from(req) / 255.0)
-}
+pub use agile_shared::robotiq::width_mm as request_to_width;
 
 /// The simulated gripper.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +117,11 @@ impl GripperSim {
     /// Whether the fingers stopped on an object.
     pub fn object_detected(&self) -> bool {
         self.object_detected
+    }
+
+    /// The opening requested (mm).
+    pub fn target_mm(&self) -> f64 {
+        self.target_mm
     }
 
     /// Whether the fingers reached their request or stopped on an object.

@@ -10,8 +10,10 @@
 //! `lookahead_time` and `gain`, and `output_int_register_0` the answer (1 ready, 2 done).
 
 use super::program::Program;
+use super::robotiq::GripperRegisters;
 use crate::arm::{ServoParams, TICK_S};
 use crate::world::World;
+use agile_shared::robotiq::Var;
 use agile_shared::rtde::registers::{
     CMD_IDLE, CMD_SERVOJ, CMD_SERVO_STOP, CMD_SET_WATCHDOG, CMD_STOPJ, CMD_STOP_SCRIPT, DONE,
     READY, SERVO_GAIN, SERVO_LOOKAHEAD, SERVO_T,
@@ -119,6 +121,8 @@ pub struct Core {
     pub tcp_pose: [f64; 6],
     /// TCP speed (m/s, rad/s), by difference over the last tick.
     pub tcp_speed: [f64; 6],
+    /// The 2F-85's registers.
+    pub gripper: GripperRegisters,
     servo: Option<Servo>,
     last_cmd: i32,
 }
@@ -150,6 +154,7 @@ impl Core {
             texts_dropped: 0,
             tcp_pose,
             tcp_speed: [0.0; 6],
+            gripper: GripperRegisters::default(),
             servo: None,
             last_cmd: CMD_IDLE,
         }
@@ -273,6 +278,25 @@ impl Core {
         }
     }
 
+    /// Reads a gripper register.
+    pub fn gripper_get(&self, v: Var) -> u8 {
+        self.gripper.get(v, &self.world)
+    }
+
+    /// Writes gripper registers together (one `SET` line or Modbus write), then acts on them.
+    /// False, writing nothing, when one of them is read-only.
+    pub fn gripper_set(&mut self, pairs: &[(Var, u8)]) -> bool {
+        let before = self.gripper.clone();
+        for &(v, x) in pairs {
+            if !self.gripper.set(v, x) {
+                self.gripper = before;
+                return false;
+            }
+        }
+        self.gripper.apply(&mut self.world);
+        true
+    }
+
     /// Advances one controller tick (2 ms).
     pub fn tick(&mut self) {
         if self.runtime == RuntimeState::Playing {
@@ -281,6 +305,7 @@ impl Core {
         if self.runtime == RuntimeState::Playing {
             self.interpret();
         }
+        self.gripper.tick(TICK_S, &mut self.world);
         self.world.step(TICK_S);
         self.time_s += TICK_S;
         let pose = pose6(&self.world);

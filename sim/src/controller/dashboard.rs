@@ -123,6 +123,12 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
         (Some("protective_stop"), _) => Fault::ProtectiveStop,
         (Some("estop"), _) => Fault::EmergencyStop,
         (Some("estop_release"), _) => Fault::EmergencyStopRelease,
+        (Some("gripper_fault"), code) => {
+            match code.map(|c| u8::from_str_radix(c.trim_start_matches("0x"), 16)) {
+                Some(Ok(code)) => Fault::GripperFault { code },
+                _ => return "sim: gripper_fault needs a hex code (0x0E)".into(),
+            }
+        }
         (Some("drop_connections"), secs) => {
             let refuse_s = secs.and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
             if !(refuse_s.is_finite() && (0.0..=600.0).contains(&refuse_s)) {
@@ -132,7 +138,7 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
         }
         _ => {
             return "sim: expected protective_stop | estop | estop_release | \
-                    drop_connections [seconds]"
+                    gripper_fault <hex> | drop_connections [seconds]"
                 .into()
         }
     };

@@ -8,7 +8,9 @@
 pub mod core;
 mod dashboard;
 pub mod fields;
+mod gripper_socket;
 pub mod program;
+pub mod robotiq;
 mod rtde_server;
 mod script_port;
 
@@ -34,6 +36,8 @@ pub struct Ports {
     pub realtime_script: SocketAddr,
     /// Dashboard server (UR: 29999).
     pub dashboard: SocketAddr,
+    /// The Robotiq URCap's gripper socket (63352).
+    pub gripper: SocketAddr,
 }
 
 impl Ports {
@@ -44,6 +48,7 @@ impl Ports {
             script: SocketAddr::new(ip, 30002),
             realtime_script: SocketAddr::new(ip, 30003),
             dashboard: SocketAddr::new(ip, 29999),
+            gripper: SocketAddr::new(ip, agile_shared::robotiq::SOCKET_PORT),
         }
     }
 
@@ -55,6 +60,7 @@ impl Ports {
             script: lo,
             realtime_script: lo,
             dashboard: lo,
+            gripper: lo,
         }
     }
 }
@@ -69,6 +75,11 @@ pub enum Fault {
     EmergencyStop,
     /// The button released: safety back to normal; `power on` and `brake release` follow.
     EmergencyStopRelease,
+    /// The gripper reports fault `code` (gFLT) and stops moving until reactivated.
+    GripperFault {
+        /// The fault code (the 2F-85 manual's table).
+        code: u8,
+    },
     /// Every connection is closed, and new ones are refused for `refuse_s` seconds (a cable
     /// pulled and plugged back).
     DropConnections {
@@ -169,6 +180,17 @@ impl Shared {
                     );
                 }
             }
+            Fault::GripperFault { code } => {
+                let mut c = self.core();
+                c.gripper.flt = code;
+                let w = c.world.gripper().width_mm();
+                // The fingers stop where they are.
+                let _ = c.world.grip(
+                    w,
+                    agile_shared::tool::SPEED_MM_S.1,
+                    agile_shared::tool::FORCE_N.0,
+                );
+            }
             Fault::DropConnections { refuse_s } => {
                 *lock(&self.refuse_until) =
                     Some(Instant::now() + Duration::from_secs_f64(refuse_s.max(0.0)));
@@ -227,7 +249,7 @@ impl ControllerHandle {
         let bind = |what, addr| {
             TcpListener::bind(addr).map_err(|source| ControllerError::Bind { what, addr, source })
         };
-        let listeners: [(&'static str, TcpListener, Handler); 4] = [
+        let listeners: [(&'static str, TcpListener, Handler); 5] = [
             ("RTDE", bind("RTDE", ports.rtde)?, rtde_server::serve),
             ("script", bind("script", ports.script)?, script_port::serve),
             (
@@ -239,6 +261,11 @@ impl ControllerHandle {
                 "dashboard",
                 bind("dashboard", ports.dashboard)?,
                 dashboard::serve,
+            ),
+            (
+                "gripper",
+                bind("gripper", ports.gripper)?,
+                gripper_socket::serve,
             ),
         ];
         let mut bound = ports;
@@ -253,6 +280,7 @@ impl ControllerHandle {
                 "RTDE" => bound.rtde = addr,
                 "script" => bound.script = addr,
                 "real-time script" => bound.realtime_script = addr,
+                "gripper" => bound.gripper = addr,
                 _ => bound.dashboard = addr,
             }
             let s = Arc::clone(&shared);

@@ -182,6 +182,11 @@ impl World {
         (self.gripper.width_mm(), self.gripper.object_detected())
     }
 
+    /// The simulated gripper (its registers' source).
+    pub fn gripper(&self) -> &GripperSim {
+        &self.gripper
+    }
+
     /// The wrist F/T reading.
     pub fn wrench(&self) -> Wrench {
         self.wrench
