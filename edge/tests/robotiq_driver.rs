@@ -3,7 +3,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use agile_edge::drivers::robotiq::{Robotiq, RobotiqSettings, SocketTransport};
+use agile_edge::drivers::robotiq::{
+    ModbusLink, ModbusTransport, Robotiq, RobotiqSettings, SocketTransport, Transport,
+};
 use agile_edge::drivers::{Gripper, Lifecycle};
 use agile_sim::controller::core::Identity;
 use agile_sim::controller::{catalog_world, ControllerHandle, Fault, Ports};
@@ -19,8 +21,15 @@ fn controller() -> ControllerHandle {
 }
 
 fn gripper(port: u16, activation_timeout_s: f64) -> Robotiq<SocketTransport> {
-    Robotiq::new(
+    on(
         SocketTransport::new("127.0.0.1", port, Duration::from_secs(2)),
+        activation_timeout_s,
+    )
+}
+
+fn on<T: Transport>(t: T, activation_timeout_s: f64) -> Robotiq<T> {
+    Robotiq::new(
+        t,
         RobotiqSettings {
             activation_timeout_s,
             ..RobotiqSettings::default()
@@ -28,7 +37,7 @@ fn gripper(port: u16, activation_timeout_s: f64) -> Robotiq<SocketTransport> {
     )
 }
 
-fn settle(g: &mut Robotiq<SocketTransport>, want_mm: f64) -> f64 {
+fn settle<T: Transport>(g: &mut Robotiq<T>, want_mm: f64) -> f64 {
     let t0 = Instant::now();
     loop {
         let s = g.read().unwrap();
@@ -39,10 +48,8 @@ fn settle(g: &mut Robotiq<SocketTransport>, want_mm: f64) -> f64 {
     }
 }
 
-#[test]
-fn the_gripper_activates_moves_to_a_request_and_reports_faults_by_name() {
-    let c = controller();
-    let mut g = gripper(c.ports().gripper.port(), 5.0);
+/// Activation, a go-to, range checks and a named fault, on any transport.
+fn exercise<T: Transport>(c: &ControllerHandle, mut g: Robotiq<T>) {
     g.connect().unwrap();
     let t0 = Instant::now();
     g.start().unwrap();
@@ -67,6 +74,64 @@ fn the_gripper_activates_moves_to_a_request_and_reports_faults_by_name() {
     let err = g.read().unwrap_err().to_string();
     assert!(err.contains("0x0E: overcurrent"), "{err}");
     g.stop().unwrap();
+}
+
+#[test]
+fn over_the_urcap_socket_the_gripper_activates_moves_and_reports_faults_by_name() {
+    let c = controller();
+    exercise(&c, gripper(c.ports().gripper.port(), 5.0));
+}
+
+#[test]
+fn over_modbus_rtu_on_the_tool_bridge_the_gripper_does_the_same() {
+    let c = controller();
+    let link = ModbusLink::Tcp {
+        host: "127.0.0.1".into(),
+        port: c.ports().gripper_modbus.port(),
+    };
+    exercise(
+        &c,
+        on(ModbusTransport::new(link, Duration::from_secs(2)), 5.0),
+    );
+}
+
+#[test]
+fn over_modbus_rtu_on_a_serial_line_the_gripper_does_the_same() {
+    use std::os::unix::io::FromRawFd;
+    let c = controller();
+    let (mut master, mut slave) = (0, 0);
+    // SAFETY: openpty writes two descriptors into the given ints; the name and termios
+    // arguments may be null.
+    let rc = unsafe {
+        libc::openpty(
+            &mut master,
+            &mut slave,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+            std::ptr::null(),
+        )
+    };
+    assert_eq!(rc, 0, "openpty: {}", std::io::Error::last_os_error());
+    // SAFETY: ttyname returns a static buffer naming an open terminal descriptor.
+    let path = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(slave)) }
+        .to_string_lossy()
+        .into_owned();
+    // SAFETY: the descriptors are open and owned here from now on.
+    let (master, _slave_held) = unsafe {
+        (
+            std::fs::File::from_raw_fd(master),
+            std::fs::File::from_raw_fd(slave),
+        )
+    };
+    c.serve_gripper_serial(master).unwrap();
+    let link = ModbusLink::Serial {
+        path: path.into(),
+        baud: 115_200,
+    };
+    exercise(
+        &c,
+        on(ModbusTransport::new(link, Duration::from_secs(2)), 5.0),
+    );
 }
 
 #[test]

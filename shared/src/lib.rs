@@ -7,6 +7,7 @@ pub mod error_chain;
 pub mod keyexpr;
 pub mod kinematics;
 pub mod manifest;
+pub mod modbus_rtu;
 pub mod robotiq;
 pub mod rtde;
 pub mod signing;

@@ -173,6 +173,107 @@ impl Var {
     }
 }
 
+/// The request registers (what the driver writes to 0x03E8…0x03EA).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Request {
+    /// rACT.
+    pub act: bool,
+    /// rGTO.
+    pub gto: bool,
+    /// rATR.
+    pub atr: bool,
+    /// rARD.
+    pub ard: bool,
+    /// rPR.
+    pub pr: u8,
+    /// rSP.
+    pub sp: u8,
+    /// rFR.
+    pub fr: u8,
+}
+
+impl Request {
+    /// The three registers: action request and a reserved byte, a reserved byte and rPR,
+    /// rSP and rFR (each register's high byte first).
+    pub fn to_registers(self) -> [u16; 3] {
+        let action = u16::from(self.act)
+            | u16::from(self.gto) << 3
+            | u16::from(self.atr) << 4
+            | u16::from(self.ard) << 5;
+        [
+            action << 8,
+            u16::from(self.pr),
+            u16::from(self.sp) << 8 | u16::from(self.fr),
+        ]
+    }
+
+    /// The request three registers carry.
+    pub fn from_registers(r: [u16; 3]) -> Self {
+        let action = (r[0] >> 8) as u8;
+        Self {
+            act: action & 1 != 0,
+            gto: action & 1 << 3 != 0,
+            atr: action & 1 << 4 != 0,
+            ard: action & 1 << 5 != 0,
+            pr: (r[1] & 0xFF) as u8,
+            sp: (r[2] >> 8) as u8,
+            fr: (r[2] & 0xFF) as u8,
+        }
+    }
+}
+
+/// The status registers (0x07D0…0x07D2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Status {
+    /// gACT.
+    pub act: bool,
+    /// gGTO.
+    pub gto: bool,
+    /// gSTA.
+    pub sta: u8,
+    /// gOBJ.
+    pub obj: u8,
+    /// gFLT.
+    pub flt: u8,
+    /// gPR.
+    pub gpr: u8,
+    /// gPO.
+    pub po: u8,
+    /// gCU.
+    pub cu: u8,
+}
+
+impl Status {
+    /// The three registers: gripper status and a reserved byte, fault status and gPR, gPO and
+    /// gCU.
+    pub fn to_registers(self) -> [u16; 3] {
+        let status = u16::from(self.act)
+            | u16::from(self.gto) << 3
+            | u16::from(self.sta & 3) << 4
+            | u16::from(self.obj & 3) << 6;
+        [
+            status << 8,
+            u16::from(self.flt & 0x0F) << 8 | u16::from(self.gpr),
+            u16::from(self.po) << 8 | u16::from(self.cu),
+        ]
+    }
+
+    /// The status three registers carry.
+    pub fn from_registers(r: [u16; 3]) -> Self {
+        let status = (r[0] >> 8) as u8;
+        Self {
+            act: status & 1 != 0,
+            gto: status & 1 << 3 != 0,
+            sta: status >> 4 & 3,
+            obj: status >> 6 & 3,
+            flt: (r[1] >> 8) as u8 & 0x0F,
+            gpr: (r[1] & 0xFF) as u8,
+            po: (r[2] >> 8) as u8,
+            cu: (r[2] & 0xFF) as u8,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +291,36 @@ mod tests {
         for b in [0u8, 1, 127, 254, 255] {
             assert_eq!(position_byte(width_mm(b)), b);
         }
+    }
+
+    #[test]
+    fn registers_pack_as_the_manual_lays_them_out() {
+        // The manual's activation request: rACT in the high byte of 0x03E8.
+        let act = Request {
+            act: true,
+            ..Request::default()
+        };
+        assert_eq!(act.to_registers(), [0x0100, 0, 0]);
+        // Its "close at full speed and force": rACT + rGTO, rPR 0xFF, rSP 0xFF, rFR 0xFF.
+        let close = Request {
+            act: true,
+            gto: true,
+            pr: 0xFF,
+            sp: 0xFF,
+            fr: 0xFF,
+            ..Request::default()
+        };
+        assert_eq!(close.to_registers(), [0x0900, 0x00FF, 0xFFFF]);
+        assert_eq!(Request::from_registers(close.to_registers()), close);
+        // Activated (gACT, gSTA 3): 0x31 in the status byte.
+        let st = Status {
+            act: true,
+            sta: 3,
+            po: 0x20,
+            ..Status::default()
+        };
+        assert_eq!(st.to_registers(), [0x3100, 0x0000, 0x2000]);
+        assert_eq!(Status::from_registers(st.to_registers()), st);
     }
 
     #[test]

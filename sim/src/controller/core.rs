@@ -283,6 +283,36 @@ impl Core {
         self.gripper.get(v, &self.world)
     }
 
+    /// The gripper's status registers.
+    pub fn gripper_status(&self) -> agile_shared::robotiq::Status {
+        let g = |v| self.gripper_get(v);
+        agile_shared::robotiq::Status {
+            act: g(Var::Act) != 0,
+            gto: g(Var::Gto) != 0,
+            sta: g(Var::Sta),
+            obj: g(Var::Obj),
+            flt: g(Var::Flt),
+            gpr: g(Var::Pre),
+            po: g(Var::Pos),
+            // Finger current: not modelled.
+            cu: 0,
+        }
+    }
+
+    /// The gripper's request registers as last written.
+    pub fn gripper_request(&self) -> agile_shared::robotiq::Request {
+        let r = &self.gripper;
+        agile_shared::robotiq::Request {
+            act: r.act != 0,
+            gto: r.gto != 0,
+            atr: r.atr != 0,
+            ard: r.ard != 0,
+            pr: r.pr,
+            sp: r.sp,
+            fr: r.fr,
+        }
+    }
+
     /// Writes gripper registers together (one `SET` line or Modbus write), then acts on them.
     /// False, writing nothing, when one of them is read-only.
     pub fn gripper_set(&mut self, pairs: &[(Var, u8)]) -> bool {

@@ -8,6 +8,7 @@
 pub mod core;
 mod dashboard;
 pub mod fields;
+mod gripper_modbus;
 mod gripper_socket;
 pub mod program;
 pub mod robotiq;
@@ -38,6 +39,9 @@ pub struct Ports {
     pub dashboard: SocketAddr,
     /// The Robotiq URCap's gripper socket (63352).
     pub gripper: SocketAddr,
+    /// The tool-communication bridge: the gripper's Modbus RTU on TCP (54321, the port of
+    /// UR's RS-485 URCap daemon).
+    pub gripper_modbus: SocketAddr,
 }
 
 impl Ports {
@@ -49,6 +53,7 @@ impl Ports {
             realtime_script: SocketAddr::new(ip, 30003),
             dashboard: SocketAddr::new(ip, 29999),
             gripper: SocketAddr::new(ip, agile_shared::robotiq::SOCKET_PORT),
+            gripper_modbus: SocketAddr::new(ip, 54321),
         }
     }
 
@@ -61,6 +66,7 @@ impl Ports {
             realtime_script: lo,
             dashboard: lo,
             gripper: lo,
+            gripper_modbus: lo,
         }
     }
 }
@@ -249,7 +255,7 @@ impl ControllerHandle {
         let bind = |what, addr| {
             TcpListener::bind(addr).map_err(|source| ControllerError::Bind { what, addr, source })
         };
-        let listeners: [(&'static str, TcpListener, Handler); 5] = [
+        let listeners: [(&'static str, TcpListener, Handler); 6] = [
             ("RTDE", bind("RTDE", ports.rtde)?, rtde_server::serve),
             ("script", bind("script", ports.script)?, script_port::serve),
             (
@@ -267,6 +273,11 @@ impl ControllerHandle {
                 bind("gripper", ports.gripper)?,
                 gripper_socket::serve,
             ),
+            (
+                "gripper Modbus",
+                bind("gripper Modbus", ports.gripper_modbus)?,
+                gripper_modbus::serve,
+            ),
         ];
         let mut bound = ports;
         let mut threads = Vec::new();
@@ -281,6 +292,7 @@ impl ControllerHandle {
                 "script" => bound.script = addr,
                 "real-time script" => bound.realtime_script = addr,
                 "gripper" => bound.gripper = addr,
+                "gripper Modbus" => bound.gripper_modbus = addr,
                 _ => bound.dashboard = addr,
             }
             let s = Arc::clone(&shared);
@@ -303,6 +315,15 @@ impl ControllerHandle {
     /// Injects a fault.
     pub fn inject(&self, fault: Fault) {
         self.shared.inject(fault);
+    }
+
+    /// Serves the gripper's Modbus RTU slave on a serial line (the master side of a pty, or a
+    /// real port) until it closes.
+    pub fn serve_gripper_serial(&self, line: std::fs::File) -> std::io::Result<()> {
+        let w = line.try_clone()?;
+        let shared = Arc::clone(&self.shared);
+        std::thread::spawn(move || gripper_modbus::serve_stream(line, w, &shared));
+        Ok(())
     }
 
     /// Reads the controller's state (tests, the serve command's status line).

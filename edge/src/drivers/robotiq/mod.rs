@@ -1,9 +1,12 @@
 //! The Robotiq 2F-85 driver: activation, go-to requests and status polling over either of the
-//! gripper's transports ([`SocketTransport`]: the URCap socket; Modbus RTU to come), with an
-//! I/O thread so the control thread never waits on the bus.
+//! gripper's transports ([`SocketTransport`]: the URCap socket; [`ModbusTransport`]: Modbus
+//! RTU on a serial line or the controller's tool bridge), with an I/O thread so the control
+//! thread never waits on the bus.
 
+mod modbus;
 mod socket;
 
+pub use modbus::{ModbusLink, ModbusTransport};
 pub use socket::SocketTransport;
 
 use super::{Device, DriverError, Gripper, GripperState, Lifecycle};
