@@ -17,6 +17,7 @@ pub mod robotiq;
 #[cfg(feature = "sim")]
 pub mod sim;
 pub mod ur;
+pub mod zenoh_camera;
 
 pub use arm::{Arm, ArmState, ServoSettings};
 pub use camera::{Camera, Capture};

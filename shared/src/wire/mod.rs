@@ -5,6 +5,7 @@
 //! Images and models travel as raw bytes; their JSON metadata ([`CameraFrameMeta`],
 //! [`ModelPushManifest`]) goes in the Zenoh attachment.
 
+pub mod camera;
 mod cmd_check;
 mod codec;
 mod common;
