@@ -2,6 +2,7 @@
 //! on loopback, a batch of tasks, MCAP + .rrd, a summary) and the simulator showcase.
 
 mod demo;
+mod sim_serve;
 mod sim_show;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,15 @@ enum Command {
     /// what the contact model says of flipping it.
     #[command(after_help = "Example:\n  agile sim-show --part 3 --out out/sim-show --randomize")]
     SimShow(sim_show::Args),
+    /// Serve the simulated cell on the real protocols as its own process: a UR5e controller
+    /// (RTDE, script ports, dashboard), the 2F-85 (URCap socket, Modbus RTU) and the RGB-D
+    /// camera over Zenoh, for an edge with backend.kind = "real".
+    #[command(
+        after_help = "Example:
+  agile sim-serve --seed 7 --camera-listen tcp/127.0.0.1:7460
+                        (then: agile-edge run --config configs/edge-sim-serve.toml)"
+    )]
+    SimServe(sim_serve::Args),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +49,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::SimShow(args) => sim_show::run(&args),
+        Command::SimServe(args) => sim_serve::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

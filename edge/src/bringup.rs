@@ -89,8 +89,10 @@ where
         source,
     })?;
     let version = model_version(model_path);
-    let camera = rig.camera.calibration();
-    let stage = PerceptionStage::new(Perception::configured(model, camera, &cfg.perception));
+    // Perception is made with the camera's calibration as the device reports it once up (a
+    // networked or real camera knows it only then).
+    let perception = &cfg.perception;
+    let stage = move |camera| PerceptionStage::new(Perception::configured(model, camera, perception));
     let agent = Agent::spawn(cfg, rig, stage, version.clone())?;
     tracing::info!(
         "agent running: control {} Hz, perception {} Hz, model {version}",
@@ -110,7 +112,7 @@ where
     );
     let link = LinkSettings {
         robot,
-        camera,
+        camera: agent.camera(),
         operator,
         safety: cfg.safety.clone(),
         grip_force_n: cfg.primitives.grip_force_n,

@@ -30,6 +30,7 @@ use crate::servo::DropOldest;
 use agile_shared::config::EdgeConfig;
 use agile_shared::kinematics::UR5E;
 use agile_shared::wire::{ControlStats, PerceptionStats};
+use agile_vision::camera::MountedCamera;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -140,6 +141,7 @@ pub struct Stopped {
 pub struct Agent {
     handle: AgentHandle,
     threads: Vec<(&'static str, JoinHandle<()>)>,
+    camera: MountedCamera,
 }
 
 /// What the command handler and telemetry hold of a running agent.
@@ -216,13 +218,19 @@ impl Shared {
 }
 
 impl Agent {
-    /// Brings `rig` up and starts the control and perception threads on it, with `stage` as the
-    /// perception pipeline (running model `model_version`). The camera's calibration sets the
-    /// controller's view and sizes the JPEG frames.
+    /// The camera calibration the agent runs with (as the camera reported it at bring-up).
+    pub fn camera(&self) -> MountedCamera {
+        self.camera
+    }
+
+    /// Brings `rig` up and starts the control and perception threads on it, with the perception
+    /// pipeline `stage` makes from the camera's calibration once the camera is up (running
+    /// model `model_version`). The calibration also sets the controller's view and sizes the
+    /// JPEG frames.
     pub fn spawn<A, G, C>(
         cfg: &EdgeConfig,
         mut rig: Rig<A, G, C>,
-        stage: PerceptionStage,
+        stage: impl FnOnce(MountedCamera) -> PerceptionStage,
         model_version: String,
     ) -> Result<Self, AgentError>
     where
@@ -232,6 +240,7 @@ impl Agent {
     {
         rig.bring_up().map_err(AgentError::Driver)?;
         let camera = rig.camera.calibration();
+        let stage = stage(camera);
         let q0 = match rig.arm.read() {
             Ok(s) => s.q,
             Err(e) => {
@@ -268,6 +277,7 @@ impl Agent {
                 shared: shared.clone(),
             },
             threads: Vec::new(),
+            camera,
         };
         let perception = PerceptionLoop {
             stage,

@@ -27,6 +27,10 @@ pub struct Args {
     /// (through the agent's own `cmd` queryable, as a station would). For soak runs.
     #[arg(long)]
     auto_task: bool,
+    /// With --auto-task on a real cell (which cannot put parts down itself): the name of the
+    /// part lying on the table, tasked again whenever the arm is idle.
+    #[arg(long, requires = "auto_task")]
+    part: Option<String>,
     /// Write the whole run's control-loop statistics and message counts here as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -44,11 +48,20 @@ fn start(cfg: &EdgeConfig, path: &Path) -> Result<Edge> {
              (cargo feature `sim`)",
             path.display()
         ),
-        BackendKind::Real => bail!(
-            "{}: backend.kind = \"real\" needs the UR RTDE, Robotiq and RealSense drivers, which \
-             this build does not carry yet; use kind = \"sim\"",
-            path.display()
-        ),
+        BackendKind::Real => {
+            let rig = agile_edge::drivers::real::rig(cfg)
+                .with_context(|| format!("the real cell of {}", path.display()))?;
+            agile_edge::bringup::start(cfg, rig, None).with_context(|| {
+                format!(
+                    "bringing up the cell of {} (UR {}, gripper {:?}, camera {:?} {})",
+                    path.display(),
+                    cfg.backend.ur.host,
+                    cfg.backend.gripper.transport,
+                    cfg.backend.camera.kind,
+                    cfg.backend.camera.id
+                )
+            })
+        }
     }
 }
 
@@ -80,9 +93,13 @@ pub fn run(a: &Args) -> Result<()> {
     let parts = match (&settings.operator, a.auto_task) {
         (Some(op), _) => op.parts(),
         (None, false) => Vec::new(),
-        (None, true) => {
-            bail!("--auto-task needs a cell that puts parts down itself (backend.kind = \"sim\")")
-        }
+        (None, true) => match &a.part {
+            Some(p) => vec![p.clone()],
+            None => bail!(
+                "--auto-task on a cell that cannot put parts down itself needs --part NAME (the \
+                 part on the table)"
+            ),
+        },
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

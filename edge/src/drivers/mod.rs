@@ -13,6 +13,7 @@ mod camera;
 mod error;
 mod gripper;
 mod operator;
+pub mod real;
 pub mod robotiq;
 #[cfg(feature = "sim")]
 pub mod sim;

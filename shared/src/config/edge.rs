@@ -1,7 +1,7 @@
 //! `configs/edge.toml`: the edge agent.
 
 use super::{
-    in_range, load_toml, parse_toml, ConfigError, Invalid, PrimitivesConfig, TaskConfig,
+    in_range, load_toml, BackendConfig, parse_toml, ConfigError, Invalid, PrimitivesConfig, TaskConfig,
     ZenohConfig,
 };
 use crate::keyexpr::RobotId;
@@ -296,42 +296,6 @@ impl DeployConfig {
     }
 }
 
-/// Which hardware the agent drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum BackendKind {
-    /// The agile-sim world.
-    #[default]
-    Sim,
-    /// A real UR arm over RTDE, Robotiq gripper, RealSense camera.
-    Real,
-}
-
-/// `[backend]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct BackendConfig {
-    /// Sim or real.
-    pub kind: BackendKind,
-    /// Seed of the simulated world.
-    pub sim_seed: u64,
-    /// UR controller address (real backend).
-    pub ur_host: String,
-    /// Robotiq gripper URCap socket port (real backend).
-    pub gripper_port: u16,
-}
-
-impl Default for BackendConfig {
-    fn default() -> Self {
-        Self {
-            kind: BackendKind::Sim,
-            sim_seed: 1,
-            ur_host: "192.168.1.10".into(),
-            gripper_port: 63352,
-        }
-    }
-}
-
 impl EdgeConfig {
     /// Loads and validates `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -457,12 +421,7 @@ impl EdgeConfig {
             10.0,
             60_000.0,
         )?;
-        if self.backend.kind == BackendKind::Real && self.backend.ur_host.is_empty() {
-            return Err(Invalid::new(
-                "backend.ur_host",
-                "must be set for kind = \"real\"",
-            ));
-        }
+        self.backend.validate()?;
         self.zenoh.validate("zenoh")
     }
 }

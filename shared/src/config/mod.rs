@@ -4,14 +4,19 @@
 //! and [`EdgeConfig::validate`] / [`StationConfig::validate`] name the full key path and the value
 //! of anything out of range. Errors always name the file.
 
+mod backend;
 mod edge;
 mod overrides;
 mod station;
 mod task;
 mod zenoh;
 
+pub use backend::{
+    BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport,
+    UrConfig,
+};
 pub use edge::{
-    BackendConfig, BackendKind, ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider,
+    ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider,
     FrontAnchor, PerceptionConfig, RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig,
     DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };

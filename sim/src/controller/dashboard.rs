@@ -118,6 +118,9 @@ fn answer(shared: &Shared, cmd: &str) -> (String, bool) {
 }
 
 fn sim_command(shared: &Shared, cmd: &str) -> String {
+    if cmd.trim() == "part" {
+        return part_line(&shared.core().world);
+    }
     let mut words = cmd.split_whitespace();
     let fault = match (words.next(), words.next()) {
         (Some("protective_stop"), _) => Fault::ProtectiveStop,
@@ -137,11 +140,31 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
             Fault::DropConnections { refuse_s }
         }
         _ => {
-            return "sim: expected protective_stop | estop | estop_release | \
+            return "sim: expected part | protective_stop | estop | estop_release | \
                     gripper_fault <hex> | drop_connections [seconds]"
                 .into()
         }
     };
     shared.inject(fault);
     "sim: ok".into()
+}
+
+/// `sim part`: the part on the table as the simulator knows it (ground truth, for the
+/// operator's eyes and evaluation scripts, never for the agent): name, centroid, yaw, face up;
+/// `held` while the fingers hold it.
+pub(crate) fn part_line(world: &crate::world::World) -> String {
+    let name = world.part().name();
+    match world.resting_pose() {
+        Some(p) => format!(
+            "part {name} x {:.4} y {:.4} yaw {:.4} face {}",
+            p.x_m,
+            p.y_m,
+            p.yaw_rad,
+            match p.face {
+                agile_shared::Face::Front => "front",
+                agile_shared::Face::Back => "back",
+            }
+        ),
+        None => format!("part {name} held"),
+    }
 }

@@ -326,6 +326,11 @@ impl ControllerHandle {
         Ok(())
     }
 
+    /// `sim part`'s line: the part on the table, by ground truth.
+    pub fn part_line(&self) -> String {
+        dashboard::part_line(&self.shared.core().world)
+    }
+
     /// Reads the controller's state (tests, the serve command's status line).
     pub fn with_core<R>(&self, f: impl FnOnce(&mut Core) -> R) -> R {
         f(&mut self.shared.core())

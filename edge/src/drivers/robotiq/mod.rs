@@ -33,6 +33,21 @@ pub trait Transport: Send + 'static {
     fn set(&mut self, pairs: &[(Var, u8)]) -> Result<(), RobotiqError>;
 }
 
+impl Transport for Box<dyn Transport> {
+    fn endpoint(&self) -> String {
+        (**self).endpoint()
+    }
+    fn open(&mut self) -> Result<(), RobotiqError> {
+        (**self).open()
+    }
+    fn get(&mut self, vars: &[Var], out: &mut [u8]) -> Result<(), RobotiqError> {
+        (**self).get(vars, out)
+    }
+    fn set(&mut self, pairs: &[(Var, u8)]) -> Result<(), RobotiqError> {
+        (**self).set(pairs)
+    }
+}
+
 /// A gripper failure.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotiqError {
