@@ -35,11 +35,9 @@ enum Command {
     /// Serve the simulated cell on the real protocols as its own process: a UR5e controller
     /// (RTDE, script ports, dashboard), the 2F-85 (URCap socket, Modbus RTU) and the RGB-D
     /// camera over Zenoh, for an edge with backend.kind = "real".
-    #[command(
-        after_help = "Example:
+    #[command(after_help = "Example:
   agile sim-serve --seed 7 --camera-listen tcp/127.0.0.1:7460
-                        (then: agile-edge run --config configs/edge-sim-serve.toml)"
-    )]
+                        (then: agile-edge run --config configs/edge-sim-serve.toml)")]
     SimServe(sim_serve::Args),
 }
 

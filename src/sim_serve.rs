@@ -3,12 +3,15 @@
 //! tool bridge), and the RGB-D camera publishing frames with its calibration over Zenoh.
 
 use agile_shared::config::EdgeConfig;
+use agile_shared::kinematics::UR5E;
 use agile_shared::wire::camera::{rgbd_key, RgbdFrameMeta};
 use agile_shared::wire::{self, Header, Pose};
+use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::controller::core::Identity;
 use agile_sim::controller::{catalog_world, ControllerHandle, Ports};
 use agile_sim::render::Look;
-use agile_sim::scene::cell_renderer;
+use agile_sim::scene::{cell_renderer, draw_episode};
+use agile_sim::world::World;
 use anyhow::{Context, Result};
 use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -50,9 +53,51 @@ pub struct Args {
     /// Camera frame rate (Hz).
     #[arg(long, default_value_t = 10.0)]
     camera_hz: f64,
+    /// Set the cell up as episode N of `agile-edge`'s `episodes` example with `--seed` (the
+    /// same part, start pose and lighting), instead of a catalog part drawn by `--seed`.
+    #[arg(long)]
+    episode: Option<usize>,
+    /// The catalog split episodes are drawn from.
+    #[arg(long, value_enum, default_value_t = SplitArg::HeldOut)]
+    split: SplitArg,
     /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration_s: Option<f64>,
+}
+
+/// A catalog split.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SplitArg {
+    /// Parts never trained on.
+    HeldOut,
+    /// Training parts.
+    Train,
+}
+
+/// The world, the camera's look and its noise seed: episode `i` of `seed`, or a catalog part.
+fn cell(a: &Args, home_q: [f64; 6]) -> Result<(World, Look, u64)> {
+    let Some(i) = a.episode else {
+        return Ok((
+            catalog_world(home_q, a.seed)?,
+            Look::default(),
+            a.seed ^ 0xCA3E_4A00,
+        ));
+    };
+    let split = match a.split {
+        SplitArg::HeldOut => Split::HeldOut,
+        SplitArg::Train => Split::Train,
+    };
+    let parts: Vec<_> = did127(DID127_SEED)?
+        .into_iter()
+        .filter(|p| p.split == split)
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
+    let mut draw = None;
+    for _ in 0..=i {
+        draw = draw_episode(&mut rng, &parts, None);
+    }
+    let d = draw.context("the split has no parts")?;
+    Ok((World::new(UR5E, home_q, d.part, d.pose), d.look, d.seed))
 }
 
 fn version(s: &str) -> Result<[u32; 4]> {
@@ -79,14 +124,18 @@ pub fn run(a: &Args) -> Result<()> {
         a.camera_hz
     );
     let cfg = EdgeConfig::load(&a.config)?;
-    let world = catalog_world(cfg.task.home_q_rad, a.seed)?;
+    let (world, look, noise_seed) = cell(a, cfg.task.home_q_rad)?;
     let identity = Identity {
         version: version(&a.version)?,
         rate_hz: a.rate_hz,
         unlock_delay_s: a.unlock_delay_s,
         ..Identity::default()
     };
-    let ctl = Arc::new(ControllerHandle::spawn(world, identity, Ports::standard(a.ip))?);
+    let ctl = Arc::new(ControllerHandle::spawn(
+        world,
+        identity,
+        Ports::standard(a.ip),
+    )?);
     let p = ctl.ports();
     tracing::info!(
         "simulated UR5e: RTDE {}, script {} / {}, dashboard {}, gripper socket {}, gripper \
@@ -106,7 +155,11 @@ pub fn run(a: &Args) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("zenoh config {k}: {e}"))
     };
     set(&mut z, "mode", r#""peer""#.into())?;
-    set(&mut z, "listen/endpoints", format!(r#"["{}"]"#, a.camera_listen))?;
+    set(
+        &mut z,
+        "listen/endpoints",
+        format!(r#"["{}"]"#, a.camera_listen),
+    )?;
     set(&mut z, "scouting/multicast/enabled", "false".into())?;
     let session = zenoh::open(z)
         .wait()
@@ -115,8 +168,9 @@ pub fn run(a: &Args) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let camera = {
         let (ctl, stop, hz) = (Arc::clone(&ctl), Arc::clone(&stop), a.camera_hz);
-        let seed = a.seed;
-        std::thread::spawn(move || publish_frames(&ctl, &session, &key, hz, seed, &stop))
+        std::thread::spawn(move || {
+            publish_frames(&ctl, &session, &key, hz, look, noise_seed, &stop)
+        })
     };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -134,13 +188,13 @@ fn publish_frames(
     session: &zenoh::Session,
     key: &str,
     hz: f64,
+    look: Look,
     seed: u64,
     stop: &AtomicBool,
 ) {
     let renderer = cell_renderer();
     let cam = *renderer.camera();
-    let look = Look::default();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xCA3E_4A00);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let period = Duration::from_secs_f64(1.0 / hz);
     let mut next = Instant::now();
     let mut part = ctl.with_core(|c| c.world.part().clone());

@@ -9,10 +9,10 @@ use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_shared::config::{EdgeConfig, Override};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::judge::Outcome;
-use agile_sim::render::Look;
-use agile_sim::scene::{cell_camera, cell_renderer, random_pose};
+use agile_sim::scene::{cell_camera, cell_renderer, draw_episode};
+use anyhow::Context;
 use clap::Parser;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -107,17 +107,16 @@ fn main() -> anyhow::Result<()> {
     let mut rechecked: Vec<String> = Vec::new();
     let mut ok_time = Vec::new();
     for i in 0..n {
-        let p = &parts[rng.gen_range(0..parts.len())];
-        let pose = random_pose(&mut rng, face);
-        let look = Look::randomized(&mut rng);
+        let d = draw_episode(&mut rng, &parts, face).context("no parts in the split")?;
+        let (p, pose) = (&d, d.pose);
         let t0 = std::time::Instant::now();
         let r = run_episode(
             &Episode {
                 cfg: &cfg,
-                part: &p.part,
+                part: &d.part,
                 pose,
-                look,
-                seed: rng.gen(),
+                look: d.look.clone(),
+                seed: d.seed,
             },
             &mut stage,
             &renderer,
@@ -133,7 +132,7 @@ fn main() -> anyhow::Result<()> {
             pose.x_m,
             pose.y_m,
             pose.yaw_rad,
-            if p.is_hard() { "hard" } else { "easy" },
+            if p.hard { "hard" } else { "easy" },
             format!("{:?}", pose.face),
             r.verdict.outcome,
             r.verdict.reason,

@@ -92,7 +92,8 @@ where
     // Perception is made with the camera's calibration as the device reports it once up (a
     // networked or real camera knows it only then).
     let perception = &cfg.perception;
-    let stage = move |camera| PerceptionStage::new(Perception::configured(model, camera, perception));
+    let stage =
+        move |camera| PerceptionStage::new(Perception::configured(model, camera, perception));
     let agent = Agent::spawn(cfg, rig, stage, version.clone())?;
     tracing::info!(
         "agent running: control {} Hz, perception {} Hz, model {version}",

@@ -59,3 +59,42 @@ pub fn yaw_period(part: &Workpiece) -> f64 {
         .find(|a| maps(*a))
         .unwrap_or(TAU)
 }
+
+/// One episode as the closed-loop runs draw it: a part of the split, a rest pose, a look and a
+/// sensor-noise seed, in that order from one generator. The in-process episodes and the
+/// simulated cell served on the real protocols both draw through here, so episode `i` of seed
+/// `s` is the same set-up in both.
+#[derive(Debug, Clone)]
+pub struct EpisodeDraw {
+    /// The part.
+    pub part: crate::workpiece::Workpiece,
+    /// Whether the catalog marks it hard.
+    pub hard: bool,
+    /// Where it starts.
+    pub pose: PartPose,
+    /// Lighting and appearance.
+    pub look: crate::render::Look,
+    /// Sensor-noise seed.
+    pub seed: u64,
+}
+
+/// The next episode from `rng` among `parts` (`face`: force the start face).
+pub fn draw_episode(
+    rng: &mut impl Rng,
+    parts: &[crate::catalog::CatalogPart],
+    face: Option<Face>,
+) -> Option<EpisodeDraw> {
+    if parts.is_empty() {
+        return None;
+    }
+    let p = &parts[rng.gen_range(0..parts.len())];
+    let pose = random_pose(rng, face);
+    let look = crate::render::Look::randomized(rng);
+    Some(EpisodeDraw {
+        part: p.part.clone(),
+        hard: p.is_hard(),
+        pose,
+        look,
+        seed: rng.gen(),
+    })
+}

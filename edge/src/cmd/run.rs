@@ -31,6 +31,9 @@ pub struct Args {
     /// part lying on the table, tasked again whenever the arm is idle.
     #[arg(long, requires = "auto_task")]
     part: Option<String>,
+    /// With --auto-task: end the run once this many tasks have ended.
+    #[arg(long, requires = "auto_task")]
+    max_tasks: Option<u64>,
     /// Write the whole run's control-loop statistics and message counts here as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -123,15 +126,20 @@ pub fn run(a: &Args) -> Result<()> {
         };
         // Ctrl-C or SIGTERM ends the run cleanly (its report written), with or without a
         // duration.
+        let events = {
+            let (session, robot) = (session.clone(), robot.clone());
+            tokio::spawn(async move { log_events(&session, &robot).await })
+        };
         let stopper = agile_shared::cli::until_stopped(a.duration_s);
         if a.auto_task {
             tokio::select! {
                 _ = stopper => {},
-                r = auto_tasks(&session, &robot, &parts, cfg.task.goal_xy_m, cfg.backend.sim_seed) => r?,
+                r = auto_tasks(&session, &robot, &parts, cfg.task.goal_xy_m, cfg.backend.sim_seed, a.max_tasks) => r?,
             }
         } else {
             stopper.await;
         }
+        events.abort();
         let _ = stop_tx.send(true);
         let sent = server.await.context("the zenoh link task")??;
         if let Err(e) = session.close().await {
@@ -195,8 +203,10 @@ async fn auto_tasks(
     parts: &[String],
     goal_xy_m: [f64; 2],
     seed: u64,
+    max_tasks: Option<u64>,
 ) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    let mut started = 0u64;
     let states = session
         .declare_subscriber(robot.key(Topic::State))
         .await
@@ -227,6 +237,11 @@ async fn auto_tasks(
         }
         idle_since = None;
         fresh_after = epoch_ns() + 100_000_000;
+        // Idle for a second after the last task: it has ended.
+        if max_tasks.is_some_and(|m| started >= m) {
+            tracing::info!("auto task: {started} tasks ended");
+            return Ok(());
+        }
         if !homed {
             // The simulated operator first frees whatever a failed task left in the fingers,
             // then jogs the arm home; the next idle second starts the task.
@@ -255,7 +270,32 @@ async fn auto_tasks(
         };
         let reply = query(session, robot, command).await?;
         tracing::info!("auto task on {part}: {}", reply.detail);
+        if reply.ok {
+            started += 1;
+        }
         fresh_after = epoch_ns() + 100_000_000;
+    }
+}
+
+/// Logs the agent's task outcomes and faults as they are published, so a run's log says how
+/// each task ended and why.
+async fn log_events(session: &zenoh::Session, robot: &agile_shared::keyexpr::RobotId) {
+    let Ok(events) = session.declare_subscriber(robot.key(Topic::Event)).await else {
+        tracing::warn!("not subscribed to our own events: outcomes will not be logged");
+        return;
+    };
+    while let Ok(sample) = events.recv_async().await {
+        match wire::decode::<wire::EventMsg>(&sample.payload().to_bytes()).map(|e| e.event) {
+            Ok(wire::EventKind::Outcome {
+                task_id,
+                outcome,
+                duration_s,
+            }) => tracing::info!("task {task_id}: {outcome} after {duration_s:.1} s"),
+            Ok(wire::EventKind::Fault { code, detail }) => {
+                tracing::warn!("fault {code}: {detail}")
+            }
+            _ => {}
+        }
     }
 }
 

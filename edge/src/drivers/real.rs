@@ -1,7 +1,9 @@
 //! The real cell's rig, as `[backend]` describes it: the UR arm over RTDE, the Robotiq gripper
 //! on the configured transport, and the camera.
 
-use super::robotiq::{ModbusLink, ModbusTransport, Robotiq, RobotiqSettings, SocketTransport, Transport};
+use super::robotiq::{
+    ModbusLink, ModbusTransport, Robotiq, RobotiqSettings, SocketTransport, Transport,
+};
 use super::ur::{UrArm, UrSettings};
 use super::zenoh_camera::{ZenohCamera, ZenohCameraError};
 use super::Rig;
@@ -22,9 +24,11 @@ pub enum RealRigError {
     #[error("backend.camera: {0}")]
     Camera(#[from] ZenohCameraError),
     /// A camera kind this build does not carry.
-    #[error("backend.camera.kind = \"realsense\" needs agile-edge built with the `realsense` \
+    #[error(
+        "backend.camera.kind = \"realsense\" needs agile-edge built with the `realsense` \
              feature and librealsense2 (see docs/real-cell.md); use kind = \"zenoh\" with a \
-             camera node")]
+             camera node"
+    )]
     NoRealsense,
 }
 

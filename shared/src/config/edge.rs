@@ -1,8 +1,8 @@
 //! `configs/edge.toml`: the edge agent.
 
 use super::{
-    in_range, load_toml, BackendConfig, parse_toml, ConfigError, Invalid, PrimitivesConfig, TaskConfig,
-    ZenohConfig,
+    in_range, load_toml, parse_toml, BackendConfig, ConfigError, Invalid, PrimitivesConfig,
+    TaskConfig, ZenohConfig,
 };
 use crate::keyexpr::RobotId;
 use serde::{Deserialize, Serialize};

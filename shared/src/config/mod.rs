@@ -12,13 +12,11 @@ mod task;
 mod zenoh;
 
 pub use backend::{
-    BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport,
-    UrConfig,
+    BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport, UrConfig,
 };
 pub use edge::{
-    ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider,
-    FrontAnchor, PerceptionConfig, RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig,
-    DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
+    ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider, FrontAnchor, PerceptionConfig,
+    RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
 pub use station::{

@@ -121,6 +121,9 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
     if cmd.trim() == "part" {
         return part_line(&shared.core().world);
     }
+    if let Some(goal) = cmd.trim().strip_prefix("judge") {
+        return judge_line(&shared.core().world, goal);
+    }
     let mut words = cmd.split_whitespace();
     let fault = match (words.next(), words.next()) {
         (Some("protective_stop"), _) => Fault::ProtectiveStop,
@@ -140,7 +143,7 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
             Fault::DropConnections { refuse_s }
         }
         _ => {
-            return "sim: expected part | protective_stop | estop | estop_release | \
+            return "sim: expected part | judge <goal x> <goal y> | protective_stop | estop | estop_release | \
                     gripper_fault <hex> | drop_connections [seconds]"
                 .into()
         }
@@ -167,4 +170,25 @@ pub(crate) fn part_line(world: &crate::world::World) -> String {
         ),
         None => format!("part {name} held"),
     }
+}
+
+/// `sim judge X Y`: the judge's verdict on the episode so far, for a goal at (X, Y) m with any
+/// yaw — the same fixed criteria as the in-process episodes.
+fn judge_line(world: &crate::world::World, goal: &str) -> String {
+    use crate::judge::{judge, Goal, CRITERIA};
+    let xy: Vec<f64> = goal
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    let [x, y] = xy.as_slice() else {
+        return "sim: judge needs the goal's x and y (m)".into();
+    };
+    let goal = Goal {
+        xy_m: [*x, *y],
+        yaw_rad: None,
+        yaw_period_rad: crate::scene::yaw_period(world.part()),
+    };
+    let v = judge(&CRITERIA, &goal, &world.episode_log());
+    let outcome = serde_json::to_string(&v.outcome).unwrap_or_default();
+    format!("judge {} {}", outcome.trim_matches('"'), v.reason)
 }
