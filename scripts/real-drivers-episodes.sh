@@ -46,7 +46,10 @@ for i in $(seq 0 $((N - 1))); do
   end=$(dash "sim part")
   kill "$serve" 2>/dev/null
   wait "$serve" 2>/dev/null
-  line="$i | start: ${start#part } | end: ${end#part } | ${verdict#judge } | edge rc $rc, $((SECONDS - t0)) s wall"
+  steal=$(python3 -c "import json,sys; print(json.load(open(sys.argv[1]))['stalls']['steal_ms'])" \
+    "$OUT/edge-$i.json" 2>/dev/null)
+  faults=$(sed 's/\x1b\[[0-9;]*m//g' "$OUT/edge-$i.log" | grep -o 'fault [a-z_]*' | sort -u | tr '\n' ' ')
+  line="$i | start: ${start#part } | end: ${end#part } | ${verdict#judge } | edge rc $rc, $((SECONDS - t0)) s wall, steal ${steal:-?} ms, ${faults:-no faults}"
   echo "$line" | tee -a "$OUT/verdicts.txt"
 done
 echo "successes: $(grep -c '| success ' "$OUT/verdicts.txt") of $N (seed $SEED); verdicts in $OUT/verdicts.txt"

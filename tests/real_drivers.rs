@@ -1,0 +1,161 @@
+//! System test: the edge on the real drivers (`backend.kind = "real"`) against `agile sim-serve`
+//! as three things a real cell has — a UR controller on RTDE / script port / dashboard, a
+//! 2F-85 behind the URCap socket, an RGB-D camera on Zenoh — in separate processes, one task.
+//!
+//! Real time on a shared machine can fault a task (docs/real-cell.md, known limits), so this
+//! asserts that the chain actuates and reports, not the task's success: the edge brings every
+//! device up, the controller runs the program, the fingers take the part, the task ends with a
+//! logged outcome, and the edge stops the program on its way out.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use std::io::{BufRead, BufReader, Write};
+use std::net::TcpStream;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// UR's ports on a loopback address of this test's own.
+const IP: &str = "127.0.0.41";
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Killed(Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn dashboard(cmd: &str) -> std::io::Result<String> {
+    let s = TcpStream::connect((IP, 29999))?;
+    s.set_read_timeout(Some(Duration::from_secs(2)))?;
+    let mut r = BufReader::new(s.try_clone()?);
+    let mut line = String::new();
+    r.read_line(&mut line)?;
+    writeln!(&s, "{cmd}")?;
+    line.clear();
+    r.read_line(&mut line)?;
+    Ok(line.trim().to_owned())
+}
+
+#[test]
+fn the_edge_on_the_real_drivers_runs_a_task_on_the_simulated_cell_in_another_process() {
+    let agile = env!("CARGO_BIN_EXE_agile");
+    let edge = Path::new(agile).with_file_name("agile-edge");
+    assert!(
+        edge.exists(),
+        "{} missing: cargo test --workspace builds it",
+        edge.display()
+    );
+    let dir = std::env::temp_dir().join(format!("agile-real-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (camera_port, zenoh_port) = (free_port(), free_port());
+
+    let serve_log = std::fs::File::create(dir.join("serve.log")).unwrap();
+    let _serve = Killed(
+        Command::new(agile)
+            .args([
+                "sim-serve",
+                "--ip",
+                IP,
+                "--seed",
+                "7",
+                "--unlock-delay-s",
+                "0",
+            ])
+            .args(["--camera-listen", &format!("tcp/127.0.0.1:{camera_port}")])
+            .args(["--duration-s", "150"])
+            .stdout(Stdio::null())
+            .stderr(serve_log)
+            .spawn()
+            .unwrap(),
+    );
+    let t0 = Instant::now();
+    let start = loop {
+        if let Ok(line) = dashboard("sim part") {
+            break line;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "sim-serve did not come up"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let part = start.split_whitespace().nth(1).unwrap().to_owned();
+
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/anchor-base.onnx");
+    let cfg = format!(
+        r#"robot_id = "real-test"
+[perception]
+model = "{model}"
+[control]
+lock_memory = false
+[zenoh]
+listen = ["tcp/127.0.0.1:{zenoh_port}"]
+multicast_scouting = false
+[backend]
+kind = "real"
+[backend.ur]
+host = "{IP}"
+timeout_s = 5.0
+[backend.camera]
+connect = ["tcp/127.0.0.1:{camera_port}"]
+"#
+    );
+    let cfg_path = dir.join("edge.toml");
+    std::fs::write(&cfg_path, cfg).unwrap();
+    let run = Command::new(&edge)
+        .args(["run", "--config"])
+        .arg(&cfg_path)
+        .args([
+            "--auto-task",
+            "--part",
+            &part,
+            "--max-tasks",
+            "1",
+            "--duration-s",
+            "100",
+        ])
+        .env("NO_COLOR", "1")
+        .output()
+        .unwrap();
+    let log =
+        String::from_utf8_lossy(&run.stderr).into_owned() + &String::from_utf8_lossy(&run.stdout);
+    let judged = dashboard("sim judge 0.45 0.0").unwrap_or_default();
+    let end = dashboard("sim part").unwrap_or_default();
+    let serve = std::fs::read_to_string(dir.join("serve.log")).unwrap_or_default();
+    let context =
+        format!("start: {start}\nend: {end}\n{judged}\n--- edge\n{log}\n--- serve\n{serve}");
+    assert!(run.status.success(), "{context}");
+    assert!(
+        log.contains("RTDE v2 at 500 Hz"),
+        "the rate asked of the controller\n{context}"
+    );
+    assert!(
+        log.contains(&format!("auto task on {part}: task 1 started")),
+        "{context}"
+    );
+    assert!(
+        log.contains("task 1: "),
+        "the task's outcome is logged\n{context}"
+    );
+    assert!(serve.contains("program agile_servo started"), "{context}");
+    assert!(
+        serve.contains(&format!("part {part} held")),
+        "the fingers took the part\n{context}"
+    );
+    assert!(
+        serve.contains("program stopped: stop command (255)"),
+        "the edge ends its program on the way out\n{context}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
