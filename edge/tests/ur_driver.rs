@@ -221,7 +221,8 @@ fn a_stream_that_stops_trips_the_watchdog_within_three_periods_and_read_names_it
     // Reported once; servo_j stays refused until the program is restarted.
     assert!(arm.read().is_ok());
     assert!(arm.servo_j(&HOME, &SERVO).is_err());
-    arm.restart_program();
+    // The agent's reset rearms the arm: the program is sent again.
+    arm.rearm().unwrap();
     wait_for("the restarted program", 2.0, || {
         arm.read().is_ok() && arm.servo_j(&HOME, &SERVO).is_ok()
     });
@@ -287,6 +288,29 @@ fn a_dropped_link_is_noticed_within_two_periods_and_the_stream_comes_back() {
             .is_some_and(|e| e.to_string().contains("STOPPED"))
     });
     assert!(arm.read().is_ok(), "state flows again");
+    arm.stop().unwrap();
+}
+
+#[test]
+fn a_short_stall_is_reported_without_dropping_the_connection() {
+    let c = controller();
+    let mut arm = started(&c);
+    assert_eq!(run(&mut arm, 5, |_| HOME), None);
+    // 100 ms of silence: more than two periods (reported), far less than the 5 s timeout.
+    let seen = std::thread::scope(|s| {
+        let inject = s.spawn(|| c.inject(Fault::Stall { ms: 100 }));
+        let seen = run(&mut arm, 20, |_| HOME);
+        inject.join().unwrap();
+        seen
+    });
+    let (_, err) = seen.expect("the stall is reported");
+    assert!(err.contains("link lost"), "{err}");
+    wait_for("the stream back", 2.0, || arm.link_up());
+    assert_eq!(arm.reconnects(), 0, "the connection was kept");
+    // The stalled controller's own clock stood still too: its program still runs.
+    wait_for("state and commands flowing again", 1.0, || {
+        arm.read().is_ok() && arm.servo_j(&HOME, &SERVO).is_ok()
+    });
     arm.stop().unwrap();
 }
 

@@ -193,6 +193,9 @@ impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
                 }
                 Request::Stop => self.ctrl.stop_task("operator stop", now),
                 Request::Reset => {
+                    if let Err(e) = self.arm.rearm() {
+                        tracing::error!("reset: {e}");
+                    }
                     if let Ok(s) = self.arm.read() {
                         self.ctrl.reset(s.q);
                     }

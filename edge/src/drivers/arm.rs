@@ -35,4 +35,10 @@ pub trait Arm: Lifecycle {
     fn servo_j(&mut self, q: &Joints, s: &ServoSettings) -> Result<(), DriverError>;
     /// Decelerates to rest and holds (UR's `stopj`): the e-stop path, so it cannot fail.
     fn stop_j(&mut self);
+    /// After an operator's reset: make the arm commandable again where the controller needs
+    /// it (a UR's control program restarted after a stop). Safety stops themselves are cleared
+    /// by a person, never here. Default: nothing to do.
+    fn rearm(&mut self) -> Result<(), DriverError> {
+        Ok(())
+    }
 }

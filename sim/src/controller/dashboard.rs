@@ -135,6 +135,10 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
                 _ => return "sim: gripper_fault needs a hex code (0x0E)".into(),
             }
         }
+        (Some("stall"), ms) => match ms.map(str::parse::<u64>) {
+            Some(Ok(ms)) if ms <= 60_000 => Fault::Stall { ms },
+            _ => return "sim: stall needs milliseconds, at most 60000".into(),
+        },
         (Some("drop_connections"), secs) => {
             let refuse_s = secs.and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
             if !(refuse_s.is_finite() && (0.0..=600.0).contains(&refuse_s)) {
@@ -144,7 +148,7 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
         }
         _ => {
             return "sim: expected part | judge <goal x> <goal y> | protective_stop | estop | estop_release | \
-                    gripper_fault <hex> | drop_connections [seconds]"
+                    gripper_fault <hex> | stall <ms> | drop_connections [seconds]"
                 .into()
         }
     };

@@ -86,6 +86,12 @@ pub enum Fault {
         /// The fault code (the 2F-85 manual's table).
         code: u8,
     },
+    /// The controller stops ticking (and streaming) for `ms` milliseconds, as a controller
+    /// starved of its CPU or a congested network would look from the edge.
+    Stall {
+        /// How long (ms).
+        ms: u64,
+    },
     /// Every connection is closed, and new ones are refused for `refuse_s` seconds (a cable
     /// pulled and plugged back).
     DropConnections {
@@ -196,6 +202,11 @@ impl Shared {
                     agile_shared::tool::SPEED_MM_S.1,
                     agile_shared::tool::FORCE_N.0,
                 );
+            }
+            Fault::Stall { ms } => {
+                // Holding the core stops the clock's tick and every stream with it.
+                let _core = self.core();
+                std::thread::sleep(Duration::from_millis(ms.min(60_000)));
             }
             Fault::DropConnections { refuse_s } => {
                 *lock(&self.refuse_until) =

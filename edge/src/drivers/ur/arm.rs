@@ -9,9 +9,10 @@
 //! Safety: every sample carries robot mode, safety mode and runtime state. A safety stop or a
 //! stopped program is reported by `read` once, as a named fault, and `servo_j` is refused until
 //! the operator has cleared the cause and the program is restarted ([`UrArm::restart_program`]):
-//! the driver never recovers by itself. A lost link is noticed within
-//! `lost_after_periods` control periods; the controller's watchdog stops the arm, and the I/O
-//! thread reconnects the stream (not the program) when the controller answers again.
+//! the driver never recovers by itself. A silent link is reported within `lost_after_periods`
+//! control periods (the controller's watchdog stops the arm); after `timeout_s` of silence or
+//! a socket error the I/O thread reconnects the stream (not the program) when the controller
+//! answers again.
 
 use super::program;
 use super::rtde_client::{ControllerVersion, RtdeClient};
@@ -468,6 +469,19 @@ impl Arm for UrArm {
         self.shared.holding.store(true, Ordering::Release);
         self.shared.commands.force_push(Command::Stop);
     }
+
+    /// Restarts the control program when it is not running (a watchdog, a cleared safety stop,
+    /// the pendant stopped it); the agent re-seeds its spline from the measured joints.
+    fn rearm(&mut self) -> Result<(), DriverError> {
+        self.drain();
+        let running = self
+            .last
+            .is_some_and(|s| s.runtime_state == RuntimeState::Playing.code());
+        if !running {
+            self.restart_program();
+        }
+        Ok(())
+    }
 }
 
 impl Drop for UrArm {
@@ -519,8 +533,15 @@ fn io_thread(link: Link, shared: &IoShared, s: &UrSettings) {
 
 /// Receives states and sends commands until `stop` (returns the link to be closed) or an
 /// error (the link is gone).
+///
+/// Two thresholds: a silence of `lost_after_periods` marks the link down at once (`read` then
+/// reports it and the agent ends its task), but the connection is only dropped and reopened
+/// after `timeout_s` of silence or on a socket error — a stall of a few milliseconds on a busy
+/// host is not a reason to tear down TCP, and reconnecting would lengthen it.
 fn stream(mut link: Link, shared: &IoShared, s: &UrSettings) -> Result<Link, UrError> {
     let lost_after = Duration::from_secs_f64(s.control_period_s * s.lost_after_periods);
+    let dead_after = Duration::from_secs_f64(s.timeout_s).max(lost_after);
+    let mut last_state = Instant::now();
     let rate = link.version.rate_hz()?;
     // Keep-alives (idle before the first command, stop while holding) once a control period.
     let keepalive_every = (rate * s.control_period_s).round().max(1.0) as u64;
@@ -530,7 +551,21 @@ fn stream(mut link: Link, shared: &IoShared, s: &UrSettings) -> Result<Link, UrE
         if shared.restart.swap(false, Ordering::AcqRel) {
             send_program(s)?;
         }
-        let sample = link.sample(Instant::now() + lost_after, &mut values)?;
+        let sample = match link.sample(Instant::now() + lost_after, &mut values) {
+            Ok(sample) => sample,
+            Err(UrError::Timeout { .. }) if last_state.elapsed() < dead_after => {
+                shared.up.store(false, Ordering::Release);
+                continue;
+            }
+            Err(UrError::Timeout { .. }) => {
+                return Err(UrError::LinkLost {
+                    waited_ms: last_state.elapsed().as_millis() as u64,
+                })
+            }
+            Err(e) => return Err(e),
+        };
+        last_state = Instant::now();
+        shared.up.store(true, Ordering::Release);
         shared.samples.force_push(sample);
         if let Some(t) = link.client.last_text.take() {
             shared.texts.force_push(t);
