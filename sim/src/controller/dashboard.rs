@@ -4,38 +4,13 @@
 
 use super::{Fault, Shared};
 use agile_shared::rtde::{RobotMode, RuntimeState, SafetyMode};
-use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Duration;
 
 /// Serves one dashboard client until it quits or closes.
 pub(crate) fn serve(stream: TcpStream, shared: Arc<Shared>, _id: u64) {
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
-    let Ok(mut out) = stream.try_clone() else {
-        return;
-    };
-    if writeln!(out, "Connected: Universal Robots Dashboard Server").is_err() {
-        return;
-    }
-    let mut reader = BufReader::new(stream);
-    let mut line = String::new();
-    while !shared.stop.load(Ordering::Relaxed) {
-        match reader.read_line(&mut line) {
-            Ok(0) => return,
-            Ok(_) if line.ends_with('\n') => {}
-            // A timeout mid-line keeps what came; a line over 1 KiB is not a command.
-            Ok(_) | Err(_) if line.len() < 1024 => continue,
-            _ => return,
-        }
-        let cmd = line.trim().to_owned();
-        line.clear();
-        let (answer, quit) = answer(&shared, &cmd);
-        if writeln!(out, "{answer}").is_err() || quit {
-            return;
-        }
-    }
+    let greeting = "Connected: Universal Robots Dashboard Server";
+    super::line_server::serve(stream, &shared, Some(greeting), |cmd| answer(&shared, cmd));
 }
 
 /// The answer to one command, and whether the connection ends.

@@ -3,34 +3,12 @@
 
 use super::Shared;
 use agile_shared::robotiq::Var;
-use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
-use std::sync::atomic::Ordering;
 use std::sync::Arc;
-use std::time::Duration;
 
 /// Serves one gripper socket client until it closes.
 pub(crate) fn serve(stream: TcpStream, shared: Arc<Shared>, _id: u64) {
-    let _ = stream.set_read_timeout(Some(Duration::from_millis(200)));
-    let _ = stream.set_nodelay(true);
-    let Ok(mut out) = stream.try_clone() else {
-        return;
-    };
-    let mut reader = BufReader::new(stream);
-    let mut line = String::new();
-    while !shared.stop.load(Ordering::Relaxed) {
-        match reader.read_line(&mut line) {
-            Ok(0) => return,
-            Ok(_) if line.ends_with('\n') => {}
-            Ok(_) | Err(_) if line.len() < 1024 => continue,
-            _ => return,
-        }
-        let a = answer(&shared, line.trim());
-        line.clear();
-        if writeln!(out, "{a}").is_err() {
-            return;
-        }
-    }
+    super::line_server::serve(stream, &shared, None, |line| (answer(&shared, line), false));
 }
 
 /// The answer to one request line. Anything malformed is answered `?` (the simulator's

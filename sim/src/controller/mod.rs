@@ -10,6 +10,7 @@ mod dashboard;
 pub mod fields;
 mod gripper_modbus;
 mod gripper_socket;
+mod line_server;
 pub mod program;
 pub mod robotiq;
 mod rtde_server;
@@ -121,7 +122,8 @@ pub(crate) struct Shared {
     core: Mutex<Core>,
     subscribers: Mutex<Vec<Subscriber>>,
     stop: AtomicBool,
-    conns: Mutex<Vec<TcpStream>>,
+    /// Open connections (by connection id), so a fault or the end can close them all.
+    conns: Mutex<Vec<(u64, TcpStream)>>,
     refuse_until: Mutex<Option<Instant>>,
     input_owner: Mutex<HashMap<String, u64>>,
     next_conn: AtomicU64,
@@ -211,7 +213,7 @@ impl Shared {
             Fault::DropConnections { refuse_s } => {
                 *lock(&self.refuse_until) =
                     Some(Instant::now() + Duration::from_secs_f64(refuse_s.max(0.0)));
-                for s in lock(&self.conns).drain(..) {
+                for (_, s) in lock(&self.conns).drain(..) {
                     let _ = s.shutdown(Shutdown::Both);
                 }
             }
@@ -337,6 +339,11 @@ impl ControllerHandle {
         Ok(())
     }
 
+    /// Connections open now, on every port.
+    pub fn connections(&self) -> usize {
+        lock(&self.shared.conns).len()
+    }
+
     /// `sim part`'s line: the part on the table, by ground truth.
     pub fn part_line(&self) -> String {
         dashboard::part_line(&self.shared.core().world)
@@ -354,7 +361,7 @@ impl ControllerHandle {
 
     fn stop_threads(&mut self) {
         self.shared.stop.store(true, Ordering::Relaxed);
-        for s in lock(&self.shared.conns).drain(..) {
+        for (_, s) in lock(&self.shared.conns).drain(..) {
             let _ = s.shutdown(Shutdown::Both);
         }
         lock(&self.shared.subscribers).clear();
@@ -383,12 +390,16 @@ fn accept_loop(l: TcpListener, shared: Arc<Shared>, handler: Handler) {
                     let _ = stream.shutdown(Shutdown::Both);
                     continue;
                 }
-                if let Ok(c) = stream.try_clone() {
-                    lock(&shared.conns).push(c);
-                }
                 let id = shared.next_conn.fetch_add(1, Ordering::Relaxed);
+                if let Ok(c) = stream.try_clone() {
+                    lock(&shared.conns).push((id, c));
+                }
                 let s = Arc::clone(&shared);
-                std::thread::spawn(move || handler(stream, s, id));
+                std::thread::spawn(move || {
+                    handler(stream, Arc::clone(&s), id);
+                    // Its descriptor goes with it: a long-running controller keeps none.
+                    lock(&s.conns).retain(|(c, _)| *c != id);
+                });
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                 std::thread::sleep(Duration::from_millis(5));
