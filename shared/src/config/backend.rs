@@ -253,3 +253,53 @@ impl BackendConfig {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::config::{BackendKind, CameraKind, ConfigError, EdgeConfig, GripperTransport};
+    use std::path::Path;
+
+    fn parse(text: &str) -> Result<EdgeConfig, ConfigError> {
+        EdgeConfig::parse(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn the_shipped_real_cell_example_parses_with_its_defaults() {
+        let text = include_str!("../../../configs/edge-sim-serve.toml");
+        let c = parse(text).unwrap();
+        assert_eq!(c.backend.kind, BackendKind::Real);
+        assert_eq!(c.backend.ur.host, "127.0.0.1");
+        assert_eq!(c.backend.ur.rtde_port, 30004);
+        assert_eq!(c.backend.gripper.transport, GripperTransport::Socket);
+        assert_eq!(c.backend.gripper.port(), 63352);
+        assert_eq!(c.backend.camera.kind, CameraKind::Zenoh);
+        assert_eq!(
+            c.backend.camera.connect,
+            vec!["tcp/127.0.0.1:7460".to_string()]
+        );
+    }
+
+    #[test]
+    fn a_real_backend_is_validated_key_by_key() {
+        let bad = |body: &str| {
+            parse(&format!("[backend]\nkind = \"real\"\n{body}"))
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(bad("[backend.ur]\nhost = \" \"").contains("backend.ur.host"));
+        assert!(bad("[backend.ur]\nwatchdog_periods = 0.5").contains("backend.ur.watchdog_periods"));
+        assert!(bad("[backend.camera]\nid = \"a/b\"").contains("backend.camera.id"));
+        assert!(bad("[backend.gripper]\ntransport = \"usb\"").contains("transport"));
+        let e = bad("[backend.gripper]\ntransport = \"modbus_serial\"\nbaud = 1234");
+        assert!(
+            e.contains("backend.gripper.baud") && e.contains("1234"),
+            "{e}"
+        );
+        // Modbus over TCP defaults to the tool bridge's port.
+        let c = parse("[backend]\nkind = \"real\"\n[backend.gripper]\ntransport = \"modbus_tcp\"")
+            .unwrap();
+        assert_eq!(c.backend.gripper.port(), 54321);
+        // A sim backend's real-cell sections are not checked.
+        assert!(parse("[backend.ur]\nhost = \"\"").is_ok());
+    }
+}

@@ -3,6 +3,7 @@
 //!
 //! - [`rtde_client`]: the protocol (handshake, recipes, stream) on one TCP connection.
 //! - [`program`]: the URScript command loop sent to the script port, with its watchdog.
+//! - `session`: one RTDE connection with the driver's recipes, the program upload, the end.
 //! - [`UrArm`]: the [`Arm`](super::Arm) the agent drives. Sockets are served by its own I/O
 //!   thread; the control thread only exchanges fixed-size samples and commands with it
 //!   through lock-free queues.
@@ -13,6 +14,7 @@ pub mod dashboard;
 mod error;
 pub mod program;
 pub mod rtde_client;
+mod session;
 
 pub use arm::{Sample, UrArm};
 pub use error::UrError;
