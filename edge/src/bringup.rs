@@ -6,7 +6,7 @@
 use crate::agent::perception_stream::PerceptionStage;
 use crate::agent::realtime::{Agent, AgentError};
 use crate::deploy::Deployer;
-use crate::drivers::{Arm, Camera, CellOperator, Gripper, Rig};
+use crate::drivers::{Arm, Camera, CellOperator, CellRecovery, Gripper, Rig};
 use crate::net::LinkSettings;
 use crate::perception::{AnchorModel, ModelError, Perception, SessionSettings};
 use agile_shared::config::{EdgeConfig, Invalid};
@@ -66,11 +66,13 @@ pub fn model_version(model: &Path) -> String {
 }
 
 /// Starts the agent on `rig` as `cfg` says; `operator` sets the cell up for tasks where the cell
-/// has one (the simulator), `None` on a cell where a person puts the part down.
+/// has one (the simulator), `None` on a cell where a person puts the part down; `recovery` is
+/// the controller's recovery steps where it has them (a UR's dashboard).
 pub fn start<A, G, C>(
     cfg: &EdgeConfig,
     rig: Rig<A, G, C>,
     operator: Option<Box<dyn CellOperator>>,
+    recovery: Option<Box<dyn CellRecovery>>,
 ) -> Result<Edge, StartError>
 where
     A: Arm + Send + 'static,
@@ -115,6 +117,7 @@ where
         robot,
         camera: agent.camera(),
         operator,
+        recovery,
         safety: cfg.safety.clone(),
         grip_force_n: cfg.primitives.grip_force_n,
         deployer: Arc::new(deployer),

@@ -368,7 +368,7 @@ fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) 
     let goal = [0.45, 0.08];
     let cfg = config(goal);
     let (cell, rig) = test_cell(&cfg, xy, yaw, front_up);
-    let edge = bringup::start(&cfg, rig, None).unwrap();
+    let edge = bringup::start(&cfg, rig, None, None).unwrap();
     let handle = edge.agent.handle();
     // A second of frames before the task, as a station's start would come.
     std::thread::sleep(Duration::from_millis(500));
@@ -453,7 +453,7 @@ fn a_device_that_does_not_come_up_stops_the_ones_that_did_and_is_named() {
     let cfg = config([0.45, 0.08]);
     let (cell, rig) = test_cell(&cfg, [0.40, -0.06], 0.6, true);
     lock(&cell).fail = Some("camera.start");
-    let err = match bringup::start(&cfg, rig, None) {
+    let err = match bringup::start(&cfg, rig, None, None) {
         Ok(_) => panic!("the agent started on a camera that did not"),
         Err(e) => e,
     };

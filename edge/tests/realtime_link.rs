@@ -268,6 +268,12 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     // The gripper is not the operator's while a task runs.
     let r = cmd(&s, &robot, Command::OpenGripper).await;
     assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
+    // Nor is the controller's recovery.
+    let unlock = Command::Recover {
+        action: agile_shared::wire::RecoverAction::UnlockProtectiveStop,
+    };
+    let r = cmd(&s, &robot, unlock).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
     let r = cmd(&s, &robot, Command::Home).await;
     assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
 

@@ -314,6 +314,73 @@ fn a_short_stall_is_reported_without_dropping_the_connection() {
     arm.stop().unwrap();
 }
 
+#[test]
+fn recovery_steps_go_to_the_dashboard_and_a_refusal_is_named() {
+    use agile_edge::drivers::ur::dashboard::UrRecovery;
+    use agile_edge::drivers::CellRecovery;
+    use agile_shared::wire::RecoverAction;
+    // UR's rule: a protective stop may be unlocked 5 s after it happened, not sooner.
+    let world = catalog_world(HOME, 1).unwrap();
+    let c =
+        ControllerHandle::spawn(world, Identity::default(), Ports::ephemeral_loopback()).unwrap();
+    let mut r = UrRecovery::new(
+        "127.0.0.1",
+        c.ports().dashboard.port(),
+        Duration::from_secs(2),
+    );
+    c.inject(Fault::ProtectiveStop);
+    let err = r
+        .recover(RecoverAction::UnlockProtectiveStop)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("refused `unlock protective stop`") && err.contains("until 5s"),
+        "{err}"
+    );
+    // An e-stop on another cell: released at the button, then powered on and brakes released
+    // from the dashboard.
+    let c = controller();
+    let mut r = UrRecovery::new(
+        "127.0.0.1",
+        c.ports().dashboard.port(),
+        Duration::from_secs(2),
+    );
+    c.inject(Fault::EmergencyStop);
+    c.inject(Fault::EmergencyStopRelease);
+    assert_eq!(
+        c.with_core(|k| k.robot_mode),
+        agile_shared::rtde::RobotMode::PowerOff
+    );
+    assert_eq!(r.recover(RecoverAction::PowerOn).unwrap(), "Powering on");
+    assert_eq!(
+        r.recover(RecoverAction::BrakeRelease).unwrap(),
+        "Brake releasing"
+    );
+    assert_eq!(
+        c.with_core(|k| k.robot_mode),
+        agile_shared::rtde::RobotMode::Running
+    );
+    let err = r.recover(RecoverAction::Play).unwrap_err().to_string();
+    assert!(
+        err.contains("Failed to execute: play"),
+        "no program loaded: {err}"
+    );
+    let mut dead = UrRecovery::new("127.0.0.1", free_tcp_port(), Duration::from_millis(300));
+    let err = dead
+        .recover(RecoverAction::PowerOn)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("asking the controller"), "{err}");
+}
+
+fn free_tcp_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
 /// A controller that answers each request with `answer(request)` bytes. An empty answer, or one
 /// that ends mid-package, is followed by closing the connection.
 fn scripted(answer: fn(&Request) -> Vec<u8>) -> u16 {

@@ -328,6 +328,33 @@ fn the_edge_takes_a_cmd_request_only_as_the_protocol_writes_it() {
     let e = refusal(&serde_json::to_vec(&v).unwrap());
     assert_eq!(e, "unknown field `command.part`");
 
+    // A recovery step: its action, nothing else, and only the five dashboard steps.
+    let recover = encode(&CmdRequest {
+        header: h(4),
+        command: Command::Recover {
+            action: agile_shared::wire::RecoverAction::UnlockProtectiveStop,
+        },
+    })
+    .unwrap();
+    let text = String::from_utf8_lossy(&recover).into_owned();
+    assert!(
+        text.contains(r#""cmd":"recover","action":"unlock_protective_stop""#),
+        "{text}"
+    );
+    assert!(matches!(
+        decode_cmd(&recover).unwrap().command,
+        Command::Recover { .. }
+    ));
+    let mut v: serde_json::Value = serde_json::from_slice(&recover).unwrap();
+    v["command"]["force"] = true.into();
+    assert_eq!(
+        refusal(&serde_json::to_vec(&v).unwrap()),
+        "unknown field `command.force`"
+    );
+    let mut v: serde_json::Value = serde_json::from_slice(&recover).unwrap();
+    v["command"]["action"] = "shutdown".into();
+    assert!(refusal(&serde_json::to_vec(&v).unwrap()).contains("shutdown"));
+
     // Bounded strings and numbers, the field named; nothing echoed back.
     let e = refusal(&encode(&start(&"x".repeat(65), 0.0)).unwrap());
     assert!(

@@ -54,16 +54,24 @@ fn start(cfg: &EdgeConfig, path: &Path) -> Result<Edge> {
         BackendKind::Real => {
             let rig = agile_edge::drivers::real::rig(cfg)
                 .with_context(|| format!("the real cell of {}", path.display()))?;
-            agile_edge::bringup::start(cfg, rig, None).with_context(|| {
-                format!(
-                    "bringing up the cell of {} (UR {}, gripper {:?}, camera {:?} {})",
-                    path.display(),
-                    cfg.backend.ur.host,
-                    cfg.backend.gripper.transport,
-                    cfg.backend.camera.kind,
-                    cfg.backend.camera.id
-                )
-            })
+            let u = &cfg.backend.ur;
+            let recovery = agile_edge::drivers::ur::dashboard::UrRecovery::new(
+                u.host.clone(),
+                u.dashboard_port,
+                Duration::from_secs_f64(u.timeout_s),
+            );
+            agile_edge::bringup::start(cfg, rig, None, Some(Box::new(recovery))).with_context(
+                || {
+                    format!(
+                        "bringing up the cell of {} (UR {}, gripper {:?}, camera {:?} {})",
+                        path.display(),
+                        cfg.backend.ur.host,
+                        cfg.backend.gripper.transport,
+                        cfg.backend.camera.kind,
+                        cfg.backend.camera.id
+                    )
+                },
+            )
         }
     }
 }

@@ -14,6 +14,7 @@ mod error;
 mod gripper;
 mod operator;
 pub mod real;
+mod recovery;
 pub mod robotiq;
 #[cfg(feature = "sim")]
 pub mod sim;
@@ -25,6 +26,7 @@ pub use camera::{Camera, Capture};
 pub use error::{Device, DriverError};
 pub use gripper::{Gripper, GripperState};
 pub use operator::{CellOperator, OperatorError};
+pub use recovery::{CellRecovery, RecoveryError};
 
 /// A device's session with its hardware.
 ///

@@ -8,5 +8,5 @@ use agile_shared::config::EdgeConfig;
 /// Starts the agent on a simulated cell as `cfg` says.
 pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
     let (rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
-    bringup::start(cfg, rig, Some(Box::new(operator)))
+    bringup::start(cfg, rig, Some(Box::new(operator)), None)
 }

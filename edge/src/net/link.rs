@@ -10,7 +10,7 @@ use super::session::NetError;
 use crate::agent::realtime::{AgentHandle, Request};
 use crate::agent::sync::StateSample;
 use crate::deploy::Deployer;
-use crate::drivers::CellOperator;
+use crate::drivers::{CellOperator, CellRecovery};
 use crate::servo::timing::{epoch_ns, monotonic_ns};
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
@@ -46,6 +46,9 @@ pub struct LinkSettings {
     /// Sets the cell up for `start_task` where the cell has an operator (the simulator puts the
     /// part named down); `None` on a cell where a person does.
     pub operator: Option<Box<dyn CellOperator>>,
+    /// The controller's recovery steps (a UR's dashboard), where the cell has them; `None` for
+    /// the in-process simulated cell.
+    pub recovery: Option<Box<dyn CellRecovery>>,
     /// Goals outside this box are refused.
     pub safety: SafetyConfig,
     /// The force the controller closes the gripper with (N), reported while it holds a part.
@@ -433,6 +436,23 @@ impl Link {
         let mode = self.last_state.map(|s| s.mode);
         match c {
             Command::RollbackModel => (false, "rollback is answered by the deployer".into()),
+            Command::Recover { action } => {
+                if let Some(refusal) = self.refuse_if(mode, &[RobotMode::Running]) {
+                    return refusal;
+                }
+                let Some(r) = self.s.recovery.as_mut() else {
+                    return (
+                        false,
+                        "this cell has no controller to recover (the in-process simulated cell)"
+                            .into(),
+                    );
+                };
+                // A short blocking exchange with the dashboard: off the async workers' queue.
+                match tokio::task::block_in_place(|| r.recover(action)) {
+                    Ok(answer) => (true, format!("{}: {answer}", action.dashboard_command())),
+                    Err(e) => (false, e.to_string()),
+                }
+            }
             Command::EStop => {
                 self.handle.estop();
                 tracing::warn!("e-stop from the network");

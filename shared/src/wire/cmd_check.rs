@@ -19,6 +19,7 @@ pub const MAX_GOAL_YAW_RAD: f64 = 4.0 * std::f64::consts::PI;
 const REQUEST_FIELDS: &[&str] = &["schema", "stamp_ns", "seq", "command"];
 /// The fields of a `start_task` command besides its tag.
 const START_TASK_FIELDS: &[&str] = &["part", "goal_xy_m", "goal_yaw_rad", "place_face"];
+const RECOVER_FIELDS: &[&str] = &["action"];
 
 /// Why a `cmd` request was refused.
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +66,7 @@ pub fn decode_cmd(bytes: &[u8]) -> Result<CmdRequest, CmdError> {
         if let Some(Value::Object(cmd)) = top.get("command") {
             let allowed: &[&str] = match req.command {
                 Command::StartTask { .. } => START_TASK_FIELDS,
+                Command::Recover { .. } => RECOVER_FIELDS,
                 _ => &[],
             };
             if let Some(k) = cmd

@@ -19,4 +19,4 @@ pub use edge_to_station::{
     AnchorDetection, AnchorMsg, CameraFrameMeta, CmdReply, ControlStats, EventKind, EventMsg,
     GripperState, Level, MetricsMsg, ModelReply, PerceptionStats, RobotMode, StateMsg,
 };
-pub use station_to_edge::{CmdRequest, Command, ModelPushManifest};
+pub use station_to_edge::{CmdRequest, Command, ModelPushManifest, RecoverAction};

@@ -35,6 +35,52 @@ pub enum Command {
     Home,
     /// Swap the model the last deployment replaced back in (the running one is kept in turn).
     RollbackModel,
+    /// An operator's recovery step on the arm's controller (its dashboard server), after they
+    /// have inspected the cell. Never sent by the edge itself. Refused while a task runs.
+    Recover {
+        /// Which step.
+        action: RecoverAction,
+    },
+}
+
+/// A recovery step on a UR controller's dashboard server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecoverAction {
+    /// `unlock protective stop` (UR allows it 5 s after the stop).
+    UnlockProtectiveStop,
+    /// `close safety popup`.
+    CloseSafetyPopup,
+    /// `power on`.
+    PowerOn,
+    /// `brake release`.
+    BrakeRelease,
+    /// `play` (the loaded program).
+    Play,
+}
+
+impl RecoverAction {
+    /// The dashboard command.
+    pub fn dashboard_command(self) -> &'static str {
+        match self {
+            RecoverAction::UnlockProtectiveStop => "unlock protective stop",
+            RecoverAction::CloseSafetyPopup => "close safety popup",
+            RecoverAction::PowerOn => "power on",
+            RecoverAction::BrakeRelease => "brake release",
+            RecoverAction::Play => "play",
+        }
+    }
+
+    /// How the dashboard's answer begins when the step was accepted.
+    pub fn accepted_answer(self) -> &'static str {
+        match self {
+            RecoverAction::UnlockProtectiveStop => "Protective stop releasing",
+            RecoverAction::CloseSafetyPopup => "closing safety popup",
+            RecoverAction::PowerOn => "Powering on",
+            RecoverAction::BrakeRelease => "Brake releasing",
+            RecoverAction::Play => "Starting program",
+        }
+    }
 }
 
 /// Request of the `cmd` queryable.

@@ -3,18 +3,11 @@
 //! and only on an operator's command: the driver never recovers a safety stop by itself.
 
 use super::UrError;
+use crate::drivers::recovery::{CellRecovery, RecoveryError};
+use agile_shared::wire::RecoverAction;
 use std::io::{BufRead, BufReader, Write};
 use std::net::{TcpStream, ToSocketAddrs};
 use std::time::Duration;
-
-/// The operator commands the edge forwards to the dashboard server.
-pub const RECOVERY_COMMANDS: [&str; 5] = [
-    "unlock protective stop",
-    "close safety popup",
-    "power on",
-    "brake release",
-    "play",
-];
 
 /// One dashboard connection.
 pub struct Dashboard {
@@ -68,5 +61,39 @@ impl Dashboard {
         };
         writeln!(self.reader.get_mut(), "{command}").map_err(io)?;
         self.line()
+    }
+}
+
+/// The dashboard as the cell's [`CellRecovery`]: one connection per step (steps are rare and a
+/// connection held open across hours would only go stale).
+pub struct UrRecovery {
+    host: String,
+    port: u16,
+    timeout: Duration,
+}
+
+impl UrRecovery {
+    /// Recovery through the dashboard server at `host:port`.
+    pub fn new(host: impl Into<String>, port: u16, timeout: Duration) -> Self {
+        Self {
+            host: host.into(),
+            port,
+            timeout,
+        }
+    }
+}
+
+impl CellRecovery for UrRecovery {
+    fn recover(&mut self, action: RecoverAction) -> Result<String, RecoveryError> {
+        let command = action.dashboard_command();
+        let answer = Dashboard::connect(&self.host, self.port, self.timeout)
+            .and_then(|mut d| d.command(command))
+            .map_err(|e| RecoveryError::Unreachable(Box::new(e)))?;
+        tracing::warn!("operator recovery: `{command}`: {answer}");
+        if answer.starts_with(action.accepted_answer()) {
+            Ok(answer)
+        } else {
+            Err(RecoveryError::Refused { command, answer })
+        }
     }
 }
