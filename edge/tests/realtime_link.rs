@@ -169,10 +169,10 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         assert_eq!(w[1].header.seq, w[0].header.seq + 1, "no state lost");
         let dt = w[1].header.stamp_ns - w[0].header.stamp_ns;
         // A VM can stall a cycle by tens of ms (docs/control-timing.md); none goes backwards.
-        assert!(
-            (1_000_000..200_000_000).contains(&dt),
-            "stamps {dt} ns apart"
-        );
+        // A wake-up late by most of a period is followed by a cycle on the next absolute
+        // deadline, so two stamps can be well under a period apart (0.17 ms was seen): the
+        // loop keeps its deadlines rather than its spacing (servo::timing::run_deadline_loop).
+        assert!((1..200_000_000).contains(&dt), "stamps {dt} ns apart");
         dts.push(dt);
     }
     dts.sort_unstable();

@@ -103,7 +103,7 @@ impl RtdeClient {
     /// Sends `values` on input recipe `recipe` (no allocation once the buffer has grown).
     pub fn send_inputs(&mut self, recipe: &Recipe, values: &[Value]) -> Result<(), UrError> {
         self.out.clear();
-        // Header first with a placeholder size, patched after packing.
+        // The header first; its size is patched in once the values are packed.
         self.out
             .extend_from_slice(&[0, 0, agile_shared::rtde::DATA_PACKAGE, recipe.id]);
         let mut body = std::mem::take(&mut self.out);
