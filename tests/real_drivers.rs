@@ -3,9 +3,10 @@
 //! 2F-85 behind the URCap socket, an RGB-D camera on Zenoh — in separate processes, one task.
 //!
 //! Real time on a shared machine can fault a task (docs/real-cell.md, known limits), so this
-//! asserts that the chain actuates and reports, not the task's success: the edge brings every
-//! device up, the controller runs the program, the fingers take the part, the task ends with a
-//! logged outcome, and the edge stops the program on its way out.
+//! asserts that every link of the chain works — the rate asked over RTDE, the program sent and
+//! ended, the gripper activated, camera frames through perception, a task started and ended
+//! with a logged outcome — and the task's success only when the host let it succeed (then the
+//! judge must agree); an outcome other than the known real-time faults fails it.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
@@ -136,26 +137,46 @@ connect = ["tcp/127.0.0.1:{camera_port}"]
     let context =
         format!("start: {start}\nend: {end}\n{judged}\n--- edge\n{log}\n--- serve\n{serve}");
     assert!(run.status.success(), "{context}");
-    assert!(
-        log.contains("RTDE v2 at 500 Hz"),
-        "the rate asked of the controller\n{context}"
-    );
-    assert!(
-        log.contains(&format!("auto task on {part}: task 1 started")),
-        "{context}"
-    );
-    assert!(
-        log.contains("task 1: "),
-        "the task's outcome is logged\n{context}"
-    );
+    // RTDE: the rate asked of the controller, the program sent to the script port and ended
+    // on the way out.
+    assert!(log.contains("RTDE v2 at 500 Hz"), "{context}");
     assert!(serve.contains("program agile_servo started"), "{context}");
-    assert!(
-        serve.contains(&format!("part {part} held")),
-        "the fingers took the part\n{context}"
-    );
     assert!(
         serve.contains("program stopped: stop command (255)"),
         "the edge ends its program on the way out\n{context}"
     );
+    // The gripper: activated over the URCap socket (gSTA 3), no fault.
+    let gripper = dashboard("sim gripper").unwrap_or_default();
+    assert!(
+        gripper.starts_with("gripper sta 3 ") && gripper.ends_with("flt 0"),
+        "{gripper}\n{context}"
+    );
+    // The camera: frames came over Zenoh, through perception, out as JPEG telemetry.
+    let jpegs: u64 = log
+        .split("\"camera/color\": ")
+        .nth(1)
+        .and_then(|r| r.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(jpegs > 0, "camera frames reached the agent\n{context}");
+    // The task: started, ended with an outcome. On a quiet host it succeeds; under host steal
+    // the known real-time faults end it (docs/real-cell.md); anything else is a regression.
+    assert!(
+        log.contains(&format!("auto task on {part}: task 1 started")),
+        "{context}"
+    );
+    let outcome = log
+        .split("task 1: ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_default();
+    assert!(
+        ["success", "joint_limit", "watchdog", "backend"].contains(&outcome),
+        "outcome {outcome:?}\n{context}"
+    );
+    if outcome == "success" {
+        assert!(judged.starts_with("judge success"), "{context}");
+        assert!(serve.contains(&format!("part {part} held")), "{context}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -96,6 +96,13 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
     if cmd.trim() == "part" {
         return part_line(&shared.core().world);
     }
+    if cmd.trim() == "gripper" {
+        let g = shared.core().gripper_status();
+        return format!(
+            "gripper sta {} pos {} obj {} flt {}",
+            g.sta, g.po, g.obj, g.flt
+        );
+    }
     if let Some(goal) = cmd.trim().strip_prefix("judge") {
         return judge_line(&shared.core().world, goal);
     }
@@ -122,7 +129,7 @@ fn sim_command(shared: &Shared, cmd: &str) -> String {
             Fault::DropConnections { refuse_s }
         }
         _ => {
-            return "sim: expected part | judge <goal x> <goal y> | protective_stop | estop | estop_release | \
+            return "sim: expected part | gripper | judge <goal x> <goal y> | protective_stop | estop | estop_release | \
                     gripper_fault <hex> | stall <ms> | drop_connections [seconds]"
                 .into()
         }
