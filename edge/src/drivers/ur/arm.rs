@@ -112,8 +112,9 @@ pub struct UrArm {
     last: Option<Sample>,
     /// The controller's newest text message (names why a program stopped).
     last_text: Option<String>,
-    /// The problem `read` last reported, so each is reported once.
-    reported: Option<String>,
+    /// The state (safety mode, robot mode, runtime state) `read` last reported a problem in,
+    /// so each is reported once.
+    reported: Option<(i32, i32, u32)>,
 }
 
 impl UrArm {
@@ -238,19 +239,19 @@ impl Arm for UrArm {
                 waited_ms: age / 1_000_000,
             }));
         }
-        match last.problem(self.last_text.as_deref()) {
-            Some(p) => {
-                // Keyed on the state, not the message: a later text does not re-report it.
-                let key = format!(
-                    "{}/{}/{}",
-                    last.safety_mode, last.robot_mode, last.runtime_state
-                );
-                if self.reported.as_deref() != Some(key.as_str()) {
-                    self.reported = Some(key);
+        // Keyed on the state, not the message: a later text does not re-report it. Checked
+        // without the message (no allocation each cycle of a lasting stop); the message is
+        // attached only to the one report.
+        let key = (last.safety_mode, last.robot_mode, last.runtime_state);
+        if last.problem(None).is_some() {
+            if self.reported != Some(key) {
+                self.reported = Some(key);
+                if let Some(p) = last.problem(self.last_text.as_deref()) {
                     return Err(self.err(p));
                 }
             }
-            None => self.reported = None,
+        } else {
+            self.reported = None;
         }
         Ok(ArmState {
             q: last.q,
