@@ -15,7 +15,7 @@ SEED=${2:-1}
 OUT=${3:-out/real-drivers}
 BIN=${CARGO_TARGET_DIR:-/var/tmp/agile-vla-target}/debug
 export ORT_DYLIB_PATH=${ORT_DYLIB_PATH:-$PWD/third_party/onnxruntime/libonnxruntime.so.1.31.1}
-CONFIG=configs/edge-sim-serve.toml
+CONFIG=${CONFIG:-configs/edge-sim-serve.toml} # another edge config: CONFIG=path
 GOAL="0.45 0.0" # configs/edge.toml task.goal_xy_m
 mkdir -p "$OUT"
 

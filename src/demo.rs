@@ -112,7 +112,7 @@ pub fn run(a: &Args) -> Result<()> {
         .context("starting the tokio runtime")?;
     let t0 = Instant::now();
     let (episodes, metrics, recorded) = rt.block_on(async {
-        let edge_session = net::open(&edge_cfg.zenoh)
+        let edge_session = net::open(&edge_cfg.zenoh, &robot)
             .await
             .context("the edge's zenoh peer")?;
         let (edge_stop, edge_rx) = tokio::sync::watch::channel(false);
@@ -254,8 +254,11 @@ async fn query(op: &zenoh::Session, robot: &RobotId, c: Command) -> Result<CmdRe
 
 /// Sends the arm home and waits until it is idle again (at most 60 s).
 async fn home(op: &zenoh::Session, robot: &RobotId) -> Result<()> {
+    // A ring: a FIFO that filled while the query below awaits its reply would hold up this
+    // session's receiving, the reply included (at 500 Hz, 256 states are half a second).
     let states = op
         .declare_subscriber(robot.key(Topic::State))
+        .with(zenoh::handlers::RingChannel::new(16))
         .await
         .map_err(|e| anyhow::anyhow!("subscribing: {e}"))?;
     let r = query(op, robot, Command::Home).await?;

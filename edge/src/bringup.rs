@@ -120,6 +120,7 @@ where
         recovery,
         safety: cfg.safety.clone(),
         grip_force_n: cfg.primitives.grip_force_n,
+        state_decimation: cfg.telemetry.state_decimation,
         deployer: Arc::new(deployer),
     };
     Ok(Edge {

@@ -10,36 +10,22 @@ use agile_shared::wire::{
     self, AnchorMsg, CameraFrameMeta, CmdReply, Command, EventKind, EventMsg, MetricsMsg,
     RobotMode, StateMsg, WireMessage,
 };
-use std::process::{Child, Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 use zenoh::sample::SampleKind;
 use zenoh::Session;
 
+mod common {
+    pub mod edge_proc;
+}
+use common::edge_proc::{free_port, peer, start_edge, wait_exit, Edge, MODEL};
+
 const ROBOT: &str = "rt-test";
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-struct Edge(Child);
-
-impl Drop for Edge {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start_edge(dir: &std::path::Path, port: u16) -> Edge {
-    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+fn start(dir: &std::path::Path, port: u16) -> Edge {
     let cfg = format!(
         r#"robot_id = "{ROBOT}"
 [perception]
-model = "{model}"
+model = "{MODEL}"
 [telemetry]
 camera_jpeg_hz = 5.0
 [zenoh]
@@ -49,32 +35,7 @@ multicast_scouting = false
 sim_seed = 3
 "#
     );
-    let path = dir.join("edge.toml");
-    std::fs::write(&path, cfg).unwrap();
-    let child = Proc::new(env!("CARGO_BIN_EXE_agile-edge"))
-        .args([
-            "run",
-            "--config",
-            path.to_str().unwrap(),
-            "--duration-s",
-            "90",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
-    Edge(child)
-}
-
-async fn peer(port: u16) -> Session {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", r#""peer""#).unwrap();
-    c.insert_json5("connect/endpoints", &format!(r#"["tcp/127.0.0.1:{port}"]"#))
-        .unwrap();
-    c.insert_json5("listen/endpoints", "[]").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    zenoh::open(c).await.unwrap()
+    start_edge(dir, &cfg, &["--duration-s", "90"])
 }
 
 async fn cmd(s: &Session, robot: &RobotId, command: Command) -> CmdReply {
@@ -83,7 +44,7 @@ async fn cmd(s: &Session, robot: &RobotId, command: Command) -> CmdReply {
         .unwrap()
 }
 
-async fn start(s: &Session, robot: &RobotId, part: &str, goal_xy_m: [f64; 2]) -> CmdReply {
+async fn start_task(s: &Session, robot: &RobotId, part: &str, goal_xy_m: [f64; 2]) -> CmdReply {
     let command = Command::StartTask {
         part: part.into(),
         goal_xy_m,
@@ -128,7 +89,7 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     let dir = std::env::temp_dir().join(format!("agile-rt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let port = free_port();
-    let mut edge = start_edge(&dir, port);
+    let mut edge = start(&dir, port);
     let robot = RobotId::new(ROBOT).unwrap();
     let s = peer(port).await;
 
@@ -231,15 +192,42 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         "{}",
         r.detail
     );
-    let r = start(&s, &robot, &"p".repeat(100_000), [0.45, 0.0]).await;
+    let r = start_task(&s, &robot, &"p".repeat(100_000), [0.45, 0.0]).await;
     assert!(
         !r.ok && r.detail.contains("a cmd request is at most 4096") && r.detail.len() < 100,
         "{}",
         r.detail
     );
-    let r = start(&s, &robot, "no-such-part", [0.45, 0.0]).await;
+    // A wildcard reaches every robot: refused with an error, and not acted on.
+    let home = wire::encode(&wire::CmdRequest {
+        header: wire::Header {
+            schema: 1,
+            stamp_ns: 0,
+            seq: 0,
+        },
+        command: Command::Home,
+    })
+    .unwrap();
+    let replies = s
+        .get("agile/robot/*/cmd")
+        .payload(home)
+        .timeout(Duration::from_secs(5))
+        .await
+        .unwrap();
+    let err = replies
+        .recv_async()
+        .await
+        .expect("an answer to the wildcard")
+        .into_result()
+        .expect_err("refused");
+    let why = String::from_utf8_lossy(&err.payload().to_bytes()).into_owned();
+    assert!(
+        why.contains("wildcard") && why.contains(&robot.key(Topic::Cmd)),
+        "{why}"
+    );
+    let r = start_task(&s, &robot, "no-such-part", [0.45, 0.0]).await;
     assert!(!r.ok && r.detail.contains("unknown part"), "{}", r.detail);
-    let r = start(&s, &robot, "did-032", [3.0, 0.0]).await;
+    let r = start_task(&s, &robot, "did-032", [3.0, 0.0]).await;
     assert!(
         !r.ok && r.detail.contains("outside the workspace"),
         "{}",
@@ -247,8 +235,14 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     );
 
     // A task starts: the started event, then phases.
-    let r = start(&s, &robot, "did-032", [0.45, 0.0]).await;
+    let r = start_task(&s, &robot, "did-032", [0.45, 0.0]).await;
     assert!(r.ok, "{}", r.detail);
+    // Right behind it, before any state shows it running: a second task and homing are busy,
+    // not accepted and dropped.
+    let r = start_task(&s, &robot, "did-032", [0.45, 0.0]).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
+    let r = cmd(&s, &robot, Command::Home).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
     let ev: Vec<EventMsg> = collect(&events, 15.0, |v: &[EventMsg]| {
         v.iter()
             .any(|e| matches!(&e.event, EventKind::Phase { phase, .. } if phase != "start"))
@@ -310,7 +304,7 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     );
 
     // No task and no homing while stopped; reset returns to idle.
-    let r = start(&s, &robot, "did-032", [0.45, 0.0]).await;
+    let r = start_task(&s, &robot, "did-032", [0.45, 0.0]).await;
     assert!(!r.ok && r.detail.contains("reset"), "{}", r.detail);
     let r = cmd(&s, &robot, Command::Home).await;
     assert!(!r.ok && r.detail.contains("reset"), "{}", r.detail);
@@ -364,20 +358,8 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     .expect("the token is withdrawn");
     assert_eq!(gone.key_expr().as_str(), robot.key(Topic::Alive));
     assert!(
-        wait_exit(&mut edge.0).success(),
+        wait_exit(&mut edge.0, 20.0).success(),
         "the edge exits cleanly on SIGINT"
     );
     s.close().await.unwrap();
-}
-
-/// Waits (bounded) for the child to exit.
-fn wait_exit(child: &mut Child) -> std::process::ExitStatus {
-    let end = Instant::now() + Duration::from_secs(20);
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        assert!(Instant::now() < end, "the edge did not exit within 20 s");
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }

@@ -139,6 +139,10 @@ fn out_of_range_values_name_key_and_value() {
             "[zenoh]\nmode = \"client\"\n",
             "zenoh.connect must name at least one router",
         ),
+        (
+            "[telemetry]\nstate_decimation = 0\n",
+            "telemetry.state_decimation must be in 1..=500 (got 0)",
+        ),
     ];
     for (text, want) in cases {
         let msg = edge_err(text);
@@ -276,4 +280,92 @@ fn an_override_is_key_equals_value() {
     let o = set("perception.model=models/x.onnx");
     assert_eq!(o.value, toml::Value::String("models/x.onnx".into()));
     assert_eq!(set("a.b=2").value, toml::Value::Integer(2));
+}
+
+const SECURED: &str = "robot_id = \"cell-1\"\n[zenoh]\nlisten = [\"tls/0.0.0.0:7450\"]\n\
+    [zenoh.tls]\nca = \"certs/ca.pem\"\ncert = \"certs/cell-1.pem\"\nkey = \"certs/cell-1.key\"\n\
+    [zenoh.access]\nstations = [\"station\"]\ncameras = [\"d435-1\"]\n";
+
+#[test]
+fn access_control_needs_tls_and_certificate_names() {
+    let msg = edge_err("[zenoh.access]\nstations = [\"station\"]\n");
+    assert!(
+        msg.contains("zenoh.access") && msg.contains("needs [zenoh.tls]"),
+        "{msg}"
+    );
+    let bad = SECURED.replace("[\"station\"]", "[\"station one\"]");
+    let msg = edge_err(&bad);
+    assert!(msg.contains("zenoh.access.stations[0]"), "{msg}");
+    let msg = edge_err(&SECURED.replace("ca = ", "cafile = "));
+    assert!(msg.contains("cafile"), "{msg}");
+}
+
+#[test]
+fn a_robot_lets_stations_query_only_its_own_queryables() {
+    use agile_shared::config::Node;
+    let e = EdgeConfig::parse(SECURED, Path::new("mem.toml")).unwrap();
+    let robot = e.robot().unwrap();
+    let entries = e.zenoh.json5_entries(Node::Robot(&robot));
+    let get = |k: &str| {
+        entries
+            .iter()
+            .find(|(key, _)| *key == k)
+            .map(|(_, v)| v.clone())
+            .unwrap_or_else(|| panic!("no {k}"))
+    };
+    assert_eq!(get("transport/link/tls/enable_mtls"), "true");
+    assert_eq!(
+        get("transport/link/tls/connect_certificate"),
+        "\"certs/cell-1.pem\""
+    );
+    let acl: serde_json::Value = serde_json::from_str(&get("access_control")).unwrap();
+    assert_eq!(acl["default_permission"], "deny");
+    let rule = |id: &str| {
+        acl["rules"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["id"] == id)
+            .unwrap_or_else(|| panic!("no rule {id}"))
+            .clone()
+    };
+    let cmd = rule("commands-in");
+    assert_eq!(cmd["flows"], serde_json::json!(["ingress"]));
+    assert_eq!(
+        cmd["key_exprs"],
+        serde_json::json!([
+            "agile/robot/cell-1/cmd",
+            "agile/robot/cell-1/model",
+            "agile/robot/cell-1/frame"
+        ])
+    );
+    assert_eq!(
+        rule("telemetry-out")["key_exprs"],
+        serde_json::json!(["agile/robot/cell-1/**"])
+    );
+    assert_eq!(
+        rule("camera-d435-1-in")["key_exprs"],
+        serde_json::json!(["agile/camera/d435-1/**"])
+    );
+    let subjects = acl["subjects"].as_array().unwrap();
+    assert!(
+        subjects
+            .iter()
+            .any(|s| s["id"] == "stations"
+                && s["cert_common_names"] == serde_json::json!(["station"]))
+    );
+    // No viewers named: no viewers' subject, so no such identity is let in.
+    assert!(!subjects.iter().any(|s| s["id"] == "viewers"));
+}
+
+#[test]
+fn plain_tcp_beyond_loopback_is_warned_about() {
+    let e = EdgeConfig::parse(
+        "[zenoh]\nlisten = [\"tcp/0.0.0.0:7450\", \"tcp/127.0.0.1:7451\", \"tcp/[::1]:7452\", \"tls/0.0.0.0:7453\"]\n",
+        Path::new("mem.toml"),
+    )
+    .unwrap();
+    let w = e.zenoh.warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].contains("tcp/0.0.0.0:7450"), "{w:?}");
 }

@@ -2,6 +2,7 @@
 //! recorder, the Zenoh service and fleet status, the signed model registry and remote
 //! deployment, the Rerun visualizer, the shots labeling page.
 
+pub mod certs;
 pub mod deploy;
 pub mod fleet;
 pub mod label;

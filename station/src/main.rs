@@ -81,6 +81,12 @@ enum Command {
         after_help = "Example:\n  agile-station adapt --base anchor-base-5 --shots shots/labels.json --out bracket-1"
     )]
     Adapt(cmd::adapt::Args),
+    /// The cell's TLS certificates: a CA, and one certificate per robot, station or viewer.
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  agile-station certs init --dir certs\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station"
+    )]
+    Certs(cmd::certs::CertsCommand),
     /// Ask a robot to swap the model its last deployment replaced back in.
     #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
     Rollback(cmd::deploy::RollbackArgs),
@@ -109,6 +115,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Adapt(args) => cmd::adapt::run(&args),
         Command::Capture(args) => cmd::capture::run(&args),
         Command::Label(args) => cmd::label::run(&args),
+        Command::Certs(c) => cmd::certs::run(&c),
     }
 }
 

@@ -44,8 +44,12 @@ pub enum ServeError {
     Recorder(#[from] crate::recorder::RecorderError),
 }
 
-/// The Zenoh configuration `cfg` describes.
+/// The Zenoh configuration `cfg` describes for a station (its access control is a station's),
+/// after logging what is unsafe about it.
 pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, ServeError> {
+    for w in cfg.warnings() {
+        tracing::warn!("{w}");
+    }
     let mut z = match &cfg.config_file {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| ServeError::Config {
             key: path.display().to_string(),
@@ -53,7 +57,7 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, ServeError> {
         })?,
         None => zenoh::Config::default(),
     };
-    for (key, value) in cfg.json5_entries() {
+    for (key, value) in cfg.json5_entries(agile_shared::config::Node::Station) {
         z.insert_json5(key, &value)
             .map_err(|e| ServeError::Config {
                 key: key.to_string(),

@@ -13,6 +13,12 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use zenoh::handlers::RingChannel;
+
+/// States kept for `--auto-task`, which only looks at the newest.
+const LOCAL_STATES: usize = 16;
+/// Events kept for the log between two reads: far more than a task emits in a flush.
+const LOCAL_EVENTS: usize = 1024;
 
 /// Arguments of `run`.
 #[derive(clap::Args)]
@@ -126,7 +132,7 @@ pub fn run(a: &Args) -> Result<()> {
         stalls_end,
     ));
     let sent = rt.block_on(async {
-        let session = net::open(&cfg.zenoh).await?;
+        let session = net::open(&cfg.zenoh, &robot).await?;
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let server = {
             let session = session.clone();
@@ -215,8 +221,12 @@ async fn auto_tasks(
 ) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let mut started = 0u64;
+    // Our own session's publisher delivers to this subscriber inside its `put`: a FIFO that
+    // fills while we await a reply (or sleep) would block the link's put, and with it the
+    // answer we await. Only the newest states matter here.
     let states = session
         .declare_subscriber(robot.key(Topic::State))
+        .with(RingChannel::new(LOCAL_STATES))
         .await
         .map_err(|e| anyhow::anyhow!("subscribing to our own state: {e}"))?;
     let mut idle_since: Option<u64> = None;
@@ -288,18 +298,35 @@ async fn auto_tasks(
 /// Logs the agent's task outcomes and faults as they are published, so a run's log says how
 /// each task ended and why.
 async fn log_events(session: &zenoh::Session, robot: &agile_shared::keyexpr::RobotId) {
-    let Ok(events) = session.declare_subscriber(robot.key(Topic::Event)).await else {
+    // A ring, not a FIFO, for the reason in `auto_tasks`: a log that falls behind loses lines
+    // (counted through `seq`), never the link.
+    let Ok(events) = session
+        .declare_subscriber(robot.key(Topic::Event))
+        .with(RingChannel::new(LOCAL_EVENTS))
+        .await
+    else {
         tracing::warn!("not subscribed to our own events: outcomes will not be logged");
         return;
     };
+    let mut next_seq: Option<u64> = None;
     while let Ok(sample) = events.recv_async().await {
-        match wire::decode::<wire::EventMsg>(&sample.payload().to_bytes()).map(|e| e.event) {
-            Ok(wire::EventKind::Outcome {
+        let Ok(msg) = wire::decode::<wire::EventMsg>(&sample.payload().to_bytes()) else {
+            continue;
+        };
+        if let Some(n) = next_seq.filter(|n| msg.header.seq > *n) {
+            tracing::warn!(
+                "{} events were not logged (the log fell behind)",
+                msg.header.seq - n
+            );
+        }
+        next_seq = Some(msg.header.seq + 1);
+        match msg.event {
+            wire::EventKind::Outcome {
                 task_id,
                 outcome,
                 duration_s,
-            }) => tracing::info!("task {task_id}: {outcome} after {duration_s:.1} s"),
-            Ok(wire::EventKind::Fault { code, detail }) => {
+            } => tracing::info!("task {task_id}: {outcome} after {duration_s:.1} s"),
+            wire::EventKind::Fault { code, detail } => {
                 tracing::warn!("fault {code}: {detail}")
             }
             _ => {}

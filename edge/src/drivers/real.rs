@@ -8,7 +8,7 @@ use super::ur::{UrArm, UrSettings};
 use super::zenoh_camera::{ZenohCamera, ZenohCameraError};
 use super::Rig;
 use crate::net::session::{zenoh_config, NetError};
-use agile_shared::config::{CameraKind, EdgeConfig, GripperTransport};
+use agile_shared::config::{CameraKind, EdgeConfig, GripperTransport, Node};
 use std::time::Duration;
 
 /// The real cell's devices.
@@ -81,6 +81,10 @@ pub fn rig(cfg: &EdgeConfig) -> Result<RealRig, RealRigError> {
     );
     let camera = match b.camera.kind {
         CameraKind::Zenoh => {
+            let robot = cfg.robot().map_err(|e| NetError::Config {
+                key: e.key.clone(),
+                detail: e.message.clone(),
+            })?;
             let mut z = cfg.zenoh.clone();
             // The camera's own session dials the camera node and listens on nothing, so it
             // never competes with the link's session for its endpoints.
@@ -89,7 +93,7 @@ pub fn rig(cfg: &EdgeConfig) -> Result<RealRig, RealRigError> {
                 z.connect = b.camera.connect.clone();
             }
             ZenohCamera::new(
-                zenoh_config(&z)?,
+                zenoh_config(&z, Node::Robot(&robot))?,
                 &b.camera.id,
                 Duration::from_secs_f64(b.camera.first_frame_timeout_s),
             )?

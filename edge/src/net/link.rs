@@ -6,6 +6,7 @@
 //! as gaps by the receiver through `seq`), never a control deadline.
 
 use super::events::to_wire;
+use super::late_log::LateLog;
 use super::session::NetError;
 use crate::agent::realtime::{AgentHandle, Request};
 use crate::agent::sync::StateSample;
@@ -28,12 +29,6 @@ use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
 use zenoh::Session;
 
-/// A metrics window whose worst wake-up is later than this is logged (µs): the goal's limit.
-const LATE_WARN_US: f64 = 1000.0;
-/// After the first late window is logged, later ones are summed up at most this often (s): on
-/// a shared VM they come from the host, and the run's summary counts every one.
-const LATE_LOG_EVERY_S: u64 = 60;
-
 /// How often the queues are drained (s): one control period at 50 Hz.
 const FLUSH_S: f64 = 0.02;
 
@@ -53,6 +48,8 @@ pub struct LinkSettings {
     pub safety: SafetyConfig,
     /// The force the controller closes the gripper with (N), reported while it holds a part.
     pub grip_force_n: f64,
+    /// Every how many control states one is published (`telemetry.state_decimation`, ≥ 1).
+    pub state_decimation: u32,
     /// Checks and swaps deployed models.
     pub deployer: Arc<Deployer>,
 }
@@ -78,55 +75,14 @@ struct Link {
     task_id: u64,
     task_started_ns: u64,
     last_state: Option<StateSample>,
+    /// When (ns, monotonic) a request that sets the arm moving was accepted, until a state the
+    /// control thread stamped after it shows what it did: till then the arm counts as busy, so
+    /// a second `start_task` or a `home` right behind one is refused, not answered "ok" and
+    /// dropped.
+    moving_since: Option<u64>,
+    /// Control states popped so far: the decimation's phase.
+    states_seen: u64,
     late: LateLog,
-}
-
-/// Late control windows, logged once and then summed up at most every [`LATE_LOG_EVERY_S`].
-#[derive(Default)]
-struct LateLog {
-    logged_at: Option<tokio::time::Instant>,
-    since: u64,
-    worst_us: f64,
-}
-
-impl LateLog {
-    fn window(&mut self, c: &agile_shared::wire::ControlStats) {
-        if c.period_error_max_us <= LATE_WARN_US {
-            return;
-        }
-        let now = tokio::time::Instant::now();
-        match self.logged_at {
-            None => {
-                tracing::warn!(
-                    "control loop woke up to {:.0} µs late in the last second (p99 {:.0} µs, {} misses \
-                     since start); on a shared VM that is the host (docs/control-timing.md). Later \
-                     late windows are summed up here at most every {LATE_LOG_EVERY_S} s",
-                    c.period_error_max_us,
-                    c.period_error_p99_us,
-                    c.deadline_misses
-                );
-                self.logged_at = Some(now);
-            }
-            Some(at) => {
-                self.since += 1;
-                self.worst_us = self.worst_us.max(c.period_error_max_us);
-                if now.duration_since(at) >= Duration::from_secs(LATE_LOG_EVERY_S) {
-                    tracing::warn!(
-                        "{} more late control windows in the last {} s, worst {:.0} µs ({} misses \
-                         since start)",
-                        self.since,
-                        now.duration_since(at).as_secs(),
-                        self.worst_us,
-                        c.deadline_misses
-                    );
-                    *self = LateLog {
-                        logged_at: Some(now),
-                        ..LateLog::default()
-                    };
-                }
-            }
-        }
-    }
 }
 
 /// Serves the agent behind `handle` on `session` until `stop` turns true; returns what was sent.
@@ -195,6 +151,8 @@ pub async fn serve(
         task_id: 0,
         task_started_ns: 0,
         last_state: None,
+        moving_since: None,
+        states_seen: 0,
         late: LateLog::default(),
     };
     tracing::info!("serving {} on zenoh", link.s.robot);
@@ -210,19 +168,28 @@ pub async fn serve(
         tokio::select! {
             _ = stop.changed() => break,
             q = cmd.recv_async() => match q {
-                Ok(q) => link.answer(q).await,
+                Ok(q) => {
+                    if addressed_to(&q, &cmd_key).await {
+                        link.answer(q).await;
+                    }
+                }
                 Err(_) => break,
             },
             q = frame.recv_async() => match q {
                 Ok(q) => {
-                    let shared = link.handle.shared().clone();
-                    tokio::spawn(super::frame_query::answer_frame(q, shared, link.s.camera));
+                    if addressed_to(&q, &frame_key).await {
+                        let shared = link.handle.shared().clone();
+                        tokio::spawn(super::frame_query::answer_frame(q, shared, link.s.camera));
+                    }
                 }
                 Err(_) => break,
             },
             q = model.recv_async() => match q {
                 Ok(q) => {
-                    tokio::spawn(super::model_query::answer_deploy(q, link.s.deployer.clone()));
+                    if addressed_to(&q, &model_key).await {
+                        let deployer = link.s.deployer.clone();
+                        tokio::spawn(super::model_query::answer_deploy(q, deployer));
+                    }
                 }
                 Err(_) => break,
             },
@@ -232,6 +199,27 @@ pub async fn serve(
     }
     link.flush().await;
     Ok(link.seq)
+}
+
+/// Whether `q` asks this robot by its own key; a wildcard (`agile/robot/*/cmd`, `agile/**`)
+/// is refused with an error reply and not acted on: one query must not command a fleet, and a
+/// reply can only name one robot.
+async fn addressed_to(q: &Query, own: &str) -> bool {
+    if q.key_expr().as_str() == own {
+        return true;
+    }
+    tracing::warn!(
+        "refused a query on {}: not this robot's own key",
+        q.key_expr()
+    );
+    let why = format!(
+        "refused: {} is a wildcard; this robot answers only on {own} (ask one robot by name)",
+        q.key_expr()
+    );
+    if let Err(e) = q.reply_err(why).await {
+        tracing::warn!("replying to a wildcard query: {e}");
+    }
+    false
 }
 
 impl Link {
@@ -285,9 +273,16 @@ impl Link {
         }
     }
 
+    /// Publishes what the agent's threads queued since the last flush. Each queue is drained
+    /// only of what it held when the flush began: at 500 Hz a producer can refill a queue as
+    /// fast as it is published, and an unbounded drain would keep this task from answering
+    /// `cmd`, ticking metrics and ever seeing the stop signal.
     async fn flush(&mut self) {
         let shared = self.handle.shared().clone();
-        while let Some((at, e)) = shared.ch.events.pop() {
+        for _ in 0..shared.ch.events.len() {
+            let Some((at, e)) = shared.ch.events.pop() else {
+                break;
+            };
             for (level, event) in to_wire(&e, self.task_id, self.task_started_ns, at) {
                 self.put(
                     Topic::Event,
@@ -302,8 +297,21 @@ impl Link {
                 .await;
             }
         }
-        while let Some(st) = shared.ch.telemetry.pop() {
+        let every = u64::from(self.s.state_decimation.max(1));
+        for _ in 0..shared.ch.telemetry.len() {
+            let Some(st) = shared.ch.telemetry.pop() else {
+                break;
+            };
             self.last_state = Some(st);
+            // The control thread reads requests before it stamps a cycle's state.
+            if self.moving_since.is_some_and(|t| st.stamp_ns > t) {
+                self.moving_since = None;
+            }
+            let publish = self.states_seen.is_multiple_of(every);
+            self.states_seen += 1;
+            if !publish {
+                continue;
+            }
             let force = if st.gripper_object {
                 self.s.grip_force_n
             } else {
@@ -317,7 +325,10 @@ impl Link {
             )
             .await;
         }
-        while let Some(a) = shared.anchors.pop() {
+        for _ in 0..shared.anchors.len() {
+            let Some(a) = shared.anchors.pop() else {
+                break;
+            };
             self.put(
                 Topic::Anchor,
                 a.capture_ns,
@@ -331,7 +342,10 @@ impl Link {
             )
             .await;
         }
-        while let Some(f) = shared.frames.pop() {
+        for _ in 0..shared.frames.len() {
+            let Some(f) = shared.frames.pop() else {
+                break;
+            };
             let c = &self.s.camera.intrinsics;
             let intrinsics = [c.fx, c.fy, c.cx, c.cy];
             self.put(
@@ -432,8 +446,17 @@ impl Link {
         }
     }
 
+    /// The mode commands are judged against: the newest state's, or running while a request
+    /// that moves the arm waits for the control thread.
+    fn mode(&self) -> Option<RobotMode> {
+        match self.moving_since {
+            Some(_) => Some(RobotMode::Running),
+            None => self.last_state.map(|s| s.mode),
+        }
+    }
+
     async fn command(&mut self, c: Command) -> (bool, String) {
-        let mode = self.last_state.map(|s| s.mode);
+        let mode = self.mode();
         match c {
             Command::RollbackModel => (false, "rollback is answered by the deployer".into()),
             Command::Recover { action } => {
@@ -475,6 +498,8 @@ impl Link {
                     return refusal;
                 }
                 self.handle.request(Request::Home);
+                // Read after the push: a state stamped later comes from a cycle that saw it.
+                self.moving_since = Some(monotonic_ns());
                 (true, "moving home".into())
             }
             Command::Stop => {
@@ -516,6 +541,8 @@ impl Link {
                 let now = monotonic_ns();
                 self.task_started_ns = now;
                 self.handle.request(Request::Start { goal_xy_m });
+                // Read after the push: a state stamped later comes from a cycle that saw it.
+                self.moving_since = Some(monotonic_ns());
                 let task_id = self.task_id;
                 let event = agile_shared::wire::EventKind::TaskStarted {
                     task_id,

@@ -1,7 +1,9 @@
-//! Joining Zenoh from the `[zenoh]` section: mode, endpoints, multicast scouting, and an
-//! optional json5 file (TLS, ACL) applied first so the section's fields win.
+//! Joining Zenoh from the `[zenoh]` section: mode, endpoints, multicast scouting, mutual TLS
+//! and this robot's access control, over an optional json5 file applied first so the section's
+//! fields win.
 
-use agile_shared::config::ZenohConfig;
+use agile_shared::config::{Node, ZenohConfig};
+use agile_shared::keyexpr::RobotId;
 
 /// Why Zenoh could not be joined or used.
 #[derive(Debug, thiserror::Error)]
@@ -29,8 +31,8 @@ pub enum NetError {
     },
 }
 
-/// The Zenoh configuration `cfg` describes.
-pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, NetError> {
+/// The Zenoh configuration `cfg` describes for `node` (its access control is the node's).
+pub fn zenoh_config(cfg: &ZenohConfig, node: Node<'_>) -> Result<zenoh::Config, NetError> {
     let mut z = match &cfg.config_file {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| NetError::Config {
             key: path.display().to_string(),
@@ -38,7 +40,7 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, NetError> {
         })?,
         None => zenoh::Config::default(),
     };
-    for (key, value) in cfg.json5_entries() {
+    for (key, value) in cfg.json5_entries(node) {
         z.insert_json5(key, &value).map_err(|e| NetError::Config {
             key: key.to_string(),
             detail: e.to_string(),
@@ -47,9 +49,12 @@ pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, NetError> {
     Ok(z)
 }
 
-/// Opens a session as `cfg` says.
-pub async fn open(cfg: &ZenohConfig) -> Result<zenoh::Session, NetError> {
-    let z = zenoh_config(cfg)?;
+/// Opens the session of robot `robot` as `cfg` says, first logging what is unsafe about it.
+pub async fn open(cfg: &ZenohConfig, robot: &RobotId) -> Result<zenoh::Session, NetError> {
+    for w in cfg.warnings() {
+        tracing::warn!("{w}");
+    }
+    let z = zenoh_config(cfg, Node::Robot(robot))?;
     zenoh::open(z)
         .await
         .map_err(|e| NetError::Open(e.to_string()))

@@ -247,6 +247,9 @@ pub struct TelemetryConfig {
     pub camera_jpeg_hz: f64,
     /// JPEG quality 1..=100.
     pub jpeg_quality: u8,
+    /// Every how many control cycles a state is published (1 = every cycle). At 500 Hz a
+    /// station that only watches may want 10 (50 Hz); MCAP then records what was published.
+    pub state_decimation: u32,
 }
 
 impl Default for TelemetryConfig {
@@ -254,6 +257,7 @@ impl Default for TelemetryConfig {
         Self {
             camera_jpeg_hz: 2.0,
             jpeg_quality: 80,
+            state_decimation: 1,
         }
     }
 }
@@ -407,6 +411,12 @@ impl EdgeConfig {
             f64::from(self.telemetry.jpeg_quality),
             1.0,
             100.0,
+        )?;
+        in_range(
+            "telemetry.state_decimation",
+            f64::from(self.telemetry.state_decimation),
+            1.0,
+            500.0,
         )?;
         self.deploy.trusted_keys()?;
         in_range(

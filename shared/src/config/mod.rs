@@ -4,6 +4,7 @@
 //! and [`EdgeConfig::validate`] / [`StationConfig::validate`] name the full key path and the value
 //! of anything out of range. Errors always name the file.
 
+mod access;
 mod backend;
 mod edge;
 mod overrides;
@@ -11,6 +12,7 @@ mod station;
 mod task;
 mod zenoh;
 
+pub use access::{AccessConfig, Node, TlsConfig};
 pub use backend::{
     BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport, UrConfig,
 };

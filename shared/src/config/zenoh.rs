@@ -1,5 +1,6 @@
 //! The Zenoh section both processes share.
 
+use super::access::{AccessConfig, Node, TlsConfig};
 use super::Invalid;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
@@ -27,8 +28,13 @@ pub struct ZenohConfig {
     pub listen: Vec<String>,
     /// Multicast scouting; off by default so nothing leaves the configured endpoints.
     pub multicast_scouting: bool,
-    /// Optional json5 file with further Zenoh settings (TLS, ACL), applied before the fields above.
+    /// Optional json5 file with further Zenoh settings, applied before the fields above.
     pub config_file: Option<PathBuf>,
+    /// Mutual TLS on `tls/` endpoints (`agile-station certs` makes the files).
+    pub tls: Option<TlsConfig>,
+    /// Who may do what across this node's links (needs `tls`: identities are certificate
+    /// common names). Absent: everything is allowed, as on a development loopback.
+    pub access: Option<AccessConfig>,
 }
 
 impl Default for ZenohConfig {
@@ -39,20 +45,22 @@ impl Default for ZenohConfig {
             listen: Vec::new(),
             multicast_scouting: false,
             config_file: None,
+            tls: None,
+            access: None,
         }
     }
 }
 
 impl ZenohConfig {
-    /// The section as Zenoh json5 settings `(key, value)`, to apply over `config_file`'s (both
-    /// processes open their sessions from these).
-    pub fn json5_entries(&self) -> Vec<(&'static str, String)> {
+    /// The section as Zenoh json5 settings `(key, value)` for `node`, to apply over
+    /// `config_file`'s (both processes open their sessions from these).
+    pub fn json5_entries(&self, node: Node<'_>) -> Vec<(&'static str, String)> {
         let mode = match self.mode {
             ZenohMode::Peer => "peer",
             ZenohMode::Client => "client",
         };
         let j = |v: serde_json::Value| v.to_string();
-        vec![
+        let mut out = vec![
             ("mode", j(mode.into())),
             ("connect/endpoints", j(self.connect.clone().into())),
             ("listen/endpoints", j(self.listen.clone().into())),
@@ -60,7 +68,44 @@ impl ZenohConfig {
                 "scouting/multicast/enabled",
                 j(self.multicast_scouting.into()),
             ),
-        ]
+        ];
+        if let Some(tls) = &self.tls {
+            out.extend(tls.json5_entries());
+        }
+        if let Some(access) = &self.access {
+            out.push(("access_control", access.access_control(node).to_string()));
+        }
+        out
+    }
+
+    /// What a person deploying this should hear about, though it is allowed: a plain `tcp/`
+    /// (or `udp/`) endpoint listening beyond loopback, readable and commandable by anyone on
+    /// that network unless `access` is set (then it is refused all traffic, having no
+    /// certificate).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for ep in &self.listen {
+            let Some((proto, addr)) = ep.split_once('/') else {
+                continue;
+            };
+            if !matches!(proto, "tcp" | "udp" | "ws") {
+                continue;
+            }
+            let host = addr.rsplit_once(':').map_or(addr, |(h, _)| h);
+            let host = host.trim_start_matches('[').trim_end_matches(']');
+            let loopback = host == "localhost"
+                || host
+                    .parse::<std::net::IpAddr>()
+                    .is_ok_and(|ip| ip.is_loopback());
+            if !loopback {
+                out.push(format!(
+                    "zenoh listens on {ep}: plain {proto} beyond loopback, without TLS or access \
+                     control for that endpoint; set [zenoh.tls] and [zenoh.access] and listen on \
+                     tls/ (docs/securing-a-cell.md)"
+                ));
+            }
+        }
+        out
     }
 
     pub(crate) fn validate(&self, prefix: &str) -> Result<(), Invalid> {
@@ -79,6 +124,15 @@ impl ZenohConfig {
                     ));
                 }
             }
+        }
+        if let Some(access) = &self.access {
+            if self.tls.is_none() {
+                return Err(Invalid::new(
+                    &format!("{prefix}.access"),
+                    "needs [zenoh.tls]: identities are the common names of TLS certificates",
+                ));
+            }
+            access.validate(&format!("{prefix}.access"))?;
         }
         if self.mode == ZenohMode::Client && self.connect.is_empty() {
             return Err(Invalid::new(

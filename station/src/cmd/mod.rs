@@ -2,6 +2,7 @@
 
 pub mod adapt;
 pub mod capture;
+pub mod certs;
 pub mod deploy;
 pub mod label;
 pub mod registry;

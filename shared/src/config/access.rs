@@ -1,0 +1,225 @@
+//! `[zenoh.tls]` and `[zenoh.access]`: mutual TLS between the nodes of a cell, and the Zenoh
+//! access-control list each node enforces on what crosses its links.
+//!
+//! Identities are the common names of the nodes' certificates (issued by `agile-station certs`):
+//! a robot's is its `robot_id`, a station's its name. With `[zenoh.access]` a node denies
+//! everything by default and allows, per identity:
+//! - on a robot: the stations may query its `cmd`, `model` and `frame`; stations and viewers may
+//!   subscribe and receive what it publishes under its own key space (`agile/robot/<id>/**`);
+//!   its cameras may publish frames to it under `agile/camera/<id>/**`;
+//! - on a station: each listed robot may publish, reply and declare only under its own key
+//!   space; the station may query robots and subscribe to them.
+//!
+//! Zenoh matches a rule when the rule's key expression *includes* the message's, so a wildcard
+//! query (`agile/robot/*/cmd`) is included in no robot's rule and is dropped.
+
+use super::Invalid;
+use crate::keyexpr::{RobotId, Topic, PREFIX};
+use crate::wire::camera::CAMERA_PREFIX;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+/// `[zenoh.tls]`: this node's certificate, its key and the cell's CA, for mutual TLS on `tls/`
+/// endpoints (both listening and connecting).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// The CA certificate every peer's certificate must chain to (PEM).
+    pub ca: PathBuf,
+    /// This node's certificate (PEM); its common name is this node's identity.
+    pub cert: PathBuf,
+    /// This node's private key (PEM, kept 0600).
+    pub key: PathBuf,
+    /// Check, when connecting, that the peer's certificate names the host dialled.
+    #[serde(default = "yes")]
+    pub verify_name: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// `[zenoh.access]`: the identities (certificate common names) this node lets in, by role.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AccessConfig {
+    /// Stations: on a robot, who may command it, deploy to it and take frames.
+    pub stations: Vec<String>,
+    /// Robots: on a station, whose telemetry it takes (each only under its own id).
+    pub robots: Vec<String>,
+    /// Read-only observers (dashboards): telemetry, no queries.
+    pub viewers: Vec<String>,
+    /// On a robot, the camera nodes whose frames it takes (each under its own camera id).
+    pub cameras: Vec<String>,
+}
+
+/// Which node a Zenoh configuration is for.
+#[derive(Debug, Clone, Copy)]
+pub enum Node<'a> {
+    /// The edge agent of this robot.
+    Robot(&'a RobotId),
+    /// A station (recorder, dashboard, deployment).
+    Station,
+}
+
+impl TlsConfig {
+    /// The `transport/link/tls` settings: this node presents its certificate both ways and
+    /// demands one from every peer.
+    pub fn json5_entries(&self) -> Vec<(&'static str, String)> {
+        let p = |p: &PathBuf| Value::from(p.display().to_string()).to_string();
+        vec![
+            ("transport/link/tls/root_ca_certificate", p(&self.ca)),
+            ("transport/link/tls/listen_certificate", p(&self.cert)),
+            ("transport/link/tls/listen_private_key", p(&self.key)),
+            ("transport/link/tls/connect_certificate", p(&self.cert)),
+            ("transport/link/tls/connect_private_key", p(&self.key)),
+            ("transport/link/tls/enable_mtls", "true".into()),
+            (
+                "transport/link/tls/verify_name_on_connect",
+                self.verify_name.to_string(),
+            ),
+        ]
+    }
+}
+
+impl AccessConfig {
+    pub(crate) fn validate(&self, prefix: &str) -> Result<(), Invalid> {
+        let lists = [
+            ("stations", &self.stations),
+            ("robots", &self.robots),
+            ("viewers", &self.viewers),
+            ("cameras", &self.cameras),
+        ];
+        for (name, list) in lists {
+            for (i, id) in list.iter().enumerate() {
+                // Robot and camera ids become key chunks; every identity a certificate name.
+                if let Err(e) = RobotId::new(id.clone()) {
+                    return Err(Invalid::new(
+                        &format!("{prefix}.{name}[{i}]"),
+                        format!("must be a certificate common name like cell-1 ({e})"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The `access_control` section `node` enforces.
+    pub fn access_control(&self, node: Node<'_>) -> Value {
+        let mut rules = Vec::new();
+        let mut subjects = Vec::new();
+        let mut policies = Vec::new();
+        let mut policy = |id: &str, names: &[String], rule_ids: &[&str]| {
+            if names.is_empty() {
+                return;
+            }
+            subjects.push(json!({ "id": id, "cert_common_names": names }));
+            policies.push(json!({ "subjects": [id], "rules": rule_ids }));
+        };
+        match node {
+            Node::Robot(robot) => {
+                let own = format!("{PREFIX}/{}/**", robot.as_str());
+                let queryables: Vec<String> = [Topic::Cmd, Topic::Model, Topic::Frame]
+                    .iter()
+                    .map(|t| robot.key(*t))
+                    .collect();
+                rules.push(rule("commands-in", "ingress", &["query"], &queryables));
+                rules.push(rule(
+                    "telemetry-out",
+                    "egress",
+                    &[
+                        "put",
+                        "delete",
+                        "reply",
+                        "declare_queryable",
+                        "liveliness_token",
+                    ],
+                    std::slice::from_ref(&own),
+                ));
+                rules.push(rule(
+                    "watchers-in",
+                    "ingress",
+                    &[
+                        "declare_subscriber",
+                        "declare_liveliness_subscriber",
+                        "liveliness_query",
+                    ],
+                    &[format!("{PREFIX}/**")],
+                ));
+                let stations = &self.stations;
+                policy(
+                    "stations",
+                    stations,
+                    &["commands-in", "telemetry-out", "watchers-in"],
+                );
+                policy("viewers", &self.viewers, &["telemetry-out", "watchers-in"]);
+                // One rule per camera: each publishes only under its own id.
+                for cam in &self.cameras {
+                    let keys = [format!("{CAMERA_PREFIX}/{cam}/**")];
+                    let (r_in, r_out) = (format!("camera-{cam}-in"), format!("camera-{cam}-out"));
+                    rules.push(rule(&r_in, "ingress", &["put"], &keys));
+                    rules.push(rule(&r_out, "egress", &["declare_subscriber"], &keys));
+                    policy(
+                        &format!("camera-{cam}"),
+                        std::slice::from_ref(cam),
+                        &[&r_in, &r_out],
+                    );
+                }
+            }
+            Node::Station => {
+                rules.push(rule(
+                    "robots-out",
+                    "egress",
+                    &[
+                        "query",
+                        "declare_subscriber",
+                        "declare_liveliness_subscriber",
+                        "liveliness_query",
+                    ],
+                    &[format!("{PREFIX}/**")],
+                ));
+                // One rule per robot: each speaks only under its own id.
+                for r in &self.robots {
+                    let id = format!("robot-{r}-in");
+                    rules.push(rule(
+                        &id,
+                        "ingress",
+                        &[
+                            "put",
+                            "delete",
+                            "reply",
+                            "declare_queryable",
+                            "liveliness_token",
+                        ],
+                        &[format!("{PREFIX}/{r}/**")],
+                    ));
+                    policy(
+                        &format!("robot-{r}"),
+                        std::slice::from_ref(r),
+                        &["robots-out", &id],
+                    );
+                }
+                // Viewers reach robots through a station's router only; a station takes
+                // nothing from them.
+            }
+        }
+        json!({
+            "enabled": true,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        })
+    }
+}
+
+fn rule(id: &str, flow: &str, messages: &[&str], keys: &[String]) -> Value {
+    json!({
+        "id": id,
+        "permission": "allow",
+        "flows": [flow],
+        "messages": messages,
+        "key_exprs": keys,
+    })
+}

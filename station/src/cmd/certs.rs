@@ -1,0 +1,83 @@
+//! `agile-station certs`: the cell's CA and its nodes' certificates, for `[zenoh.tls]`.
+
+use agile_station::certs::{self, Role};
+use anyhow::Result;
+use std::path::PathBuf;
+
+/// `certs` subcommands.
+#[derive(clap::Subcommand)]
+pub enum CertsCommand {
+    /// Create the cell's certificate authority (`ca.pem`, and `ca.key` 0600) in a new folder.
+    #[command(after_help = "Example:\n  agile-station certs init --dir certs")]
+    Init {
+        /// The folder (created 0700; an existing CA in it is never replaced).
+        #[arg(long, default_value = "certs")]
+        dir: PathBuf,
+        /// The CA's common name.
+        #[arg(long, default_value = "agile-cell-ca")]
+        name: String,
+    },
+    /// Issue one node's certificate from the CA: `<name>.pem` and `<name>.key` (0600).
+    #[command(
+        after_help = "Examples:\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station\n  agile-station certs issue --dir certs --viewer dashboard-1"
+    )]
+    Issue {
+        /// The folder holding the CA.
+        #[arg(long, default_value = "certs")]
+        dir: PathBuf,
+        /// An edge agent's certificate; its common name is the robot id.
+        #[arg(long, group = "who")]
+        robot: Option<String>,
+        /// A station's certificate (what robots list in `[zenoh.access] stations`).
+        #[arg(long, group = "who")]
+        station: Option<String>,
+        /// A read-only viewer's certificate (`[zenoh.access] viewers`).
+        #[arg(long, group = "who")]
+        viewer: Option<String>,
+        /// A camera node's certificate; its common name is the camera id.
+        #[arg(long, group = "who")]
+        camera: Option<String>,
+        /// Host names or IP addresses peers dial this node by (besides its name and loopback);
+        /// repeat or separate with commas.
+        #[arg(long, value_delimiter = ',')]
+        san: Vec<String>,
+        /// Days the certificate is valid.
+        #[arg(long, default_value_t = 365)]
+        days: i64,
+    },
+}
+
+pub fn run(c: &CertsCommand) -> Result<()> {
+    match c {
+        CertsCommand::Init { dir, name } => {
+            let out = certs::init(dir, name)?;
+            println!("CA {} (key {})", out.cert.display(), out.key.display());
+        }
+        CertsCommand::Issue {
+            dir,
+            robot,
+            station,
+            viewer,
+            camera,
+            san,
+            days,
+        } => {
+            let (role, name) = match (robot, station, viewer, camera) {
+                (Some(n), ..) => (Role::Robot, n),
+                (_, Some(n), ..) => (Role::Station, n),
+                (_, _, Some(n), _) => (Role::Viewer, n),
+                (.., Some(n)) => (Role::Camera, n),
+                _ => anyhow::bail!(
+                    "name the node: --robot ID, --station NAME, --viewer NAME or --camera ID"
+                ),
+            };
+            let out = certs::issue(dir, role, name, san, *days)?;
+            println!(
+                "{role:?} {name}: certificate {} (key {})",
+                out.cert.display(),
+                out.key.display()
+            );
+        }
+    }
+    Ok(())
+}
