@@ -108,6 +108,7 @@ where
     let shared = agent.handle().shared().clone();
     let deployer = Deployer::new(
         &cfg.deploy,
+        robot.clone(),
         trusted,
         settings,
         shared.models.clone(),

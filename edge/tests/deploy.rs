@@ -1,7 +1,8 @@
 //! Model hot-swap on the edge, each check on its own: a signed, well-formed model goes in
 //! between perception frames and the replaced one comes back for rollback; a model that fails
-//! a check (size, signature, trusted key, manifest, interface, sha256, ONNX load, version) is
-//! refused with that check's name and the running model keeps running.
+//! a check (size, signature, trusted key, manifest, interface, sha256, grant, ONNX load,
+//! version) is refused with that check's name and the running model keeps running; a push is
+//! accepted once, for its robot and model, before it expires.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
@@ -11,9 +12,10 @@ use agile_edge::deploy::{Check, Deployer};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_edge::servo::DropOldest;
 use agile_shared::config::DeployConfig;
+use agile_shared::keyexpr::RobotId;
 use agile_shared::manifest::ModelManifest;
-use agile_shared::signing::{sha256_hex, to_hex, PublicKey};
-use agile_shared::wire::{Header, ModelPushManifest};
+use agile_shared::signing::{sha256_hex, to_hex, PublicKey, PushGrant};
+use agile_shared::wire::{Header, ModelPushManifest, WireMessage};
 use ring::rand::SystemRandom;
 use ring::signature::{Ed25519KeyPair, KeyPair};
 use std::path::Path;
@@ -37,18 +39,52 @@ fn public(k: &Ed25519KeyPair) -> PublicKey {
     PublicKey::from_hex(&to_hex(k.public_key().as_ref())).unwrap()
 }
 
-fn push(m: &ModelManifest, k: &Ed25519KeyPair) -> ModelPushManifest {
+/// The robot the deployers here serve.
+const ROBOT: &str = "cell-test";
+
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64
+}
+
+/// A push of `m` signed by `k`, with a fresh grant for [`ROBOT`] that `edit` may change
+/// (re-signed by `grant_key` after it).
+fn push_granted(
+    m: &ModelManifest,
+    k: &Ed25519KeyPair,
+    grant_key: &Ed25519KeyPair,
+    edit: impl FnOnce(&mut PushGrant),
+) -> ModelPushManifest {
     let json = serde_json::to_string_pretty(m).unwrap();
+    let mut nonce = [0u8; 16];
+    ring::rand::SecureRandom::fill(&SystemRandom::new(), &mut nonce).unwrap();
+    let mut grant = PushGrant {
+        robot_id: ROBOT.into(),
+        version: m.version.clone(),
+        sha256: m.sha256.clone(),
+        expires_ns: now_ns() + 60_000_000_000,
+        nonce_hex: to_hex(&nonce),
+    };
+    edit(&mut grant);
+    let grant_json = serde_json::to_string(&grant).unwrap();
     ModelPushManifest {
         header: Header {
-            schema: 1,
+            schema: ModelPushManifest::SCHEMA,
             stamp_ns: 1,
             seq: 0,
         },
         signature_hex: to_hex(k.sign(json.as_bytes()).as_ref()),
         public_key_hex: to_hex(k.public_key().as_ref()),
         manifest_json: json,
+        grant_signature_hex: to_hex(grant_key.sign(grant_json.as_bytes()).as_ref()),
+        grant_json,
     }
+}
+
+fn push(m: &ModelManifest, k: &Ed25519KeyPair) -> ModelPushManifest {
+    push_granted(m, k, k, |_| {})
 }
 
 /// A perception stream stand-in: applies swaps between "frames" on its own thread, with the
@@ -101,6 +137,7 @@ fn deployer(
     (
         Deployer::new(
             &cfg,
+            RobotId::new(ROBOT).unwrap(),
             trusted,
             SessionSettings::default(),
             slot.clone(),
@@ -204,6 +241,59 @@ fn each_failed_check_is_named_and_the_running_model_stays() {
 }
 
 #[test]
+fn a_push_is_accepted_once_for_its_robot_its_model_and_before_it_expires() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let stranger = keypair();
+    let (d, _) = deployer(&stream.slot, vec![public(&key)]);
+    let next = next_version(&m, "anchor-base-next");
+    let refused = |p: &ModelPushManifest| {
+        let e = d.deploy(&onnx, p).unwrap_err();
+        assert_eq!(e.check, Check::Grant, "{e}");
+        e.detail
+    };
+
+    let why = refused(&push_granted(&next, &key, &key, |g| {
+        g.robot_id = "cell-9".into()
+    }));
+    assert!(why.contains("for robot cell-9, this is cell-test"), "{why}");
+    let why = refused(&push_granted(&next, &key, &key, |g| {
+        g.version = "x-9".into()
+    }));
+    assert!(why.contains("the grant is for x-9"), "{why}");
+    let why = refused(&push_granted(&next, &key, &key, |g| {
+        g.expires_ns = now_ns() - 5_000_000_000
+    }));
+    assert!(why.contains("expired"), "{why}");
+    let why = refused(&push_granted(&next, &key, &key, |g| {
+        g.expires_ns = now_ns() + 3_600_000_000_000
+    }));
+    assert!(why.contains("more than 600 s ahead"), "{why}");
+    // The manifest by the trusted key, the grant by another: it must be the same key.
+    let why = refused(&push_granted(&next, &key, &stranger, |_| {}));
+    assert!(why.contains("does not match"), "{why}");
+    let why = refused(&push_granted(&next, &key, &key, |g| {
+        g.nonce_hex = "00".into()
+    }));
+    assert!(why.contains("nonce"), "{why}");
+    // An edited grant no longer matches its signature.
+    let mut edited = push(&next, &key);
+    edited.grant_json = edited.grant_json.replace(ROBOT, "cell-10");
+    let why = refused(&edited);
+    assert!(why.contains("does not match"), "{why}");
+
+    // None of those went in; the good push does, once.
+    assert_eq!(*stream.slot.running(), m.version);
+    let good = push(&next, &key);
+    d.deploy(&onnx, &good).unwrap();
+    d.rollback().unwrap();
+    let why = refused(&good);
+    assert!(why.contains("replayed"), "{why}");
+    assert_eq!(*stream.slot.running(), m.version);
+}
+
+#[test]
 fn with_no_trusted_key_every_deployment_is_refused() {
     let (onnx, m) = base();
     let stream = Stream::start(&m.version, &onnx);
@@ -229,6 +319,7 @@ fn a_stream_that_takes_no_model_times_out_and_keeps_the_old_one() {
     };
     let d = Deployer::new(
         &cfg,
+        RobotId::new(ROBOT).unwrap(),
         vec![public(&key)],
         SessionSettings::default(),
         slot.clone(),

@@ -7,6 +7,7 @@
 
 use crate::manifest::ModelManifest;
 use ring::signature::{UnparsedPublicKey, ED25519};
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 /// Length of an ed25519 public key (bytes).
@@ -35,7 +36,7 @@ pub enum SignatureError {
         key: String,
     },
     /// The signature does not verify.
-    #[error("the signature does not match the manifest for key {key}")]
+    #[error("the signature does not match the signed manifest or grant for key {key}")]
     Invalid {
         /// The key, hex.
         key: String,
@@ -76,6 +77,59 @@ pub fn verify_manifest(
     key_hex: &str,
     trusted: &[PublicKey],
 ) -> Result<ModelManifest, SignatureError> {
+    verify_bytes(manifest_json, signature_hex, key_hex, trusted)?;
+    serde_json::from_str(manifest_json).map_err(|e| SignatureError::Manifest(e.to_string()))
+}
+
+/// One push of one model to one robot, signed by the station apart from the model's manifest:
+/// the manifest says what a model is (and stays valid forever); the grant says that this
+/// station sends it to this robot now, once. The robot refuses a grant for another robot, for
+/// another model, past its expiry, or whose nonce it has already seen.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PushGrant {
+    /// The robot the push is for.
+    pub robot_id: String,
+    /// The model's version (the manifest's).
+    pub version: String,
+    /// The model's sha256 (the manifest's), lowercase hex.
+    pub sha256: String,
+    /// After this the push is refused (ns since the Unix epoch).
+    pub expires_ns: u64,
+    /// 16 random bytes, hex: the same grant is accepted once.
+    pub nonce_hex: String,
+}
+
+/// Length of a grant's nonce (bytes).
+pub const NONCE_LEN: usize = 16;
+
+/// Verifies `signature_hex` by `key_hex` over `grant_json`, requires the key to be in
+/// `trusted`, and parses the grant (what it allows is the robot's to check).
+pub fn verify_grant(
+    grant_json: &str,
+    signature_hex: &str,
+    key_hex: &str,
+    trusted: &[PublicKey],
+) -> Result<PushGrant, SignatureError> {
+    verify_bytes(grant_json, signature_hex, key_hex, trusted)?;
+    let g: PushGrant = serde_json::from_str(grant_json)
+        .map_err(|e| SignatureError::Manifest(format!("grant: {e}")))?;
+    if from_hex(&g.nonce_hex).is_none_or(|n| n.len() != NONCE_LEN) {
+        return Err(SignatureError::BadHex {
+            field: "grant nonce",
+            len: NONCE_LEN,
+        });
+    }
+    Ok(g)
+}
+
+/// Verifies an ed25519 signature by a trusted key over `signed`'s exact bytes.
+fn verify_bytes(
+    signed: &str,
+    signature_hex: &str,
+    key_hex: &str,
+    trusted: &[PublicKey],
+) -> Result<(), SignatureError> {
     if trusted.is_empty() {
         return Err(SignatureError::NoTrustedKeys);
     }
@@ -90,9 +144,8 @@ pub fn verify_manifest(
             len: SIGNATURE_LEN,
         })?;
     UnparsedPublicKey::new(&ED25519, key.0)
-        .verify(manifest_json.as_bytes(), &sig)
-        .map_err(|_| SignatureError::Invalid { key: key.to_hex() })?;
-    serde_json::from_str(manifest_json).map_err(|e| SignatureError::Manifest(e.to_string()))
+        .verify(signed.as_bytes(), &sig)
+        .map_err(|_| SignatureError::Invalid { key: key.to_hex() })
 }
 
 /// sha256 of `bytes`, lowercase hex (the manifest's `sha256`).

@@ -217,11 +217,35 @@ fn station_to_edge_messages_round_trip() {
         });
     }
     roundtrip(ModelPushManifest {
-        header: h(0),
+        header: Header {
+            schema: ModelPushManifest::SCHEMA,
+            ..h(0)
+        },
         manifest_json: serde_json::to_string(&manifest()).unwrap(),
         signature_hex: "00".repeat(64),
         public_key_hex: "11".repeat(32),
+        grant_json: "{}".into(),
+        grant_signature_hex: "22".repeat(64),
     });
+    // A push from a station that predates grants is refused by its schema, not misread.
+    let mut old: serde_json::Value = serde_json::from_slice(
+        &encode(&ModelPushManifest {
+            header: Header {
+                schema: ModelPushManifest::SCHEMA,
+                ..h(0)
+            },
+            manifest_json: "{}".into(),
+            signature_hex: String::new(),
+            public_key_hex: String::new(),
+            grant_json: String::new(),
+            grant_signature_hex: String::new(),
+        })
+        .unwrap(),
+    )
+    .unwrap();
+    old["schema"] = 1.into();
+    let bytes = serde_json::to_vec(&old).unwrap();
+    assert!(decode::<ModelPushManifest>(&bytes).is_err());
 }
 
 #[test]

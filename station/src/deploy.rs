@@ -1,6 +1,7 @@
 //! Remote deployment, the station's side: push a registry entry over a robot's `model`
 //! queryable and wait for its verdict; ask a robot to roll back over its `cmd` queryable.
 
+use crate::registry::key::StationKey;
 use crate::registry::{Entry, RegistryError};
 use crate::serve::{zenoh_config, ServeError};
 use agile_shared::config::ZenohConfig;
@@ -88,15 +89,16 @@ async fn query<T: WireMessage>(
     out
 }
 
-/// Pushes `entry` to `robot` and returns its verdict.
+/// Pushes `entry` to `robot`, granted by `key` for this push alone, and returns its verdict.
 pub async fn deploy(
     cfg: &ZenohConfig,
     robot: &RobotId,
     entry: &Entry,
+    key: &StationKey,
     timeout: Duration,
 ) -> Result<ModelReply, DeployError> {
     let onnx = entry.read_model()?;
-    let push = entry.push_manifest(now_ns());
+    let push = entry.push_manifest(robot, key, now_ns())?;
     let attachment = wire::encode(&push).map_err(|e| DeployError::BadReply {
         key: robot.key(Topic::Model),
         detail: format!("encoding the manifest: {e}"),

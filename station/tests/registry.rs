@@ -34,7 +34,8 @@ fn an_added_model_is_signed_listed_and_verifies_for_the_edge() {
     assert_eq!(e.manifest, m);
     assert_eq!(e.read_model().unwrap(), onnx);
     // What the edge checks: the signed bytes verify against the station's public key.
-    let push = e.push_manifest(1);
+    let robot = agile_shared::keyexpr::RobotId::new("cell-1").unwrap();
+    let push = e.push_manifest(&robot, &key, 1_000).unwrap();
     let got = verify_manifest(
         &push.manifest_json,
         &push.signature_hex,
@@ -43,6 +44,25 @@ fn an_added_model_is_signed_listed_and_verifies_for_the_edge() {
     )
     .unwrap();
     assert_eq!(got.sha256, sha256_hex(&onnx));
+    // …and the push's grant: this robot, this model, a minute, a fresh nonce each push.
+    let grant = agile_shared::signing::verify_grant(
+        &push.grant_json,
+        &push.grant_signature_hex,
+        &push.public_key_hex,
+        &[key.public_key()],
+    )
+    .unwrap();
+    assert_eq!(
+        (grant.robot_id.as_str(), grant.version.as_str()),
+        ("cell-1", m.version.as_str())
+    );
+    assert_eq!(grant.sha256, sha256_hex(&onnx));
+    assert_eq!(grant.expires_ns, 1_000 + agile_station::registry::GRANT_NS);
+    let again = e.push_manifest(&robot, &key, 1_000).unwrap();
+    assert_ne!(again.grant_json, push.grant_json, "a nonce is never reused");
+    // A station whose key did not sign the entry cannot grant it.
+    let other = StationKey::load_or_create(&d.join("keys/other.ed25519")).unwrap();
+    assert!(e.push_manifest(&robot, &other, 1_000).is_err());
     // Adding the same model again is a no-op; a different model under the version is refused.
     assert_eq!(
         reg.add(&onnx, &m, &key).unwrap().signature_hex,

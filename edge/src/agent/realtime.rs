@@ -84,8 +84,11 @@ pub struct Shared {
     stop_errors: Mutex<Vec<DriverError>>,
     /// The perception model and its hot-swap handoff.
     pub models: Arc<ModelSlot>,
-    /// Set to end every thread.
+    /// Set to end every thread (the control thread first: [`Agent::shutdown`]).
     pub shutdown: AtomicBool,
+    /// Set once the control thread has stopped the arm and gripper: perception ends after it,
+    /// so the arm comes to rest with the camera still up, and the devices stop in one order.
+    perception_stop: AtomicBool,
     /// Agent start (ns, monotonic).
     pub start_ns: u64,
 }
@@ -273,6 +276,7 @@ impl Agent {
             stop_errors: Mutex::new(Vec::new()),
             models: Arc::new(ModelSlot::new(model_version)),
             shutdown: AtomicBool::new(false),
+            perception_stop: AtomicBool::new(false),
             start_ns: monotonic_ns(),
         });
         let mut agent = Agent {
@@ -387,8 +391,20 @@ impl Agent {
     }
 
     fn stop_threads(&mut self) {
-        self.handle.shared.shutdown.store(true, Ordering::Relaxed);
-        for (name, h) in self.threads.drain(..) {
+        let sh = self.handle.shared.clone();
+        sh.shutdown.store(true, Ordering::Relaxed);
+        // The control thread first (it stops the arm and gripper), then the others.
+        let (control, rest): (Vec<_>, Vec<_>) = self
+            .threads
+            .drain(..)
+            .partition(|(name, _)| *name == "control");
+        for (name, h) in control {
+            if h.join().is_err() {
+                tracing::error!("the {name} thread panicked");
+            }
+        }
+        sh.perception_stop.store(true, Ordering::Relaxed);
+        for (name, h) in rest {
             if h.join().is_err() {
                 tracing::error!("the {name} thread panicked");
             }
@@ -463,7 +479,7 @@ impl<C: Camera> PerceptionLoop<C> {
     fn run(&mut self) {
         let mut next = monotonic_ns() + self.period_ns;
         let mut k = 0u64;
-        while !self.shared.shutdown.load(Ordering::Relaxed) {
+        while !self.shared.perception_stop.load(Ordering::Relaxed) {
             sleep_until_ns(next);
             self.frame(monotonic_ns(), k);
             k += 1;

@@ -15,6 +15,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use zenoh::handlers::RingChannel;
 
+/// How long a starting edge listens for a live process holding its robot id.
+const CLAIM_WAIT: Duration = Duration::from_secs(1);
 /// States kept for `--auto-task`, which only looks at the newest.
 const LOCAL_STATES: usize = 16;
 /// Events kept for the log between two reads: far more than a task emits in a flush.
@@ -101,12 +103,27 @@ pub fn run(a: &Args) -> Result<()> {
             Err(e) => tracing::warn!("running without locked memory: {e}"),
         }
     }
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("zenoh-io")
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    // Joined before the cell is brought up: a second process claiming a live robot's id is
+    // refused before it touches any hardware.
+    let robot = cfg
+        .robot()
+        .map_err(|e| anyhow::anyhow!("{}: {}", e.key, e.message))?;
+    let session = rt.block_on(async {
+        let session = net::open(&cfg.zenoh, &robot).await?;
+        net::session::claim(&session, &robot, CLAIM_WAIT).await?;
+        anyhow::Ok(session)
+    })?;
     let Edge {
         agent,
         link: settings,
         ..
     } = start(&cfg, &a.config)?;
-    let robot = settings.robot.clone();
     let parts = match (&settings.operator, a.auto_task) {
         (Some(op), _) => op.parts(),
         (None, false) => Vec::new(),
@@ -118,12 +135,6 @@ pub fn run(a: &Args) -> Result<()> {
             ),
         },
     };
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .thread_name("zenoh-io")
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
     let handle = agent.handle();
     let (end_stalls, stalls_end) = tokio::sync::watch::channel(false);
     let stalls = rt.spawn(watch_stalls(
@@ -132,7 +143,6 @@ pub fn run(a: &Args) -> Result<()> {
         stalls_end,
     ));
     let sent = rt.block_on(async {
-        let session = net::open(&cfg.zenoh, &robot).await?;
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let server = {
             let session = session.clone();

@@ -1,5 +1,5 @@
 //! Model hot-swap: a pushed model is checked — size, station signature, declared interface,
-//! sha256, ONNX Runtime load with the graph's interface, a self-test inference with finite
+//! sha256, the push's grant (this robot, not expired, never seen), ONNX Runtime load with the graph's interface, a self-test inference with finite
 //! outputs — before it goes in between two perception frames. Any failed check leaves the
 //! running model untouched and names itself; the replaced model is kept for one rollback.
 //!
@@ -10,16 +10,22 @@ pub mod slot;
 
 use crate::agent::TaskEvent;
 use crate::perception::{AnchorModel, ModelError, SessionSettings};
-use crate::servo::timing::monotonic_ns;
+use crate::servo::timing::{epoch_ns, monotonic_ns};
 use crate::servo::DropOldest;
 use agile_shared::config::DeployConfig;
+use agile_shared::keyexpr::RobotId;
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::{self, PublicKey};
 use agile_shared::wire::ModelPushManifest;
 use agile_vision::CheckAnchorContract;
 use slot::{Loaded, ModelSlot};
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+/// The furthest ahead a grant may expire (ns): a station grants a push for about a minute, so
+/// a much later expiry is a wrong clock or a grant minted to be replayed.
+pub const MAX_GRANT_NS: u64 = 600_000_000_000;
 
 /// The check a deployment failed (its wire name is [`Check::name`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,6 +34,8 @@ pub enum Check {
     Size,
     /// Signature missing, invalid, or by a key this robot does not trust.
     Signature,
+    /// The push's grant is for another robot or model, expired, or already used.
+    Grant,
     /// The signed manifest does not parse or is missing.
     Manifest,
     /// The manifest or the graph does not declare the anchor interface.
@@ -52,6 +60,7 @@ impl Check {
         match self {
             Check::Size => "size",
             Check::Signature => "signature",
+            Check::Grant => "grant",
             Check::Manifest => "manifest",
             Check::Shape => "shape",
             Check::Sha256 => "sha256",
@@ -95,7 +104,11 @@ pub struct Swapped {
 /// Checks pushed models and hands them to the perception stream.
 pub struct Deployer {
     slot: Arc<ModelSlot>,
+    robot: RobotId,
     trusted: Vec<PublicKey>,
+    /// Nonces of the grants accepted, with their expiry (ns since the epoch): a push is
+    /// accepted once; entries go when their grant could no longer be accepted anyway.
+    seen: Mutex<HashMap<String, u64>>,
     max_bytes: usize,
     settings: SessionSettings,
     swap_timeout: Duration,
@@ -105,10 +118,12 @@ pub struct Deployer {
 }
 
 impl Deployer {
-    /// A deployer for the stream behind `slot`, trusting `cfg`'s keys (already validated by
-    /// the config), loading sessions with `settings`; swaps are reported on `events`.
+    /// A deployer for robot `robot`'s stream behind `slot`, trusting `cfg`'s keys (already
+    /// validated by the config), loading sessions with `settings`; swaps are reported on
+    /// `events`.
     pub fn new(
         cfg: &DeployConfig,
+        robot: RobotId,
         trusted: Vec<PublicKey>,
         settings: SessionSettings,
         slot: Arc<ModelSlot>,
@@ -116,7 +131,9 @@ impl Deployer {
     ) -> Self {
         Self {
             slot,
+            robot,
             trusted,
+            seen: Mutex::new(HashMap::new()),
             max_bytes: (cfg.max_model_mib * 1024.0 * 1024.0) as usize,
             settings,
             swap_timeout: Duration::from_millis(cfg.swap_timeout_ms),
@@ -182,7 +199,7 @@ impl Deployer {
         }
     }
 
-    /// Every check that needs no session: size, signature, declared interface, sha256.
+    /// Every check that needs no session: size, signature, declared interface, sha256, grant.
     fn check(&self, onnx: &[u8], push: &ModelPushManifest) -> Result<ModelManifest, DeployError> {
         if onnx.is_empty() {
             return Err(refuse(Check::Size, "the payload (the .onnx file) is empty"));
@@ -220,7 +237,79 @@ impl Deployer {
                 ),
             ));
         }
+        // Last: a push refused for another reason does not use up its grant.
+        self.check_grant(push, &manifest, epoch_ns())?;
         Ok(manifest)
+    }
+
+    /// The push's grant: signed by the key that signed the manifest, for this robot and this
+    /// model, not expired (nor expiring implausibly far ahead), its nonce not seen before.
+    /// `now_ns` is the Unix-epoch clock.
+    fn check_grant(
+        &self,
+        push: &ModelPushManifest,
+        manifest: &ModelManifest,
+        now_ns: u64,
+    ) -> Result<(), DeployError> {
+        let g = signing::verify_grant(
+            &push.grant_json,
+            &push.grant_signature_hex,
+            &push.public_key_hex,
+            &self.trusted,
+        )
+        .map_err(|e| refuse(Check::Grant, e.to_string()))?;
+        if g.robot_id != self.robot.as_str() {
+            return Err(refuse(
+                Check::Grant,
+                format!(
+                    "the push is for robot {}, this is {}",
+                    g.robot_id, self.robot
+                ),
+            ));
+        }
+        if g.version != manifest.version || !g.sha256.eq_ignore_ascii_case(&manifest.sha256) {
+            return Err(refuse(
+                Check::Grant,
+                format!(
+                    "the grant is for {} ({}), the manifest is {} ({})",
+                    g.version, g.sha256, manifest.version, manifest.sha256
+                ),
+            ));
+        }
+        if now_ns > g.expires_ns {
+            return Err(refuse(
+                Check::Grant,
+                format!(
+                    "the push expired {:.1} s ago (a replay, or the station's clock is behind \
+                     this robot's)",
+                    (now_ns - g.expires_ns) as f64 / 1e9
+                ),
+            ));
+        }
+        if g.expires_ns - now_ns > MAX_GRANT_NS {
+            return Err(refuse(
+                Check::Grant,
+                format!(
+                    "the push expires {:.0} s from now, more than {} s ahead (is the station's \
+                     clock ahead of this robot's?)",
+                    (g.expires_ns - now_ns) as f64 / 1e9,
+                    MAX_GRANT_NS / 1_000_000_000
+                ),
+            ));
+        }
+        let mut seen = self.seen.lock().unwrap_or_else(|p| p.into_inner());
+        seen.retain(|_, expires| *expires >= now_ns);
+        if seen.contains_key(&g.nonce_hex) {
+            return Err(refuse(
+                Check::Grant,
+                format!(
+                    "replayed: the push with nonce {} was already received",
+                    g.nonce_hex
+                ),
+            ));
+        }
+        seen.insert(g.nonce_hex, g.expires_ns);
+        Ok(())
     }
 
     /// Offers `m` and waits for the stream to take it; returns the model it replaced, or the

@@ -19,6 +19,16 @@ pub enum NetError {
     /// The session could not be opened (an endpoint in use, a router unreachable, ...).
     #[error("opening the zenoh session: {0}")]
     Open(String),
+    /// Another process already serves this robot id on the network.
+    #[error(
+        "robot {robot} is already alive on the network (its liveliness token answered from \
+         another process): two edges must not share a robot_id; stop the other one or give \
+         this one its own id"
+    )]
+    Duplicate {
+        /// The robot id claimed twice.
+        robot: String,
+    },
     /// A publisher, queryable or token could not be declared.
     #[error("declaring the {what} on `{key}`: {detail}")]
     Declare {
@@ -58,4 +68,33 @@ pub async fn open(cfg: &ZenohConfig, robot: &RobotId) -> Result<zenoh::Session, 
     zenoh::open(z)
         .await
         .map_err(|e| NetError::Open(e.to_string()))
+}
+
+/// Refuses `robot` when another process on the network already holds its liveliness token:
+/// asks for the token for `wait` before this process declares its own. A process that joins
+/// later than `wait` after the other, or across a partition, is not seen.
+pub async fn claim(
+    session: &zenoh::Session,
+    robot: &RobotId,
+    wait: std::time::Duration,
+) -> Result<(), NetError> {
+    let key = robot.key(agile_shared::keyexpr::Topic::Alive);
+    let replies = session
+        .liveliness()
+        .get(&key)
+        .timeout(wait)
+        .await
+        .map_err(|e| NetError::Declare {
+            what: "liveliness query",
+            key: key.clone(),
+            detail: e.to_string(),
+        })?;
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok() {
+            return Err(NetError::Duplicate {
+                robot: robot.to_string(),
+            });
+        }
+    }
+    Ok(())
 }

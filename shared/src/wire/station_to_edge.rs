@@ -105,7 +105,13 @@ pub struct ModelPushManifest {
     pub manifest_json: String,
     /// ed25519 signature over `manifest_json`, hex.
     pub signature_hex: String,
-    /// Station public key, hex, so the edge can say which key it did not trust.
+    /// Station public key, hex, so the edge can say which key it did not trust; it signs the
+    /// grant too.
     pub public_key_hex: String,
+    /// This push's [`crate::signing::PushGrant`] as JSON, exactly the bytes signed: the robot,
+    /// the model, an expiry and a nonce, so a captured push cannot be replayed.
+    pub grant_json: String,
+    /// ed25519 signature over `grant_json`, hex.
+    pub grant_signature_hex: String,
 }
-wire_message!(ModelPushManifest, "model", 1);
+wire_message!(ModelPushManifest, "model", 2);

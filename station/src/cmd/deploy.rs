@@ -72,6 +72,7 @@ pub fn run_deploy(a: &DeployArgs) -> Result<()> {
         &cfg.zenoh,
         &robot,
         &entry,
+        &key,
         timeout(a.timeout_s),
     ))?;
     if reply.accepted {

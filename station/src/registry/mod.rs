@@ -14,6 +14,7 @@
 
 pub mod key;
 
+use agile_shared::keyexpr::RobotId;
 use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::{self, PublicKey};
 use agile_shared::wire::{Header, ModelPushManifest, WireMessage};
@@ -82,7 +83,18 @@ pub enum RegistryError {
         #[source]
         source: signing::SignatureError,
     },
+    /// A push cannot be granted.
+    #[error("granting the push of {version}: {detail}")]
+    Grant {
+        /// The model version.
+        version: String,
+        /// Why.
+        detail: String,
+    },
 }
+
+/// How long a push's grant lasts (ns): the robot must receive it within this.
+pub const GRANT_NS: u64 = 60_000_000_000;
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RegistryError + '_ {
     move |source| RegistryError::Io {
@@ -133,18 +145,52 @@ impl Entry {
         Ok(bytes)
     }
 
-    /// The attachment of a deployment query.
-    pub fn push_manifest(&self, stamp_ns: u64) -> ModelPushManifest {
-        ModelPushManifest {
+    /// The attachment of one deployment query to `robot` at `now_ns` (ns since the epoch):
+    /// the signed manifest, and a grant `key` signs for this push alone (this robot, this
+    /// model, [`GRANT_NS`] to arrive, a fresh nonce). `key` must be the one that signed the
+    /// entry: the robot checks both signatures against the same trusted key.
+    pub fn push_manifest(
+        &self,
+        robot: &RobotId,
+        key: &StationKey,
+        now_ns: u64,
+    ) -> Result<ModelPushManifest, RegistryError> {
+        let version = self.manifest.version.clone();
+        let grant_err = |detail: String| RegistryError::Grant {
+            version: version.clone(),
+            detail,
+        };
+        if key.public_key().to_hex() != self.public_key_hex.to_ascii_lowercase() {
+            return Err(grant_err(format!(
+                "the entry was signed by key {}, this station's is {}: re-add it with this key",
+                self.public_key_hex,
+                key.public_key().to_hex()
+            )));
+        }
+        let mut nonce = [0u8; signing::NONCE_LEN];
+        ring::rand::SecureRandom::fill(&ring::rand::SystemRandom::new(), &mut nonce)
+            .map_err(|_| grant_err("the system's random source failed".into()))?;
+        let grant = signing::PushGrant {
+            robot_id: robot.to_string(),
+            version: version.clone(),
+            sha256: self.manifest.sha256.to_ascii_lowercase(),
+            expires_ns: now_ns + GRANT_NS,
+            nonce_hex: signing::to_hex(&nonce),
+        };
+        let grant_json =
+            serde_json::to_string(&grant).map_err(|e| grant_err(format!("encoding: {e}")))?;
+        Ok(ModelPushManifest {
             header: Header {
                 schema: ModelPushManifest::SCHEMA,
-                stamp_ns,
+                stamp_ns: now_ns,
                 seq: 0,
             },
             manifest_json: self.manifest_json.clone(),
             signature_hex: self.signature_hex.clone(),
             public_key_hex: self.public_key_hex.clone(),
-        }
+            grant_signature_hex: key.sign_hex(grant_json.as_bytes()),
+            grant_json,
+        })
     }
 }
 
