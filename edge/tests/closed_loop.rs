@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::agent::TaskEvent;
+use agile_edge::agent::{TaskEvent, TaskFault};
 use agile_edge::harness::virtual_time::{run_episode, Episode, EpisodeReport};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_shared::config::EdgeConfig;
@@ -108,6 +108,49 @@ fn a_front_up_easy_part_is_picked_and_placed_on_the_goal() {
         "perception ran at 10 Hz: {} frames",
         r.frames
     );
+}
+
+/// The camera's clock runs `ms` ahead of the agent's.
+fn camera_ahead(ms: f64) -> EdgeConfig {
+    let mut cfg = EdgeConfig::default();
+    cfg.backend.sim_camera_clock_offset_ms = ms;
+    cfg
+}
+
+#[test]
+fn frames_stamped_past_eps_sync_are_rejected_and_the_task_holds_instead_of_acting() {
+    // 50 ms ahead: no state lies within ε_sync (10 ms) of any frame's stamp.
+    let r = episode("did-032", FRONT_UP, &camera_ahead(50.0));
+    assert!(r.frames >= 20, "{} frames", r.frames);
+    assert_eq!(
+        r.sync_rejected, r.frames,
+        "every frame rejected and counted"
+    );
+    // Nothing was acted on: no primitive, the arm held at home, the part where it lay.
+    assert_eq!(r.primitives, 0);
+    assert_eq!(r.agent, Some(Err(TaskFault::PartNotFound)));
+    let first = r.tcp_path_m[0];
+    let moved = r
+        .tcp_path_m
+        .iter()
+        .map(|p| {
+            (0..3)
+                .map(|i| (p[i] - first[i]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-3, "the TCP moved {moved} m");
+    let fp = r.log.final_pose.unwrap();
+    assert!((fp.x_m - FRONT_UP.x_m).hypot(fp.y_m - FRONT_UP.y_m) < 1e-3);
+}
+
+#[test]
+fn frames_stamped_within_eps_sync_are_paired_and_acted_on() {
+    // 5 ms ahead, plus the camera's 3 ms phase: 8 ms from the state before, inside 10 ms.
+    let r = episode("did-032", FRONT_UP, &camera_ahead(5.0));
+    assert_eq!(r.sync_rejected, 0);
+    assert_outcome(&r, Outcome::Success);
 }
 
 #[test]

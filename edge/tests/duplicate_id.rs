@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 mod common {
     pub mod edge_proc;
 }
-use common::edge_proc::{free_port, peer, start_edge, wait_exit, MODEL};
+use common::edge_proc::{free_port, peer, start_edge, wait_alive, wait_exit, MODEL};
 
 fn config(port: u16, connect: Option<u16>) -> String {
     let connect = connect.map_or(String::new(), |p| format!("\"tcp/127.0.0.1:{p}\""));
@@ -28,16 +28,7 @@ async fn a_second_edge_with_a_live_robot_id_is_refused() {
     let mut first = start_edge(&dir, &config(pa, None), &["--duration-s", "60"]);
     let robot = RobotId::new("twin").unwrap();
     let s = peer(pa).await;
-    let alive = s
-        .liveliness()
-        .declare_subscriber(robot.key(Topic::Alive))
-        .history(true)
-        .await
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(30), alive.recv_async())
-        .await
-        .expect("the first edge's token")
-        .unwrap();
+    wait_alive(&s, &robot).await;
 
     let path = dir.join("b/edge.toml");
     std::fs::write(&path, config(pb, Some(pa))).unwrap();

@@ -19,7 +19,7 @@ use zenoh::Session;
 mod common {
     pub mod edge_proc;
 }
-use common::edge_proc::{free_port, peer, start_edge, wait_exit, MODEL};
+use common::edge_proc::{free_port, peer, start_edge, wait_alive, wait_exit, MODEL};
 
 /// How long each run is asked to last (s).
 const DURATION_S: f64 = 12.0;
@@ -111,16 +111,7 @@ sim_seed = 3
     );
     let robot = RobotId::new(&robot_id).unwrap();
     let s = peer(port).await;
-    let alive = s
-        .liveliness()
-        .declare_subscriber(robot.key(Topic::Alive))
-        .history(true)
-        .await
-        .unwrap();
-    tokio::time::timeout(Duration::from_secs(30), alive.recv_async())
-        .await
-        .expect("the edge's liveliness token within 30 s")
-        .unwrap();
+    wait_alive(&s, &robot).await;
     // The run's clock started as the edge began serving, just before its token reached us.
     let appeared = Instant::now();
     let states = subscribe(&s, robot.key(Topic::State)).await;

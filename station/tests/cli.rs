@@ -39,6 +39,7 @@ fn help_lists_only_existing_commands_with_an_example() {
             "capture",
             "label",
             "adapt",
+            "certs",
             "rollback",
             "help"
         ],
@@ -52,6 +53,73 @@ fn help_lists_only_existing_commands_with_an_example() {
             "{c} --help has an example:\n{help}"
         );
     }
+}
+
+#[test]
+fn certs_make_a_ca_and_node_certificates_with_private_keys_and_never_overwrite() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("agile-certs-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let out = station().args(args).output().unwrap();
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.status.success(), said)
+    };
+    let (ok, said) = run(&["certs", "init", "--dir", d]);
+    assert!(ok, "{said}");
+    let (ok, said) = run(&[
+        "certs",
+        "issue",
+        "--dir",
+        d,
+        "--robot",
+        "cell-1",
+        "--san",
+        "10.0.0.21,cell-1.local",
+    ]);
+    assert!(ok && said.contains("cell-1.pem"), "{said}");
+    for f in ["ca.key", "cell-1.key"] {
+        let mode = std::fs::metadata(dir.join(f)).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600, "{f}");
+    }
+    let pem = std::fs::read_to_string(dir.join("cell-1.pem")).unwrap();
+    assert!(pem.starts_with("-----BEGIN CERTIFICATE-----"));
+    // Nothing is overwritten; bad names and addresses are refused, naming them.
+    let (ok, said) = run(&["certs", "init", "--dir", d]);
+    assert!(!ok && said.contains("exists"), "{said}");
+    let (ok, said) = run(&["certs", "issue", "--dir", d, "--robot", "cell-1"]);
+    assert!(!ok && said.contains("exists"), "{said}");
+    let (ok, said) = run(&["certs", "issue", "--dir", d, "--station", "a b"]);
+    assert!(!ok && said.contains("\"a b\" cannot name a node"), "{said}");
+    let (ok, said) = run(&[
+        "certs",
+        "issue",
+        "--dir",
+        d,
+        "--viewer",
+        "v1",
+        "--san",
+        "no_such host",
+    ]);
+    assert!(!ok && said.contains("--san"), "{said}");
+    let (ok, said) = run(&[
+        "certs",
+        "issue",
+        "--dir",
+        "/nonexistent/certs",
+        "--robot",
+        "x",
+    ]);
+    assert!(
+        !ok && said.contains("no CA in /nonexistent/certs"),
+        "{said}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

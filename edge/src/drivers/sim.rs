@@ -98,6 +98,7 @@ impl SimCell {
             part,
             look,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            clock_offset_ns: 0,
         }
     }
 }
@@ -243,6 +244,16 @@ pub struct SimCamera {
     part: Workpiece,
     look: Look,
     rng: ChaCha8Rng,
+    /// Added to the agent's clock to stamp frames (ns): the camera's clock is its own.
+    clock_offset_ns: i64,
+}
+
+impl SimCamera {
+    /// Stamps frames on a clock running `ms` ahead of the agent's (negative: behind), as a
+    /// networked camera's would (`backend.sim_camera_clock_offset_ms`).
+    pub fn set_clock_offset_ms(&mut self, ms: f64) {
+        self.clock_offset_ns = (ms * 1e6).round() as i64;
+    }
 }
 
 impl Camera for SimCamera {
@@ -265,8 +276,9 @@ impl Camera for SimCamera {
         let f = self
             .renderer
             .render(&self.part, &pose, &self.look, &mut self.rng);
+        let stamp_ns = (i128::from(now_ns) + i128::from(self.clock_offset_ns)).max(0) as u64;
         Ok(Some(Capture {
-            stamp_ns: now_ns,
+            stamp_ns,
             rgb: f.color.data,
             depth: f.depth.data,
         }))

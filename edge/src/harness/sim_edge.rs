@@ -7,6 +7,8 @@ use agile_shared::config::EdgeConfig;
 
 /// Starts the agent on a simulated cell as `cfg` says.
 pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
-    let (rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
+    let (mut rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
+    rig.camera
+        .set_clock_offset_ms(cfg.backend.sim_camera_clock_offset_ms);
     bringup::start(cfg, rig, Some(Box::new(operator)), None)
 }

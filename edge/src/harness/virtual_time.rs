@@ -82,6 +82,7 @@ pub fn run_episode(
     let cell = SimCell::new(World::new(UR5E, q0, ep.part.clone(), ep.pose));
     let (mut arm, mut gripper) = (cell.arm(), cell.gripper());
     let mut camera = cell.camera(renderer.clone(), ep.look.clone(), ep.seed);
+    camera.set_clock_offset_ms(cfg.backend.sim_camera_clock_offset_ms);
     let ch = Channels::new(64, 256);
     let mut ctrl = Controller::new(cfg, UR5E, q0, ch.clone());
     ctrl.set_view(*stage.perception().camera());

@@ -1,6 +1,7 @@
 //! `agile-edge run` as a child process on loopback, and a Zenoh peer that talks to it: shared by
 //! the tests that see the edge from outside, as a station would.
 
+use agile_shared::keyexpr::{RobotId, Topic};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use zenoh::Session;
@@ -54,6 +55,7 @@ pub async fn peer(port: u16) -> Session {
 }
 
 /// Waits (at most `secs`) for the child to exit.
+#[allow(dead_code)] // not every test ends the edge itself
 pub fn wait_exit(child: &mut Child, secs: f64) -> std::process::ExitStatus {
     let end = Instant::now() + Duration::from_secs_f64(secs);
     loop {
@@ -66,4 +68,19 @@ pub fn wait_exit(child: &mut Child, secs: f64) -> std::process::ExitStatus {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Waits (at most 30 s) on `s` for `robot`'s liveliness token: the edge is serving.
+#[allow(dead_code)] // realtime_link keeps its own token subscriber, to see the token go
+pub async fn wait_alive(s: &Session, robot: &RobotId) {
+    let alive = s
+        .liveliness()
+        .declare_subscriber(robot.key(Topic::Alive))
+        .history(true)
+        .await
+        .unwrap();
+    tokio::time::timeout(Duration::from_secs(30), alive.recv_async())
+        .await
+        .expect("the edge's liveliness token within 30 s")
+        .unwrap();
 }

@@ -37,6 +37,10 @@ pub struct BackendConfig {
     pub kind: BackendKind,
     /// Seed of the simulated world (kind = "sim").
     pub sim_seed: u64,
+    /// How far the simulated camera's clock runs ahead of the agent's (ms; negative: behind).
+    /// A networked camera's clock is its own; soft sync rejects frames whose stamp pairs with
+    /// no state within `perception.sync_eps_ms` (kind = "sim").
+    pub sim_camera_clock_offset_ms: f64,
     /// The UR controller (kind = "real").
     pub ur: UrConfig,
     /// The gripper (kind = "real").
@@ -50,6 +54,7 @@ impl Default for BackendConfig {
         Self {
             kind: BackendKind::Sim,
             sim_seed: 1,
+            sim_camera_clock_offset_ms: 0.0,
             ur: UrConfig::default(),
             gripper: GripperConfig::default(),
             camera: CameraConfig::default(),
@@ -200,6 +205,12 @@ impl BackendConfig {
                 "must be set for kind = \"real\"",
             ));
         }
+        in_range(
+            "backend.sim_camera_clock_offset_ms",
+            self.sim_camera_clock_offset_ms,
+            -1000.0,
+            1000.0,
+        )?;
         in_range(
             "backend.ur.watchdog_periods",
             self.ur.watchdog_periods,
