@@ -126,7 +126,24 @@ fn camera_event_metrics_and_replies_round_trip() {
         height: 480,
         encoding: "jpeg".into(),
         intrinsics: [615.0, 615.0, 320.0, 240.0],
+        base_from_camera: Some(Pose {
+            position_m: [0.45, 0.0, 0.9],
+            orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+        }),
     });
+    // An older edge's frame, without extrinsics, still reads.
+    let old = br#"{"schema":1,"stamp_ns":5,"seq":0,"width":640,"height":480,"encoding":"jpeg","intrinsics":[1.0,1.0,1.0,1.0]}"#;
+    assert_eq!(
+        decode::<CameraFrameMeta>(old).unwrap().base_from_camera,
+        None
+    );
+    let line = EventKind::Outcome {
+        task_id: 3,
+        outcome: "success".into(),
+        duration_s: 12.04,
+    }
+    .to_string();
+    assert_eq!(line, "task 3: success after 12.0 s");
     for event in [
         EventKind::TaskStarted {
             task_id: 1,

@@ -84,6 +84,10 @@ fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
                 height: 480,
                 encoding: "jpeg".into(),
                 intrinsics: [600.0, 600.0, 320.0, 240.0],
+                base_from_camera: Some(Pose {
+                    position_m: [0.45, 0.0, 0.9],
+                    orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
+                }),
             };
             let jpeg = [0xFF, 0xD8, 0xFF, 0xE0, 1, 2, 3, 0xFF, 0xD9];
             w.record(
@@ -177,6 +181,12 @@ fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
             "foxglove.CompressedImage",
             sent["camera/color"],
         ),
+        (
+            "camera/calibration",
+            "foxglove.CameraCalibration",
+            sent["camera/color"],
+        ),
+        ("tf/camera", "foxglove.FrameTransform", sent["camera/color"]),
         ("event", "agile.Event", sent["event"]),
         ("log", "foxglove.Log", sent["event"]),
         ("metrics", "agile.Metrics", sent["metrics"]),
@@ -216,6 +226,31 @@ fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
     let log: serde_json::Value =
         serde_json::from_slice(&per_topic["/robot/cell-1/log"][0].data).unwrap();
     assert_eq!(log["level"], 2);
+    assert_eq!(
+        log["message"], "task 1: pick_place approach",
+        "readable, not JSON"
+    );
+    let cal: serde_json::Value =
+        serde_json::from_slice(&per_topic["/robot/cell-1/camera/calibration"][0].data).unwrap();
+    assert_eq!(cal["frame_id"], img["frame_id"], "the image's frame");
+    assert_eq!(
+        (cal["width"].as_u64(), cal["height"].as_u64()),
+        (Some(640), Some(480))
+    );
+    assert_eq!(
+        cal["K"],
+        serde_json::json!([600.0, 0.0, 320.0, 0.0, 600.0, 240.0, 0.0, 0.0, 1.0])
+    );
+    let cam: serde_json::Value =
+        serde_json::from_slice(&per_topic["/robot/cell-1/tf/camera"][0].data).unwrap();
+    assert_eq!(
+        (
+            cam["parent_frame_id"].as_str(),
+            cam["child_frame_id"].as_str()
+        ),
+        (Some("base"), Some("camera"))
+    );
+    assert_eq!(cam["translation"]["z"], 0.9);
 
     // The session metadata.
     let md = mcap::read::LinearReader::new(&bytes)
@@ -287,7 +322,9 @@ s = r.get_summary()\n\
 counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}\n\
 schemas = {s.channels[c].topic: s.schemas[s.channels[c].schema_id].name for c in s.channels}\n\
 md = {m.name: dict(m.metadata) for m in r.iter_metadata()}\n\
-print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md}))\n";
+first = {}\n\
+for _, ch, m in make_reader(open(sys.argv[1], 'rb')).iter_messages(): first.setdefault(ch.topic, json.loads(m.data))\n\
+print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md, 'first': first}))\n";
     let out = std::process::Command::new(python)
         .args(["-c", script])
         .arg(&path)
@@ -306,6 +343,26 @@ print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md}))\n";
     );
     assert_eq!(v["schemas"]["/robot/cell-1/tcp"], "foxglove.FrameTransform");
     assert_eq!(v["schemas"]["/robot/cell-1/log"], "foxglove.Log");
+    // What Foxglove needs to place the image, the anchors and the TCP together.
+    assert_eq!(
+        v["schemas"]["/robot/cell-1/camera/calibration"],
+        "foxglove.CameraCalibration"
+    );
+    assert_eq!(
+        v["schemas"]["/robot/cell-1/tf/camera"],
+        "foxglove.FrameTransform"
+    );
+    let cal = &v["first"]["/robot/cell-1/camera/calibration"];
+    assert_eq!(cal["K"][0], 600.0);
+    assert_eq!(cal["frame_id"], "camera");
+    assert_eq!(
+        v["first"]["/robot/cell-1/tf/camera"]["child_frame_id"],
+        "camera"
+    );
+    assert_eq!(
+        v["first"]["/robot/cell-1/log"]["message"],
+        "task 1: pick_place approach"
+    );
     assert_eq!(v["md"][SESSION_METADATA]["gaps.state"], "3");
 }
 

@@ -4,7 +4,7 @@
 //! perception thread hands the frame over only when asked, so steady state copies nothing.
 
 use crate::agent::realtime::Shared;
-use agile_shared::wire::{self, CameraFrameMeta, Header, WireMessage};
+use agile_shared::wire::{self, CameraFrameMeta, Header, Pose, WireMessage};
 use agile_vision::camera::MountedCamera;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -52,6 +52,7 @@ pub async fn answer_frame(q: Query, shared: Arc<Shared>, camera: MountedCamera) 
         height: c.height,
         encoding: encoding.into(),
         intrinsics: [c.fx, c.fy, c.cx, c.cy],
+        base_from_camera: Some(Pose::from(&camera.world_from_camera)),
     };
     let depth: Vec<u8> = f.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
     for (payload, encoding) in [(f.rgb, "rgb8"), (depth, "mono16le")] {

@@ -348,6 +348,7 @@ impl Link {
             };
             let c = &self.s.camera.intrinsics;
             let intrinsics = [c.fx, c.fy, c.cx, c.cy];
+            let base_from_camera = Some(Pose::from(&self.s.camera.world_from_camera));
             self.put(
                 Topic::CameraColor,
                 f.capture_ns,
@@ -357,6 +358,7 @@ impl Link {
                     height: f.height,
                     encoding: "jpeg".into(),
                     intrinsics,
+                    base_from_camera,
                 },
                 Some(f.jpeg),
             )

@@ -98,6 +98,10 @@ pub struct CameraFrameMeta {
     pub encoding: String,
     /// Intrinsics `[fx, fy, cx, cy]`.
     pub intrinsics: [f64; 4],
+    /// The camera's pose in the arm's base frame (its extrinsics), where the edge knows it;
+    /// absent from older edges.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_from_camera: Option<Pose>,
 }
 wire_message!(CameraFrameMeta, "camera/color", 1);
 
@@ -156,6 +160,31 @@ pub enum EventKind {
         /// Previous version.
         previous: String,
     },
+}
+
+impl std::fmt::Display for EventKind {
+    /// One line a person reads in a log view.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EventKind::TaskStarted { task_id, part } => {
+                write!(f, "task {task_id} started on {part}")
+            }
+            EventKind::Phase {
+                task_id,
+                primitive,
+                phase,
+            } => write!(f, "task {task_id}: {primitive} {phase}"),
+            EventKind::Outcome {
+                task_id,
+                outcome,
+                duration_s,
+            } => write!(f, "task {task_id}: {outcome} after {duration_s:.1} s"),
+            EventKind::Fault { code, detail } => write!(f, "fault {code}: {detail}"),
+            EventKind::ModelSwapped { version, previous } => {
+                write!(f, "model {version} swapped in (was {previous})")
+            }
+        }
+    }
 }
 
 /// `agile/robot/<id>/event`.

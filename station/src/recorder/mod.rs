@@ -3,8 +3,10 @@
 //! - Channels are JSON with jsonschema schemas ([`schemas`]): the wire messages on their own
 //!   channels (`agile.State`, `agile.Anchor`, `agile.Event`, `agile.Metrics`,
 //!   `agile.CameraFrameMeta`), plus Foxglove well-known views derived from them —
-//!   `foxglove.FrameTransform` (base → tcp), `foxglove.CompressedImage` (the JPEG), `foxglove.Log`
-//!   (events) — so Foxglove opens the file with a 3-D view, images and a log.
+//!   `foxglove.FrameTransform` (base → tcp, and base → camera), `foxglove.CompressedImage` (the
+//!   JPEG), `foxglove.CameraCalibration` (its intrinsics), `foxglove.Log` (events as readable
+//!   lines) — so Foxglove opens the file with a 3-D view that places the image and the TCP
+//!   together, images and a log.
 //! - `log_time` is when the station received a message, `publish_time` the edge's `stamp_ns`;
 //!   MCAP sequence numbers count per channel from 1.
 //! - Gaps in the edge's per-topic `seq` are counted and written into the file's metadata
@@ -107,18 +109,22 @@ enum Channel {
     Anchor,
     CameraMeta,
     CameraImage,
+    CameraCalibration,
+    CameraPose,
     Event,
     Log,
     Metrics,
 }
 
 impl Channel {
-    const ALL: [Channel; 8] = [
+    const ALL: [Channel; 10] = [
         Channel::State,
         Channel::Tcp,
         Channel::Anchor,
         Channel::CameraMeta,
         Channel::CameraImage,
+        Channel::CameraCalibration,
+        Channel::CameraPose,
         Channel::Event,
         Channel::Log,
         Channel::Metrics,
@@ -131,6 +137,8 @@ impl Channel {
             Channel::Anchor => "anchor",
             Channel::CameraMeta => "camera/meta",
             Channel::CameraImage => "camera/color",
+            Channel::CameraCalibration => "camera/calibration",
+            Channel::CameraPose => "tf/camera",
             Channel::Event => "event",
             Channel::Log => "log",
             Channel::Metrics => "metrics",
@@ -144,6 +152,8 @@ impl Channel {
             Channel::Anchor => schemas::anchor(),
             Channel::CameraMeta => schemas::camera_meta(),
             Channel::CameraImage => schemas::compressed_image(),
+            Channel::CameraCalibration => schemas::camera_calibration(),
+            Channel::CameraPose => schemas::frame_transform(),
             Channel::Event => schemas::event(),
             Channel::Log => schemas::log(),
             Channel::Metrics => schemas::metrics(),
@@ -335,6 +345,43 @@ impl SessionWriter {
                     log_time_ns,
                     t,
                 )?;
+                // Foxglove places the image in 3-D with these two: the pinhole model (no
+                // distortion: the frames are rectified) and the camera in the base frame.
+                let [fx, fy, cx, cy] = m.intrinsics;
+                let cal = json!({
+                    "timestamp": foxglove_time(t),
+                    "frame_id": "camera",
+                    "width": m.width,
+                    "height": m.height,
+                    "distortion_model": "plumb_bob",
+                    "D": [0.0, 0.0, 0.0, 0.0, 0.0],
+                    "K": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                    "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                    "P": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+                });
+                self.write(
+                    Channel::CameraCalibration,
+                    cal.to_string().as_bytes(),
+                    log_time_ns,
+                    t,
+                )?;
+                if let Some(p) = m.base_from_camera {
+                    let [x, y, z] = p.position_m;
+                    let [qx, qy, qz, qw] = p.orientation_xyzw;
+                    let tf = json!({
+                        "timestamp": foxglove_time(t),
+                        "parent_frame_id": "base",
+                        "child_frame_id": "camera",
+                        "translation": {"x": x, "y": y, "z": z},
+                        "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+                    });
+                    self.write(
+                        Channel::CameraPose,
+                        tf.to_string().as_bytes(),
+                        log_time_ns,
+                        t,
+                    )?;
+                }
             }
             Topic::Event => {
                 let m: EventMsg = self.decode(payload)?;
@@ -346,7 +393,8 @@ impl SessionWriter {
                     Level::Warn => 3,
                     Level::Error => 4,
                 };
-                let message = serde_json::to_string(&m.event).unwrap_or_default();
+                // Readable text; the event itself is on its own channel as JSON.
+                let message = m.event.to_string();
                 let line = json!({
                     "timestamp": foxglove_time(t),
                     "level": level,

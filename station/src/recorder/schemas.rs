@@ -74,6 +74,30 @@ pub fn compressed_image() -> ChannelSchema {
     }
 }
 
+/// `foxglove.CameraCalibration`: the colour camera's pinhole model.
+pub fn camera_calibration() -> ChannelSchema {
+    let numbers = || json!({"type": "array", "items": {"type": "number"}});
+    ChannelSchema {
+        name: "foxglove.CameraCalibration",
+        schema: json!({
+            "title": "foxglove.CameraCalibration",
+            "description": "Camera calibration parameters",
+            "type": "object",
+            "properties": {
+                "timestamp": time(),
+                "frame_id": {"type": "string"},
+                "width": {"type": "integer", "minimum": 0},
+                "height": {"type": "integer", "minimum": 0},
+                "distortion_model": {"type": "string"},
+                "D": numbers(),
+                "K": numbers(),
+                "R": numbers(),
+                "P": numbers()
+            }
+        }),
+    }
+}
+
 /// `foxglove.Log`: events as log lines.
 pub fn log() -> ChannelSchema {
     ChannelSchema {
