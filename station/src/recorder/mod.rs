@@ -20,7 +20,7 @@ pub mod schemas;
 use agile_shared::config::RecorderConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, EventMsg, Level, MetricsMsg, StateMsg, WireMessage,
+    self, AnchorMsg, CameraFrameMeta, EventMsg, Level, MetricsMsg, Pose, StateMsg, WireMessage,
 };
 use base64::Engine;
 use schemas::ChannelSchema;
@@ -181,6 +181,19 @@ fn foxglove_time(ns: u64) -> serde_json::Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
+/// The `foxglove.FrameTransform` placing frame `child` at `p` in the base frame at `t`.
+fn base_to(t: u64, child: &str, p: &Pose) -> serde_json::Value {
+    let [x, y, z] = p.position_m;
+    let [qx, qy, qz, qw] = p.orientation_xyzw;
+    json!({
+        "timestamp": foxglove_time(t),
+        "parent_frame_id": "base",
+        "child_frame_id": child,
+        "translation": {"x": x, "y": y, "z": z},
+        "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
+    })
+}
+
 impl SessionWriter {
     /// Creates `path` for `robot`'s session (an existing file is replaced).
     pub fn create(
@@ -305,15 +318,7 @@ impl SessionWriter {
                 self.track("state", m.header.seq);
                 let t = m.header.stamp_ns;
                 self.write(Channel::State, payload, log_time_ns, t)?;
-                let [x, y, z] = m.tcp.position_m;
-                let [qx, qy, qz, qw] = m.tcp.orientation_xyzw;
-                let tf = json!({
-                    "timestamp": foxglove_time(t),
-                    "parent_frame_id": "base",
-                    "child_frame_id": "tcp",
-                    "translation": {"x": x, "y": y, "z": z},
-                    "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
-                });
+                let tf = base_to(t, "tcp", &m.tcp);
                 self.write(Channel::Tcp, tf.to_string().as_bytes(), log_time_ns, t)?;
             }
             Topic::Anchor => {
@@ -366,15 +371,7 @@ impl SessionWriter {
                     t,
                 )?;
                 if let Some(p) = m.base_from_camera {
-                    let [x, y, z] = p.position_m;
-                    let [qx, qy, qz, qw] = p.orientation_xyzw;
-                    let tf = json!({
-                        "timestamp": foxglove_time(t),
-                        "parent_frame_id": "base",
-                        "child_frame_id": "camera",
-                        "translation": {"x": x, "y": y, "z": z},
-                        "rotation": {"x": qx, "y": qy, "z": qz, "w": qw},
-                    });
+                    let tf = base_to(t, "camera", &p);
                     self.write(
                         Channel::CameraPose,
                         tf.to_string().as_bytes(),
