@@ -358,3 +358,36 @@ fn front_anchors_from_the_segmented_centroid_land_nearer_the_truth_than_the_mode
     assert!(c < 0.6, "centroid: {centroid_err:?}");
     assert!(c < m, "model {model_err:?} vs centroid {centroid_err:?}");
 }
+
+#[test]
+fn a_gpu_provider_missing_from_the_runtime_falls_back_to_the_cpu_and_says_so() {
+    use agile_edge::perception::provider;
+    use agile_shared::config::ExecutionProvider;
+    // The PyPI wheel this suite runs on is ONNX Runtime's CPU build: TensorRT and CUDA are
+    // named as missing, in the order tried, and the session runs on the CPU.
+    let env = agile_edge::perception::runtime::environment().unwrap();
+    let bytes = std::fs::read(shipped()).unwrap();
+    let settings = SessionSettings {
+        provider: ExecutionProvider::Tensorrt,
+        tensorrt_cache: Some(std::env::temp_dir().join("agile-trt-cache")),
+        ..SessionSettings::default()
+    };
+    let built = provider::build(env, &bytes, &settings).unwrap();
+    assert_eq!(built.runs_on, ExecutionProvider::Cpu);
+    assert_eq!(built.fell_back.len(), 2, "{:?}", built.fell_back);
+    assert!(
+        built.fell_back[0].contains("TensorrtExecutionProvider is not in this ONNX Runtime build"),
+        "{:?}",
+        built.fell_back
+    );
+    assert!(
+        built.fell_back[1].contains("CUDAExecutionProvider is not in this ONNX Runtime build"),
+        "{:?}",
+        built.fell_back
+    );
+    // The model keeps what it runs on, for the log, metrics and `agile-edge perceive`.
+    let model = AnchorModel::load(&shipped(), settings).unwrap();
+    assert_eq!(model.runs_on(), ExecutionProvider::Cpu);
+    let cpu = AnchorModel::load(&shipped(), SessionSettings::default()).unwrap();
+    assert_eq!(cpu.runs_on(), ExecutionProvider::Cpu);
+}

@@ -85,11 +85,13 @@ where
     let settings = SessionSettings {
         threads: cfg.perception.threads,
         provider: cfg.perception.execution_provider,
+        tensorrt_cache: cfg.perception.tensorrt_cache_dir.clone(),
     };
-    let model = AnchorModel::load(model_path, settings).map_err(|source| StartError::Model {
-        path: model_path.clone(),
-        source,
-    })?;
+    let model =
+        AnchorModel::load(model_path, settings.clone()).map_err(|source| StartError::Model {
+            path: model_path.clone(),
+            source,
+        })?;
     let version = model_version(model_path);
     // Perception is made with the camera's calibration as the device reports it once up (a
     // networked or real camera knows it only then).

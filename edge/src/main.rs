@@ -38,9 +38,15 @@ enum Command {
     /// Run the agent on the configured cell (`backend.kind`) in real time, publishing over
     /// Zenoh and answering start/stop/e-stop on its `cmd` queryable.
     #[command(
-        after_help = "Examples:\n  agile-edge run --config configs/edge.toml\n  agile-edge run --config configs/edge.toml --duration-s 600 --auto-task --report out/soak.json"
+        after_help = "Examples:\n  agile-edge run --config configs/edge.toml\n  agile-edge run --config configs/edge.toml --duration-s 600 --auto-task --report out/soak.json\n  agile-edge run --config /etc/agile/edge.toml --set robot_id=cell-2 --set zenoh.tls.cert=/etc/agile/keys/cell-2.pem"
     )]
     Run(cmd::run::Args),
+    /// Exit 0 when this config's robot is alive on the network (its liveliness token answers,
+    /// as a station sees it); for container healthchecks.
+    #[command(
+        after_help = "Examples:\n  agile-edge health --config configs/edge.toml\n  agile-edge health --config /etc/agile/edge.toml --set robot_id=cell-2 --timeout-s 2"
+    )]
+    Health(cmd::health::Args),
     /// Fine-tune a model's head on a few labeled shots of a new part, here on the edge
     /// (feature `adapt`), writing `X.onnx` + `X.json` for `[perception] model`.
     #[cfg(feature = "adapt")]
@@ -63,6 +69,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Perceive(args) => cmd::perceive::run(&args),
         Command::Run(args) => cmd::run::run(&args),
+        Command::Health(args) => cmd::health::run(&args),
         #[cfg(feature = "adapt")]
         Command::Adapt(args) => cmd::adapt::run(&args),
     }

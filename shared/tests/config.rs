@@ -369,3 +369,85 @@ fn plain_tcp_beyond_loopback_is_warned_about() {
     assert_eq!(w.len(), 1, "{w:?}");
     assert!(w[0].contains("tcp/0.0.0.0:7450"), "{w:?}");
 }
+
+#[test]
+fn a_missing_empty_or_folder_tls_file_is_named_before_zenoh_starts() {
+    let dir = std::env::temp_dir().join(format!("agile-tlsfiles-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("key-as-folder")).unwrap();
+    std::fs::write(dir.join("ca.pem"), "-----BEGIN CERTIFICATE-----\nMIIB\n").unwrap();
+    std::fs::write(dir.join("node.pem"), "").unwrap();
+    let tls = |cert: &str, key: &str| agile_shared::config::TlsConfig {
+        ca: dir.join("ca.pem"),
+        cert: dir.join(cert),
+        key: dir.join(key),
+        verify_name: true,
+    };
+    let e = tls("absent.pem", "key-as-folder")
+        .check_files()
+        .unwrap_err();
+    assert_eq!(e.what, "cert");
+    assert_eq!(e.source.kind(), std::io::ErrorKind::NotFound);
+    assert!(e.to_string().contains("absent.pem"), "{e}");
+    assert!(e.to_string().contains("mount the cell's keys"), "{e}");
+    std::fs::write(dir.join("good.pem"), "-----BEGIN CERTIFICATE-----\n").unwrap();
+    let e = tls("good.pem", "key-as-folder").check_files().unwrap_err();
+    assert_eq!(e.what, "key");
+    assert!(e.to_string().contains("key-as-folder"), "{e}");
+    let e = tls("node.pem", "good.pem").check_files().unwrap_err();
+    assert_eq!(
+        (e.what, e.source.kind()),
+        ("cert", std::io::ErrorKind::InvalidData)
+    );
+    tls("good.pem", "good.pem").check_files().unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn connect_timeout_reaches_zenoh_in_milliseconds_and_is_range_checked() {
+    use agile_shared::config::Node;
+    let e = StationConfig::parse(
+        "[zenoh]\nmode = \"client\"\nconnect = [\"tls/router:7447\"]\nconnect_timeout_s = 30\n",
+        Path::new("mem.toml"),
+    )
+    .unwrap();
+    let entries = e.zenoh.json5_entries(Node::Station);
+    assert!(entries.contains(&("connect/timeout_ms", "30000".to_string())));
+    // Absent: Zenoh's own default stays.
+    let d = StationConfig::parse("", Path::new("mem.toml")).unwrap();
+    assert!(!d
+        .zenoh
+        .json5_entries(Node::Station)
+        .iter()
+        .any(|(k, _)| *k == "connect/timeout_ms"));
+    let err = StationConfig::parse("[zenoh]\nconnect_timeout_s = -1\n", Path::new("mem.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("zenoh.connect_timeout_s"), "{err}");
+}
+
+#[test]
+fn the_container_stack_configs_load_as_clients_of_the_router_over_tls() {
+    let e = EdgeConfig::load(&repo("docker/config/edge.toml")).unwrap();
+    assert_eq!(e.zenoh.mode, agile_shared::config::ZenohMode::Client);
+    assert_eq!(e.zenoh.connect, ["tls/router:7447"]);
+    assert!(e.zenoh.tls.is_some());
+    assert!(e.zenoh.warnings().is_empty(), "{:?}", e.zenoh.warnings());
+    let s = StationConfig::load(&repo("docker/config/station.toml")).unwrap();
+    assert_eq!(s.zenoh.connect, ["tls/router:7447"]);
+    assert!(s.zenoh.tls.is_some());
+    assert!(s.recorder.dir.starts_with("/var/lib/agile"));
+}
+
+#[test]
+fn the_jetson_cell_config_asks_for_tensorrt_with_an_engine_cache() {
+    let e = EdgeConfig::load(&repo("docker/config/edge-l4t.toml")).unwrap();
+    assert_eq!(
+        e.perception.execution_provider,
+        agile_shared::config::ExecutionProvider::Tensorrt
+    );
+    assert_eq!(
+        e.perception.tensorrt_cache_dir.as_deref(),
+        Some(Path::new("/var/cache/agile/trt"))
+    );
+    assert_eq!(e.backend.kind, agile_shared::config::BackendKind::Real);
+}

@@ -189,6 +189,7 @@ fn camera_event_metrics_and_replies_round_trip() {
             t_inf_p99_ms: 6.5,
             frames: 1000,
             sync_rejections: 3,
+            execution_provider: Some(agile_shared::config::ExecutionProvider::Cpu),
         },
         model_version: "anchor-base-1".into(),
         uptime_s: 100.0,

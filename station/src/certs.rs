@@ -71,6 +71,8 @@ pub enum Role {
     Viewer,
     /// A camera node; the name is its camera id.
     Camera,
+    /// A zenohd router between a fleet's cells and its station.
+    Router,
 }
 
 /// The files `issue` wrote.

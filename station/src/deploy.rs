@@ -57,6 +57,23 @@ async fn query<T: WireMessage>(
 ) -> Result<T, DeployError> {
     let z = |e: zenoh::Error| DeployError::Zenoh(ServeError::Zenoh(e.to_string()));
     let session = zenoh::open(zenoh_config(cfg)?).await.map_err(z)?;
+    let out = query_on(&session, robot, topic, payload, attachment, timeout).await;
+    if let Err(e) = session.close().await {
+        tracing::warn!("closing the zenoh session: {e}");
+    }
+    out
+}
+
+/// One query of `robot`'s `topic` on an open session, its first reply decoded as `T`.
+pub(crate) async fn query_on<T: WireMessage>(
+    session: &zenoh::Session,
+    robot: &RobotId,
+    topic: Topic,
+    payload: Vec<u8>,
+    attachment: Option<Vec<u8>>,
+    timeout: Duration,
+) -> Result<T, DeployError> {
+    let z = |e: zenoh::Error| DeployError::Zenoh(ServeError::Zenoh(e.to_string()));
     let key = robot.key(topic);
     let mut get = session.get(&key).payload(payload).timeout(timeout);
     if let Some(a) = attachment {
@@ -64,7 +81,7 @@ async fn query<T: WireMessage>(
     }
     let replies = get.await.map_err(z)?;
     let first = replies.recv_async().await;
-    let out = match first {
+    match first {
         Err(_) => Err(DeployError::NoReply {
             key: key.clone(),
             robot: robot.to_string(),
@@ -82,11 +99,23 @@ async fn query<T: WireMessage>(
                 detail: String::from_utf8_lossy(&e.payload().to_bytes()).into_owned(),
             }),
         },
-    };
-    if let Err(e) = session.close().await {
-        tracing::warn!("closing the zenoh session: {e}");
     }
-    out
+}
+
+/// `command` as a `cmd` request's payload.
+pub(crate) fn cmd_payload(robot: &RobotId, command: Command) -> Result<Vec<u8>, DeployError> {
+    let req = CmdRequest {
+        header: Header {
+            schema: CmdRequest::SCHEMA,
+            stamp_ns: now_ns(),
+            seq: 0,
+        },
+        command,
+    };
+    wire::encode(&req).map_err(|e| DeployError::BadReply {
+        key: robot.key(Topic::Cmd),
+        detail: format!("encoding the request: {e}"),
+    })
 }
 
 /// Pushes `entry` to `robot`, granted by `key` for this push alone, and returns its verdict.
@@ -112,17 +141,6 @@ pub async fn rollback(
     robot: &RobotId,
     timeout: Duration,
 ) -> Result<CmdReply, DeployError> {
-    let req = CmdRequest {
-        header: Header {
-            schema: CmdRequest::SCHEMA,
-            stamp_ns: now_ns(),
-            seq: 0,
-        },
-        command: Command::RollbackModel,
-    };
-    let payload = wire::encode(&req).map_err(|e| DeployError::BadReply {
-        key: robot.key(Topic::Cmd),
-        detail: format!("encoding the request: {e}"),
-    })?;
+    let payload = cmd_payload(robot, Command::RollbackModel)?;
     query(cfg, robot, Topic::Cmd, payload, None, timeout).await
 }

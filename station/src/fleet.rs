@@ -4,7 +4,7 @@
 use crate::serve::{zenoh_config, ServeError};
 use agile_shared::config::ZenohConfig;
 use agile_shared::keyexpr::{all_alive, parse_key, Topic, PREFIX};
-use agile_shared::wire::{self, MetricsMsg};
+use agile_shared::wire::{self, MetricsMsg, RobotMode, StateMsg};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -17,6 +17,8 @@ pub struct RobotStatus {
     pub metrics: Option<MetricsMsg>,
     /// When the latest metrics were received (ns since the epoch).
     pub last_seen_ns: Option<u64>,
+    /// The robot's mode in the latest state heard (idle, running, stopped).
+    pub mode: Option<RobotMode>,
 }
 
 /// Asks who is alive, then listens to metrics for `listen` (metrics come at 1 Hz).
@@ -25,6 +27,12 @@ pub async fn status(cfg: &ZenohConfig, listen: Duration) -> Result<Vec<RobotStat
     let session = zenoh::open(zenoh_config(cfg)?).await.map_err(z)?;
     let metrics = session
         .declare_subscriber(format!("{PREFIX}/*/{}", Topic::Metrics.suffix()))
+        .await
+        .map_err(z)?;
+    // States come at 50 Hz per robot and only the newest counts: a ring drops the rest.
+    let states = session
+        .declare_subscriber(format!("{PREFIX}/*/{}", Topic::State.suffix()))
+        .with(zenoh::handlers::RingChannel::new(256))
         .await
         .map_err(z)?;
     let mut robots: BTreeMap<String, RobotStatus> = BTreeMap::new();
@@ -41,23 +49,36 @@ pub async fn status(cfg: &ZenohConfig, listen: Duration) -> Result<Vec<RobotStat
                     robot: id.to_string(),
                     metrics: None,
                     last_seen_ns: None,
+                    mode: None,
                 });
             }
         }
     }
     let end = Instant::now() + listen;
     while let Some(left) = end.checked_duration_since(Instant::now()) {
-        let Ok(Ok(s)) = tokio::time::timeout(left, metrics.recv_async()).await else {
-            break;
+        let (s, is_state) = tokio::select! {
+            m = tokio::time::timeout(left, metrics.recv_async()) => match m {
+                Ok(Ok(s)) => (s, false),
+                _ => break,
+            },
+            st = states.recv_async() => match st {
+                Ok(s) => (s, true),
+                Err(_) => continue,
+            },
         };
         let Ok((id, _)) = parse_key(s.key_expr().as_str()) else {
             continue;
         };
-        // Metrics of robots without a token are not the fleet's: skip them.
+        // Messages of robots without a token are not the fleet's: skip them.
         let Some(entry) = robots.get_mut(id.as_str()) else {
             continue;
         };
-        if let Ok(m) = wire::decode::<MetricsMsg>(&s.payload().to_bytes()) {
+        let bytes = s.payload().to_bytes();
+        if is_state {
+            if let Ok(st) = wire::decode::<StateMsg>(&bytes) {
+                entry.mode = Some(st.mode);
+            }
+        } else if let Ok(m) = wire::decode::<MetricsMsg>(&bytes) {
             entry.metrics = Some(m);
             entry.last_seen_ns = SystemTime::now()
                 .duration_since(UNIX_EPOCH)

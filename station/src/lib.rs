@@ -9,4 +9,5 @@ pub mod label;
 pub mod recorder;
 pub mod registry;
 pub mod serve;
+pub mod task;
 pub mod viz;

@@ -87,6 +87,11 @@ enum Command {
         after_help = "Examples:\n  agile-station certs init --dir certs\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station"
     )]
     Certs(cmd::certs::CertsCommand),
+    /// Start a task on a robot (the part on its table, a goal) and wait for its outcome.
+    #[command(
+        after_help = "Examples:\n  agile-station task --robot cell-1 --part did-003\n  agile-station task --robot cell-1 --part bracket --goal 0.45,0.05 --yaw-deg 90 --wait-s 0"
+    )]
+    Task(cmd::task::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.
     #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
     Rollback(cmd::deploy::RollbackArgs),
@@ -116,6 +121,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Capture(args) => cmd::capture::run(&args),
         Command::Label(args) => cmd::label::run(&args),
         Command::Certs(c) => cmd::certs::run(&c),
+        Command::Task(args) => cmd::task::run(&args),
     }
 }
 

@@ -31,6 +31,9 @@ pub enum ServeError {
     /// Zenoh failed (opening, declaring).
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// A `[zenoh.tls]` file is missing or unreadable.
+    #[error(transparent)]
+    TlsFile(#[from] agile_shared::config::TlsFileError),
     /// The recordings folder could not be made.
     #[error("creating the recordings folder {path}: {source}")]
     Dir {
@@ -49,6 +52,9 @@ pub enum ServeError {
 pub fn zenoh_config(cfg: &ZenohConfig) -> Result<zenoh::Config, ServeError> {
     for w in cfg.warnings() {
         tracing::warn!("{w}");
+    }
+    if let Some(tls) = &cfg.tls {
+        tls.check_files()?;
     }
     let mut z = match &cfg.config_file {
         Some(path) => zenoh::Config::from_file(path).map_err(|e| ServeError::Config {

@@ -127,6 +127,7 @@ fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
                     t_inf_p99_ms: 2.9,
                     frames: k / 5,
                     sync_rejections: 0,
+                    execution_provider: None,
                 },
                 model_version: "anchor-base-1".into(),
                 uptime_s: (k + 1) as f64 * 0.02,

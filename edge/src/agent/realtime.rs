@@ -59,6 +59,8 @@ struct PerceptionWindow {
     t_inf_us: Vec<u64>,
     frames: u64,
     sync_rejections: u64,
+    /// What the running model's sessions run on (set with every frame: a swap may change it).
+    provider: Option<agile_shared::config::ExecutionProvider>,
 }
 
 /// What the agent's threads share with telemetry and the command handler.
@@ -116,6 +118,7 @@ impl Shared {
             t_inf_p99_ms: pct(0.99),
             frames: w.frames,
             sync_rejections: w.sync_rejections,
+            execution_provider: w.provider,
         }
     }
 }
@@ -518,6 +521,7 @@ impl<C: Camera> PerceptionLoop<C> {
                     w.t_inf_us.push(r.perceived.t_inf_us);
                     w.frames += 1;
                     w.sync_rejections += u64::from(r.sync_rejected);
+                    w.provider = Some(self.stage.perception().model().runs_on());
                 }
                 self.shared.anchors.push(AnchorOut {
                     capture_ns: frame.stamp_ns,

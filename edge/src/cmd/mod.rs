@@ -3,5 +3,6 @@
 #[cfg(feature = "adapt")]
 pub mod adapt;
 pub mod camera_arg;
+pub mod health;
 pub mod perceive;
 pub mod run;

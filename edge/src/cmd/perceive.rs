@@ -1,6 +1,7 @@
 //! `agile-edge perceive`: one frame through the model, the anchor as JSON.
 
-use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
+use agile_edge::perception::{provider, AnchorModel, Perception, SessionSettings};
+use agile_shared::config::ExecutionProvider;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -28,6 +29,28 @@ pub struct Args {
     #[arg(long, default_value_t = agile_shared::config::DEFAULT_FACE_VIEWS as u8,
           value_parser = clap::value_parser!(u8).range(1..=4))]
     face_views: u8,
+    /// Execution provider: cpu, cuda or tensorrt (tensorrt falls back to cuda, then cpu, each
+    /// step logged; the JSON says which one ran).
+    #[arg(long, value_enum, default_value_t = ProviderArg::Cpu)]
+    execution_provider: ProviderArg,
+}
+
+/// `--execution-provider`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ProviderArg {
+    Cpu,
+    Cuda,
+    Tensorrt,
+}
+
+impl From<ProviderArg> for ExecutionProvider {
+    fn from(p: ProviderArg) -> Self {
+        match p {
+            ProviderArg::Cpu => ExecutionProvider::Cpu,
+            ProviderArg::Cuda => ExecutionProvider::Cuda,
+            ProviderArg::Tensorrt => ExecutionProvider::Tensorrt,
+        }
+    }
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -35,7 +58,11 @@ pub fn run(a: &Args) -> Result<()> {
         .with_context(|| format!("reading colour frame {}", a.color.display()))?;
     let depth = agile_vision::image::DepthImage::load_png(&a.depth)
         .with_context(|| format!("reading depth frame {}", a.depth.display()))?;
-    let model = AnchorModel::load(&a.model, SessionSettings::default())
+    let settings = SessionSettings {
+        provider: a.execution_provider.into(),
+        ..SessionSettings::default()
+    };
+    let model = AnchorModel::load(&a.model, settings)
         .with_context(|| format!("loading model {}", a.model.display()))?;
     let cam = crate::cmd::camera_arg::overhead(&a.camera_m)?;
     if (color.width, color.height) != (depth.width, depth.height) {
@@ -47,6 +74,7 @@ pub fn run(a: &Args) -> Result<()> {
             depth.height
         );
     }
+    let runs_on = provider::config_name(model.runs_on());
     let mut p =
         Perception::new(model, cam, a.min_confidence).with_face_views(usize::from(a.face_views));
     let out = p
@@ -58,6 +86,7 @@ pub fn run(a: &Args) -> Result<()> {
         "raw": out.raw,
         "memory_face": out.memory_face,
         "t_inf_us": out.t_inf_us,
+        "execution_provider": runs_on,
     });
     println!("{}", serde_json::to_string_pretty(&json)?);
     Ok(())

@@ -4,7 +4,7 @@ use agile_edge::bringup::Edge;
 use agile_edge::net;
 use agile_edge::servo::steal;
 use agile_edge::servo::timing::epoch_ns;
-use agile_shared::config::{BackendKind, EdgeConfig};
+use agile_shared::config::{BackendKind, EdgeConfig, Override};
 use agile_shared::keyexpr::Topic;
 use agile_shared::wire::{self, Command, RobotMode, StateMsg};
 use anyhow::{bail, Context, Result};
@@ -45,6 +45,10 @@ pub struct Args {
     /// Write the whole run's control-loop statistics and message counts here as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Override a config value, validated as in the file (repeatable): `robot_id=cell-2`,
+    /// `zenoh.tls.cert=/etc/agile/keys/cell-2.pem` — one config file for many cells.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<Override>,
 }
 
 /// The agent on the cell `cfg.backend.kind` names.
@@ -86,7 +90,7 @@ fn start(cfg: &EdgeConfig, path: &Path) -> Result<Edge> {
 
 /// Runs `agile-edge run`.
 pub fn run(a: &Args) -> Result<()> {
-    let cfg = EdgeConfig::load(&a.config)?;
+    let cfg = EdgeConfig::load_with(&a.config, &a.overrides)?;
     // The report's folder now, not after a ten-minute run.
     if let Some(dir) = a
         .report

@@ -161,10 +161,11 @@ impl Deployer {
                 ),
             ));
         }
-        let mut model = AnchorModel::from_bytes(onnx, self.settings).map_err(|e| match e {
-            ModelError::Interface(d) => refuse(Check::Shape, format!("the graph: {d}")),
-            other => refuse(Check::Load, other.to_string()),
-        })?;
+        let mut model =
+            AnchorModel::from_bytes(onnx, self.settings.clone()).map_err(|e| match e {
+                ModelError::Interface(d) => refuse(Check::Shape, format!("the graph: {d}")),
+                other => refuse(Check::Load, other.to_string()),
+            })?;
         model
             .self_test()
             .map_err(|e| refuse(Check::SelfTest, e.to_string()))?;

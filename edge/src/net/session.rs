@@ -16,6 +16,9 @@ pub enum NetError {
         /// Zenoh's reason.
         detail: String,
     },
+    /// A `[zenoh.tls]` file is missing or unreadable.
+    #[error(transparent)]
+    TlsFile(#[from] agile_shared::config::TlsFileError),
     /// The session could not be opened (an endpoint in use, a router unreachable, ...).
     #[error("opening the zenoh session: {0}")]
     Open(String),
@@ -63,6 +66,9 @@ pub fn zenoh_config(cfg: &ZenohConfig, node: Node<'_>) -> Result<zenoh::Config, 
 pub async fn open(cfg: &ZenohConfig, robot: &RobotId) -> Result<zenoh::Session, NetError> {
     for w in cfg.warnings() {
         tracing::warn!("{w}");
+    }
+    if let Some(tls) = &cfg.tls {
+        tls.check_files()?;
     }
     let z = zenoh_config(cfg, Node::Robot(robot))?;
     zenoh::open(z)

@@ -6,6 +6,7 @@
 mod colour_edge;
 pub mod geometry;
 pub mod model;
+pub mod provider;
 pub mod runtime;
 
 pub use model::{AnchorModel, ModelError, ModelOutput, SessionSettings, MAX_FACE_VIEWS};
@@ -127,6 +128,11 @@ impl Perception {
     /// The camera calibration frames are read with.
     pub fn camera(&self) -> &MountedCamera {
         &self.camera
+    }
+
+    /// The model running.
+    pub fn model(&self) -> &AnchorModel {
+        &self.model
     }
 
     /// Replaces the model (a hot swap happens between frames).

@@ -1,6 +1,7 @@
 //! The anchor model as an ONNX Runtime session: loading with checks, one-image inference (with
 //! the face head asked again on mirrored views), a self-test.
 
+use super::provider;
 use super::runtime::{self, RuntimeError};
 use agile_shared::config::ExecutionProvider;
 use agile_vision::anchor::{
@@ -57,32 +58,19 @@ pub enum ModelError {
 
 pub use agile_shared::config::MAX_FACE_VIEWS;
 
-/// Session settings.
-#[derive(Debug, Clone, Copy)]
-pub struct SessionSettings {
-    /// Intra-op threads.
-    pub threads: usize,
-    /// Requested execution provider.
-    pub provider: ExecutionProvider,
-}
-
-impl Default for SessionSettings {
-    fn default() -> Self {
-        Self {
-            threads: 1,
-            provider: ExecutionProvider::Cpu,
-        }
-    }
-}
+pub use super::provider::SessionSettings;
 
 /// A loaded, interface-checked anchor model.
 pub struct AnchorModel {
-    session: Session,
+    /// (Boxed, as the face head's: a model travels by value through deployment's results.)
+    session: Box<Session>,
     /// How the mirrored views run the face head, for a model that has one.
     face: Option<FaceRunner>,
     /// The face memory few-shot adaptation wrote into the model, if it did (boxed: a model
     /// travels by value through deployment's results).
     memory: Option<Box<FaceMemory>>,
+    /// The execution provider the sessions run on (after any fallback).
+    runs_on: ExecutionProvider,
 }
 
 /// How the face head runs alone on a mirrored view.
@@ -122,25 +110,41 @@ impl AnchorModel {
     /// Loads a model from bytes (a deployment payload) and checks its interface.
     pub fn from_bytes(bytes: &[u8], settings: SessionSettings) -> Result<Self, ModelError> {
         let env = runtime::environment()?;
-        if settings.provider != ExecutionProvider::Cpu {
-            // This build registers no GPU execution provider; say so rather than fail.
-            tracing::warn!(
-                requested = ?settings.provider,
-                "execution provider not built into this binary; falling back to CPU"
+        let built = provider::build(env, bytes, &settings)?;
+        for why in &built.fell_back {
+            tracing::warn!("execution provider fallback: {why}");
+        }
+        let runs_on = built.runs_on;
+        if !built.fell_back.is_empty() || runs_on != ExecutionProvider::Cpu {
+            tracing::info!(
+                "anchor model runs on {} (asked for {})",
+                provider::config_name(runs_on),
+                provider::config_name(settings.provider)
             );
         }
-        let mut session = new_session(env, bytes, settings)?;
+        let mut session = built.session;
+        // The face head's session goes straight to the provider the whole graph runs on.
+        let on = SessionSettings {
+            provider: runs_on,
+            ..settings
+        };
         let face = if check_interface(&session)? {
-            Some(face_runner(env, &mut session, bytes, settings)?)
+            Some(face_runner(env, &mut session, bytes, &on)?)
         } else {
             None
         };
         let memory = face_memory(bytes)?.map(Box::new);
         Ok(Self {
-            session,
+            session: Box::new(session),
             face,
             memory,
+            runs_on,
         })
+    }
+
+    /// The execution provider this model runs on: the one configured, or what it fell back to.
+    pub fn runs_on(&self) -> ExecutionProvider {
+        self.runs_on
     }
 
     /// The face memory of the shots the model was adapted on, when adaptation kept one
@@ -236,13 +240,9 @@ impl AnchorModel {
 fn new_session(
     env: &ort::environment::Environment,
     bytes: &[u8],
-    settings: SessionSettings,
+    settings: &SessionSettings,
 ) -> Result<Session, ModelError> {
-    let mut builder = Session::builder(env)
-        .map_err(load_err)?
-        .with_intra_threads(settings.threads.max(1))
-        .map_err(load_err)?;
-    builder.commit_from_memory(bytes).map_err(load_err)
+    Ok(provider::build(env, bytes, settings)?.session)
 }
 
 /// The face head alone as a second session, checked on two probe images against the whole
@@ -260,7 +260,7 @@ fn face_runner(
     env: &ort::environment::Environment,
     whole: &mut Session,
     bytes: &[u8],
-    settings: SessionSettings,
+    settings: &SessionSettings,
 ) -> Result<FaceRunner, ModelError> {
     let pruned = decode(bytes)
         .map_err(|e| e.to_string())

@@ -63,7 +63,46 @@ pub enum Node<'a> {
     Station,
 }
 
+/// A `[zenoh.tls]` file this process cannot read (checked before Zenoh starts, so a missing
+/// key mount is named rather than reported as a handshake failure).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "[zenoh.tls] {what} {}: cannot be read; make it with `agile-station certs` and give this \
+     process read access to it (in a container: mount the cell's keys there)",
+    path.display()
+)]
+pub struct TlsFileError {
+    /// `ca`, `cert` or `key`.
+    pub what: &'static str,
+    /// The path configured.
+    pub path: PathBuf,
+    /// Why it could not be read.
+    #[source]
+    pub source: std::io::Error,
+}
+
 impl TlsConfig {
+    /// Reads each configured file once, so a missing, unreadable or empty one (or a folder
+    /// where a file belongs: what a container engine mounts for an absent file) stops start-up
+    /// by name.
+    pub fn check_files(&self) -> Result<(), TlsFileError> {
+        for (what, path) in [("ca", &self.ca), ("cert", &self.cert), ("key", &self.key)] {
+            let fail = |source| TlsFileError {
+                what,
+                path: path.clone(),
+                source,
+            };
+            let bytes = std::fs::read(path).map_err(fail)?;
+            if !String::from_utf8_lossy(&bytes).contains("-----BEGIN ") {
+                return Err(fail(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    "not a PEM file",
+                )));
+            }
+        }
+        Ok(())
+    }
+
     /// The `transport/link/tls` settings: this node presents its certificate both ways and
     /// demands one from every peer.
     pub fn json5_entries(&self) -> Vec<(&'static str, String)> {

@@ -99,9 +99,9 @@ pub enum ExecutionProvider {
     /// ONNX Runtime CPU provider.
     #[default]
     Cpu,
-    /// CUDA (Jetson); falls back to CPU with a warning.
+    /// CUDA (Jetson); falls back to the CPU, saying why.
     Cuda,
-    /// TensorRT (Jetson); falls back to CPU with a warning.
+    /// TensorRT (Jetson); falls back to CUDA, then the CPU, saying why.
     Tensorrt,
 }
 
@@ -153,8 +153,12 @@ pub struct PerceptionConfig {
     pub model: PathBuf,
     /// ONNX Runtime intra-op threads.
     pub threads: usize,
-    /// Execution provider.
+    /// Execution provider asked for; `tensorrt` falls back to `cuda`, then `cpu`, each step
+    /// logged with its reason, and what runs is reported in `metrics`.
     pub execution_provider: ExecutionProvider,
+    /// TensorRT's engine and timing cache folder (an engine takes seconds to minutes to build;
+    /// cached, the next start takes it from here). Absent: no cache.
+    pub tensorrt_cache_dir: Option<PathBuf>,
     /// In virtual time, deliver each inference this long after its capture (ms) instead of
     /// after the measured T_inf: how a slower accelerator is emulated in the benchmark.
     pub virtual_latency_ms: Option<f64>,
@@ -188,6 +192,7 @@ impl Default for PerceptionConfig {
             model: PathBuf::from("models/anchor-base.onnx"),
             threads: 1,
             execution_provider: ExecutionProvider::Cpu,
+            tensorrt_cache_dir: None,
             virtual_latency_ms: None,
             rim_anchor: RimAnchor::Outline,
             front_anchor: FrontAnchor::Centroid,

@@ -12,7 +12,7 @@ mod station;
 mod task;
 mod zenoh;
 
-pub use access::{AccessConfig, Node, TlsConfig};
+pub use access::{AccessConfig, Node, TlsConfig, TlsFileError};
 pub use backend::{
     BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport, UrConfig,
 };

@@ -28,6 +28,10 @@ pub struct ZenohConfig {
     pub listen: Vec<String>,
     /// Multicast scouting; off by default so nothing leaves the configured endpoints.
     pub multicast_scouting: bool,
+    /// How long opening the session waits for the `connect` endpoints (s); absent: Zenoh's
+    /// default (a client tries its routers once). A client started beside its router (a
+    /// compose stack) waits here instead of failing while the router comes up.
+    pub connect_timeout_s: Option<f64>,
     /// Optional json5 file with further Zenoh settings, applied before the fields above.
     pub config_file: Option<PathBuf>,
     /// Mutual TLS on `tls/` endpoints (`agile-station certs` makes the files).
@@ -44,6 +48,7 @@ impl Default for ZenohConfig {
             connect: Vec::new(),
             listen: Vec::new(),
             multicast_scouting: false,
+            connect_timeout_s: None,
             config_file: None,
             tls: None,
             access: None,
@@ -69,6 +74,12 @@ impl ZenohConfig {
                 j(self.multicast_scouting.into()),
             ),
         ];
+        if let Some(s) = self.connect_timeout_s {
+            out.push((
+                "connect/timeout_ms",
+                j(((s * 1000.0).round() as i64).into()),
+            ));
+        }
         if let Some(tls) = &self.tls {
             out.extend(tls.json5_entries());
         }
@@ -133,6 +144,14 @@ impl ZenohConfig {
                 ));
             }
             access.validate(&format!("{prefix}.access"))?;
+        }
+        if let Some(s) = self.connect_timeout_s {
+            if !(0.0..=3600.0).contains(&s) {
+                return Err(Invalid::new(
+                    &format!("{prefix}.connect_timeout_s"),
+                    format!("must be in 0..=3600 s (got {s})"),
+                ));
+            }
         }
         if self.mode == ZenohMode::Client && self.connect.is_empty() {
             return Err(Invalid::new(

@@ -228,6 +228,10 @@ pub struct PerceptionStats {
     pub frames: u64,
     /// Image/state pairs rejected by soft sync, since start.
     pub sync_rejections: u64,
+    /// The ONNX Runtime execution provider inference runs on (`cpu`, `cuda`, `tensorrt`),
+    /// after any fallback; absent from robots that predate it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub execution_provider: Option<crate::config::ExecutionProvider>,
 }
 
 /// `agile/robot/<id>/metrics`, 1 Hz.

@@ -19,7 +19,7 @@ pub enum CertsCommand {
     },
     /// Issue one node's certificate from the CA: `<name>.pem` and `<name>.key` (0600).
     #[command(
-        after_help = "Examples:\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station\n  agile-station certs issue --dir certs --viewer dashboard-1"
+        after_help = "Examples:\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station\n  agile-station certs issue --dir certs --viewer dashboard-1\n  agile-station certs issue --dir certs --router router --san router"
     )]
     Issue {
         /// The folder holding the CA.
@@ -37,6 +37,10 @@ pub enum CertsCommand {
         /// A camera node's certificate; its common name is the camera id.
         #[arg(long, group = "who")]
         camera: Option<String>,
+        /// A zenohd router's certificate (a fleet: cells and station connect to it); give the
+        /// host name the others dial with --san.
+        #[arg(long, group = "who")]
+        router: Option<String>,
         /// Host names or IP addresses peers dial this node by (besides its name and loopback);
         /// repeat or separate with commas.
         #[arg(long, value_delimiter = ',')]
@@ -59,17 +63,25 @@ pub fn run(c: &CertsCommand) -> Result<()> {
             station,
             viewer,
             camera,
+            router,
             san,
             days,
         } => {
-            let (role, name) = match (robot, station, viewer, camera) {
-                (Some(n), ..) => (Role::Robot, n),
-                (_, Some(n), ..) => (Role::Station, n),
-                (_, _, Some(n), _) => (Role::Viewer, n),
-                (.., Some(n)) => (Role::Camera, n),
-                _ => anyhow::bail!(
-                    "name the node: --robot ID, --station NAME, --viewer NAME or --camera ID"
-                ),
+            let named = [
+                (Role::Robot, robot),
+                (Role::Station, station),
+                (Role::Viewer, viewer),
+                (Role::Camera, camera),
+                (Role::Router, router),
+            ];
+            let Some((role, name)) = named
+                .into_iter()
+                .find_map(|(role, n)| n.as_ref().map(|n| (role, n)))
+            else {
+                anyhow::bail!(
+                    "name the node: --robot ID, --station NAME, --viewer NAME, --camera ID or \
+                     --router NAME"
+                );
             };
             let out = certs::issue(dir, role, name, san, *days)?;
             println!(

@@ -10,4 +10,5 @@ pub mod replay;
 pub mod serve;
 pub mod sessions;
 pub mod status;
+pub mod task;
 pub mod train;

@@ -25,11 +25,18 @@ pub fn run(a: &Args) -> Result<()> {
         .context("starting the tokio runtime")?;
     let sessions = rt.block_on(async {
         let (tx, rx) = tokio::sync::watch::channel(false);
-        let server = tokio::spawn({
+        let mut server = tokio::spawn({
             let cfg = cfg.clone();
             async move { serve(&cfg, rx).await }
         });
-        agile_shared::cli::until_stopped(a.duration_s).await;
+        // A server that fails (no network, an unreadable key) ends the process with its
+        // cause, rather than idling until a signal.
+        tokio::select! {
+            _ = agile_shared::cli::until_stopped(a.duration_s) => {}
+            ended = &mut server => {
+                return ended.context("the serve task")?.map_err(anyhow::Error::from);
+            }
+        }
         tracing::info!("closing sessions");
         let _ = tx.send(true);
         server

@@ -17,6 +17,14 @@ pub struct Args {
     listen_s: f64,
 }
 
+/// A wire enum as the protocol writes it (`idle`, `tensorrt`).
+fn wire_name<T: serde::Serialize + std::fmt::Debug>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|j| j.as_str().map(str::to_string))
+        .unwrap_or_else(|| format!("{v:?}"))
+}
+
 pub fn run(a: &Args) -> Result<()> {
     let cfg = StationConfig::load(&a.config)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -31,8 +39,8 @@ pub fn run(a: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:<16} {:<16} {:>10} {:>10} {:>7} {:>9} {:>9} {:>11}",
-        "robot", "model", "p99 µs", "max µs", "misses", "T_inf ms", "uptime s", "last seen"
+        "{:<16} {:<15} {:<22} {:>10} {:>10} {:>7} {:>9} {:>9} {:>11}",
+        "robot", "mode", "model", "p99 µs", "max µs", "misses", "T_inf ms", "uptime s", "last seen"
     );
     let now_ns = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -41,11 +49,17 @@ pub fn run(a: &Args) -> Result<()> {
         let seen = r.last_seen_ns.map_or("-".to_string(), |t| {
             format!("{:.1} s ago", now_ns.saturating_sub(t) as f64 / 1e9)
         });
+        let mode = r.mode.map_or("-".to_string(), |m| wire_name(&m));
         match &r.metrics {
             Some(m) => println!(
-                "{:<16} {:<16} {:>10.0} {:>10.0} {:>7} {:>9.2} {:>9.0} {:>11}",
+                "{:<16} {:<15} {:<22} {:>10.0} {:>10.0} {:>7} {:>9.2} {:>9.0} {:>11}",
                 r.robot,
-                m.model_version,
+                mode,
+                // The model, and the execution provider it runs on when the robot says.
+                match &m.perception.execution_provider {
+                    Some(p) => format!("{} ({})", m.model_version, wire_name(p)),
+                    None => m.model_version.clone(),
+                },
                 m.control.period_error_p99_us,
                 m.control.period_error_max_us,
                 m.control.deadline_misses,
@@ -54,8 +68,8 @@ pub fn run(a: &Args) -> Result<()> {
                 seen
             ),
             None => println!(
-                "{:<16} (alive, no metrics heard in {} s)",
-                r.robot, a.listen_s
+                "{:<16} {:<15} (alive, no metrics heard in {} s)",
+                r.robot, mode, a.listen_s
             ),
         }
     }
