@@ -9,9 +9,13 @@
 # with the file named; restarts are bounded (on-failure:3), so a misconfigured node ends
 # instead of looping.
 #
+# The router holds the access policy (config/router.json5, from `agile-station router-config`):
+# only the station commands a cell; a cell speaks only under its own id.
+#
 # A cell is an explicit service, not a `--scale` replica: its certificate names its robot id,
 # and two replicas cannot hold one identity (the second is refused as a duplicate robot_id).
-# Add cells by copying a cell-N block with its own id and key files.
+# Add cells by copying a cell-N block with its own id and key files, then regenerate the
+# router's policy with the new id.
 
 name: agile-vla
 

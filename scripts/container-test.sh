@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The deployment, tested for real: builds the router, station and x86 edge images (from the
 # binaries this checkout's tests built, on a Debian base made with debootstrap), brings up
-# docker/compose.yaml with podman-compose over mutual TLS, runs one task on each of two
-# simulated cells from the station, stops the stack and reads the station's MCAP recordings
+# docker/compose.yaml with podman-compose over mutual TLS, checks the router's access policy
+# (another cell's certificate cannot command a cell), runs one task on each of two simulated
+# cells from the station, stops the stack and reads the station's MCAP recordings
 # with PyPI `mcap`. Then the bad cases: a station without its key files (named, bounded
 # restarts), a cell whose certificate the router refuses (named in the router's log).
 # Lints the Dockerfiles with hadolint first.
@@ -147,6 +148,19 @@ podman exec "$(ctr station)" agile-station status --config /etc/agile/station.to
 grep -q '^cell-1 ' "$WORK/status.txt" && grep -q '^cell-2 ' "$WORK/status.txt" ||
   fail "agile-station status in the station container does not list both cells"
 
+# Another cell's valid certificate cannot command through the router (its access policy):
+# the station's image with cell-2's key as its own asks cell-1 for a task, and nobody answers.
+podman run --rm --no-healthcheck --network "${PROJECT}_default" \
+  -v "$ROOT/docker/config/station.toml:/etc/agile/station.toml:ro" \
+  -v "$KEYS/ca.pem:/etc/agile/keys/ca.pem:ro" \
+  -v "$KEYS/cell-2.pem:/etc/agile/keys/node.pem:ro" \
+  -v "$KEYS/cell-2.key:/etc/agile/keys/node.key:ro" localhost/agile-vla/station:ci \
+  task --config /etc/agile/station.toml --robot cell-1 --part did-003 --wait-s 0 \
+  >"$WORK/cross.txt" 2>&1 && fail "cell-2's certificate commanded cell-1: $(cat "$WORK/cross.txt")"
+grep -q 'no reply on agile/robot/cell-1/cmd' "$WORK/cross.txt" ||
+  fail "cell-2 commanding cell-1 did not end in no reply: $(cat "$WORK/cross.txt")"
+say "cell-2's certificate cannot command cell-1 through the router"
+
 # One task per cell, commanded by the station, both at once.
 pids=()
 for c in cell-1 cell-2; do
@@ -177,7 +191,8 @@ for cell in ("cell-1", "cell-2"):
     for topic, least in (("state", 500), ("anchor", 50), ("event", 3), ("metrics", 5)):
         assert ch.get(topic, 0) >= least, f"{cell}: {ch.get(topic, 0)} {topic} messages (want >= {least})"
     assert len(r["outcomes"]) >= 1, f"{cell}: no task outcome recorded"
-print("recordings: both cells' sessions closed, with state, anchors, events, metrics and an outcome")
+    assert r["gaps"] == 0, f"{cell}: {r['gaps']} messages lost between the edge and the recording"
+print("recordings: both cells' sessions closed, none lost, with state, anchors, events, metrics and an outcome")
 PYEOF
 compose down -v >/dev/null 2>&1
 say "stack: two cells tasked from the station through the router; MCAP read by PyPI mcap"

@@ -11,66 +11,16 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 mod common;
-use common::{free_port, Killed};
+use common::cell::{dialer, obeyed, once_up, open, spawn_edge, states_seen, tls};
+use common::free_port;
 
-use agile_edge::net::client::{command, CmdError};
-use agile_shared::config::{AccessConfig, TlsConfig, ZenohConfig};
-use agile_shared::keyexpr::{RobotId, Topic};
-use agile_shared::wire::{self, CmdRequest, Command, Header, StateMsg, WireMessage};
+use agile_shared::config::{AccessConfig, ZenohConfig};
+use agile_shared::keyexpr::RobotId;
+use agile_shared::wire::{self, CmdRequest, Command, Header, WireMessage};
 use agile_station::certs::{self, Role};
-use std::path::{Path, PathBuf};
-use std::process::{Command as Proc, Stdio};
+use std::path::Path;
+use std::process::Command as Proc;
 use std::time::Duration;
-use zenoh::Session;
-
-fn tls(dir: &Path, name: &str) -> TlsConfig {
-    TlsConfig {
-        ca: dir.join(certs::CA_CERT),
-        cert: dir.join(format!("{name}.pem")),
-        key: dir.join(format!("{name}.key")),
-        verify_name: true,
-    }
-}
-
-fn dialer(port: u16, tls: Option<TlsConfig>, proto: &str) -> ZenohConfig {
-    ZenohConfig {
-        connect: vec![format!("{proto}/127.0.0.1:{port}")],
-        tls,
-        ..ZenohConfig::default()
-    }
-}
-
-async fn open(cfg: &ZenohConfig) -> Session {
-    zenoh::open(agile_station::serve::zenoh_config(cfg).unwrap())
-        .await
-        .unwrap()
-}
-
-/// Whether `s` gets a reply to `c` from `robot` within 3 s.
-async fn obeyed(s: &Session, robot: &RobotId, c: Command) -> Option<bool> {
-    match command(s, robot, c, Duration::from_secs(3)).await {
-        Ok(r) => Some(r.ok),
-        Err(CmdError::NoReply { .. }) => None,
-        Err(e) => panic!("{e}"),
-    }
-}
-
-/// How many states `s` receives from `robot` in 2 s.
-async fn states_seen(s: &Session, robot: &RobotId) -> usize {
-    let sub = s.declare_subscriber(robot.key(Topic::State)).await.unwrap();
-    let mut n = 0;
-    let end = tokio::time::Instant::now() + Duration::from_secs(2);
-    while let Ok(Ok(sample)) = tokio::time::timeout_at(end, sub.recv_async()).await {
-        if wire::decode::<StateMsg>(&sample.payload().to_bytes()).is_ok() {
-            n += 1;
-        }
-    }
-    n
-}
-
-fn model() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("models/anchor-base.onnx")
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn only_the_station_commands_a_secured_cell() {
@@ -100,25 +50,14 @@ async fn only_the_station_commands_a_secured_cell() {
 
     // The edge: TLS only, stations and viewers named.
     let port = free_port();
-    let t = tls(&certs_dir, "cell-a");
-    let cfg = format!(
-        "robot_id = \"cell-a\"\n[perception]\nmodel = \"{}\"\n[zenoh]\nlisten = [\"tls/127.0.0.1:{port}\"]\n\
-         [zenoh.tls]\nca = \"{}\"\ncert = \"{}\"\nkey = \"{}\"\n\
-         [zenoh.access]\nstations = [\"station\"]\nviewers = [\"viewer-1\"]\n",
-        model().display(),
-        t.ca.display(),
-        t.cert.display(),
-        t.key.display()
-    );
-    std::fs::write(dir.join("edge.toml"), cfg).unwrap();
-    let _edge = Killed(
-        Proc::new(Path::new(env!("CARGO_BIN_EXE_agile")).with_file_name("agile-edge"))
-            .args(["run", "--config", dir.join("edge.toml").to_str().unwrap()])
-            .args(["--duration-s", "120"])
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap(),
+    let _edge = spawn_edge(
+        &dir,
+        "cell-a",
+        &tls(&certs_dir, "cell-a"),
+        &format!(
+            "listen = [\"tls/127.0.0.1:{port}\"]\n[zenoh.access]\nstations = [\"station\"]\n\
+             viewers = [\"viewer-1\"]"
+        ),
     );
     let robot = RobotId::new("cell-a").unwrap();
 
@@ -131,15 +70,7 @@ async fn only_the_station_commands_a_secured_cell() {
         ..dialer(port, Some(tls(&certs_dir, "station")), "tls")
     };
     let station = open(&station_cfg).await;
-    let mut answered = None;
-    for _ in 0..40 {
-        answered = obeyed(&station, &robot, Command::OpenGripper).await;
-        if answered.is_some() {
-            break;
-        }
-        // No route yet answers at once: the edge is still loading its model.
-        tokio::time::sleep(Duration::from_millis(500)).await;
-    }
+    let answered = once_up(&station, &robot, Command::OpenGripper).await;
     assert_eq!(answered, Some(true), "the station commands the robot");
     assert!(
         states_seen(&station, &robot).await > 20,

@@ -451,3 +451,53 @@ fn the_jetson_cell_config_asks_for_tensorrt_with_an_engine_cache() {
     );
     assert_eq!(e.backend.kind, agile_shared::config::BackendKind::Real);
 }
+
+#[test]
+fn a_router_without_a_station_or_with_a_plain_endpoint_is_refused_by_name() {
+    use agile_shared::config::{AccessConfig, RouterSpec, TlsConfig};
+    let spec = |stations: Vec<String>, listen: &str| RouterSpec {
+        listen: vec![listen.into()],
+        tls: TlsConfig {
+            ca: "ca.pem".into(),
+            cert: "node.pem".into(),
+            key: "node.key".into(),
+            verify_name: true,
+        },
+        access: AccessConfig {
+            stations,
+            robots: vec!["cell-1".into()],
+            ..AccessConfig::default()
+        },
+    };
+    let e = spec(vec![], "tls/[::]:7447").validate().unwrap_err();
+    assert_eq!(e.key, "router.stations");
+    let e = spec(vec!["station".into()], "tcp/[::]:7447")
+        .validate()
+        .unwrap_err();
+    assert_eq!(e.key, "router.listen[0]");
+    let e = spec(vec!["a b".into()], "tls/[::]:7447")
+        .validate()
+        .unwrap_err();
+    assert_eq!(e.key, "router.stations[0]");
+    let ok = spec(vec!["station".into()], "tls/[::]:7447");
+    ok.validate().unwrap();
+    let z = ok.zenohd_config();
+    assert_eq!(z["mode"], "router");
+    assert_eq!(z["access_control"]["default_permission"], "deny");
+    assert_eq!(z["transport"]["link"]["tls"]["enable_mtls"], true);
+    // A cell is asked only its own queryables and its token; never a wildcard.
+    let rules = z["access_control"]["rules"].as_array().unwrap();
+    let asked = rules
+        .iter()
+        .find(|r| r["id"] == "robot-cell-1-asked")
+        .unwrap();
+    assert_eq!(
+        asked["key_exprs"],
+        serde_json::json!([
+            "agile/robot/cell-1/cmd",
+            "agile/robot/cell-1/model",
+            "agile/robot/cell-1/frame",
+            "agile/robot/cell-1/alive"
+        ])
+    );
+}

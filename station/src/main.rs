@@ -87,6 +87,12 @@ enum Command {
         after_help = "Examples:\n  agile-station certs init --dir certs\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station"
     )]
     Certs(cmd::certs::CertsCommand),
+    /// Write the fleet router's zenohd configuration: mutual TLS and the access policy for the
+    /// cells, stations, viewers and cameras named.
+    #[command(
+        after_help = "Example:\n  agile-station router-config --station station --robot cell-1,cell-2 --out docker/config/router.json5"
+    )]
+    RouterConfig(cmd::router::Args),
     /// Start a task on a robot (the part on its table, a goal) and wait for its outcome.
     #[command(
         after_help = "Examples:\n  agile-station task --robot cell-1 --part did-003\n  agile-station task --robot cell-1 --part bracket --goal 0.45,0.05 --yaw-deg 90 --wait-s 0"
@@ -122,6 +128,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Label(args) => cmd::label::run(&args),
         Command::Certs(c) => cmd::certs::run(&c),
         Command::Task(args) => cmd::task::run(&args),
+        Command::RouterConfig(args) => cmd::router::run(&args),
     }
 }
 

@@ -40,6 +40,8 @@ fn help_lists_only_existing_commands_with_an_example() {
             "label",
             "adapt",
             "certs",
+            "router-config",
+            "task",
             "rollback",
             "help"
         ],

@@ -1,5 +1,7 @@
 //! Helpers of the system tests that run our binaries as separate processes.
 
+pub mod cell;
+
 use std::process::Child;
 
 /// A loopback TCP port free a moment ago.

@@ -1,5 +1,6 @@
 """Reads a folder of station recordings with PyPI `mcap` (not our reader) and prints, per robot,
-the messages per channel (by name, without the /robot/<id>/ prefix), the task outcomes in its `event` channel, and whether every file was
+the messages per channel (by name, without the /robot/<id>/ prefix), the messages the recorder
+found missing from the edge's sequence numbers (the session metadata's gaps), the task outcomes in its `event` channel, and whether every file was
 closed (a summary section). One JSON object on stdout.
 
 Usage: check_recordings.py DIR
@@ -21,14 +22,18 @@ def main() -> None:
             reader = make_reader(f)
             summary = reader.get_summary()
             robot = None
+            gaps = 0
             for md in reader.iter_metadata():
                 if md.name == "agile.session":
                     robot = md.metadata.get("robot")
+                    # Messages missing from the edge's sequence numbers, per wire topic.
+                    gaps = sum(int(v) for k, v in md.metadata.items() if k.startswith("gaps."))
             r = robots.setdefault(
                 robot or os.path.basename(path),
-                {"files": 0, "closed": 0, "channels": {}, "outcomes": []},
+                {"files": 0, "closed": 0, "channels": {}, "outcomes": [], "gaps": 0},
             )
             r["files"] += 1
+            r["gaps"] += gaps
             r["closed"] += summary is not None
             f.seek(0)
             for _schema, channel, message in make_reader(f).iter_messages():

@@ -61,6 +61,9 @@ pub enum Node<'a> {
     Robot(&'a RobotId),
     /// A station (recorder, dashboard, deployment).
     Station,
+    /// A zenohd router between a fleet's cells and its stations: the one place the policy
+    /// holds, since behind a router every node sees only the router's certificate.
+    Router,
 }
 
 /// A `[zenoh.tls]` file this process cannot read (checked before Zenoh starts, so a missing
@@ -193,18 +196,7 @@ impl AccessConfig {
                     &["commands-in", "telemetry-out", "watchers-in"],
                 );
                 policy("viewers", &self.viewers, &["telemetry-out", "watchers-in"]);
-                // One rule per camera: each publishes only under its own id.
-                for cam in &self.cameras {
-                    let keys = [format!("{CAMERA_PREFIX}/{cam}/**")];
-                    let (r_in, r_out) = (format!("camera-{cam}-in"), format!("camera-{cam}-out"));
-                    rules.push(rule(&r_in, "ingress", &["put"], &keys));
-                    rules.push(rule(&r_out, "egress", &["declare_subscriber"], &keys));
-                    policy(
-                        &format!("camera-{cam}"),
-                        std::slice::from_ref(cam),
-                        &[&r_in, &r_out],
-                    );
-                }
+                self.camera_rules(&mut rules, &mut policy);
             }
             Node::Station => {
                 rules.push(rule(
@@ -242,6 +234,7 @@ impl AccessConfig {
                 // Viewers reach robots through a station's router only; a station takes
                 // nothing from them.
             }
+            Node::Router => self.router_rules(&mut rules, &mut policy),
         }
         json!({
             "enabled": true,
@@ -250,6 +243,122 @@ impl AccessConfig {
             "subjects": subjects,
             "policies": policies,
         })
+    }
+}
+
+impl AccessConfig {
+    /// The router's policy, per link: a robot speaks only under its own id and is asked only
+    /// its own queryables; stations ask any robot and hear all; viewers only hear; a camera
+    /// publishes only under its own id, and robots take camera frames.
+    fn router_rules(
+        &self,
+        rules: &mut Vec<Value>,
+        policy: &mut impl FnMut(&str, &[String], &[&str]),
+    ) {
+        let all = [format!("{PREFIX}/**")];
+        let speaks = [
+            "put",
+            "delete",
+            "reply",
+            "declare_queryable",
+            "liveliness_token",
+        ];
+        let watches = [
+            "declare_subscriber",
+            "declare_liveliness_subscriber",
+            "liveliness_query",
+        ];
+        let asks: Vec<&str> = std::iter::once("query").chain(watches).collect();
+        rules.push(rule("stations-in", "ingress", &asks, &all));
+        rules.push(rule("stations-out", "egress", &speaks, &all));
+        policy("stations", &self.stations, &["stations-in", "stations-out"]);
+        rules.push(rule("viewers-in", "ingress", &watches, &all));
+        rules.push(rule(
+            "viewers-out",
+            "egress",
+            &["put", "delete", "liveliness_token"],
+            &all,
+        ));
+        policy("viewers", &self.viewers, &["viewers-in", "viewers-out"]);
+        let frames = [format!("{CAMERA_PREFIX}/**")];
+        for r in &self.robots {
+            let own = [format!("{PREFIX}/{r}/**")];
+            let queryables: Vec<String> = [Topic::Cmd, Topic::Model, Topic::Frame]
+                .iter()
+                .map(|t| format!("{PREFIX}/{r}/{}", t.suffix()))
+                .collect();
+            let (id_in, id_asked) = (format!("robot-{r}-in"), format!("robot-{r}-asked"));
+            let (id_frames_in, id_frames_out) = (
+                format!("robot-{r}-frames-in"),
+                format!("robot-{r}-frames-out"),
+            );
+            rules.push(rule(
+                &id_in,
+                "ingress",
+                &[&speaks[..], &watches[..]].concat(),
+                &own,
+            ));
+            // Asked its own queryables (never a wildcard: it names no single cell), and told of
+            // a live process holding its id (the duplicate check at start-up).
+            rules.push(rule(
+                &id_asked,
+                "egress",
+                &["query", "liveliness_token"],
+                &[
+                    &queryables[..],
+                    &[format!("{PREFIX}/{r}/{}", Topic::Alive.suffix())][..],
+                ]
+                .concat(),
+            ));
+            // Told who watches: a recorder's subscription is a wildcard over every cell
+            // (`agile/robot/**`), which no rule on the cell's own keys includes, and a publisher
+            // that hears of no subscriber sends nothing. Knowing that someone watches is all
+            // it learns; what it may say stays its own keys (`robot-<id>-in`).
+            rules.push(rule(
+                &format!("robot-{r}-watched"),
+                "egress",
+                &watches,
+                &all,
+            ));
+            rules.push(rule(
+                &id_frames_in,
+                "ingress",
+                &["declare_subscriber"],
+                &frames,
+            ));
+            rules.push(rule(&id_frames_out, "egress", &["put"], &frames));
+            policy(
+                &format!("robot-{r}"),
+                std::slice::from_ref(r),
+                &[
+                    &id_in,
+                    &id_asked,
+                    &format!("robot-{r}-watched"),
+                    &id_frames_in,
+                    &id_frames_out,
+                ],
+            );
+        }
+        self.camera_rules(rules, policy);
+    }
+
+    /// One rule pair per camera: each publishes only under its own id.
+    fn camera_rules(
+        &self,
+        rules: &mut Vec<Value>,
+        policy: &mut impl FnMut(&str, &[String], &[&str]),
+    ) {
+        for cam in &self.cameras {
+            let keys = [format!("{CAMERA_PREFIX}/{cam}/**")];
+            let (r_in, r_out) = (format!("camera-{cam}-in"), format!("camera-{cam}-out"));
+            rules.push(rule(&r_in, "ingress", &["put"], &keys));
+            rules.push(rule(&r_out, "egress", &["declare_subscriber"], &keys));
+            policy(
+                &format!("camera-{cam}"),
+                std::slice::from_ref(cam),
+                &[&r_in, &r_out],
+            );
+        }
     }
 }
 

@@ -8,6 +8,7 @@ mod access;
 mod backend;
 mod edge;
 mod overrides;
+mod router;
 mod station;
 mod task;
 mod zenoh;
@@ -21,6 +22,7 @@ pub use edge::{
     RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
+pub use router::RouterSpec;
 pub use station::{
     RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
 };

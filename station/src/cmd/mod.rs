@@ -7,6 +7,7 @@ pub mod deploy;
 pub mod label;
 pub mod registry;
 pub mod replay;
+pub mod router;
 pub mod serve;
 pub mod sessions;
 pub mod status;
