@@ -126,13 +126,88 @@ pub async fn deploy(
     key: &StationKey,
     timeout: Duration,
 ) -> Result<ModelReply, DeployError> {
+    let mut verdicts = deploy_to(cfg, std::slice::from_ref(robot), entry, key, timeout).await?;
+    match verdicts.pop() {
+        Some(v) => v.result,
+        // One robot asked, one verdict back (deploy_to keeps one per robot).
+        None => Err(DeployError::NoReply {
+            key: robot.key(Topic::Model),
+            robot: robot.to_string(),
+            timeout_s: timeout.as_secs_f64(),
+        }),
+    }
+}
+
+/// One cell's part of a deployment to several.
+#[derive(Debug)]
+pub struct CellVerdict {
+    /// The cell.
+    pub robot: RobotId,
+    /// Its verdict, or why none came (a cell that is down, unreachable or slow).
+    pub result: Result<ModelReply, DeployError>,
+}
+
+/// Pushes `entry` to every cell of `robots` at once over one session, each push with its own
+/// grant; one verdict per cell, in the order given. A cell that does not answer within
+/// `timeout` is reported as such and holds up no other.
+pub async fn deploy_to(
+    cfg: &ZenohConfig,
+    robots: &[RobotId],
+    entry: &Entry,
+    key: &StationKey,
+    timeout: Duration,
+) -> Result<Vec<CellVerdict>, DeployError> {
     let onnx = entry.read_model()?;
-    let push = entry.push_manifest(robot, key, now_ns())?;
-    let attachment = wire::encode(&push).map_err(|e| DeployError::BadReply {
-        key: robot.key(Topic::Model),
-        detail: format!("encoding the manifest: {e}"),
-    })?;
-    query(cfg, robot, Topic::Model, onnx, Some(attachment), timeout).await
+    let z = |e: zenoh::Error| DeployError::Zenoh(ServeError::Zenoh(e.to_string()));
+    let session = zenoh::open(zenoh_config(cfg)?).await.map_err(z)?;
+    let mut pushes = tokio::task::JoinSet::new();
+    for (i, robot) in robots.iter().enumerate() {
+        let attachment = entry
+            .push_manifest(robot, key, now_ns())
+            .map_err(DeployError::from)
+            .and_then(|push| {
+                wire::encode(&push).map_err(|e| DeployError::BadReply {
+                    key: robot.key(Topic::Model),
+                    detail: format!("encoding the manifest: {e}"),
+                })
+            });
+        let (session, robot, onnx) = (session.clone(), robot.clone(), onnx.clone());
+        pushes.spawn(async move {
+            let result = match attachment {
+                Ok(a) => query_on(&session, &robot, Topic::Model, onnx, Some(a), timeout).await,
+                Err(e) => Err(e),
+            };
+            (i, CellVerdict { robot, result })
+        });
+    }
+    let mut verdicts = Vec::with_capacity(robots.len());
+    while let Some(done) = pushes.join_next().await {
+        match done {
+            Ok(v) => verdicts.push(v),
+            Err(e) => tracing::error!("a push task ended abnormally: {e}"),
+        }
+    }
+    if let Err(e) = session.close().await {
+        tracing::warn!("closing the zenoh session: {e}");
+    }
+    // Every cell gets a line, even one whose push task died.
+    let mut out: Vec<Option<CellVerdict>> = robots.iter().map(|_| None).collect();
+    for (i, v) in verdicts {
+        out[i] = Some(v);
+    }
+    Ok(out
+        .into_iter()
+        .zip(robots)
+        .map(|(v, robot)| {
+            v.unwrap_or_else(|| CellVerdict {
+                robot: robot.clone(),
+                result: Err(DeployError::BadReply {
+                    key: robot.key(Topic::Model),
+                    detail: "the push task ended abnormally (see the log)".into(),
+                }),
+            })
+        })
+        .collect())
 }
 
 /// Asks `robot` to swap its previous model back in.

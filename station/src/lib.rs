@@ -5,7 +5,9 @@
 pub mod certs;
 pub mod deploy;
 pub mod fleet;
+pub mod fleet_bench;
 pub mod label;
+pub mod loadgen;
 pub mod recorder;
 pub mod registry;
 pub mod serve;

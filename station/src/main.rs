@@ -62,9 +62,10 @@ enum Command {
         after_help = "Examples:\n  agile-station registry add models/anchor-base.onnx\n  agile-station registry list"
     )]
     Registry(cmd::registry::RegistryCommand),
-    /// Push a signed model to a robot; it checks and hot-swaps it, or refuses and keeps its own.
+    /// Push a signed model to one cell or several; each checks and hot-swaps it, or refuses and
+    /// keeps its own, and each verdict is printed.
     #[command(
-        after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1"
+        after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1,cell-2\n  agile-station deploy --model bracket-1 --all"
     )]
     Deploy(cmd::deploy::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.

@@ -389,3 +389,114 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         metrics.iter().map(|m| m.control.cycles).collect::<Vec<_>>()
     );
 }
+
+#[test]
+fn a_deployment_to_a_set_updates_the_cells_up_and_names_the_one_down() {
+    let dir = test_dir("deploy-set");
+    let (pa, pb) = (free_port(), free_port());
+    let cfg = dir.join("station.toml");
+    write(
+        &cfg,
+        &format!(
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{pa}\", \"tcp/127.0.0.1:{pb}\"]\n\
+             [registry]\ndir = \"{}\"\nkey_path = \"{}\"\n",
+            dir.join("registry").display(),
+            dir.join("station.ed25519").display()
+        ),
+    );
+    let o = station(&["key"], &cfg);
+    assert!(o.status.success(), "{}", text(&o));
+    let public = String::from_utf8(o.stdout).unwrap().trim().to_string();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    let edge = |id: &str, port: u16| {
+        let toml = dir.join(format!("{id}.toml"));
+        write(
+            &toml,
+            &format!(
+                "robot_id = \"{id}\"\n[perception]\nmodel = \"{model}\"\n\
+                 [zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
+                 [deploy]\ntrusted_station_keys = [\"{public}\"]\n"
+            ),
+        );
+        Proc(
+            Command::new(edge_binary())
+                .args(["run", "--config"])
+                .arg(&toml)
+                .args(["--duration-s", "120"])
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    let _a = edge("cell-a", pa);
+    let _b = edge("cell-b", pb);
+    // Both up (each answers status with its model) before the push.
+    let end = Instant::now() + Duration::from_secs(60);
+    loop {
+        let t = text(&station(&["status", "--listen-s", "1.5"], &cfg));
+        let up = |id: &str| {
+            t.lines()
+                .any(|l| l.starts_with(id) && l.contains("anchor-base-5"))
+        };
+        if up("cell-a") && up("cell-b") {
+            break;
+        }
+        assert!(Instant::now() < end, "the cells never came up:\n{t}");
+    }
+
+    let (onnx, m) = base();
+    let good = model_file(&dir, "anchor-base-5s", &onnx, &m);
+    let o = station(
+        &[
+            "deploy",
+            "--model",
+            good.to_str().unwrap(),
+            "--robot",
+            "cell-a,cell-z,cell-b",
+            "--timeout-s",
+            "5",
+        ],
+        &cfg,
+    );
+    let t = text(&o);
+    assert!(
+        !o.status.success(),
+        "a set with a cell down must fail:\n{t}"
+    );
+    assert!(t.contains("cell-a: accepted"), "{t}");
+    assert!(t.contains("cell-b: accepted"), "{t}");
+    assert!(
+        t.contains("cell-z: no verdict: no reply on agile/robot/cell-z/model"),
+        "{t}"
+    );
+    assert!(
+        t.contains("2 of 3 cells run anchor-base-5s; 1 did not: cell-z"),
+        "{t}"
+    );
+    // The cells up run it now.
+    let end = Instant::now() + Duration::from_secs(15);
+    loop {
+        let t = text(&station(&["status", "--listen-s", "1.5"], &cfg));
+        let on = |id: &str| {
+            t.lines()
+                .any(|l| l.starts_with(id) && l.contains("anchor-base-5s"))
+        };
+        if on("cell-a") && on("cell-b") {
+            break;
+        }
+        assert!(Instant::now() < end, "the new version never showed:\n{t}");
+    }
+    // `--all` finds the cells alive itself.
+    let next = model_file(&dir, "anchor-base-5t", &onnx, &m);
+    let o = station(
+        &["deploy", "--model", next.to_str().unwrap(), "--all"],
+        &cfg,
+    );
+    let t = text(&o);
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("to cell-a, cell-b"), "{t}");
+    assert!(
+        t.contains("cell-a: accepted") && t.contains("cell-b: accepted"),
+        "{t}"
+    );
+}

@@ -103,8 +103,13 @@ pub async fn serve(
     let publisher = |t: Topic| {
         let key = s.robot.key(t);
         async move {
+            // Block, not zenoh's default drop: what the station records must all arrive (a
+            // full queue of a congested link waits here, in the link's task, never in the
+            // control thread; the agent's own queues drop their oldest meanwhile, and the
+            // recorder counts those as gaps). Measured with 32 cells: docs/fleet.md.
             session
                 .declare_publisher(key.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
                 .await
                 .map_err(|e| NetError::Declare {
                     what: "publisher",
