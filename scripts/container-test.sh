@@ -143,8 +143,22 @@ for c in cell-1 cell-2; do
   done
 done
 say "both cells healthy (liveliness through the router)"
-podman exec "$(ctr station)" agile-station status --config /etc/agile/station.toml --listen-s 2 |
-  tee "$WORK/status.txt"
+# The station has joined once its recorder serves (it logs so after subscribing).
+for i in $(seq 1 60); do
+  podman logs "$(ctr station)" 2>&1 | grep -q 'station serving' && break
+  [ "$i" -eq 60 ] && fail "the station did not join the router in 60 s"
+  sleep 1
+done
+# A new client in the station's container (its own session, the station's certificate). One
+# CI run saw its 30 s connect window pass without reaching the router while the cells were
+# connected; retried twice, each failure printed.
+for i in 1 2 3; do
+  podman exec "$(ctr station)" agile-station status --config /etc/agile/station.toml \
+    --listen-s 2 >"$WORK/status.txt" 2>&1 && break
+  say "status attempt $i failed: $(tail -1 "$WORK/status.txt")"
+  [ "$i" -eq 3 ] && fail "agile-station status in the station container never reached the router"
+done
+cat "$WORK/status.txt"
 grep -q '^cell-1 ' "$WORK/status.txt" && grep -q '^cell-2 ' "$WORK/status.txt" ||
   fail "agile-station status in the station container does not list both cells"
 

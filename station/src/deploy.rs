@@ -193,7 +193,10 @@ pub async fn deploy_to(
     // Every cell gets a line, even one whose push task died.
     let mut out: Vec<Option<CellVerdict>> = robots.iter().map(|_| None).collect();
     for (i, v) in verdicts {
-        out[i] = Some(v);
+        // `i` indexes `robots`, which `out` mirrors.
+        if let Some(slot) = out.get_mut(i) {
+            *slot = Some(v);
+        }
     }
     Ok(out
         .into_iter()

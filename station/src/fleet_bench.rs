@@ -83,7 +83,10 @@ fn frame_jpeg() -> Result<Vec<u8>, FleetError> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(32);
     let pose = agile_sim::scene::random_pose(&mut rng, None);
     let look = agile_sim::render::Look::randomized(&mut rng);
-    let f = agile_sim::scene::cell_renderer().render(&cat[0].part, &pose, &look, &mut rng);
+    let part = cat
+        .first()
+        .ok_or_else(|| setup("drawing the part catalog")("it is empty".into()))?;
+    let f = agile_sim::scene::cell_renderer().render(&part.part, &pose, &look, &mut rng);
     let (w, h) = (f.color.width, f.color.height);
     let (Ok(w), Ok(h)) = (u16::try_from(w), u16::try_from(h)) else {
         return Err(setup("encoding the frame")(format!("{w}x{h} is too large")));
@@ -263,7 +266,7 @@ pub async fn run(opts: &FleetOptions) -> Result<FleetReport, FleetError> {
     for s in sessions {
         let _ = s.close().await;
     }
-    // SAFETY: kill(2) on our own child's pid, which it has not been reaped yet (we hold it).
+    // SAFETY: kill(2) on our own child, not yet reaped (we hold its Child), so the pid is its.
     unsafe {
         libc::kill(pid as libc::pid_t, libc::SIGINT);
     }
