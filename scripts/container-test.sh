@@ -76,13 +76,13 @@ cleanup() {
     return
   fi
   podman-compose -f docker/compose.yaml -p "$PROJECT" down -v >/dev/null 2>&1 || true
-  podman rm -f "$PROJECT-nokeys" "$PROJECT-rogue" >/dev/null 2>&1 || true
+  podman rm -f --ignore "$PROJECT-nokeys" "$PROJECT-rogue" >/dev/null 2>&1 || true
   rm -rf "$WORK"
 }
 trap cleanup EXIT
 cleanup_prior() {
   podman-compose -f docker/compose.yaml -p "$PROJECT" down -v >/dev/null 2>&1 || true
-  podman rm -f "$PROJECT-nokeys" "$PROJECT-rogue" >/dev/null 2>&1 || true
+  podman rm -f --ignore "$PROJECT-nokeys" "$PROJECT-rogue" >/dev/null 2>&1 || true
 }
 cleanup_prior
 
@@ -145,7 +145,10 @@ done
 say "both cells healthy (liveliness through the router)"
 # The station has joined once its recorder serves (it logs so after subscribing).
 for i in $(seq 1 60); do
-  podman logs "$(ctr station)" 2>&1 | grep -q 'station serving' && break
+  # (To a file first: `grep -q` on a pipe exits early, and under pipefail the writer's SIGPIPE
+  # fails the pipeline.)
+  podman logs "$(ctr station)" >"$WORK/station.log" 2>&1
+  grep -q 'station serving' "$WORK/station.log" && break
   [ "$i" -eq 60 ] && fail "the station did not join the router in 60 s"
   sleep 1
 done
@@ -222,8 +225,9 @@ for i in $(seq 1 60); do
   [ "$i" -eq 60 ] && fail "the station without keys did not stop after its bounded restarts"
   sleep 1
 done
-podman logs "$PROJECT-nokeys" 2>&1 | tail -1
-podman logs "$PROJECT-nokeys" 2>&1 | grep -q '\[zenoh.tls\] ca /etc/agile/keys/ca.pem: cannot be read' ||
+podman logs "$PROJECT-nokeys" >"$WORK/nokeys.log" 2>&1
+tail -1 "$WORK/nokeys.log"
+grep -q '\[zenoh.tls\] ca /etc/agile/keys/ca.pem: cannot be read' "$WORK/nokeys.log" ||
   fail "the station without keys did not name the missing file"
 say "no keys: named, $(podman inspect -f '{{.RestartCount}}' "$PROJECT-nokeys") restarts, then stopped"
 
