@@ -213,3 +213,76 @@ fn a_pivot_on_a_slippery_table_is_judged_slip_not_success() {
     let r = run(&slippery, BACK_UP, &EdgeConfig::default());
     assert_outcome(&r, Outcome::Slip);
 }
+
+/// The cell's calibration puts the table 5 mm lower than it is: every descent plans 5 mm into
+/// it.
+fn table_5mm_higher_than_calibrated(guarded: bool) -> EdgeConfig {
+    let mut cfg = EdgeConfig::default();
+    cfg.primitives.table_z_m = -0.005;
+    cfg.primitives.guard_contact = guarded;
+    cfg
+}
+
+fn contacts_of(r: &EpisodeReport) -> Vec<(&'static str, &'static str, f64)> {
+    r.events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::Contact { primitive, contact } => {
+                Some((*primitive, contact.phase, contact.table_offset_m))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn an_open_loop_descent_presses_into_a_table_higher_than_calibrated() {
+    let r = episode(
+        "did-032",
+        FRONT_UP,
+        &table_5mm_higher_than_calibrated(false),
+    );
+    assert_outcome(&r, Outcome::Collision);
+    assert!(contacts_of(&r).is_empty());
+}
+
+#[test]
+fn a_guarded_pick_and_place_meets_a_table_higher_than_calibrated_and_succeeds() {
+    let r = episode("did-032", FRONT_UP, &table_5mm_higher_than_calibrated(true));
+    assert_outcome(&r, Outcome::Success);
+    assert_eq!(r.agent, Some(Ok(())));
+    // The descent met the table about 5 mm above the plan; knowing it, the place did not.
+    let contacts = contacts_of(&r);
+    assert_eq!(contacts.len(), 1, "{contacts:?}");
+    let (primitive, phase, offset_m) = contacts[0];
+    assert_eq!((primitive, phase), ("pick_place", "descend"));
+    assert!((offset_m - 0.005).abs() < 0.0015, "{offset_m} m");
+    // The pads touched the table, never pressed into it past the judge's tolerance.
+    assert!(
+        r.log.min_finger_clearance_m > -0.001,
+        "{} m",
+        r.log.min_finger_clearance_m
+    );
+}
+
+#[test]
+fn a_guarded_pivot_flip_meets_a_table_higher_than_calibrated_and_succeeds() {
+    let r = episode("did-032", BACK_UP, &table_5mm_higher_than_calibrated(true));
+    assert_outcome(&r, Outcome::Success);
+    let contacts = contacts_of(&r);
+    assert_eq!(contacts[0].0, "pivot_flip");
+    assert_eq!(contacts[0].1, "tangential_descend");
+    assert!((contacts[0].2 - 0.005).abs() < 0.0015, "{contacts:?}");
+    assert!(
+        r.log.max_part_penetration_m < 0.001,
+        "{} m",
+        r.log.max_part_penetration_m
+    );
+}
+
+#[test]
+fn guarded_descents_on_a_calibrated_table_meet_nothing() {
+    let r = episode("did-032", BACK_UP, &EdgeConfig::default());
+    assert_outcome(&r, Outcome::Success);
+    assert!(contacts_of(&r).is_empty(), "{:?}", contacts_of(&r));
+}

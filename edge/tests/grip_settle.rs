@@ -46,6 +46,7 @@ fn ticks_until_close(lag: impl Fn(usize) -> f64) -> usize {
             dt_s: PERIOD_S,
             tcp: at,
             gripper: open,
+            force_n: [0.0; 3],
             observation: None,
             arm: &arm,
         });
@@ -60,6 +61,7 @@ fn ticks_until_close(lag: impl Fn(usize) -> f64) -> usize {
             dt_s: PERIOD_S,
             tcp: measured,
             gripper: open,
+            force_n: [0.0; 3],
             observation: None,
             arm: &arm,
         });

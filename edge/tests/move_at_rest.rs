@@ -68,6 +68,7 @@ fn step(r: &mut Runner<PickPlace>, arm: &dyn ArmModel, obs: Option<&AnchorObserv
         dt_s: PERIOD_S,
         tcp,
         gripper: OPEN,
+        force_n: [0.0; 3],
         observation: obs,
         arm,
     })

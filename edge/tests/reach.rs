@@ -284,6 +284,7 @@ fn retarget_out_of_reach(planner: &mut dyn agile_edge::agent::plan::Planner) -> 
             &at,
             &at,
             open,
+            [0.0; 3],
             Some(&o),
             Some(now),
             300_000_000,

@@ -501,3 +501,18 @@ fn a_router_without_a_station_or_with_a_plain_endpoint_is_refused_by_name() {
         ])
     );
 }
+
+#[test]
+fn guarded_contact_settings_are_checked_against_each_other() {
+    let e = EdgeConfig::load(&repo("configs/edge.toml")).unwrap();
+    assert!(e.primitives.guard_contact);
+    assert_eq!(e.primitives.contact_force_n, 10.0);
+    assert_eq!(e.primitives.table_z_m, 0.0);
+    // A search faster than the descent it ends is no search.
+    let msg = edge_err("[primitives]\ncontact_speed_m_s = 0.02\nsearch_speed_m_s = 0.03\n");
+    assert!(msg.contains("primitives.search_speed_m_s"), "{msg}");
+    let msg = edge_err("[primitives]\ncontact_force_n = 500.0\n");
+    assert!(msg.contains("primitives.contact_force_n"), "{msg}");
+    let msg = edge_err("[primitives]\ntable_z_m = 0.5\n");
+    assert!(msg.contains("primitives.table_z_m"), "{msg}");
+}

@@ -219,6 +219,17 @@ pub async fn rollback(
     robot: &RobotId,
     timeout: Duration,
 ) -> Result<CmdReply, DeployError> {
-    let payload = cmd_payload(robot, Command::RollbackModel)?;
+    command(cfg, robot, Command::RollbackModel, timeout).await
+}
+
+/// Sends `command` to `robot`'s `cmd` queryable and returns its answer (which may be a
+/// refusal: `ok` false, the robot's reason in `detail`).
+pub async fn command(
+    cfg: &ZenohConfig,
+    robot: &RobotId,
+    command: Command,
+    timeout: Duration,
+) -> Result<CmdReply, DeployError> {
+    let payload = cmd_payload(robot, command)?;
     query(cfg, robot, Topic::Cmd, payload, None, timeout).await
 }

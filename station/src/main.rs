@@ -99,6 +99,13 @@ enum Command {
         after_help = "Examples:\n  agile-station task --robot cell-1 --part did-003\n  agile-station task --robot cell-1 --part bracket --goal 0.45,0.05 --yaw-deg 90 --wait-s 0"
     )]
     Task(cmd::task::Args),
+    /// Send a robot an operator's command: stop, e-stop, reset, open the gripper, home, or a
+    /// recovery step on its arm controller; prints the robot's answer.
+    #[command(
+        name = "cmd",
+        after_help = "Examples:\n  agile-station cmd --robot cell-1 e-stop\n  agile-station cmd --robot cell-1 recover unlock-protective-stop\n  agile-station cmd --robot cell-1 reset"
+    )]
+    Cmd(cmd::operate::Args),
     /// Ask a robot to swap the model its last deployment replaced back in.
     #[command(after_help = "Example:\n  agile-station rollback --robot cell-1")]
     Rollback(cmd::deploy::RollbackArgs),
@@ -129,6 +136,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Label(args) => cmd::label::run(&args),
         Command::Certs(c) => cmd::certs::run(&c),
         Command::Task(args) => cmd::task::run(&args),
+        Command::Cmd(args) => cmd::operate::run(&args),
         Command::RouterConfig(args) => cmd::router::run(&args),
     }
 }

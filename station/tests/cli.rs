@@ -42,6 +42,7 @@ fn help_lists_only_existing_commands_with_an_example() {
             "certs",
             "router-config",
             "task",
+            "cmd",
             "rollback",
             "help"
         ],

@@ -10,7 +10,7 @@ use super::perception_stream::Observation;
 use super::plan::{InlinePlanner, Planner};
 use super::sync::StateSample;
 use super::task::{Task, TaskEvent, TaskFault};
-use crate::drivers::{Arm, Gripper, ServoSettings};
+use crate::drivers::{Arm, ArmState, Gripper, ServoSettings};
 use crate::primitives::{GripperCmd, GripperReading};
 use crate::servo::{DropOldest, Latest, SafetyGate};
 use crate::spline::SplineStream;
@@ -234,7 +234,7 @@ impl Controller {
             }
         };
         let tcp = self.gate.tcp(&state.q);
-        let q_cmd = self.control(now_ns, &tcp, g, arm, gripper);
+        let q_cmd = self.control(now_ns, &state, &tcp, g, arm, gripper);
         let q = tcp.rotation.quaternion();
         let sample = StateSample {
             stamp_ns: now_ns,
@@ -257,6 +257,7 @@ impl Controller {
     fn control(
         &mut self,
         now_ns: u64,
+        state: &ArmState,
         tcp: &Isometry3<f64>,
         g: GripperReading,
         arm: &mut dyn Arm,
@@ -300,6 +301,7 @@ impl Controller {
                 tcp,
                 &self.commanded,
                 g,
+                [state.wrench[0], state.wrench[1], state.wrench[2]],
                 fresh.as_deref(),
                 self.newest_capture_ns,
                 max_age_ns,
@@ -318,7 +320,13 @@ impl Controller {
                 t.fail(TaskFault::Backend(e.to_string()), &mut emit);
             }
         }
-        if let Some(target) = cmd.map(|c| c.tcp) {
+        if cmd.is_some_and(|c| c.contact.is_some()) {
+            // A guarded move met the table: the arm holds where it is measured. The stream
+            // restarts there rather than steering the commanded joints back through the
+            // spline, which would keep pressing for the servo's lookahead behind them.
+            self.spline = SplineStream::new(state.q, self.period_s);
+            self.commanded = *tcp;
+        } else if let Some(target) = cmd.map(|c| c.tcp) {
             let last = self.spline.last_waypoint();
             match self.gate.check(&target, &last, self.period_s) {
                 Ok(q_wp) => {

@@ -151,6 +151,7 @@ impl Task {
         tcp: &Isometry3<f64>,
         commanded: &Isometry3<f64>,
         gripper: GripperReading,
+        force_n: [f64; 3],
         fresh: Option<&Observation>,
         newest_capture_ns: Option<u64>,
         max_age_ns: u64,
@@ -206,12 +207,19 @@ impl Task {
                     dt_s: if stale { 0.0 } else { dt_s },
                     tcp: *tcp,
                     gripper,
+                    force_n,
                     observation: fresh.and_then(|o| o.anchor.as_ref()),
                     arm,
                 };
                 let was_committed = active.committed();
                 let (cmd, status) = active.step(&tick);
                 let (name, after) = (active.name(), active.phase());
+                if let Some(c) = cmd.contact {
+                    emit(TaskEvent::Contact {
+                        primitive: name,
+                        contact: c,
+                    });
+                }
                 let entered = (after != before).then_some((name, after));
                 if !was_committed && active.committed() && status == Status::Running {
                     // The approach is over and the plan fixed: what it re-targeted to was not

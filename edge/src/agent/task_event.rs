@@ -1,7 +1,7 @@
 //! What a task tells while it runs — its events, for the wire and the recorder — and the faults
 //! that end it without success.
 
-use crate::primitives::{PrimitiveFault, Unreachable};
+use crate::primitives::{Contact, PrimitiveFault, Unreachable};
 use crate::servo::Fault;
 
 /// Waiting longer than this for a part to be seen ends the task with
@@ -43,6 +43,7 @@ impl TaskFault {
         match self {
             TaskFault::Primitive(PrimitiveFault::GraspMissed { .. }) => "grasp_missed",
             TaskFault::Primitive(PrimitiveFault::Timeout { .. }) => "timeout",
+            TaskFault::Primitive(PrimitiveFault::Obstacle { .. }) => "obstacle",
             TaskFault::Primitive(_) => "primitive",
             TaskFault::Safety(f) => f.code(),
             TaskFault::JointLimit(_) => "joint_limit",
@@ -74,6 +75,14 @@ pub enum TaskEvent {
     },
     /// Fresh perception again.
     WatchdogResume,
+    /// A guarded move met the table before its goal: the arm held where it was and the
+    /// primitive goes on planned to the table where it was met.
+    Contact {
+        /// Primitive.
+        primitive: &'static str,
+        /// Where and how hard.
+        contact: Contact,
+    },
     /// The pivot flip cannot be run where the part lies (out of the arm's reach, or it would
     /// land the part out of the camera's view): Primitive I first moves the part (still back
     /// up, not turned) to where it can — along the line to the base, or toward the goal.

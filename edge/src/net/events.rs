@@ -40,6 +40,19 @@ pub fn to_wire(
                 detail: format!("perception is {age_ms:.0} ms old: holding the approach"),
             },
         )],
+        TaskEvent::Contact { primitive, contact } => vec![(
+            Level::Warn,
+            EventKind::Fault {
+                code: "contact".into(),
+                detail: format!(
+                    "{primitive} {} met the table {:.1} mm above the plan ({:.0} N): held, \
+                     going on to the table where it is",
+                    contact.phase,
+                    contact.table_offset_m * 1000.0,
+                    contact.force_n
+                ),
+            },
+        )],
         TaskEvent::WatchdogResume => vec![(
             Level::Info,
             EventKind::Fault {
@@ -140,6 +153,26 @@ mod tests {
                 other => (level, format!("{other:?}")),
             })
             .collect()
+    }
+
+    #[test]
+    fn a_guarded_contact_is_told_with_how_much_higher_the_table_was() {
+        let e = TaskEvent::Contact {
+            primitive: "pick_place",
+            contact: crate::primitives::Contact {
+                phase: "descend",
+                force_n: 13.6,
+                table_offset_m: 0.0051,
+            },
+        };
+        assert_eq!(codes(&e), [(Level::Warn, "contact".to_string())]);
+        let EventKind::Fault { detail, .. } = &to_wire(&e, 3, 0, 0)[0].1 else {
+            panic!("a fault");
+        };
+        assert!(
+            detail.contains("pick_place descend met the table 5.1 mm above the plan (14 N)"),
+            "{detail}"
+        );
     }
 
     #[test]

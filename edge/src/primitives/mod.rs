@@ -1,11 +1,13 @@
 //! Action primitives: Primitive I (stable pick-and-place) and Primitive II (pivot flip).
 
+pub mod guard;
 pub mod motion;
 pub mod pick_place;
 pub mod pivot_flip;
 pub mod profile;
 pub mod sequence;
 
+pub use guard::{Contact, Guard};
 pub use pick_place::PickPlace;
 pub use pivot_flip::PivotFlip;
 pub use profile::{ProfileError, Trapezoid};

@@ -1,6 +1,7 @@
 //! Timed TCP paths the primitives are made of: straight lines (with the orientation slerped
-//! along) and rotations about a fixed axis (the pivot), each timed by a [`Trapezoid`], and a
-//! line whose goal may move while it runs (re-targeting during an approach).
+//! along) and rotations about a fixed axis (the pivot), each timed by a [`Trapezoid`], a line
+//! whose goal may move while it runs (re-targeting during an approach), and a descent whose last
+//! stretch searches for the table at a lower speed (a guarded move).
 
 use super::profile::{ProfileError, Trapezoid};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -198,5 +199,54 @@ impl RetargetableLine {
     /// The goal the line now heads for.
     pub fn end(&self) -> Isometry3<f64> {
         self.line.to
+    }
+}
+
+/// A line whose last `band_m` runs at a search speed: a guarded descent goes fast where nothing
+/// can be met and slowly where the table may be (within the calibration's error of where it is
+/// planned), so a contact is felt before the pads have pressed far into it. Two rest-to-rest
+/// legs, one after the other.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Descent {
+    fast: Line,
+    search: Line,
+}
+
+impl Descent {
+    /// From `from` to `to`, at `lim` until `band_m` before `to` and at `search` from there (all
+    /// of it at `search` when the line is shorter than the band).
+    pub fn new(
+        from: Isometry3<f64>,
+        to: Isometry3<f64>,
+        lim: Limits,
+        search: Limits,
+        band_m: f64,
+    ) -> Result<Self, ProfileError> {
+        let length = path_length(&from, &to);
+        let s = if length > band_m {
+            1.0 - band_m / length
+        } else {
+            0.0
+        };
+        let mid = blend(&from, &to, s);
+        Ok(Self {
+            fast: Line::new(from, mid, lim)?,
+            search: Line::new(mid, to, search)?,
+        })
+    }
+
+    /// Duration (s).
+    pub fn duration_s(&self) -> f64 {
+        self.fast.duration_s() + self.search.duration_s()
+    }
+
+    /// Pose at time `t` (s) after the start.
+    pub fn at(&self, t: f64) -> Isometry3<f64> {
+        let t_fast = self.fast.duration_s();
+        if t < t_fast {
+            self.fast.at(t)
+        } else {
+            self.search.at(t - t_fast)
+        }
     }
 }

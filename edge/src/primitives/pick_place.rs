@@ -1,7 +1,10 @@
 //! Primitive I, stable pick-and-place at the centroid anchor: approach a hover point above the
 //! grasp (re-targeted by new anchors), descend along the surface normal, close, lift, carry to
-//! the goal, lower, open, retreat. Every path is a straight line on a trapezoidal profile.
+//! the goal, lower, open, retreat. Every path is a straight line on a trapezoidal profile. The
+//! descent and the lowering are guarded ([`super::guard`]): a table met early moves the grasp,
+//! and the place after it, up to where it is.
 
+use super::guard::{descent, Guard};
 use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine};
 use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
 use crate::anchoring::{anchor, AnchorObservation, PickPlan, Primitive};
@@ -28,7 +31,13 @@ pub struct PickPlace {
     goal_xy_m: [f64; 2],
     pre_tilt_rad: f64,
     reference: UnitQuaternion<f64>,
+    /// Height of the table top (m, base frame): the calibration's, until a guarded descent
+    /// meets it elsewhere.
+    table_z_m: f64,
 }
+
+/// How far above where it was picked up the part is set down (m): released, not pressed.
+const SET_DOWN_M: f64 = 0.001;
 
 impl PickPlace {
     /// Picks the part `plan` describes and places it centred on `goal_xy_m`, with the wrist
@@ -45,6 +54,7 @@ impl PickPlace {
             goal_xy_m,
             pre_tilt_rad: cfg.pre_tilt_deg.to_radians(),
             reference,
+            table_z_m: cfg.table_z_m,
         }
     }
 
@@ -53,10 +63,20 @@ impl PickPlace {
         &self.plan
     }
 
-    /// TCP at the grasp: pad tips `tip_clearance` above the table (at most half the part's
-    /// height, so the pads overlap it).
+    /// The table height the primitive plans to (m, base frame).
+    pub fn table_z_m(&self) -> f64 {
+        self.table_z_m
+    }
+
+    /// Height of the pad tips above the table at the grasp: `tip_clearance`, at most half the
+    /// part's height, so the pads overlap it (m).
+    fn tip_clearance_m(&self) -> f64 {
+        self.cfg.tip_clearance_m.min(self.plan.part_height_m / 2.0)
+    }
+
+    /// TCP at the grasp: pad tips [`Self::tip_clearance_m`] above the table.
     pub fn grasp_tcp(&self) -> Isometry3<f64> {
-        let tip_z = self.cfg.tip_clearance_m.min(self.plan.part_height_m / 2.0);
+        let tip_z = self.table_z_m + self.tip_clearance_m();
         let mut g = self.plan.grasp;
         g.rotation = nearest_flip(&g.rotation, &self.reference);
         let a = self.plan.approach;
@@ -73,13 +93,13 @@ impl PickPlace {
     fn place_tcp(&self) -> Isometry3<f64> {
         let mut p = self.grasp_tcp();
         // The centroid goes on the goal; the fingers hold the part where they grasped it, off
-        // the centroid by what the grasp point is. Set down 1 mm above where it was picked, so
-        // it is released, not pressed.
+        // the centroid by what the grasp point is. Set down a little above where it was
+        // picked.
         let (g, c) = (self.plan.grasp.translation.vector, self.plan.centroid);
         p.translation = Translation3::new(
             self.goal_xy_m[0] + g.x - c.x,
             self.goal_xy_m[1] + g.y - c.y,
-            p.translation.z + 0.001,
+            p.translation.z + SET_DOWN_M,
         );
         p
     }
@@ -116,6 +136,24 @@ impl Phases for PickPlace {
         PHASES
     }
 
+    /// The descent ends with the pad tips their clearance above the table; the lowering with
+    /// the part's underside [`SET_DOWN_M`] above it.
+    fn guard(&self, i: usize) -> Option<Guard> {
+        let clearance_m = match PHASES.get(i) {
+            Some(&"descend") => self.tip_clearance_m(),
+            Some(&"lower") => SET_DOWN_M,
+            _ => return None,
+        };
+        self.cfg.guard_contact.then_some(Guard {
+            force_n: self.cfg.contact_force_n,
+            clearance_m,
+        })
+    }
+
+    fn touched(&mut self, _i: usize, table_offset_m: f64) {
+        self.table_z_m += table_offset_m;
+    }
+
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
         let line = |to, lim| -> Result<Action, PrimitiveFault> {
             Ok(Action::Move(Path::Line(Line::new(*from, to, lim)?)))
@@ -127,13 +165,13 @@ impl Phases for PickPlace {
                 self.free(),
                 RETARGET_TAU_S,
             )?))),
-            "descend" => line(self.grasp_tcp(), self.slow()),
+            "descend" => Ok(Action::Move(descent(*from, self.grasp_tcp(), &self.cfg)?)),
             "grasp" => Ok(Action::Grip(GripperCmd::Close {
                 force_n: self.cfg.grip_force_n,
             })),
             "lift" => line(self.above(from), self.slow()),
             "transfer" => line(self.above(&self.place_tcp()), self.free()),
-            "lower" => line(self.place_tcp(), self.slow()),
+            "lower" => Ok(Action::Move(descent(*from, self.place_tcp(), &self.cfg)?)),
             "release" => Ok(Action::Grip(GripperCmd::Open)),
             _ => line(self.above(from), self.slow()),
         }

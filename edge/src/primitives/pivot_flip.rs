@@ -10,7 +10,11 @@
 //!    contact is the no-slip constraint `v_contact ≈ 0`;
 //! 4. retract: open, letting the part go over onto its front, lift the fingers clear, and turn
 //!    upright above the part for the next look.
+//!
+//! The descent is guarded ([`super::guard`]): a table met early moves the pinch and the pivot
+//! axis up to where it is.
 
+use super::guard::{descent, Guard};
 use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine, Rotation};
 use super::pick_place::{RETARGET_GATE_M, RETARGET_TAU_S};
 use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
@@ -58,6 +62,9 @@ pub struct PivotFlip {
     cfg: PrimitivesConfig,
     reference: UnitQuaternion<f64>,
     past_vertical: bool,
+    /// Height of the table top (m, base frame): the calibration's, until the guarded descent
+    /// meets it elsewhere.
+    table_z_m: f64,
 }
 
 impl PivotFlip {
@@ -68,6 +75,7 @@ impl PivotFlip {
             cfg: cfg.clone(),
             reference,
             past_vertical: false,
+            table_z_m: cfg.table_z_m,
         }
     }
 
@@ -95,7 +103,7 @@ impl PivotFlip {
         g.rotation = nearest_flip(&g.rotation, &self.reference);
         let a = g.rotation * Vector3::z();
         let x = g.rotation * Vector3::x();
-        let lowest_z = self.cfg.tip_clearance_m.min(p.part_height_m / 2.0);
+        let lowest_z = self.lowest_clearance_m();
         let tip_z = lowest_z + PAD_HALF_WIDTH_M * x.z.abs();
         // Where along the tip edge (m from its middle, along x) the mid-plane is crossed.
         let s_mid = if x.z.abs() > 1e-6 {
@@ -105,9 +113,20 @@ impl PivotFlip {
         };
         let x_h = Vector3::new(x.x, x.y, 0.0);
         let grip = p.rim + p.inward * self.cfg.pivot_inset_m;
-        let tip = Vector3::new(grip.x, grip.y, 0.0) - x_h * s_mid + Vector3::z() * tip_z;
+        let tip = Vector3::new(grip.x, grip.y, self.table_z_m) - x_h * s_mid + Vector3::z() * tip_z;
         g.translation = Translation3::from(tip - a * PAD_HALF_LENGTH_M);
         g
+    }
+
+    /// Height of the tilted pads' lowest corner above the table at the pinch: `tip_clearance`,
+    /// at most half the part's height (m).
+    fn lowest_clearance_m(&self) -> f64 {
+        self.cfg.tip_clearance_m.min(self.plan.part_height_m / 2.0)
+    }
+
+    /// The table height the primitive plans to (m, base frame).
+    pub fn table_z_m(&self) -> f64 {
+        self.table_z_m
     }
 
     /// The TCP upright (approach straight down, closing along the tangent) `hover` above the
@@ -120,7 +139,11 @@ impl PivotFlip {
             * g.rotation;
         let c = self.plan.centroid;
         Isometry3::from_parts(
-            Translation3::new(c.x, c.y, self.plan.part_height_m + self.cfg.hover_m),
+            Translation3::new(
+                c.x,
+                c.y,
+                self.table_z_m + self.plan.part_height_m + self.cfg.hover_m,
+            ),
             upright,
         )
     }
@@ -162,6 +185,17 @@ impl Phases for PivotFlip {
         PHASES
     }
 
+    fn guard(&self, i: usize) -> Option<Guard> {
+        (PHASES.get(i) == Some(&"tangential_descend") && self.cfg.guard_contact).then(|| Guard {
+            force_n: self.cfg.contact_force_n,
+            clearance_m: self.lowest_clearance_m(),
+        })
+    }
+
+    fn touched(&mut self, _i: usize, table_offset_m: f64) {
+        self.table_z_m += table_offset_m;
+    }
+
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
         let free = Limits {
             speed: self.cfg.speed_m_s,
@@ -181,7 +215,7 @@ impl Phases for PivotFlip {
                 free,
                 RETARGET_TAU_S,
             )?))),
-            "tangential_descend" => line(self.grasp_tcp(), slow),
+            "tangential_descend" => Ok(Action::Move(descent(*from, self.grasp_tcp(), &self.cfg)?)),
             "pivoting_grasp" => Ok(Action::Grip(GripperCmd::Close {
                 force_n: self.cfg.grip_force_n,
             })),
@@ -189,9 +223,11 @@ impl Phases for PivotFlip {
                 let p = &self.plan;
                 // Lifting the rim over the pivot: rim − pivot = −L·inward rotates toward +z.
                 let axis = Unit::new_normalize(Vector3::z().cross(&p.inward));
+                // The pivot lies on the table, where the descent found it.
+                let on_table = Vector3::z() * (self.table_z_m - p.pivot.z);
                 Ok(Action::Move(Path::Rotation(Rotation::new(
                     *from,
-                    p.pivot + p.inward * PIVOT_MARGIN_M,
+                    p.pivot + p.inward * PIVOT_MARGIN_M + on_table,
                     axis,
                     self.rotation_rad(),
                     Limits {

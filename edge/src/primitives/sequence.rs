@@ -1,8 +1,10 @@
 //! What the primitives share: the per-tick inputs and outputs, and the runner that steps a
 //! primitive's phases — move along a timed path and wait until the arm has arrived, or command
-//! the gripper and wait until it has closed on the part or opened.
+//! the gripper and wait until it has closed on the part or opened. A guarded phase's move stops
+//! where the wrist force says it met the table ([`super::guard`]).
 
-use super::motion::{Line, RetargetableLine, Rotation};
+use super::guard::{table_offset, Contact, Guard, Watch, MAX_TABLE_OFFSET_M};
+use super::motion::{Descent, Line, RetargetableLine, Rotation};
 use super::profile::ProfileError;
 use crate::anchoring::{AnchorError, AnchorObservation};
 use agile_shared::kinematics::Joints;
@@ -119,6 +121,8 @@ pub struct Tick<'a> {
     pub tcp: Isometry3<f64>,
     /// The gripper.
     pub gripper: GripperReading,
+    /// Wrist force (N, base frame), as the arm reads it.
+    pub force_n: [f64; 3],
     /// An observation newer than the previous tick's, if one arrived.
     pub observation: Option<&'a AnchorObservation>,
     /// The arm, for timing a path that starts this tick.
@@ -144,6 +148,10 @@ pub struct Command {
     pub tcp: Isometry3<f64>,
     /// A gripper request to send now (once per phase).
     pub gripper: Option<GripperCmd>,
+    /// A guarded move met the table this tick: `tcp` is where the arm is measured, and the
+    /// arm is to hold there — the joint stream restarts from the measured joints — before the
+    /// phase backs off to its clearance.
+    pub contact: Option<Contact>,
 }
 
 /// Why a primitive stopped.
@@ -167,6 +175,19 @@ pub enum PrimitiveFault {
     /// A re-target could not be anchored.
     #[error("anchoring: {0}")]
     Anchor(#[from] AnchorError),
+    /// A guarded move met something too far above the planned table to be the table.
+    #[error(
+        "obstacle: phase {phase} met {force_n:.0} N with the lowest point {height_mm:.0} mm \
+         above the planned table"
+    )]
+    Obstacle {
+        /// The phase.
+        phase: &'static str,
+        /// The rise of the vertical wrist force (N).
+        force_n: f64,
+        /// How far above the planned table (mm).
+        height_mm: f64,
+    },
 }
 
 /// Whether a primitive goes on.
@@ -200,6 +221,8 @@ pub enum Path {
     Retargetable(RetargetableLine),
     /// A rotation about an axis.
     Rotation(Rotation),
+    /// A straight line ending in a slow search for the table.
+    Descent(Descent),
 }
 
 impl Path {
@@ -209,6 +232,7 @@ impl Path {
             Path::Line(l) => l.at(t),
             Path::Retargetable(l) => l.at(t),
             Path::Rotation(r) => r.at(t),
+            Path::Descent(d) => d.at(t),
         }
     }
 
@@ -218,6 +242,7 @@ impl Path {
             Path::Line(l) => l.duration_s(),
             Path::Retargetable(l) => l.duration_s(),
             Path::Rotation(r) => r.duration_s(),
+            Path::Descent(d) => d.duration_s(),
         }
     }
 
@@ -249,6 +274,13 @@ pub trait Phases {
     fn settles_before_close(&self, _i: usize) -> bool {
         false
     }
+    /// How phase `i`'s move is guarded, if it is a descent toward the table.
+    fn guard(&self, _i: usize) -> Option<Guard> {
+        None
+    }
+    /// Phase `i` met the table `table_offset_m` higher than planned: the goals of this phase
+    /// (entered again from where the arm stopped) and of the later ones are to use it.
+    fn touched(&mut self, _i: usize, _table_offset_m: f64) {}
 }
 
 /// Steps a [`Phases`] implementation tick by tick.
@@ -262,6 +294,8 @@ pub struct Runner<P> {
     commanded: Isometry3<f64>,
     sent_grip: bool,
     retargets: u32,
+    watch: Option<Watch>,
+    contacts: u32,
 }
 
 impl<P: Phases> Runner<P> {
@@ -276,6 +310,8 @@ impl<P: Phases> Runner<P> {
             commanded: from,
             sent_grip: false,
             retargets: 0,
+            watch: None,
+            contacts: 0,
         }
     }
 
@@ -305,6 +341,11 @@ impl<P: Phases> Runner<P> {
         self.retargets
     }
 
+    /// How many guarded moves met the table early.
+    pub fn contacts(&self) -> u32 {
+        self.contacts
+    }
+
     /// One control tick.
     pub fn step(&mut self, tick: &Tick<'_>) -> (Command, Status) {
         match self.try_step(tick) {
@@ -313,6 +354,7 @@ impl<P: Phases> Runner<P> {
                 Command {
                     tcp: self.commanded,
                     gripper: None,
+                    contact: None,
                 },
                 Status::Failed(f),
             ),
@@ -326,14 +368,24 @@ impl<P: Phases> Runner<P> {
         }
         if self.action.is_none() {
             let action = self.phases.enter(self.index, &self.commanded)?;
-            // Path time per second: a path the joints cannot follow as planned runs slower.
-            self.rate = match &action {
-                Action::Move(path) => 1.0 / tick.arm.slowdown(path).max(1.0),
-                Action::Grip(_) => 1.0,
-            };
+            self.rate = path_rate(&action, tick.arm);
             self.action = Some(action);
             self.t_s = 0.0;
             self.sent_grip = false;
+            self.watch = self
+                .phases
+                .guard(self.index)
+                .map(|_| Watch::new(&tick.force_n));
+        }
+        if let Some(contact) = self.guard_trips(tick)? {
+            return Ok((
+                Command {
+                    tcp: self.commanded,
+                    gripper: None,
+                    contact: Some(contact),
+                },
+                Status::Running,
+            ));
         }
         // Observations re-target a path while it runs. Once its time is up it settles on the
         // goal it has: a goal still moving then keeps the joints from coming to rest (near a
@@ -358,10 +410,15 @@ impl<P: Phases> Runner<P> {
                     l.follow(tick.dt_s * self.rate);
                 }
                 self.commanded = path.at(self.t_s);
-                let arrived = (tick.tcp.translation.vector - self.commanded.translation.vector)
-                    .norm()
-                    < ARRIVED_M
-                    && tick.arm.at_rest();
+                // A guarded move that still watches has arrived at its goal, not near it: its
+                // last millimetres are where the table may be, and a phase ended there would
+                // stop watching while the arm, lagging its command, goes on into the table.
+                let watching = self.watch.is_some_and(|w| w.watching())
+                    && self.t_s < path.duration_s() + SETTLE_PATIENCE_S * self.rate;
+                let tol = if watching { SETTLED_M } else { ARRIVED_M };
+                let arrived =
+                    (tick.tcp.translation.vector - self.commanded.translation.vector).norm() < tol
+                        && tick.arm.at_rest();
                 if path.finished(self.t_s)
                     && !arrived
                     && self.t_s > path.duration_s() + PATIENCE_S * self.rate
@@ -421,15 +478,62 @@ impl<P: Phases> Runner<P> {
             Command {
                 tcp: self.commanded,
                 gripper: grip,
+                contact: None,
             },
             status,
         ))
+    }
+
+    /// Checks the wrist force of a guarded move. When it trips, the arm holds where it is
+    /// measured and the phase is entered again from there, planned to the table where it was
+    /// met (too far above the planned table, it is not the table: a fault).
+    fn guard_trips(&mut self, tick: &Tick<'_>) -> Result<Option<Contact>, PrimitiveFault> {
+        let (Some(Action::Move(path)), Some(watch)) = (&self.action, &mut self.watch) else {
+            return Ok(None);
+        };
+        let Some(guard) = self.phases.guard(self.index) else {
+            return Ok(None);
+        };
+        let Some(force_n) = watch.trips(&guard, &tick.force_n) else {
+            return Ok(None);
+        };
+        let phase = self.phase();
+        let goal = path.at(path.duration_s());
+        let offset = table_offset(&tick.tcp, &goal, guard.clearance_m);
+        if offset > MAX_TABLE_OFFSET_M {
+            return Err(PrimitiveFault::Obstacle {
+                phase,
+                force_n,
+                height_mm: offset * 1000.0,
+            });
+        }
+        self.phases.touched(self.index, offset);
+        self.commanded = tick.tcp;
+        let action = self.phases.enter(self.index, &tick.tcp)?;
+        self.rate = path_rate(&action, tick.arm);
+        self.action = Some(action);
+        self.t_s = 0.0;
+        self.contacts += 1;
+        Ok(Some(Contact {
+            phase,
+            force_n,
+            table_offset_m: offset,
+        }))
     }
 
     fn hold(&self) -> Command {
         Command {
             tcp: self.commanded,
             gripper: None,
+            contact: None,
         }
+    }
+}
+
+/// Path time per second of `action`: a path the joints cannot follow as planned runs slower.
+fn path_rate(action: &Action, arm: &dyn ArmModel) -> f64 {
+    match action {
+        Action::Move(path) => 1.0 / arm.slowdown(path).max(1.0),
+        Action::Grip(_) => 1.0,
     }
 }

@@ -123,6 +123,7 @@ impl Cell {
             &self.tcp,
             &self.tcp,
             self.gripper,
+            [0.0; 3],
             frame.as_ref(),
             Some(self.now_ns),
             300_000_000,

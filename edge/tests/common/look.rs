@@ -65,6 +65,7 @@ pub fn look_tick(
         tcp,
         tcp,
         open,
+        [0.0; 3],
         Some(&o),
         Some(o.capture_ns),
         300_000_000,

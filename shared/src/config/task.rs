@@ -28,6 +28,24 @@ pub struct PrimitivesConfig {
     pub pivot_speed_rad_s: f64,
     /// Height of the pad tips above the table at a grasp (m), capped at half the part's height.
     pub tip_clearance_m: f64,
+    /// Height of the table top in the robot's base frame (m), as the cell's calibration has it:
+    /// the height descents plan to.
+    pub table_z_m: f64,
+    /// Whether descents to a grasp or a place are guarded by the wrist force: a descent that
+    /// meets the table early (it is higher than `table_z_m`) stops there, backs off to its
+    /// clearance and the rest of the primitive plans to the table where it was met.
+    pub guard_contact: bool,
+    /// Rise of the wrist's vertical force over its reading when the descent began at which a
+    /// guarded descent counts the table met (N). Above the sensor's noise (a UR e-Series reads
+    /// a few newtons) and well under the controller's 150 N safety stop.
+    pub contact_force_n: f64,
+    /// The last stretch of a guarded descent, where the table may be met (m): how far above
+    /// `table_z_m` the table could be, the calibration's error.
+    pub contact_band_m: f64,
+    /// Speed of that stretch (m/s). A contact is felt one control period after it began (and
+    /// once the force has risen past `contact_force_n`), so the pads press into the table about
+    /// this times the period further: 0.3 mm at 15 mm/s and 50 Hz.
+    pub search_speed_m_s: f64,
 }
 
 impl Default for PrimitivesConfig {
@@ -43,6 +61,11 @@ impl Default for PrimitivesConfig {
             pivot_overshoot_deg: 5.0,
             pivot_speed_rad_s: 0.6,
             tip_clearance_m: 0.003,
+            table_z_m: 0.0,
+            guard_contact: true,
+            contact_force_n: 10.0,
+            contact_band_m: 0.008,
+            search_speed_m_s: 0.015,
         }
     }
 }
@@ -115,6 +138,20 @@ impl PrimitivesConfig {
             self.tip_clearance_m,
             0.0,
             0.02,
+        )?;
+        in_range("primitives.table_z_m", self.table_z_m, -0.2, 0.2)?;
+        in_range(
+            "primitives.contact_force_n",
+            self.contact_force_n,
+            2.0,
+            100.0,
+        )?;
+        in_range("primitives.contact_band_m", self.contact_band_m, 0.0, 0.05)?;
+        in_range(
+            "primitives.search_speed_m_s",
+            self.search_speed_m_s,
+            0.001,
+            self.contact_speed_m_s,
         )
     }
 }

@@ -12,11 +12,15 @@
 //! - Released: the part settles ([`settle::release`]), falling flat or rotating about its
 //!   touching edge, toppling over when its centre of mass has passed above the edge.
 //!
+//! - The table pushes back on whatever goes below its top ([`table`]): the wrist sensor reads
+//!   that force, and past the controller's force limit the arm stops.
+//!
 //! Ground truth stays in here; the agent sees only the arm's joints, the gripper's registers and
 //! camera frames.
 
 pub mod fingers;
 pub mod settle;
+pub mod table;
 
 use crate::arm::{ArmFault, ArmSim, ServoParams, TICK_S};
 use crate::contact::{self, PivotSetup, Support, TCP_OFFSET_M, WRIST_LIMIT_NM};
@@ -29,6 +33,7 @@ use agile_shared::kinematics::{DhParams, Joints, Singularity, SingularityMargins
 use fingers::PadContact;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
+use table::{TableContact, FORCE_LIMIT_N};
 
 /// Tilt below which a held part touching the table counts as lying on it, not pivoting (rad).
 const PIVOT_MIN_TILT_RAD: f64 = 1.0 * std::f64::consts::PI / 180.0;
@@ -297,6 +302,7 @@ impl World {
         let opening_m = self.gripper.width_mm() / 1000.0;
         match &self.state {
             PartState::Resting => {
+                self.wrench = Wrench::default();
                 let closing = self.gripper.closing();
                 let object = match fingers::pad_contact(
                     &self.part,
@@ -340,7 +346,44 @@ impl World {
                 }
             }
         }
+        self.press_on_table(&tcp, opening_m);
         self.observe();
+    }
+
+    /// Adds the table's push on pads or held part to the wrench, and stops the arm as the
+    /// controller does when that push passes its force limit.
+    fn press_on_table(&mut self, tcp: &Isometry3<f64>, opening_m: f64) {
+        let pads = fingers::pad_corners(tcp, opening_m);
+        let mut contact = TableContact::deepest(pads, 0.0);
+        if let PartState::Held(h) = &self.state {
+            // A pivot's quasi-static model already carries the table's reaction within the
+            // contact tolerance; what lies deeper is pressed into the table.
+            let skin = if h.pivot_start.is_some() {
+                settle::CONTACT_TOL_M
+            } else {
+                0.0
+            };
+            let low = settle::lowest_corner(&self.part, &self.part_iso);
+            if let Some(c) = TableContact::deepest([low], skin) {
+                if contact.is_none_or(|p| c.depth_m > p.depth_m) {
+                    contact = Some(c);
+                }
+            }
+        }
+        let Some(c) = contact else {
+            return;
+        };
+        let (f, m) = c.on_flange(&Point3::from(self.arm.flange().translation.vector));
+        for k in 0..3 {
+            self.wrench.force_n[k] += f[k];
+            self.wrench.torque_nm[k] += m[k];
+        }
+        if c.force_n() > FORCE_LIMIT_N && self.arm.fault().is_none() {
+            self.protective_stop(&format!(
+                "force limit: the table pushes back with {:.0} N (limit {FORCE_LIMIT_N:.0} N)",
+                c.force_n()
+            ));
+        }
     }
 
     fn attach(&mut self, tcp: &Isometry3<f64>, opening_m: f64) {

@@ -34,21 +34,21 @@ pub struct DeployArgs {
     timeout_s: f64,
 }
 
-/// Arguments of `rollback`.
+/// Arguments of `rollback`, and of any command to one robot that waits for its answer.
 #[derive(clap::Args)]
 pub struct RollbackArgs {
     /// The robot id.
     #[arg(long)]
-    robot: String,
+    pub(crate) robot: String,
     /// The station TOML file (`[zenoh]`).
     #[arg(long, default_value = "configs/station.toml")]
-    config: PathBuf,
+    pub(crate) config: PathBuf,
     /// How long to wait for the robot's answer (s).
     #[arg(long, default_value_t = 10.0)]
-    timeout_s: f64,
+    pub(crate) timeout_s: f64,
 }
 
-fn runtime() -> Result<tokio::runtime::Runtime> {
+pub(crate) fn runtime() -> Result<tokio::runtime::Runtime> {
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -56,11 +56,11 @@ fn runtime() -> Result<tokio::runtime::Runtime> {
         .context("starting the tokio runtime")
 }
 
-fn robot(id: &str) -> Result<RobotId> {
+pub(crate) fn robot(id: &str) -> Result<RobotId> {
     RobotId::new(id.to_string()).map_err(|e| anyhow::anyhow!("--robot {id}: {e}"))
 }
 
-fn timeout(s: f64) -> Duration {
+pub(crate) fn timeout(s: f64) -> Duration {
     Duration::from_secs_f64(s.clamp(0.5, 600.0))
 }
 

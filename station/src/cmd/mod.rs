@@ -5,6 +5,7 @@ pub mod capture;
 pub mod certs;
 pub mod deploy;
 pub mod label;
+pub mod operate;
 pub mod registry;
 pub mod replay;
 pub mod router;
