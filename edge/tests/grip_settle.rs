@@ -44,6 +44,7 @@ fn ticks_until_close(lag: impl Fn(usize) -> f64) -> usize {
         }
         let (cmd, status) = runner.step(&Tick {
             dt_s: PERIOD_S,
+            hold: false,
             tcp: at,
             gripper: open,
             force_n: [0.0; 3],
@@ -59,6 +60,7 @@ fn ticks_until_close(lag: impl Fn(usize) -> f64) -> usize {
         let measured = Translation3::new(0.0, 0.0, lag(k)) * at;
         let (cmd, _) = runner.step(&Tick {
             dt_s: PERIOD_S,
+            hold: false,
             tcp: measured,
             gripper: open,
             force_n: [0.0; 3],

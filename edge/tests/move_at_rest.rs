@@ -66,6 +66,7 @@ fn step(r: &mut Runner<PickPlace>, arm: &dyn ArmModel, obs: Option<&AnchorObserv
     let tcp = r.commanded();
     r.step(&Tick {
         dt_s: PERIOD_S,
+        hold: false,
         tcp,
         gripper: OPEN,
         force_n: [0.0; 3],
@@ -165,4 +166,48 @@ fn observations_re_target_an_approach_while_it_runs_and_not_once_its_time_is_up(
         drift < 5e-5,
         "the goal moved {drift} m after the approach's time"
     );
+}
+
+/// A hold from tick 15 to tick 75 of an approach from home; the commanded TCP per tick.
+fn approach_held(g: &SafetyGate) -> Vec<nalgebra::Vector3<f64>> {
+    let q = EdgeConfig::default().task.home_q_rad;
+    let resting = GatedArm::new(g, q, PERIOD_S);
+    let mut r = pick(&g.tcp(&q));
+    let mut path = vec![r.commanded().translation.vector];
+    for k in 0..2000 {
+        if r.phase() != "approach" {
+            return path;
+        }
+        let tcp = r.commanded();
+        r.step(&Tick {
+            dt_s: PERIOD_S,
+            hold: (15..75).contains(&k),
+            tcp,
+            gripper: OPEN,
+            force_n: [0.0; 3],
+            observation: None,
+            arm: &resting,
+        });
+        path.push(r.commanded().translation.vector);
+    }
+    panic!("the approach never ended");
+}
+
+#[test]
+fn a_hold_brakes_the_approach_along_its_path_and_a_resume_speeds_it_up_without_a_jolt() {
+    let path = approach_held(&gate());
+    let speed = |k: usize| (path[k + 1] - path[k]).norm() / PERIOD_S;
+    let accel = |k: usize| (path[k + 1] - 2.0 * path[k] + path[k - 1]).norm() / PERIOD_S.powi(2);
+    assert!(
+        speed(14) > 0.1,
+        "moving fast when the hold came: {} m/s",
+        speed(14)
+    );
+    // Stopped before the hold ends, still held at its end; going again after it.
+    assert_eq!(speed(73), 0.0);
+    assert!(speed(90) > 0.05, "{} m/s", speed(90));
+    // Never more than the path's own 0.8 m/s² and the hold's 0.4 (freezing the path clock
+    // instead asks speed(14) / 20 ms, over 5 m/s², in one tick).
+    let worst = (1..path.len() - 1).map(accel).fold(0.0, f64::max);
+    assert!(worst < 1.25, "{worst} m/s²");
 }

@@ -204,7 +204,8 @@ impl Task {
                 }
                 let before = active.phase();
                 let tick = Tick {
-                    dt_s: if stale { 0.0 } else { dt_s },
+                    dt_s,
+                    hold: stale,
                     tcp: *tcp,
                     gripper,
                     force_n,

@@ -1,6 +1,7 @@
 //! Action primitives: Primitive I (stable pick-and-place) and Primitive II (pivot flip).
 
 pub mod guard;
+pub mod hold;
 pub mod motion;
 pub mod pick_place;
 pub mod pivot_flip;

@@ -4,6 +4,7 @@
 //! where the wrist force says it met the table ([`super::guard`]).
 
 use super::guard::{table_offset, Contact, Guard, Watch, MAX_TABLE_OFFSET_M};
+use super::hold::{speed_at, Override};
 use super::motion::{Descent, Line, RetargetableLine, Rotation};
 use super::profile::ProfileError;
 use crate::anchoring::{AnchorError, AnchorObservation};
@@ -115,8 +116,11 @@ pub fn check_reach_from<P: Phases + Clone>(
 /// What a primitive sees each control tick.
 #[derive(Clone, Copy)]
 pub struct Tick<'a> {
-    /// Time since the previous tick (s); zero while the watchdog holds.
+    /// Time since the previous tick (s).
     pub dt_s: f64,
+    /// The watchdog holds the arm: the move slows to a stop along its path and waits
+    /// ([`super::hold`]); cleared, it speeds up again the same way.
+    pub hold: bool,
     /// Measured TCP pose.
     pub tcp: Isometry3<f64>,
     /// The gripper.
@@ -296,6 +300,7 @@ pub struct Runner<P> {
     retargets: u32,
     watch: Option<Watch>,
     contacts: u32,
+    held: Override,
 }
 
 impl<P: Phases> Runner<P> {
@@ -312,6 +317,7 @@ impl<P: Phases> Runner<P> {
             retargets: 0,
             watch: None,
             contacts: 0,
+            held: Override::default(),
         }
     }
 
@@ -402,12 +408,17 @@ impl<P: Phases> Runner<P> {
                 }
             }
         }
-        self.t_s += tick.dt_s * self.rate;
+        let nominal_m_s = match &self.action {
+            Some(Action::Move(path)) => speed_at(path, self.t_s) * self.rate,
+            _ => 0.0,
+        };
+        let dt_s = self.held.advance(tick.hold, tick.dt_s, nominal_m_s);
+        self.t_s += dt_s * self.rate;
         let mut grip = None;
         let finished = match &mut self.action {
             Some(Action::Move(path)) => {
                 if let Path::Retargetable(l) = path {
-                    l.follow(tick.dt_s * self.rate);
+                    l.follow(dt_s * self.rate);
                 }
                 self.commanded = path.at(self.t_s);
                 // A guarded move that still watches has arrived at its goal, not near it: its

@@ -202,7 +202,11 @@ fn split_csv(bytes: &[u8]) -> Result<Vec<String>, RtdeError> {
     if s.is_empty() {
         return Ok(Vec::new());
     }
-    Ok(s.split(',').map(str::to_owned).collect())
+    // What a list may not carry it may not bring either: "a,,b" names no field.
+    match s.split(',').find(|n| n.is_empty() || !n.is_ascii()) {
+        Some(bad) => Err(RtdeError::BadName(bad.to_owned())),
+        None => Ok(s.split(',').map(str::to_owned).collect()),
+    }
 }
 
 fn one_byte(kind: u8, p: &[u8]) -> Result<u8, RtdeError> {

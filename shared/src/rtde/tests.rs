@@ -106,6 +106,12 @@ fn setup_inputs_is_a_comma_separated_list() {
     let size = trailing.len() as u16;
     trailing[..2].copy_from_slice(&size.to_be_bytes());
     assert_eq!(decode_request(&trailing), r);
+    // An empty name inside the list (found by shared/tests/mutated_input.rs: it decoded, and
+    // then could not be encoded) is refused by name.
+    assert_eq!(
+        Request::decode(b'I', b"input_int_register_0,,input_double_register_0"),
+        Err(RtdeError::BadName(String::new()))
+    );
 }
 
 #[test]
