@@ -3,14 +3,16 @@
 //!
 //! Input `rgbd`: `[1, 4, 120, 160]` f32, NCHW. The 640×480 camera frame is area-averaged in 4×4
 //! blocks. Channels 0–2: colour `(c/255 − 0.5)/0.25`. Channel 3: height above the frame's dominant
-//! plane (the table: the median valid depth), `(z_median − z)/1 cm`, clipped to −1..8; blocks with
-//! no valid depth are 0.
+//! plane (the table: a plane fitted to the valid depth, levelled at its median,
+//! [`crate::table_plane`]), `(z_table − z)/1 cm` at the block's centre, clipped to −1..8; blocks
+//! with no valid depth are 0.
 //!
 //! Output `anchor_maps`: `[1, 4, 60, 80]` f32 on a grid of 8×8 camera pixels per cell. Channel 0:
 //! Front-anchor logit, 1: Back-anchor logit, 2–3: the anchor's position inside its cell (x, y in
 //! 0..1). The anchor is the cell with the largest logit over both class channels; its class is
 //! that channel, its confidence the logit's sigmoid.
 
+use crate::table_plane::{Sample, TablePlane};
 use agile_shared::wire::Face;
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +49,9 @@ pub const FACE_OUTPUT_NAME: &str = "face_logits";
 pub const FACE_CH: usize = 2;
 /// Height scale of the depth channel (m per unit).
 pub const HEIGHT_SCALE_M: f64 = 0.01;
+/// Every this many pixels (row-major; prime, so the samples do not line up in columns) is a
+/// sample of the table plane's fit: about 3,000 of a 640×480 frame.
+const PLANE_STRIDE: usize = 101;
 
 /// Why a frame cannot be fed to the model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -115,7 +120,8 @@ pub fn preprocess(
     if !(depth_unit_m.is_finite() && depth_unit_m > 0.0) {
         return Err(PreprocessError::BadDepthUnit(depth_unit_m));
     }
-    // The table fills most of the view: its depth is the median of a sparse sample.
+    // The table fills most of the view: its level is the median of a sparse sample, its slope
+    // a plane fitted to a sparser one (a few thousand points fix three numbers).
     let mut sample: Vec<u16> = depth
         .iter()
         .step_by(7)
@@ -129,7 +135,17 @@ pub fn preprocess(
         });
     }
     let mid = sample.len() / 2;
-    let table_raw = f64::from(*sample.select_nth_unstable(mid).1);
+    let median = f64::from(*sample.select_nth_unstable(mid).1);
+    let sparse: Vec<Sample> = (0..n)
+        .step_by(PLANE_STRIDE)
+        .filter(|&i| depth[i] != 0)
+        .map(|i| Sample {
+            u: (i % width) as f64 + 0.5,
+            v: (i / width) as f64 + 0.5,
+            depth: f64::from(depth[i]),
+        })
+        .collect();
+    let table = TablePlane::fit(&sparse, median, depth_unit_m);
     let plane = INPUT_W * INPUT_H;
     let mut out = vec![0f32; IN_CH * plane];
     let inv = 1.0 / (DOWNSAMPLE * DOWNSAMPLE) as f32;
@@ -156,6 +172,8 @@ pub fn preprocess(
             out[plane + o] = norm(g);
             out[2 * plane + o] = norm(b);
             if dn > 0 {
+                let centre = |k: usize| (k * DOWNSAMPLE) as f64 + DOWNSAMPLE as f64 / 2.0;
+                let table_raw = table.depth_at(centre(x), centre(y));
                 let h = (table_raw - dsum / f64::from(dn)) * depth_unit_m / HEIGHT_SCALE_M;
                 out[3 * plane + o] = h.clamp(-1.0, 8.0) as f32;
             }

@@ -7,6 +7,7 @@ pub mod face_memory;
 pub mod image;
 pub mod onnx_proto;
 pub mod segment;
+pub mod table_plane;
 
 pub use camera::{MountedCamera, PinholeCamera};
 pub use contract::CheckAnchorContract;

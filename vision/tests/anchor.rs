@@ -35,6 +35,29 @@ fn preprocess_normalises_colour_and_height_above_the_table() {
 }
 
 #[test]
+fn a_tilted_camera_sees_the_table_at_height_zero_across_the_frame() {
+    // The table recedes from 600 mm at the top row to 800 mm at the bottom (a camera pitched
+    // by some 20°); one depth for all of it would read the near rows as 10 cm of slab.
+    let (c, b) = (1.0 / 600.0, (1.0 / 800.0 - 1.0 / 600.0) / 480.0);
+    let (rgb, mut depth) = flat_frame(0);
+    for y in 0..CAMERA_H {
+        for x in 0..CAMERA_W {
+            let table = 1.0 / (b * (y as f64 + 0.5) + c);
+            // A 12 mm block at camera (200..240, 100..140).
+            let block = (200..240).contains(&x) && (100..140).contains(&y);
+            depth[y * CAMERA_W + x] = (table - if block { 12.0 } else { 0.0 }).round() as u16;
+        }
+    }
+    let t = preprocess(&rgb, &depth, CAMERA_W, CAMERA_H, 0.001).unwrap();
+    let plane = INPUT_W * INPUT_H;
+    let h = |x: usize, y: usize| t[3 * plane + y * INPUT_W + x];
+    for (x, y) in [(0, 0), (80, 60), (159, 119), (10, 110), (150, 5)] {
+        assert!(h(x, y).abs() < 0.1, "table at ({x}, {y}): {}", h(x, y));
+    }
+    assert!((h(55, 30) - 1.2).abs() < 0.1, "block: {}", h(55, 30));
+}
+
+#[test]
 fn preprocess_refuses_bad_frames() {
     let (rgb, depth) = flat_frame(700);
     assert!(matches!(
