@@ -269,7 +269,9 @@ fn a_guarded_pick_and_place_meets_a_table_higher_than_calibrated_and_succeeds() 
 fn a_guarded_pivot_flip_meets_a_table_higher_than_calibrated_and_succeeds() {
     let r = episode("did-032", BACK_UP, &table_5mm_higher_than_calibrated(true));
     assert_outcome(&r, Outcome::Success);
+    // The flip's descent met the table; the pick-and-place after it planned to that table.
     let contacts = contacts_of(&r);
+    assert_eq!(contacts.len(), 1, "{contacts:?}");
     assert_eq!(contacts[0].0, "pivot_flip");
     assert_eq!(contacts[0].1, "tangential_descend");
     assert!((contacts[0].2 - 0.005).abs() < 0.0015, "{contacts:?}");

@@ -216,6 +216,9 @@ impl Task {
                 let (cmd, status) = active.step(&tick);
                 let (name, after) = (active.name(), active.phase());
                 if let Some(c) = cmd.contact {
+                    // The table is where the contact found it for the rest of the task too: the
+                    // next primitive plans to it instead of meeting it early again.
+                    self.prim.table_z_m += c.table_offset_m;
                     emit(TaskEvent::Contact {
                         primitive: name,
                         contact: c,
