@@ -8,6 +8,7 @@ pub mod keyexpr;
 pub mod kinematics;
 pub mod manifest;
 pub mod modbus_rtu;
+pub mod mutate;
 pub mod robotiq;
 pub mod rtde;
 pub mod signing;

@@ -142,3 +142,21 @@ fn family_names_are_the_file_spelling_and_parse_back() {
     assert!(err.to_string().contains("`washer`"), "{err}");
     assert!(err.to_string().contains("ring"), "{err}");
 }
+
+#[test]
+fn mutated_part_files_load_or_name_what_is_wrong_never_a_panic() {
+    let mut m = agile_shared::mutate::Mutator::new(85);
+    let seed = example();
+    let mut loaded = 0;
+    for _ in 0..100_000 {
+        let text = String::from_utf8_lossy(&m.mutate(seed.as_bytes())).into_owned();
+        // A refusal is a typed error; that it came back instead of a panic is the check. What
+        // loads is a part the rest of the system can measure.
+        if let Ok(p) = Workpiece::from_toml(&text, "bent.toml") {
+            assert!(p.area_mm2 > 0.0 && p.area_mm2.is_finite(), "{}", p.area_mm2);
+            assert!(p.min_width.0 > 0.0, "{:?}", p.min_width);
+            loaded += 1;
+        }
+    }
+    assert!(loaded > 100, "{loaded} loaded");
+}

@@ -70,3 +70,21 @@ fn keeping_an_output_the_graph_lacks_is_refused() {
     assert_eq!(keep_outputs(&ModelProto::default(), &["face"]), None);
     assert!(decode(&[0xff, 0xff, 0xff]).is_err());
 }
+
+#[test]
+fn mutated_onnx_bytes_decode_or_fail_and_what_decodes_can_be_pruned() {
+    let seed = encode(&two_branches());
+    let mut m = agile_shared::mutate::Mutator::new(16);
+    let mut decoded = 0;
+    for _ in 0..100_000 {
+        let bent = m.mutate(&seed);
+        if let Ok(model) = decode(&bent) {
+            // The pruning the edge applies to a pushed model's graph, on whatever decoded.
+            if let Some(pruned) = keep_outputs(&model, &["face"]) {
+                assert_eq!(pruned.graph.unwrap().output.len(), 1);
+            }
+            decoded += 1;
+        }
+    }
+    assert!(decoded > 100, "{decoded} decoded");
+}
