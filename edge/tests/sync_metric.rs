@@ -1,5 +1,5 @@
 //! Soft sync's rejections on the wire: `agile-edge run` on a simulated camera whose clock runs
-//! 50 ms ahead of the agent's (past `perception.sync_eps_ms`), seen from a second peer — the
+//! 500 ms ahead of the agent's (far past `perception.sync_eps_ms`), seen from a second peer — the
 //! model still runs on every frame (anchors are published, as what it saw), and the metrics
 //! count every one of them as rejected by soft sync.
 
@@ -22,7 +22,7 @@ async fn frames_past_eps_sync_are_rejected_and_counted_in_the_metrics() {
     let cfg = format!(
         "robot_id = \"skewed\"\n[perception]\nmodel = \"{MODEL}\"\n[zenoh]\n\
          listen = [\"tcp/127.0.0.1:{port}\"]\nmulticast_scouting = false\n\
-         [backend]\nsim_seed = 3\nsim_camera_clock_offset_ms = 50.0\n"
+         [backend]\nsim_seed = 3\nsim_camera_clock_offset_ms = 500.0\n"
     );
     let _edge = start_edge(&dir, &cfg, &["--duration-s", "60"]);
     let robot = RobotId::new("skewed").unwrap();
@@ -53,8 +53,9 @@ async fn frames_past_eps_sync_are_rejected_and_counted_in_the_metrics() {
     let m = last.expect("metrics");
     assert!(m.perception.frames >= 20, "{:?}", m.perception);
     // Frames are paired after they are rendered, with the states queued meanwhile: a frame
-    // whose render the host stalls for 40 ms or more finds a state near its skewed stamp. All
-    // but such frames are rejected.
+    // whose render and inference the host stalls for about the offset finds a state near its
+    // skewed stamp. With 50 ms a loaded CI host paired 13 of 25 that way; with 500 ms all but
+    // such rare frames are rejected.
     assert!(
         m.perception.sync_rejections * 10 >= m.perception.frames * 9,
         "frames rejected: {:?}",
