@@ -53,3 +53,32 @@ fn thin_sheet_parts_are_seen_and_bare_table_is_not() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+#[test]
+fn mutated_labels_files_are_refused_with_a_typed_error_never_a_panic() {
+    use agile_shared::mutate::Mutator;
+    let dir = std::env::temp_dir().join(format!("agile-coco-bent-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut coco = shots::Coco::with_face_categories(vec![shots::CocoImage {
+        id: 1,
+        file_name: "shot-0.png".into(),
+        width: 640,
+        height: 480,
+    }]);
+    coco.push_anchor(1, agile_shared::Face::Front, [320.0, 240.0]);
+    let seed = serde_json::to_vec(&coco).unwrap();
+    let labels = dir.join("labels.json");
+    let camera = cell_camera();
+    let mut m = Mutator::new(1616);
+    let mut parsed_far = 0;
+    for _ in 0..100_000 {
+        std::fs::write(&labels, m.mutate(&seed)).unwrap();
+        // No image exists beside the file: nothing bent can import.
+        let e = shots::import(&labels, &camera).unwrap_err();
+        parsed_far += usize::from(!matches!(e, shots::ShotsError::Json { .. }));
+    }
+    // Some bent files parse and are refused further on (a category, an id, the image).
+    assert!(parsed_far > 100, "{parsed_far} got past the JSON");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
