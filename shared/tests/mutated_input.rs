@@ -274,18 +274,7 @@ fn mutated_rtde_packages_and_recipes_decode_or_fail_cleanly() {
         }
     }
     // Every type read from too few, enough and too many bytes.
-    for ty in [
-        RtdeType::Bool,
-        RtdeType::Uint8,
-        RtdeType::Uint32,
-        RtdeType::Uint64,
-        RtdeType::Int32,
-        RtdeType::Double,
-        RtdeType::Vector3d,
-        RtdeType::Vector6d,
-        RtdeType::Vector6Int32,
-        RtdeType::Vector6Uint32,
-    ] {
+    for ty in RtdeType::ALL {
         for n in 0..60 {
             let bytes: Vec<u8> = (0..n).map(|_| rng.gen()).collect();
             if let Ok((v, used)) = Value::unpack(ty, &bytes) {
