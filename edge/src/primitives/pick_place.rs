@@ -31,9 +31,6 @@ pub struct PickPlace {
     goal_xy_m: [f64; 2],
     pre_tilt_rad: f64,
     reference: UnitQuaternion<f64>,
-    /// Height of the table top (m, base frame): the calibration's, until a guarded descent
-    /// meets it elsewhere.
-    table_z_m: f64,
 }
 
 /// How far above where it was picked up the part is set down (m): released, not pressed.
@@ -54,18 +51,12 @@ impl PickPlace {
             goal_xy_m,
             pre_tilt_rad: cfg.pre_tilt_deg.to_radians(),
             reference,
-            table_z_m: cfg.table_z_m,
         }
     }
 
     /// The plan as last re-targeted.
     pub fn plan(&self) -> &PickPlan {
         &self.plan
-    }
-
-    /// The table height the primitive plans to (m, base frame).
-    pub fn table_z_m(&self) -> f64 {
-        self.table_z_m
     }
 
     /// Height of the pad tips above the table at the grasp: `tip_clearance`, at most half the
@@ -76,7 +67,7 @@ impl PickPlace {
 
     /// TCP at the grasp: pad tips [`Self::tip_clearance_m`] above the table.
     pub fn grasp_tcp(&self) -> Isometry3<f64> {
-        let tip_z = self.table_z_m + self.tip_clearance_m();
+        let tip_z = self.cfg.table_z_m + self.tip_clearance_m();
         let mut g = self.plan.grasp;
         g.rotation = nearest_flip(&g.rotation, &self.reference);
         let a = self.plan.approach;
@@ -151,7 +142,7 @@ impl Phases for PickPlace {
     }
 
     fn touched(&mut self, _i: usize, table_offset_m: f64) {
-        self.table_z_m += table_offset_m;
+        self.cfg.table_z_m += table_offset_m;
     }
 
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {

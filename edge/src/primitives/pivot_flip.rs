@@ -62,9 +62,6 @@ pub struct PivotFlip {
     cfg: PrimitivesConfig,
     reference: UnitQuaternion<f64>,
     past_vertical: bool,
-    /// Height of the table top (m, base frame): the calibration's, until the guarded descent
-    /// meets it elsewhere.
-    table_z_m: f64,
 }
 
 impl PivotFlip {
@@ -75,7 +72,6 @@ impl PivotFlip {
             cfg: cfg.clone(),
             reference,
             past_vertical: false,
-            table_z_m: cfg.table_z_m,
         }
     }
 
@@ -113,7 +109,8 @@ impl PivotFlip {
         };
         let x_h = Vector3::new(x.x, x.y, 0.0);
         let grip = p.rim + p.inward * self.cfg.pivot_inset_m;
-        let tip = Vector3::new(grip.x, grip.y, self.table_z_m) - x_h * s_mid + Vector3::z() * tip_z;
+        let tip =
+            Vector3::new(grip.x, grip.y, self.cfg.table_z_m) - x_h * s_mid + Vector3::z() * tip_z;
         g.translation = Translation3::from(tip - a * PAD_HALF_LENGTH_M);
         g
     }
@@ -122,11 +119,6 @@ impl PivotFlip {
     /// at most half the part's height (m).
     fn lowest_clearance_m(&self) -> f64 {
         self.cfg.tip_clearance_m.min(self.plan.part_height_m / 2.0)
-    }
-
-    /// The table height the primitive plans to (m, base frame).
-    pub fn table_z_m(&self) -> f64 {
-        self.table_z_m
     }
 
     /// The TCP upright (approach straight down, closing along the tangent) `hover` above the
@@ -142,7 +134,7 @@ impl PivotFlip {
             Translation3::new(
                 c.x,
                 c.y,
-                self.table_z_m + self.plan.part_height_m + self.cfg.hover_m,
+                self.cfg.table_z_m + self.plan.part_height_m + self.cfg.hover_m,
             ),
             upright,
         )
@@ -193,7 +185,7 @@ impl Phases for PivotFlip {
     }
 
     fn touched(&mut self, _i: usize, table_offset_m: f64) {
-        self.table_z_m += table_offset_m;
+        self.cfg.table_z_m += table_offset_m;
     }
 
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
@@ -224,7 +216,7 @@ impl Phases for PivotFlip {
                 // Lifting the rim over the pivot: rim − pivot = −L·inward rotates toward +z.
                 let axis = Unit::new_normalize(Vector3::z().cross(&p.inward));
                 // The pivot lies on the table, where the descent found it.
-                let on_table = Vector3::z() * (self.table_z_m - p.pivot.z);
+                let on_table = Vector3::z() * (self.cfg.table_z_m - p.pivot.z);
                 Ok(Action::Move(Path::Rotation(Rotation::new(
                     *from,
                     p.pivot + p.inward * PIVOT_MARGIN_M + on_table,

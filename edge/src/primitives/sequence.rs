@@ -299,7 +299,6 @@ pub struct Runner<P> {
     sent_grip: bool,
     retargets: u32,
     watch: Option<Watch>,
-    contacts: u32,
     held: Override,
 }
 
@@ -316,7 +315,6 @@ impl<P: Phases> Runner<P> {
             sent_grip: false,
             retargets: 0,
             watch: None,
-            contacts: 0,
             held: Override::default(),
         }
     }
@@ -345,11 +343,6 @@ impl<P: Phases> Runner<P> {
     /// How many observations re-targeted the approach.
     pub fn retargets(&self) -> u32 {
         self.retargets
-    }
-
-    /// How many guarded moves met the table early.
-    pub fn contacts(&self) -> u32 {
-        self.contacts
     }
 
     /// One control tick.
@@ -524,7 +517,6 @@ impl<P: Phases> Runner<P> {
         self.rate = path_rate(&action, tick.arm);
         self.action = Some(action);
         self.t_s = 0.0;
-        self.contacts += 1;
         Ok(Some(Contact {
             phase,
             force_n,
