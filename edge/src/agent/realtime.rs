@@ -445,6 +445,11 @@ impl AgentHandle {
         self.shared.ch.estop.store(true, Ordering::Release);
     }
 
+    /// Whether the e-stop is raised (the control thread may not have seen it yet).
+    pub fn estop_raised(&self) -> bool {
+        self.shared.ch.estop.load(Ordering::Acquire)
+    }
+
     /// Lowers the e-stop and asks the control thread to resume holding.
     pub fn reset(&self) {
         self.shared.ch.estop.store(false, Ordering::Release);

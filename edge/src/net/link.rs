@@ -453,9 +453,13 @@ impl Link {
         }
     }
 
-    /// The mode commands are judged against: the newest state's, or running while a request
-    /// that moves the arm waits for the control thread.
+    /// The mode commands are judged against: e-stop as soon as one is raised (before a state
+    /// says so: a `home` right behind an `e-stop` was accepted), running while a request that
+    /// moves the arm waits for the control thread, else the newest state's.
     fn mode(&self) -> Option<RobotMode> {
+        if self.handle.estop_raised() {
+            return Some(RobotMode::EmergencyStop);
+        }
         match self.moving_since {
             Some(_) => Some(RobotMode::Running),
             None => self.last_state.map(|s| s.mode),
