@@ -79,10 +79,18 @@ fn log_far_anchor(
         let w = pose.top_point_world(o[i], t);
         w.x.hypot(w.y)
     };
-    let ties: Vec<String> = part
-        .rim_candidates()
-        .into_iter()
-        .map(|i| format!("v{i} {:.3} {:.1}mm", d[i] / max, 1000.0 * robot(i)))
+    // The label's tied corners (agile_vision::rim), the one it chose starred.
+    let label = o.iter().position(|v| {
+        let w = pose.top_point_world(*v, t);
+        (w - truth.rim_world).norm() < 1e-9
+    });
+    let ties: Vec<String> = truth
+        .rim_ties
+        .iter()
+        .map(|&i| {
+            let star = if Some(i) == label { "*" } else { "" };
+            format!("v{i}{star} {:.3} {:.1}mm", d[i] / max, 1000.0 * robot(i))
+        })
         .collect();
     match best {
         Some((i, e)) => println!(
@@ -185,7 +193,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map_err(|e| format!("--dump-wrong: cannot create {}: {e}", d.display()))?;
     }
     println!("model {model_path}; {split_arg} parts; {frames} frames per subset; seed {seed}; min confidence {min_confidence}; rim anchor {rim:?} ({}); front anchor {front:?}; face views {face_views} (mirrored views on {head})", if outline_colour { "colour outline" } else { "depth outline" });
-    println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any farthest rim vertex | p95 px, any | miss rate |");
+    println!("| subset | frames | Front/Back acc | median px | p95 px | median px, any tied corner | p95 px, any | miss rate |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     for (name, hard) in [("easy", false), ("hard", true)] {
         let parts: Vec<_> = catalog
@@ -200,8 +208,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut errs = Vec::new();
         // The same, by true face: Front (centroid) and Back (rim) anchors apart.
         let (mut errs_front, mut errs_back) = (Vec::new(), Vec::new());
-        // Back frames: distance to the nearest of all farthest rim vertices (the tie-break among
-        // near-equal ones is a labelling convention, not physics).
+        // Back frames: distance to the nearest of the label's tied corners (the tie-break among
+        // them is a labelling convention, not physics).
         let mut errs_any = Vec::new();
         // The segmented centroid on the table against the true one (mm): what the agent's
         // "placed" check reads, against what the judge reads.
@@ -249,9 +257,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         agile_shared::Face::Back => errs_back.push(e),
                     }
                     let any = if f.truth.face == agile_shared::Face::Back {
-                        part.rim_candidates()
-                            .into_iter()
-                            .filter_map(|i| {
+                        f.truth
+                            .rim_ties
+                            .iter()
+                            .filter_map(|&i| {
                                 let w = pose
                                     .top_point_world(part.def.outline_mm[i], part.thickness_m());
                                 cam.project_world(&w)
@@ -319,7 +328,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         println!("  {name}: misread faces: {front_as_back} front up read as back, {back_as_front} back up read as front");
         println!(
-            "  {name}: right-class frames > 8 px off: {far_front} front, {far_back} back ({far_back_other_end} of them within 8 px of another farthest rim vertex); by family {far_by_family:?}"
+            "  {name}: right-class frames > 8 px off: {far_front} front, {far_back} back ({far_back_other_end} of them within 8 px of another tied corner); by family {far_by_family:?}"
         );
     }
     // Empty tables: anything reported is a false anchor.

@@ -477,11 +477,12 @@ impl Workpiece {
         out
     }
 
-    /// The boundary point farthest from the centroid, per the paper's rim anchor: among outer
-    /// vertices within 2 % of the maximum distance, `tie_break` picks one (the renderer chooses
-    /// the one nearest the robot, so symmetric parts have a well-defined anchor).
+    /// The outer vertices within [`agile_vision::rim::RIM_TIE`] of the farthest one's distance
+    /// from the centroid: the paper's rim anchor on the part alone. The label a frame carries
+    /// ([`crate::render::GroundTruth::rim_ties`]) also allows a pixel's footprint of slack and
+    /// groups them into corners ([`agile_vision::rim`]).
     pub fn rim_candidates(&self) -> Vec<usize> {
-        self.far_vertices(0.98)
+        self.far_vertices(agile_vision::rim::RIM_TIE)
     }
 
     /// The outer vertices at least `fraction` of the farthest one's distance from the centroid.

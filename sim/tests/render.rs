@@ -125,6 +125,14 @@ fn anchor_is_centroid_for_front_and_nearest_farthest_corner_for_back() {
         .collect();
     let min = corners.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!((t.rim_world.x.hypot(t.rim_world.y) - min).abs() < 1e-12);
+    // All four corners tie, and the label is one of them.
+    let mut ties = t.rim_ties.clone();
+    ties.sort_unstable();
+    assert_eq!(ties.len(), 4, "{ties:?}");
+    assert!(ties.iter().any(|&i| {
+        let w = pose.top_point_world(part.def.outline_mm[i], part.thickness_m());
+        (w - t.rim_world).norm() < 1e-12
+    }));
     // The rim pixel is on the mask boundary.
     let w = back.color.width as usize;
     let (u, v) = (t.rim_px[0].round() as usize, t.rim_px[1].round() as usize);

@@ -6,6 +6,7 @@ pub mod contract;
 pub mod face_memory;
 pub mod image;
 pub mod onnx_proto;
+pub mod rim;
 pub mod segment;
 pub mod table_plane;
 

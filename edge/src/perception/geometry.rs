@@ -4,24 +4,17 @@
 
 pub use agile_shared::config::RimAnchor;
 use agile_vision::camera::MountedCamera;
+use agile_vision::rim::{self, RimPoint, RIM_SLACK_PX};
 use agile_vision::segment::{self, median, Heights};
 pub use agile_vision::segment::{height_map, MIN_HEIGHT_M};
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
-/// Rim points within this fraction of the farthest one's distance from the centroid tie (the
-/// anchor protocol's tie, sim/src/workpiece.rs `rim_candidates`).
-const RIM_TIE: f64 = 0.98;
-/// Outline points within this many pixels' footprint of the farthest one tie with it too
-/// ([`outline_rim`]).
-const RIM_SLACK_PX: f64 = 1.0;
 /// Parts whose top stands lower than this (m) have the outline of their rim anchor drawn from
 /// colour when a colour frame is given ([`measure`]): there the depth step is a few noise σ
 /// and the depth outline ragged; taller parts keep the depth outline, which colour would widen
 /// by the side wall seen in perspective. Chosen on training parts and a validation catalog
 /// (docs/perception.md, "The outline from colour on thin parts").
 pub const COLOUR_OUTLINE_MAX_HEIGHT_M: f64 = 0.003;
-/// Tied rim points closer together than this are one corner (m).
-const RIM_CORNER_M: f64 = 0.010;
 
 /// The part as seen in depth.
 #[derive(Debug, Clone)]
@@ -228,12 +221,11 @@ fn subpixel_outline(
     out
 }
 
-/// The rim anchor by the protocol's rule, on the sub-pixel `outline` of a mask (pixels, seen on
-/// the part's top surface, `top_m` above the table): the outline points within [`RIM_TIE`] of
-/// the farthest one's distance from `centroid`, or within [`RIM_SLACK_PX`] pixels' footprint of
-/// it, are grouped into corners ([`RIM_CORNER_M`] apart), each represented by its farthest
-/// point. The corner nearest the robot base (the world origin) wins, or with `near_px` the
-/// corner nearest that pixel. `None` without an outline.
+/// The rim anchor by the protocol's rule ([`agile_vision::rim`], the rule the simulator labels
+/// by), on the sub-pixel `outline` of a mask (pixels, seen on the part's top surface, `top_m`
+/// above the table): the tied corners by distance from `centroid`, with one pixel's footprint of
+/// slack; the corner nearest the robot base wins, or with `near_px` the corner nearest that
+/// pixel. `None` without an outline.
 fn outline_rim(
     outline: &[[f64; 2]],
     cam: &MountedCamera,
@@ -242,44 +234,32 @@ fn outline_rim(
     near_px: Option<[f64; 2]>,
 ) -> Option<[f64; 2]> {
     // Each outline point's ray met with the top surface's plane: the outline on the part.
-    let mut pts: Vec<([f64; 2], [f64; 2], f64)> = outline
+    let pts: Vec<RimPoint<[f64; 2]>> = outline
         .iter()
         .filter_map(|&px| {
             let (o, d) = cam.world_ray(&Point2::new(px[0], px[1]));
             (d.z.abs() > 1e-9).then(|| {
                 let s = (top_m - o.z) / d.z;
                 let xy = [o.x + s * d.x, o.y + s * d.y];
-                (px, xy, (xy[0] - centroid.x).hypot(xy[1] - centroid.y))
+                RimPoint {
+                    id: px,
+                    xy,
+                    dist_m: (xy[0] - centroid.x).hypot(xy[1] - centroid.y),
+                }
             })
         })
         .collect();
-    let far = pts.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
-    // A corner's distance is known to about a pixel's footprint on the part, so corners within
-    // that of the farthest tie as well (the tie the protocol labels by is between exact
-    // vertices). Calibrated on training parts only (`perception_eval -- M 300 7 train 0.15
-    // outline`, docs/perception.md): with the sub-pixel outline, right-class frames beyond 8 px
-    // were 54 with no slack, 47 with half a pixel, 32 with one, 36 with 1.5 and 44 with 2.
-    let slack_m = RIM_SLACK_PX * (cam.world_from_camera.translation.vector.z - top_m).abs()
-        / cam.intrinsics.fx;
-    pts.retain(|p| p.2 >= (RIM_TIE * far).min(far - slack_m));
-    pts.sort_by(|a, b| b.2.total_cmp(&a.2));
-    let mut corners: Vec<([f64; 2], [f64; 2])> = Vec::new();
-    for (px, xy, _) in pts {
-        if corners
-            .iter()
-            .all(|(_, c)| (c[0] - xy[0]).hypot(c[1] - xy[1]) > RIM_CORNER_M)
-        {
-            corners.push((px, xy));
-        }
+    let corners = rim::tied_corners(&pts, RIM_SLACK_PX * rim::pixel_footprint_m(cam, top_m));
+    match near_px {
+        Some(n) => corners
+            .into_iter()
+            .min_by(|a, b| {
+                let d = |c: &RimPoint<[f64; 2]>| (c.id[0] - n[0]).hypot(c.id[1] - n[1]);
+                d(a).total_cmp(&d(b))
+            })
+            .map(|c| c.id),
+        None => rim::nearest_base(&corners).map(|c| c.id),
     }
-    let key = |c: &([f64; 2], [f64; 2])| match near_px {
-        Some(n) => (c.0[0] - n[0]).hypot(c.0[1] - n[1]),
-        None => c.1[0].hypot(c.1[1]),
-    };
-    corners
-        .into_iter()
-        .min_by(|a, b| key(a).total_cmp(&key(b)))
-        .map(|(px, _)| px)
 }
 
 /// Angle of the major principal axis of 2-D points.
