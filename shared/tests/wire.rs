@@ -167,6 +167,9 @@ fn camera_event_metrics_and_replies_round_trip() {
             version: "b".into(),
             previous: "a".into(),
         },
+        EventKind::Shutdown {
+            reason: "stopped".into(),
+        },
     ] {
         roundtrip(EventMsg {
             header: h(5),

@@ -40,9 +40,10 @@ enum Command {
         after_help = "Examples:\n  agile-station serve --config configs/station.toml\n  agile-station serve --config configs/station.toml --duration-s 60"
     )]
     Serve(cmd::serve::Args),
-    /// List recorded sessions: robot, duration, message count, gaps, closed or cut short.
+    /// List recorded sessions: robot, duration, message count, gaps, how each ended (closed and
+    /// why, being written, cut short); `--repair F` rewrites a cut-short file readable.
     #[command(
-        after_help = "Examples:\n  agile-station sessions --config configs/station.toml\n  agile-station sessions --dir recordings"
+        after_help = "Examples:\n  agile-station sessions --config configs/station.toml\n  agile-station sessions --dir recordings\n  agile-station sessions --repair recordings/cell-1-1766290000000.mcap"
     )]
     Sessions(cmd::sessions::Args),
     /// List the robots alive now (liveliness tokens) with model version and loop metrics.

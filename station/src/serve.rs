@@ -6,7 +6,8 @@
 //! session's Rerun dashboard is drawn (live and/or `.rrd`, as `[rerun]` says); a failing viewer
 //! is logged and dropped, never allowed to cost the recording.
 
-use crate::recorder::{RecorderOptions, SessionSummary, SessionWriter};
+use crate::recorder::seq_gaps::SeqGaps;
+use crate::recorder::{RecorderOptions, SessionEnd, SessionSummary, SessionWriter};
 use crate::viz::{Visualizer, VizCounts};
 use agile_shared::config::{RecorderConfig, RerunConfig, SessionSplit, StationConfig, ZenohConfig};
 use agile_shared::keyexpr::{all_alive, all_robots, parse_key, RobotId, Topic};
@@ -101,6 +102,9 @@ struct Sessions {
     /// flight land in the same session.
     closing: BTreeMap<RobotId, Instant>,
     closed: Vec<Recorded>,
+    /// Where each robot's last file ended its sequences: its next file counts what was lost
+    /// in between (a partition, the robot away) as that file's gaps.
+    sequences: BTreeMap<RobotId, SeqGaps>,
 }
 
 /// How long a session stays open after its robot's token went.
@@ -128,7 +132,11 @@ impl Sessions {
             None => format!("{robot}-{ms}"),
         };
         let path = self.cfg.dir.join(format!("{name}.mcap"));
-        let writer = SessionWriter::create(&path, robot.clone(), RecorderOptions::from(&self.cfg))?;
+        let mut writer =
+            SessionWriter::create(&path, robot.clone(), RecorderOptions::from(&self.cfg))?;
+        if let Some(seq) = self.sequences.get(robot) {
+            writer.continue_from(seq.clone());
+        }
         tracing::info!("recording {robot} to {}", path.display());
         let rrd = self.rerun.rrd_dir.join(format!("{name}.rrd"));
         let viz = match Visualizer::open(
@@ -167,12 +175,16 @@ impl Sessions {
             .map(|(r, _)| r.clone())
             .collect();
         for r in due {
-            self.close(&r)?;
+            let end = self
+                .open
+                .get(&r)
+                .map_or(SessionEnd::RobotLost, |o| o.writer.robot_left());
+            self.close(&r, end)?;
         }
         Ok(())
     }
 
-    fn close(&mut self, robot: &RobotId) -> Result<(), ServeError> {
+    fn close(&mut self, robot: &RobotId, end: SessionEnd) -> Result<(), ServeError> {
         self.closing.remove(robot);
         if let Some(o) = self.open.remove(robot) {
             let drawn = o.viz.and_then(|v| match v.finish(Duration::from_secs(5)) {
@@ -182,12 +194,14 @@ impl Sessions {
                     None
                 }
             });
-            let s = o.writer.finish()?;
+            self.sequences.insert(robot.clone(), o.writer.sequences());
+            let s = o.writer.finish(end)?;
             let n: u64 = s.messages.values().sum();
             let gaps: u64 = s.gaps.values().sum();
             tracing::info!(
-                "closed {}: {n} messages, {gaps} lost on the way, {} malformed",
+                "closed {} ({}): {n} messages, {gaps} lost on the way, {} malformed",
                 s.path.display(),
+                end.as_str(),
                 s.rejected
             );
             self.closed.push(Recorded {
@@ -212,7 +226,7 @@ impl Sessions {
         };
         if let Some(TaskBoundary::Start(id)) = task_edge {
             // The task gets a file of its own from its first message.
-            self.close(robot)?;
+            self.close(robot, SessionEnd::Rotated)?;
             self.open_named(robot, Some(id))?;
         }
         self.open(robot)?;
@@ -242,12 +256,12 @@ impl Sessions {
             rotate |= std::fs::metadata(o.writer.path()).is_ok_and(|m| m.len() >= rotate_bytes);
         }
         if rotate {
-            self.close(robot)?;
+            self.close(robot, SessionEnd::Rotated)?;
             self.open(robot)?;
         }
         if let Some(TaskBoundary::End) = task_edge {
             // The outcome is the task file's last message; what follows opens the next file.
-            self.close(robot)?;
+            self.close(robot, SessionEnd::TaskEnded)?;
         }
         Ok(())
     }
@@ -277,6 +291,18 @@ pub async fn serve(
         path: recorder.dir.clone(),
         source,
     })?;
+    // What a station killed before this one left cut short becomes readable again.
+    for r in crate::recorder::repair::recover_dir(&recorder.dir) {
+        match r {
+            Ok(r) => tracing::warn!(
+                "repaired {}, cut short by an earlier station: {} messages kept; the original is {}",
+                r.path.display(),
+                r.messages,
+                r.original.display()
+            ),
+            Err(e) => tracing::warn!("not recovered: {e}"),
+        }
+    }
     let z = |e: zenoh::Error| ServeError::Zenoh(e.to_string());
     let session = zenoh::open(zenoh_config(zenoh_cfg)?).await.map_err(z)?;
     let alive = session
@@ -292,6 +318,7 @@ pub async fn serve(
         open: BTreeMap::new(),
         closing: BTreeMap::new(),
         closed: Vec::new(),
+        sequences: BTreeMap::new(),
     };
     let mut tick = tokio::time::interval(Duration::from_millis(200));
     tracing::info!("station serving: recording to {}", recorder.dir.display());
@@ -342,7 +369,14 @@ pub async fn serve(
     };
     let robots: Vec<RobotId> = sessions.open.keys().cloned().collect();
     for r in robots {
-        sessions.close(&r)?;
+        let closed = sessions.close(&r, SessionEnd::StationStopped);
+        match (&result, closed) {
+            (_, Ok(())) => {}
+            (Ok(()), Err(e)) => return Err(e),
+            // The first failure is the one to report (a full disk fails every close after
+            // it); what was flushed before it stays readable (`sessions --repair`).
+            (Err(_), Err(e)) => tracing::warn!("closing {r}'s session after the failure: {e}"),
+        }
     }
     if let Err(e) = session.close().await {
         tracing::warn!("closing the zenoh session: {e}");

@@ -11,7 +11,9 @@ use agile_shared::wire::{
     Level, MetricsMsg, PerceptionStats, Pose, RobotMode, StateMsg, WireMessage, Wrench,
 };
 use agile_station::recorder::inspect::inspect;
-use agile_station::recorder::{RecordError, RecorderOptions, SessionWriter, SESSION_METADATA};
+use agile_station::recorder::{
+    RecordError, RecorderOptions, SessionEnd, SessionWriter, SESSION_METADATA,
+};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -159,7 +161,7 @@ fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
         bad,
         Err(RecordError::Malformed { topic: "state", .. })
     ));
-    let summary = w.finish().unwrap();
+    let summary = w.finish(SessionEnd::StationStopped).unwrap();
     assert_eq!(summary.rejected, 1);
     assert_eq!(summary.gaps.get("state"), Some(&3));
 
@@ -309,7 +311,7 @@ fn the_python_mcap_reader_reads_a_session_and_its_metadata() {
     let robot = RobotId::new("cell-1").unwrap();
     let mut w = SessionWriter::create(&path, robot, opts()).unwrap();
     let sent = record(&mut w, 2);
-    w.finish().unwrap();
+    w.finish(SessionEnd::StationStopped).unwrap();
     let python = env!("AGILE_VENV_PYTHON");
     assert!(
         std::path::Path::new(python).exists(),
@@ -368,45 +370,122 @@ print(json.dumps({'counts': counts, 'schemas': schemas, 'md': md, 'first': first
 }
 
 #[test]
-fn sessions_are_listed_closed_or_cut_short_with_counts_and_gaps() {
+fn sessions_are_listed_closed_being_written_or_cut_short_and_a_cut_file_is_repaired() {
     let dir = std::env::temp_dir().join(format!("agile-list-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let robot = RobotId::new("cell-1").unwrap();
     let mut w = SessionWriter::create(&dir.join("a.mcap"), robot.clone(), opts()).unwrap();
     let sent = record(&mut w, 3);
-    w.finish().unwrap();
-    let mut w = SessionWriter::create(&dir.join("b.mcap"), robot, opts()).unwrap();
-    record(&mut w, 3);
-    std::mem::forget(w); // cut short
+    w.finish(SessionEnd::RobotShutdown).unwrap();
+    // b is held by a writer that never finishes (as a live station holds its file); d is what
+    // a killed station leaves: the same bytes with no writer holding them.
+    let mut b = SessionWriter::create(&dir.join("b.mcap"), robot.clone(), opts()).unwrap();
+    let sent_b = record(&mut b, 3);
+    std::fs::copy(dir.join("b.mcap"), dir.join("d.mcap")).unwrap();
     std::fs::write(dir.join("c.mcap"), b"not an mcap file").unwrap();
+    // A second recorder cannot take b (nor truncate it).
+    let len_b = std::fs::metadata(dir.join("b.mcap")).unwrap().len();
+    let busy = SessionWriter::create(&dir.join("b.mcap"), robot, opts()).err();
+    assert!(
+        matches!(
+            busy,
+            Some(agile_station::recorder::RecorderError::Busy { .. })
+        ),
+        "{busy:?}"
+    );
+    assert_eq!(std::fs::metadata(dir.join("b.mcap")).unwrap().len(), len_b);
 
     let a = inspect(&dir.join("a.mcap")).unwrap();
     assert!(a.complete);
+    assert_eq!(a.end, Some(SessionEnd::RobotShutdown));
     assert_eq!(a.robot, "cell-1");
     assert_eq!(a.messages["/robot/cell-1/state"], sent["state"]);
     assert_eq!(a.gaps["state"], 3);
     assert!((a.duration_s() - 2.98).abs() < 1e-6, "{}", a.duration_s());
-    let b = inspect(&dir.join("b.mcap")).unwrap();
-    assert!(!b.complete);
-    assert!(b.messages["/robot/cell-1/state"] > 0);
+    let bi = inspect(&dir.join("b.mcap")).unwrap();
+    assert!(!bi.complete && bi.being_written);
+    let d = inspect(&dir.join("d.mcap")).unwrap();
+    assert!(!d.complete && !d.being_written);
+    assert_eq!(d.robot, "cell-1");
+    let scanned = d.messages["/robot/cell-1/state"];
+    assert!(scanned > 0);
     assert!(inspect(&dir.join("c.mcap")).is_err());
 
-    // The command lists all three, the bad one with its reason.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_agile-station"))
-        .args(["sessions", "--dir"])
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let station = |args: &[&std::ffi::OsStr]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_agile-station"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    // The command lists all four, each with how it ended, the bad one with its reason.
+    let out = station(&["sessions".as_ref(), "--dir".as_ref(), dir.as_os_str()]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("a.mcap") && text.contains("closed"), "{text}");
+    let line = |f: &str| {
+        text.lines()
+            .find(|l| l.contains(f))
+            .unwrap_or_else(|| panic!("{f} not listed: {text}"))
+            .to_string()
+    };
+    assert!(line("a.mcap").contains("closed: robot shut down"), "{text}");
+    assert!(line("b.mcap").contains("being written"), "{text}");
     assert!(
-        text.contains("b.mcap") && text.contains("cut short"),
+        line("d.mcap").contains("cut short") && line("d.mcap").contains("--repair"),
         "{text}"
     );
     assert!(
-        text.contains("c.mcap") && text.contains("not a readable MCAP file"),
+        line("c.mcap").contains("not a readable MCAP file"),
         "{text}"
     );
+
+    // Repair: a closed file and one being written are refused, by name; the cut one is
+    // rewritten under its name with a summary, its original kept.
+    for (f, why) in [("a.mcap", "closed properly"), ("b.mcap", "being written")] {
+        let out = station(&[
+            "sessions".as_ref(),
+            "--repair".as_ref(),
+            dir.join(f).as_os_str(),
+        ]);
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(f) && err.contains(why), "{err}");
+    }
+    let out = station(&[
+        "sessions".as_ref(),
+        "--repair".as_ref(),
+        dir.join("d.mcap").as_os_str(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.join("d.mcap.cut").exists());
+    let r = inspect(&dir.join("d.mcap")).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.end, Some(SessionEnd::Repaired));
+    assert_eq!(r.messages["/robot/cell-1/state"], scanned);
+    // The gaps are counted again from the messages' `seq` (the helper skips three states).
+    assert_eq!(r.gaps["state"], 3);
+    assert!(r.messages["/robot/cell-1/state"] <= sent_b["state"]);
+    // An indexed reader (PyPI mcap's summary) opens the repaired file.
+    let python = env!("AGILE_VENV_PYTHON");
+    let script = "import sys\n\
+from mcap.reader import make_reader\n\
+s = make_reader(open(sys.argv[1], 'rb')).get_summary()\n\
+print(sum(s.statistics.channel_message_counts.values()))\n";
+    let out = std::process::Command::new(python)
+        .args(["-c", script])
+        .arg(dir.join("d.mcap"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let total: u64 = String::from_utf8_lossy(&out.stdout).trim().parse().unwrap();
+    assert_eq!(total, d.messages.values().sum::<u64>());
+    drop(b);
 }

@@ -25,6 +25,12 @@ fn cell_with(
     recorder_extra: &str,
     rerun_mode: &str,
 ) -> (Proc, Proc, PathBuf) {
+    let (edge, dir) = edge_with(name, edge_s, recorder_extra, rerun_mode);
+    (edge, station(&dir), dir)
+}
+
+/// The edge of [`cell_with`], and the folder with the station's config beside it.
+fn edge_with(name: &str, edge_s: u32, recorder_extra: &str, rerun_mode: &str) -> (Proc, PathBuf) {
     let dir = test_dir(name);
     let port = free_port();
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
@@ -57,7 +63,12 @@ fn cell_with(
             .spawn()
             .unwrap(),
     );
-    let station = Proc(
+    (edge, dir)
+}
+
+/// A station serving `dir`'s `station.toml` for at most 60 s.
+fn station(dir: &Path) -> Proc {
+    Proc(
         Command::new(env!("CARGO_BIN_EXE_agile-station"))
             .args(["serve", "--config"])
             .arg(dir.join("station.toml"))
@@ -65,8 +76,22 @@ fn cell_with(
             .stdout(Stdio::piped())
             .spawn()
             .unwrap(),
-    );
-    (edge, station, dir)
+    )
+}
+
+/// `agile-station sessions --dir <dir>/rec`: the listing's line for `file`.
+fn listed(dir: &Path, file: &Path) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(["sessions", "--dir"])
+        .arg(dir.join("rec"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let name = file.file_name().unwrap().to_string_lossy().to_string();
+    text.lines()
+        .find(|l| l.contains(&name))
+        .unwrap_or_else(|| panic!("{name} not listed: {text}"))
+        .to_string()
 }
 
 fn sessions(dir: &Path) -> Vec<PathBuf> {
@@ -134,6 +159,13 @@ fn the_station_records_the_edge_session_completely() {
         })
         .expect("the session was closed with its metadata");
     assert_eq!(md.metadata["robot"], "cell-9");
+    // The edge said it was going before its token went.
+    assert_eq!(md.metadata["end"], "robot_shutdown");
+    assert!(
+        listed(&dir, &files[0]).contains("closed: robot shut down"),
+        "{}",
+        listed(&dir, &files[0])
+    );
     for (k, v) in &md.metadata {
         if k.starts_with("gaps.") {
             assert_eq!(v, "0", "{k}");
@@ -299,8 +331,8 @@ fn with_task_split_each_task_gets_its_own_file_from_start_to_outcome() {
 }
 
 #[test]
-fn a_station_killed_mid_session_leaves_a_file_that_reads_to_about_a_second_before() {
-    let (_edge, mut station, dir) = cell("kill", 30);
+fn a_station_killed_mid_session_leaves_a_file_the_next_station_repairs_and_records_on() {
+    let (mut edge, mut station1, dir) = cell("kill", 40);
     // Wait until the session file has data, let it record a few seconds, then SIGKILL.
     let end = Instant::now() + Duration::from_secs(30);
     while sessions(&dir).is_empty() {
@@ -308,15 +340,17 @@ fn a_station_killed_mid_session_leaves_a_file_that_reads_to_about_a_second_befor
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_secs(4));
+    assert!(listed(&dir, &sessions(&dir)[0]).contains("being written"));
     let killed_at = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
         .as_nanos() as u64;
-    station.0.kill().unwrap();
-    let _ = station.0.wait();
+    station1.0.kill().unwrap();
+    let _ = station1.0.wait();
     let files = sessions(&dir);
     assert_eq!(files.len(), 1);
-    let bytes = std::fs::read(&files[0]).unwrap();
+    let cut = files[0].clone();
+    let bytes = std::fs::read(&cut).unwrap();
     let mut last = 0u64;
     let mut n = 0u64;
     let stream =
@@ -333,6 +367,137 @@ fn a_station_killed_mid_session_leaves_a_file_that_reads_to_about_a_second_befor
     assert!(
         lost_ms <= 1500,
         "the readable part ends {lost_ms} ms before the kill"
+    );
+    println!("station SIGKILLed: the file's readable part ends {lost_ms} ms before the kill");
+    assert!(
+        listed(&dir, &cut).contains("cut short"),
+        "{}",
+        listed(&dir, &cut)
+    );
+
+    // The next station repairs it on start (standard readers open it, every readable message
+    // kept) and records the still-running edge into a new file.
+    let mut station2 = station(&dir);
+    let end = Instant::now() + Duration::from_secs(30);
+    let next = loop {
+        assert!(Instant::now() < end, "the second station recorded nothing");
+        if let Some(f) = sessions(&dir).into_iter().find(|f| *f != cut) {
+            break f;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let repaired = agile_station::recorder::inspect::inspect(&cut).unwrap();
+    assert!(repaired.complete, "repaired on start");
+    assert_eq!(
+        repaired.end,
+        Some(agile_station::recorder::SessionEnd::Repaired)
+    );
+    assert_eq!(repaired.messages.values().sum::<u64>(), n);
+    assert!(mcap::Summary::read(&std::fs::read(&cut).unwrap())
+        .unwrap()
+        .is_some());
+    assert!(cut.with_extension("mcap.cut").exists());
+
+    // Then the edge dies (SIGKILL: no shutdown event): its session closes as "robot lost".
+    std::thread::sleep(Duration::from_secs(3));
+    edge.0.kill().unwrap();
+    let _ = edge.0.wait();
+    let end = Instant::now() + Duration::from_secs(20);
+    let closed = loop {
+        let i = agile_station::recorder::inspect::inspect(&next).unwrap();
+        if i.complete {
+            break i;
+        }
+        assert!(
+            Instant::now() < end,
+            "the dead edge's session was not closed"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(
+        closed.end,
+        Some(agile_station::recorder::SessionEnd::RobotLost)
+    );
+    assert!(listed(&dir, &next).contains("robot lost"));
+    terminate(&station2);
+    assert!(wait_exit(&mut station2, 20).success());
+}
+
+#[test]
+fn a_full_disk_stops_the_recorder_with_its_cause_the_edge_runs_on_and_the_file_reads_back() {
+    const LIMIT: u64 = 256 * 1024;
+    let (mut edge, dir) = edge_with("full", 25, "", "mode = \"off\"\n");
+    // The disk "fills" at 256 KiB: a file-size limit (RLIMIT_FSIZE) on the station process
+    // makes the write that crosses it fail as a full disk's would (EFBIG here, ENOSPC there).
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_agile-station"));
+    cmd.args(["serve", "--config"])
+        .arg(dir.join("station.toml"))
+        .args(["--duration-s", "60"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    // SAFETY: setrlimit(2) between fork and exec touches only the child's own limits.
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit {
+                rlim_cur: LIMIT,
+                rlim_max: LIMIT,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let mut station = Proc(cmd.spawn().unwrap());
+    let status = wait_exit(&mut station, 40);
+    assert!(!status.success(), "the station stops on the failed write");
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut station.0.stderr.take().unwrap(), &mut err).unwrap();
+    let files = sessions(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let name = files[0].file_name().unwrap().to_string_lossy().to_string();
+    // The cause, with the file, in the error chain the operator sees.
+    assert!(
+        err.contains(&name) && err.contains("File too large"),
+        "{err}"
+    );
+    // The edge did not notice: still running.
+    assert!(edge.0.try_wait().unwrap().is_none(), "the edge runs on");
+    // What was flushed before the disk filled is readable once repaired.
+    assert!(listed(&dir, &files[0]).contains("cut short"));
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(["sessions", "--repair"])
+        .arg(&files[0])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = agile_station::recorder::inspect::inspect(&files[0]).unwrap();
+    let n: u64 = r.messages.values().sum();
+    assert!(r.complete && n > 100, "{n} messages recovered");
+    println!(
+        "disk full at {LIMIT} B: {n} messages recovered; station said: {}",
+        err.lines().last().unwrap_or("")
+    );
+    assert!(
+        wait_exit(&mut edge, 40).success(),
+        "the edge ended its run cleanly"
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("edge.json")).unwrap()).unwrap();
+    // Deadline misses are reported, not asserted: on a shared VM they are the host's
+    // (docs/control-timing.md); docs/reliability.md has the figures.
+    println!(
+        "edge over the run: {} cycles, {} deadline misses",
+        report["control"]["cycles"], report["control"]["deadline_misses"]
+    );
+    assert!(
+        report["control"]["cycles"].as_u64().unwrap() > 1000,
+        "{report}"
     );
 }
 

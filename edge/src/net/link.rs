@@ -203,6 +203,12 @@ pub async fn serve(
         }
     }
     link.flush().await;
+    // The last word, before the liveliness token goes: a recorder tells an edge that stopped
+    // from one that died (whose token goes without it).
+    let event = agile_shared::wire::EventKind::Shutdown {
+        reason: "stopped".into(),
+    };
+    link.put_info_event(monotonic_ns(), event).await;
     Ok(link.seq)
 }
 
@@ -247,6 +253,22 @@ impl Link {
 
     /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
     /// and the message travels as the attachment.
+    /// Publishes an `info` event the link itself originates, stamped `mono_ns`.
+    async fn put_info_event(&mut self, mono_ns: u64, event: agile_shared::wire::EventKind) {
+        let level = agile_shared::wire::Level::Info;
+        self.put(
+            Topic::Event,
+            mono_ns,
+            |header| EventMsg {
+                header,
+                level,
+                event,
+            },
+            None,
+        )
+        .await;
+    }
+
     async fn put<T: WireMessage>(
         &mut self,
         topic: Topic,
@@ -559,17 +581,7 @@ impl Link {
                     task_id,
                     part: part.clone(),
                 };
-                self.put(
-                    Topic::Event,
-                    now,
-                    |header| EventMsg {
-                        header,
-                        level: agile_shared::wire::Level::Info,
-                        event,
-                    },
-                    None,
-                )
-                .await;
+                self.put_info_event(now, event).await;
                 (true, format!("task {task_id} started on {part}"))
             }
         }

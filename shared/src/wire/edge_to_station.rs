@@ -160,6 +160,12 @@ pub enum EventKind {
         /// Previous version.
         previous: String,
     },
+    /// The edge is going offline on purpose (SIGTERM, Ctrl-C, the end of a timed run): its
+    /// last event, so a recorder tells an edge that stopped from one that died.
+    Shutdown {
+        /// Why (`stopped`, ...).
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for EventKind {
@@ -183,6 +189,7 @@ impl std::fmt::Display for EventKind {
             EventKind::ModelSwapped { version, previous } => {
                 write!(f, "model {version} swapped in (was {previous})")
             }
+            EventKind::Shutdown { reason } => write!(f, "edge going offline: {reason}"),
         }
     }
 }

@@ -18,6 +18,13 @@ pub struct Args {
 
 pub fn run(a: &Args) -> Result<()> {
     let cfg = StationConfig::load(&a.config)?;
+    // A file-size limit (`ulimit -f`, a container's) must surface as the recorder's write
+    // error ("File too large") with its files closed as far as they can be, not as SIGXFSZ
+    // killing the process with everything unflushed.
+    // SAFETY: signal(2) with SIG_IGN installs no handler code; done before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

@@ -1,7 +1,9 @@
-//! `agile-station sessions`: the recorded sessions with duration, message counts and gaps.
+//! `agile-station sessions`: the recorded sessions with duration, message counts, gaps and how
+//! each ended; `--repair` rewrites a file cut short so that standard readers open it.
 
 use agile_shared::config::StationConfig;
-use agile_station::recorder::inspect::inspect;
+use agile_station::recorder::inspect::{inspect, SessionInfo};
+use agile_station::recorder::repair::repair;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -14,9 +16,39 @@ pub struct Args {
     /// List this folder instead of the configured one.
     #[arg(long)]
     dir: Option<PathBuf>,
+    /// Repair these session files cut short (station killed, disk full): the readable messages
+    /// into a file with a summary, under the same name; the original kept as `<file>.cut`.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    repair: Vec<PathBuf>,
+}
+
+/// What the listing's last column says of a file.
+fn state(s: &SessionInfo) -> String {
+    match (s.complete, s.end, s.being_written) {
+        (true, Some(end), _) => end.describe().to_string(),
+        (true, None, _) => "closed".to_string(),
+        (false, _, true) => "being written".to_string(),
+        (false, _, false) => format!(
+            "cut short (recorder killed or out of disk): agile-station sessions --repair {}",
+            s.path.display()
+        ),
+    }
 }
 
 pub fn run(a: &Args) -> Result<()> {
+    if !a.repair.is_empty() {
+        for f in &a.repair {
+            let r = repair(f)?;
+            println!(
+                "repaired {}: {} messages over {:.1} s; the original is {}",
+                r.path.display(),
+                r.messages,
+                r.span_ns.1.saturating_sub(r.span_ns.0) as f64 / 1e9,
+                r.original.display()
+            );
+        }
+        return Ok(());
+    }
     let dir = match &a.dir {
         Some(d) => d.clone(),
         None => StationConfig::load(&a.config)?.recorder.dir,
@@ -50,11 +82,7 @@ pub fn run(a: &Args) -> Result<()> {
                     s.duration_s(),
                     n,
                     gaps,
-                    if s.complete {
-                        "closed"
-                    } else {
-                        "cut short (recovered)"
-                    }
+                    state(&s)
                 );
             }
             // One unreadable file does not hide the others.

@@ -1,6 +1,7 @@
 //! Reading a session file back for listings: its span, message counts and the edge's gaps —
 //! from the summary of a closed file, or by scanning what a crashed one holds.
 
+use super::end::{self, SessionEnd, END_KEY};
 use super::SESSION_METADATA;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -10,7 +11,7 @@ use std::path::{Path, PathBuf};
 pub struct SessionInfo {
     /// The file.
     pub path: PathBuf,
-    /// The robot, from the session metadata (empty when the file was never closed).
+    /// The robot, from the session metadata or, in a file never closed, its topics.
     pub robot: String,
     /// First and last message receive times (ns since the epoch); zeros when empty.
     pub span_ns: (u64, u64),
@@ -20,6 +21,11 @@ pub struct SessionInfo {
     pub gaps: BTreeMap<String, u64>,
     /// Whether the file was closed (summary and metadata written); `false` after a crash.
     pub complete: bool,
+    /// Why it was closed, from its metadata (`None`: not closed, or closed by an older
+    /// station that did not say).
+    pub end: Option<SessionEnd>,
+    /// Whether a recorder holds it open now (only ever for a file not closed).
+    pub being_written: bool,
 }
 
 impl SessionInfo {
@@ -50,6 +56,14 @@ pub enum InspectError {
     },
 }
 
+/// The robot a recorder's channel `/robot/<id>/…` belongs to; empty for another topic.
+pub(crate) fn robot_of_topic(topic: &str) -> &str {
+    topic
+        .strip_prefix("/robot/")
+        .and_then(|r| r.split('/').next())
+        .unwrap_or_default()
+}
+
 /// Reads `path`'s summary, or scans it when it has none.
 pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
     let bytes = std::fs::read(path).map_err(|source| InspectError::Io {
@@ -73,6 +87,8 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
         messages: BTreeMap::new(),
         gaps: BTreeMap::new(),
         complete: false,
+        end: None,
+        being_written: false,
     };
     // A file cut short has no footer: the summary read fails, the scan below takes over.
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
@@ -94,6 +110,8 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
                     info.gaps.insert(topic.to_string(), v.parse().unwrap_or(0));
                 } else if k == "robot" {
                     info.robot = v;
+                } else if k == END_KEY {
+                    info.end = SessionEnd::parse(&v);
                 }
             }
             info.complete = true;
@@ -102,6 +120,10 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
             return Ok(info);
         }
     }
+    info.being_written = end::being_written(path).map_err(|source| InspectError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let stream =
         mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(not_mcap)?;
@@ -112,6 +134,9 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
         let Ok(m) = m else { break };
         first = first.min(m.log_time);
         last = last.max(m.log_time);
+        if info.robot.is_empty() {
+            info.robot = robot_of_topic(&m.channel.topic).to_string();
+        }
         *info.messages.entry(m.channel.topic.clone()).or_insert(0) += 1;
     }
     if last > 0 {

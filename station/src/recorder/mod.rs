@@ -14,13 +14,19 @@
 //! - zstd chunks close at `chunk_bytes` or every `flush_ms` of receive time, whichever comes
 //!   first, and are flushed to the OS then: a crash loses at most about `flush_ms`.
 
+pub mod end;
 pub mod inspect;
+pub mod repair;
 pub mod schemas;
+pub mod seq_gaps;
+
+pub use end::SessionEnd;
 
 use agile_shared::config::RecorderConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, EventMsg, Level, MetricsMsg, Pose, StateMsg, WireMessage,
+    self, AnchorMsg, CameraFrameMeta, EventKind, EventMsg, Level, MetricsMsg, Pose, StateMsg,
+    WireMessage,
 };
 use base64::Engine;
 use schemas::ChannelSchema;
@@ -62,6 +68,12 @@ pub enum RecorderError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// Another recorder holds the file (two stations on one folder).
+    #[error("{path} is being written by another recorder (it holds the file's lock)")]
+    Busy {
+        /// The file.
+        path: PathBuf,
+    },
     /// The MCAP writer failed (disk full, I/O error).
     #[error("writing session file {path}: {source}")]
     Mcap {
@@ -99,6 +111,8 @@ pub struct SessionSummary {
     pub gaps: BTreeMap<&'static str, u64>,
     /// Malformed messages dropped.
     pub rejected: u64,
+    /// Why it was closed.
+    pub end: SessionEnd,
 }
 
 /// The channels of one session, by role.
@@ -170,11 +184,14 @@ pub struct SessionWriter {
     topics: BTreeMap<u16, String>,
     seq: BTreeMap<u16, u32>,
     counts: BTreeMap<String, u64>,
-    last_edge_seq: BTreeMap<&'static str, u64>,
-    gaps: BTreeMap<&'static str, u64>,
+    gaps: seq_gaps::SeqGaps,
     rejected: u64,
     flush_ns: u64,
     last_flush_ns: Option<u64>,
+    /// Whether the robot's `shutdown` event was recorded.
+    robot_said_shutdown: bool,
+    /// A second handle on the file holding its writer's lock ([`end`]) until the writer drops.
+    _lock: File,
 }
 
 fn foxglove_time(ns: u64) -> serde_json::Value {
@@ -201,10 +218,23 @@ impl SessionWriter {
         robot: RobotId,
         opts: RecorderOptions,
     ) -> Result<Self, RecorderError> {
-        let file = File::create(path).map_err(|source| RecorderError::Create {
+        let create = |source| RecorderError::Create {
             path: path.to_path_buf(),
             source,
-        })?;
+        };
+        // The lock first, so a file another recorder holds is not truncated under it.
+        let lock = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(create)?;
+        if !end::lock_for_writing(&lock).map_err(create)? {
+            return Err(RecorderError::Busy {
+                path: path.to_path_buf(),
+            });
+        }
+        let file = File::create(path).map_err(create)?;
         let mcap_err = |source| RecorderError::Mcap {
             path: path.to_path_buf(),
             source,
@@ -238,11 +268,12 @@ impl SessionWriter {
             topics,
             seq: BTreeMap::new(),
             counts: BTreeMap::new(),
-            last_edge_seq: BTreeMap::new(),
-            gaps: BTreeMap::new(),
+            gaps: seq_gaps::SeqGaps::default(),
             rejected: 0,
             flush_ns: opts.flush_ms * 1_000_000,
             last_flush_ns: None,
+            robot_said_shutdown: false,
+            _lock: lock,
         })
     }
 
@@ -291,15 +322,8 @@ impl SessionWriter {
         })
     }
 
-    /// Counts what is missing between the previous `seq` of `topic` and this one. A sequence
-    /// that goes back is an edge restart: counting starts again.
     fn track(&mut self, topic: &'static str, seq: u64) {
-        if let Some(&last) = self.last_edge_seq.get(topic) {
-            if seq > last + 1 {
-                *self.gaps.entry(topic).or_insert(0) += seq - last - 1;
-            }
-        }
-        self.last_edge_seq.insert(topic, seq);
+        self.gaps.track(topic, seq);
     }
 
     /// Records one sample of `topic` received at `log_time_ns` (ns since the epoch). Camera
@@ -383,6 +407,7 @@ impl SessionWriter {
             Topic::Event => {
                 let m: EventMsg = self.decode(payload)?;
                 self.track("event", m.header.seq);
+                self.robot_said_shutdown |= matches!(m.event, EventKind::Shutdown { .. });
                 let t = m.header.stamp_ns;
                 self.write(Channel::Event, payload, log_time_ns, t)?;
                 let level = match m.level {
@@ -421,18 +446,36 @@ impl SessionWriter {
 
     /// Messages missing from the edge's sequences so far, per wire topic.
     pub fn gaps(&self) -> &BTreeMap<&'static str, u64> {
-        &self.gaps
+        self.gaps.gaps()
     }
 
-    /// Writes the session metadata and the summary, and closes the file.
-    pub fn finish(mut self) -> Result<SessionSummary, RecorderError> {
+    /// Where the next file of this robot's session continues the edge's sequences
+    /// ([`seq_gaps::SeqGaps::continued`]).
+    pub fn sequences(&self) -> seq_gaps::SeqGaps {
+        self.gaps.continued()
+    }
+
+    /// Counts this file's gaps from where `previous` (the robot's last file) ended.
+    pub fn continue_from(&mut self, previous: seq_gaps::SeqGaps) {
+        self.gaps = previous;
+    }
+
+    /// How the session ends now that the robot's token went: whether it said it was going.
+    pub fn robot_left(&self) -> SessionEnd {
+        if self.robot_said_shutdown {
+            SessionEnd::RobotShutdown
+        } else {
+            SessionEnd::RobotLost
+        }
+    }
+
+    /// Writes the session metadata (with why it ended) and the summary, and closes the file.
+    pub fn finish(mut self, end: SessionEnd) -> Result<SessionSummary, RecorderError> {
         let mut md = BTreeMap::new();
+        md.insert(end::END_KEY.to_string(), end.as_str().to_string());
         md.insert("robot".to_string(), self.robot.to_string());
         md.insert("rejected".to_string(), self.rejected.to_string());
-        for t in ["state", "anchor", "camera/color", "event", "metrics"] {
-            let g = self.gaps.get(t).copied().unwrap_or(0);
-            md.insert(format!("gaps.{t}"), g.to_string());
-        }
+        md.extend(self.gaps.metadata());
         let metadata = mcap::records::Metadata {
             name: SESSION_METADATA.to_string(),
             metadata: md,
@@ -444,8 +487,9 @@ impl SessionWriter {
         Ok(SessionSummary {
             path: self.path.clone(),
             messages: std::mem::take(&mut self.counts),
-            gaps: std::mem::take(&mut self.gaps),
+            gaps: self.gaps.take(),
             rejected: self.rejected,
+            end,
         })
     }
 }
