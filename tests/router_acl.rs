@@ -40,6 +40,7 @@ async fn behind_the_router_only_the_station_commands_a_cell() {
         (Role::Router, "router"),
         (Role::Station, "station"),
         (Role::Viewer, "viewer-1"),
+        (Role::Operator, "pendant-1"),
         (Role::Robot, "cell-a"),
         (Role::Robot, "cell-b"),
     ] {
@@ -58,6 +59,7 @@ async fn behind_the_router_only_the_station_commands_a_cell() {
             stations: vec!["station".into()],
             robots: vec!["cell-a".into(), "cell-b".into()],
             viewers: vec!["viewer-1".into()],
+            operators: vec!["pendant-1".into()],
             ..AccessConfig::default()
         },
     };
@@ -90,6 +92,14 @@ async fn behind_the_router_only_the_station_commands_a_cell() {
         "the viewer reads telemetry"
     );
     assert_eq!(obeyed(&viewer, &robot, Command::Home).await, None);
+    assert_eq!(obeyed(&viewer, &robot, Command::EStop).await, None);
+
+    // An operator through the router: e-stops any cell, commands none; the station resets.
+    let operator = open(&client(port, tls(&certs_dir, "pendant-1"))).await;
+    assert_eq!(obeyed(&operator, &robot, Command::Home).await, None);
+    assert_eq!(obeyed(&operator, &robot, Command::EStop).await, Some(true));
+    assert_eq!(obeyed(&operator, &robot, Command::Reset).await, None);
+    assert_eq!(obeyed(&station, &robot, Command::Reset).await, Some(true));
 
     // Another cell's valid certificate: no command reaches cell-a, and what it publishes
     // under cell-a's id reaches nobody.

@@ -33,6 +33,7 @@ async fn only_the_station_commands_a_secured_cell() {
         (Role::Robot, "cell-b"),
         (Role::Station, "station"),
         (Role::Viewer, "viewer-1"),
+        (Role::Operator, "pendant-1"),
     ] {
         certs::issue(&certs_dir, role, name, &[], 30).unwrap();
     }
@@ -56,7 +57,7 @@ async fn only_the_station_commands_a_secured_cell() {
         &tls(&certs_dir, "cell-a"),
         &format!(
             "listen = [\"tls/127.0.0.1:{port}\"]\n[zenoh.access]\nstations = [\"station\"]\n\
-             viewers = [\"viewer-1\"]"
+             viewers = [\"viewer-1\"]\noperators = [\"pendant-1\"]"
         ),
     );
     let robot = RobotId::new("cell-a").unwrap();
@@ -108,6 +109,22 @@ async fn only_the_station_commands_a_secured_cell() {
         "the viewer reads telemetry"
     );
     assert_eq!(obeyed(&viewer, &robot, Command::Home).await, None);
+    assert_eq!(obeyed(&viewer, &robot, Command::EStop).await, None);
+
+    // An operator e-stops the robot (its own `estop` key), and cannot command or reset it.
+    let operator = open(&dialer(port, Some(tls(&certs_dir, "pendant-1")), "tls")).await;
+    assert_eq!(obeyed(&operator, &robot, Command::Home).await, None);
+    assert_eq!(obeyed(&operator, &robot, Command::EStop).await, Some(true));
+    assert_eq!(obeyed(&operator, &robot, Command::Reset).await, None);
+    assert!(
+        states_seen(&operator, &robot).await > 20,
+        "the operator reads telemetry"
+    );
+    // The station resets it (and may e-stop too).
+    assert_eq!(obeyed(&station, &robot, Command::Home).await, Some(false));
+    assert_eq!(obeyed(&station, &robot, Command::Reset).await, Some(true));
+    assert_eq!(obeyed(&station, &robot, Command::EStop).await, Some(true));
+    assert_eq!(obeyed(&station, &robot, Command::Reset).await, Some(true));
 
     // A client we did not write (PyPI eclipse-zenoh) under the same rules: the viewer's
     // certificate reads and is not answered, the station's reads and commands.
@@ -195,7 +212,7 @@ async fn only_the_station_commands_a_secured_cell() {
         !keys.iter().any(|k| k == "agile/robot/cell-a/state"),
         "cell-b forged cell-a's state: {keys:?}"
     );
-    for s in [station, viewer, other, anon, plain, recorder, b] {
+    for s in [station, viewer, operator, other, anon, plain, recorder, b] {
         s.close().await.unwrap();
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -125,6 +125,7 @@ where
         grip_force_n: cfg.primitives.grip_force_n,
         state_decimation: cfg.telemetry.state_decimation,
         deployer: Arc::new(deployer),
+        journal: crate::net::journal::Journal::new(cfg.task.journal.clone()),
     };
     Ok(Edge {
         agent,

@@ -112,11 +112,14 @@ pub enum Topic {
     Cmd,
     /// Full-resolution colour + depth frame on request (few-shot capture).
     Frame,
+    /// The e-stop queryable: its own key so that an access list can let operators stop any
+    /// robot without letting them command it (`cmd` is the station's).
+    EStop,
 }
 
 impl Topic {
     /// Every topic, in protocol order.
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::State,
         Topic::Anchor,
         Topic::CameraColor,
@@ -126,6 +129,7 @@ impl Topic {
         Topic::Model,
         Topic::Cmd,
         Topic::Frame,
+        Topic::EStop,
     ];
 
     /// The key suffix after `agile/robot/<id>/`.
@@ -140,6 +144,7 @@ impl Topic {
             Topic::Model => "model",
             Topic::Cmd => "cmd",
             Topic::Frame => "frame",
+            Topic::EStop => "estop",
         }
     }
 }

@@ -336,8 +336,14 @@ fn a_robot_lets_stations_query_only_its_own_queryables() {
         serde_json::json!([
             "agile/robot/cell-1/cmd",
             "agile/robot/cell-1/model",
-            "agile/robot/cell-1/frame"
+            "agile/robot/cell-1/frame",
+            "agile/robot/cell-1/estop"
         ])
+    );
+    // Operators get the e-stop alone.
+    assert_eq!(
+        rule("estop-in")["key_exprs"],
+        serde_json::json!(["agile/robot/cell-1/estop"])
     );
     assert_eq!(
         rule("telemetry-out")["key_exprs"],
@@ -497,6 +503,7 @@ fn a_router_without_a_station_or_with_a_plain_endpoint_is_refused_by_name() {
             "agile/robot/cell-1/cmd",
             "agile/robot/cell-1/model",
             "agile/robot/cell-1/frame",
+            "agile/robot/cell-1/estop",
             "agile/robot/cell-1/alive"
         ])
     );

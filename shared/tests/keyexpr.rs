@@ -20,6 +20,7 @@ fn builds_every_topic_key() {
             "agile/robot/cell-3/model",
             "agile/robot/cell-3/cmd",
             "agile/robot/cell-3/frame",
+            "agile/robot/cell-3/estop",
         ]
     );
     assert_eq!(all_robots(), "agile/robot/**");

@@ -69,6 +69,8 @@ pub enum Role {
     Station,
     /// A read-only viewer.
     Viewer,
+    /// An operator: may e-stop any robot, and watch.
+    Operator,
     /// A camera node; the name is its camera id.
     Camera,
     /// A zenohd router between a fleet's cells and its station.

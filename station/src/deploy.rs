@@ -222,7 +222,7 @@ pub async fn rollback(
     command(cfg, robot, Command::RollbackModel, timeout).await
 }
 
-/// Sends `command` to `robot`'s `cmd` queryable and returns its answer (which may be a
+/// Sends `command` to `robot`'s `cmd` queryable (an e-stop to its `estop`) and returns its answer (which may be a
 /// refusal: `ok` false, the robot's reason in `detail`).
 pub async fn command(
     cfg: &ZenohConfig,
@@ -230,6 +230,8 @@ pub async fn command(
     command: Command,
     timeout: Duration,
 ) -> Result<CmdReply, DeployError> {
+    // The e-stop has its own key, which operators may ask too (docs/securing-a-cell.md).
+    let topic = command.topic();
     let payload = cmd_payload(robot, command)?;
-    query(cfg, robot, Topic::Cmd, payload, None, timeout).await
+    query(cfg, robot, topic, payload, None, timeout).await
 }

@@ -165,7 +165,7 @@ pub async fn run_cell(
         .declare_token(robot.key(Topic::Alive))
         .await
         .map_err(z("declaring the liveliness token"))?;
-    // As the edge's link declares them (edge/src/net/link.rs): blocking, so nothing is dropped
+    // As the edge's link declares them (edge/src/net/link/mod.rs): blocking, so nothing is dropped
     // at a full queue.
     let publisher = |t: Topic| {
         session

@@ -199,10 +199,15 @@ impl Sessions {
             let n: u64 = s.messages.values().sum();
             let gaps: u64 = s.gaps.values().sum();
             tracing::info!(
-                "closed {} ({}): {n} messages, {gaps} lost on the way, {} malformed",
+                "closed {} ({}): {n} messages, {gaps} lost on the way, {} malformed{}",
                 s.path.display(),
                 end.as_str(),
-                s.rejected
+                s.rejected,
+                if s.duplicate_robot_id {
+                    "; TWO PUBLISHERS shared the robot id"
+                } else {
+                    ""
+                }
             );
             self.closed.push(Recorded {
                 mcap: s,

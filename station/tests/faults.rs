@@ -297,3 +297,197 @@ fn two_edges_and_the_station_reconnect_to_a_restarted_router_on_their_own() {
         assert_eq!(last.end, Some(SessionEnd::RobotShutdown), "{robot}");
     }
 }
+
+/// The events of a closed session file, as JSON.
+fn events(path: &Path) -> Vec<serde_json::Value> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("/event"))
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect()
+}
+
+#[test]
+fn an_edge_killed_mid_task_reports_that_task_interrupted_when_it_starts_again() {
+    let dir = test_dir("edge-restart");
+    let port = free_port();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    let journal = dir.join("state/task.json");
+    write(
+        &dir.join("edge.toml"),
+        &format!(
+            "robot_id = \"cell-5\"\n[perception]\nmodel = \"{model}\"\n[task]\njournal = \"{}\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n",
+            journal.display()
+        ),
+    );
+    let rec = dir.join("rec");
+    write(
+        &dir.join("station.toml"),
+        &format!(
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[recorder]\ndir = \"{}\"\nflush_ms = 500\n[rerun]\nmode = \"off\"\n",
+            rec.display()
+        ),
+    );
+    let edge = |extra: &[&str]| {
+        Proc(
+            Command::new(edge_binary())
+                .args(["run", "--config"])
+                .arg(dir.join("edge.toml"))
+                .args(extra)
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    let mut first = edge(&["--duration-s", "60", "--auto-task"]);
+    let mut station = serve(&dir);
+    // A task under way: its record is on disk.
+    let end = Instant::now() + Duration::from_secs(40);
+    while !journal.exists() {
+        assert!(Instant::now() < end, "no task started");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&journal).unwrap()).unwrap();
+    let task_id = record["task_id"].as_u64().unwrap();
+    first.0.kill().unwrap(); // mid-task, no goodbye
+    let _ = first.0.wait();
+    std::thread::sleep(Duration::from_secs(2));
+    let mut second = edge(&["--duration-s", "12"]);
+    assert!(wait_exit(&mut second, 60).success());
+    assert!(
+        !journal.exists(),
+        "the interrupted task was reported and its record removed"
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    terminate(&station);
+    assert!(wait_exit(&mut station, 20).success());
+
+    // The station saw the robot go down (lost, not shut down) and come up again.
+    let files = session_files(&rec);
+    assert_eq!(files.len(), 2, "{files:?}");
+    assert_eq!(inspect(&files[0]).unwrap().end, Some(SessionEnd::RobotLost));
+    assert_eq!(
+        inspect(&files[1]).unwrap().end,
+        Some(SessionEnd::RobotShutdown)
+    );
+    // The restarted edge's first words: the fault, and the task it cut, failed.
+    let ev = events(&files[1]);
+    let fault = ev
+        .iter()
+        .position(|e| e["event"]["kind"] == "fault" && e["event"]["code"] == "edge_restart")
+        .unwrap_or_else(|| panic!("no edge_restart fault: {ev:?}"));
+    let outcome = ev
+        .iter()
+        .position(|e| {
+            e["event"]["kind"] == "outcome"
+                && e["event"]["task_id"] == task_id
+                && e["event"]["outcome"] == "interrupted"
+        })
+        .unwrap_or_else(|| panic!("no interrupted outcome for task {task_id}: {ev:?}"));
+    assert!(fault < outcome);
+    assert_eq!(ev[fault]["level"], "error");
+    println!(
+        "edge killed mid-task {task_id}: reported interrupted {} s after its start",
+        ev[outcome]["event"]["duration_s"]
+    );
+}
+
+#[test]
+fn a_second_publisher_under_a_robots_id_is_flagged_in_its_recording() {
+    use zenoh::Wait;
+    let dir = test_dir("duplicate");
+    let (edge_port, rogue_port) = (free_port(), free_port());
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/anchor-base.onnx");
+    write(
+        &dir.join("edge.toml"),
+        &format!(
+            "robot_id = \"cell-3\"\n[perception]\nmodel = \"{model}\"\n[zenoh]\nlisten = [\"tcp/127.0.0.1:{edge_port}\"]\n"
+        ),
+    );
+    let rec = dir.join("rec");
+    write(
+        &dir.join("station.toml"),
+        &format!(
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{edge_port}\", \"tcp/127.0.0.1:{rogue_port}\"]\n[recorder]\ndir = \"{}\"\nflush_ms = 500\n[rerun]\nmode = \"off\"\n",
+            rec.display()
+        ),
+    );
+    // A second publisher claiming cell-3 (what a second edge with a copied config would be,
+    // had it got past the edge's own liveliness check): it republishes cell-3's real states
+    // with its own sequence (to and from other processes only: hearing itself, it would
+    // republish its own).
+    let mut c = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", "\"peer\"".to_string()),
+        (
+            "listen/endpoints",
+            format!("[\"tcp/127.0.0.1:{rogue_port}\"]"),
+        ),
+        (
+            "connect/endpoints",
+            format!("[\"tcp/127.0.0.1:{edge_port}\"]"),
+        ),
+        ("scouting/multicast/enabled", "false".to_string()),
+    ] {
+        c.insert_json5(k, &v).unwrap();
+    }
+    let mut edge = Proc(
+        Command::new(edge_binary())
+            .args(["run", "--config"])
+            .arg(dir.join("edge.toml"))
+            .args(["--duration-s", "20"])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let rogue = zenoh::open(c).wait().unwrap();
+    let mut station = serve(&dir);
+    let heard = rogue
+        .declare_subscriber("agile/robot/cell-3/state")
+        .allowed_origin(zenoh::sample::Locality::Remote)
+        .wait()
+        .unwrap();
+    let publisher = rogue
+        .declare_publisher("agile/robot/cell-3/state")
+        .allowed_destination(zenoh::sample::Locality::Remote)
+        .wait()
+        .unwrap();
+    let end = Instant::now() + Duration::from_secs(40);
+    while session_files(&rec).is_empty() {
+        assert!(Instant::now() < end, "nothing recorded");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let mut sent = 0u64;
+    while sent < 100 {
+        assert!(Instant::now() < end, "the rogue heard no states");
+        let Ok(s) = heard.recv_timeout(Duration::from_secs(1)) else {
+            continue;
+        };
+        let Some(s) = s else { continue };
+        let mut v: serde_json::Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap();
+        v["seq"] = serde_json::json!(sent);
+        publisher.put(v.to_string()).wait().unwrap();
+        sent += 1;
+    }
+    drop(publisher);
+    rogue.close().wait().unwrap();
+    assert!(wait_exit(&mut edge, 40).success());
+    std::thread::sleep(Duration::from_secs(2));
+    terminate(&station);
+    assert!(wait_exit(&mut station, 20).success());
+    let files = session_files(&rec);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let info = inspect(&files[0]).unwrap();
+    assert!(info.duplicate_robot_id, "flagged in the metadata");
+    let out = Command::new(env!("CARGO_BIN_EXE_agile-station"))
+        .args(["sessions", "--dir"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("TWO PUBLISHERS AS cell-3"), "{text}");
+}

@@ -1,7 +1,7 @@
 //! The asking side of a robot's `cmd` queryable, for operators holding a session: the
 //! simulated operator of `agile-edge run --auto-task` and the demo's.
 
-use agile_shared::keyexpr::{RobotId, Topic};
+use agile_shared::keyexpr::RobotId;
 use agile_shared::wire::{self, CmdReply, CmdRequest, Command, Header, WireError, WireMessage};
 use std::time::Duration;
 
@@ -44,7 +44,7 @@ pub async fn command(
     command: Command,
     timeout: Duration,
 ) -> Result<CmdReply, CmdError> {
-    let key = robot.key(Topic::Cmd);
+    let key = robot.key(command.topic());
     let req = CmdRequest {
         header: Header {
             schema: CmdRequest::SCHEMA,

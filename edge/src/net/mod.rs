@@ -4,6 +4,7 @@
 pub mod client;
 pub mod events;
 pub mod frame_query;
+pub mod journal;
 mod late_log;
 pub mod link;
 pub mod model_query;

@@ -4,7 +4,8 @@
 //! Identities are the common names of the nodes' certificates (issued by `agile-station certs`):
 //! a robot's is its `robot_id`, a station's its name. With `[zenoh.access]` a node denies
 //! everything by default and allows, per identity:
-//! - on a robot: the stations may query its `cmd`, `model` and `frame`; stations and viewers may
+//! - on a robot: the stations may query its `cmd`, `model`, `frame` and `estop`, operators only
+//!   its `estop`; stations, viewers and operators may
 //!   subscribe and receive what it publishes under its own key space (`agile/robot/<id>/**`);
 //!   its cameras may publish frames to it under `agile/camera/<id>/**`;
 //! - on a station: each listed robot may publish, reply and declare only under its own key
@@ -52,6 +53,9 @@ pub struct AccessConfig {
     pub viewers: Vec<String>,
     /// On a robot, the camera nodes whose frames it takes (each under its own camera id).
     pub cameras: Vec<String>,
+    /// Operators (a pendant, a line controller, a person's laptop): any robot's `estop`, and
+    /// telemetry; no `cmd`, no `model`, no `frame`.
+    pub operators: Vec<String>,
 }
 
 /// Which node a Zenoh configuration is for.
@@ -132,6 +136,7 @@ impl AccessConfig {
             ("robots", &self.robots),
             ("viewers", &self.viewers),
             ("cameras", &self.cameras),
+            ("operators", &self.operators),
         ];
         for (name, list) in lists {
             for (i, id) in list.iter().enumerate() {
@@ -162,11 +167,18 @@ impl AccessConfig {
         match node {
             Node::Robot(robot) => {
                 let own = format!("{PREFIX}/{}/**", robot.as_str());
-                let queryables: Vec<String> = [Topic::Cmd, Topic::Model, Topic::Frame]
-                    .iter()
-                    .map(|t| robot.key(*t))
-                    .collect();
+                let queryables: Vec<String> =
+                    [Topic::Cmd, Topic::Model, Topic::Frame, Topic::EStop]
+                        .iter()
+                        .map(|t| robot.key(*t))
+                        .collect();
                 rules.push(rule("commands-in", "ingress", &["query"], &queryables));
+                rules.push(rule(
+                    "estop-in",
+                    "ingress",
+                    &["query"],
+                    &[robot.key(Topic::EStop)],
+                ));
                 rules.push(rule(
                     "telemetry-out",
                     "egress",
@@ -196,6 +208,11 @@ impl AccessConfig {
                     &["commands-in", "telemetry-out", "watchers-in"],
                 );
                 policy("viewers", &self.viewers, &["telemetry-out", "watchers-in"]);
+                policy(
+                    "operators",
+                    &self.operators,
+                    &["estop-in", "telemetry-out", "watchers-in"],
+                );
                 self.camera_rules(&mut rules, &mut policy);
             }
             Node::Station => {
@@ -280,10 +297,29 @@ impl AccessConfig {
             &all,
         ));
         policy("viewers", &self.viewers, &["viewers-in", "viewers-out"]);
+        // Operators ask any robot's e-stop (and hear its answer) and watch; nothing else.
+        rules.push(rule(
+            "operators-in",
+            "ingress",
+            &["query"],
+            &[format!("{PREFIX}/*/{}", Topic::EStop.suffix())],
+        ));
+        rules.push(rule("operators-watch", "ingress", &watches, &all));
+        rules.push(rule(
+            "operators-out",
+            "egress",
+            &["put", "delete", "reply", "liveliness_token"],
+            &all,
+        ));
+        policy(
+            "operators",
+            &self.operators,
+            &["operators-in", "operators-watch", "operators-out"],
+        );
         let frames = [format!("{CAMERA_PREFIX}/**")];
         for r in &self.robots {
             let own = [format!("{PREFIX}/{r}/**")];
-            let queryables: Vec<String> = [Topic::Cmd, Topic::Model, Topic::Frame]
+            let queryables: Vec<String> = [Topic::Cmd, Topic::Model, Topic::Frame, Topic::EStop]
                 .iter()
                 .map(|t| format!("{PREFIX}/{r}/{}", t.suffix()))
                 .collect();

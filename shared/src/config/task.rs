@@ -91,6 +91,12 @@ pub struct TaskConfig {
     pub recheck: bool,
     /// Joint positions the arm starts from and returns to (rad).
     pub home_q_rad: [f64; 6],
+    /// A file holding the task in flight (written when one starts, removed when it ends), so
+    /// that an edge restarted mid-task reports that task failed (`interrupted`, with the fault
+    /// `edge_restart`) at its next start. Unset: no journal, and a task cut by a restart is
+    /// never reported. Its folder is created; a path relative to the working directory.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub journal: Option<std::path::PathBuf>,
 }
 
 impl Default for TaskConfig {
@@ -102,6 +108,7 @@ impl Default for TaskConfig {
             recheck: true,
             // Elbow up, tool pointing down, TCP at (0.40, 0, 0.30) m.
             home_q_rad: [2.802, -1.844, 1.839, -1.566, -1.571, -1.911],
+            journal: None,
         }
     }
 }

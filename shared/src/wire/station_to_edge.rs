@@ -43,6 +43,17 @@ pub enum Command {
     },
 }
 
+impl Command {
+    /// The robot's queryable this command is asked on: the e-stop on its own `estop` key (which
+    /// an access list can open to operators), everything else on `cmd`.
+    pub fn topic(&self) -> crate::keyexpr::Topic {
+        match self {
+            Command::EStop => crate::keyexpr::Topic::EStop,
+            _ => crate::keyexpr::Topic::Cmd,
+        }
+    }
+}
+
 /// A recovery step on a UR controller's dashboard server.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -19,7 +19,7 @@ pub enum CertsCommand {
     },
     /// Issue one node's certificate from the CA: `<name>.pem` and `<name>.key` (0600).
     #[command(
-        after_help = "Examples:\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station\n  agile-station certs issue --dir certs --viewer dashboard-1\n  agile-station certs issue --dir certs --router router --san router"
+        after_help = "Examples:\n  agile-station certs issue --dir certs --robot cell-1 --san 10.0.0.21\n  agile-station certs issue --dir certs --station station\n  agile-station certs issue --dir certs --viewer dashboard-1\n  agile-station certs issue --dir certs --operator pendant-1\n  agile-station certs issue --dir certs --router router --san router"
     )]
     Issue {
         /// The folder holding the CA.
@@ -34,6 +34,10 @@ pub enum CertsCommand {
         /// A read-only viewer's certificate (`[zenoh.access] viewers`).
         #[arg(long, group = "who")]
         viewer: Option<String>,
+        /// An operator's certificate (`[zenoh.access] operators`): any robot's e-stop, and
+        /// telemetry.
+        #[arg(long, group = "who")]
+        operator: Option<String>,
         /// A camera node's certificate; its common name is the camera id.
         #[arg(long, group = "who")]
         camera: Option<String>,
@@ -62,6 +66,7 @@ pub fn run(c: &CertsCommand) -> Result<()> {
             robot,
             station,
             viewer,
+            operator,
             camera,
             router,
             san,
@@ -71,6 +76,7 @@ pub fn run(c: &CertsCommand) -> Result<()> {
                 (Role::Robot, robot),
                 (Role::Station, station),
                 (Role::Viewer, viewer),
+                (Role::Operator, operator),
                 (Role::Camera, camera),
                 (Role::Router, router),
             ];
@@ -79,8 +85,8 @@ pub fn run(c: &CertsCommand) -> Result<()> {
                 .find_map(|(role, n)| n.as_ref().map(|n| (role, n)))
             else {
                 anyhow::bail!(
-                    "name the node: --robot ID, --station NAME, --viewer NAME, --camera ID or \
-                     --router NAME"
+                    "name the node: --robot ID, --station NAME, --viewer NAME, --operator NAME, \
+                     --camera ID or --router NAME"
                 );
             };
             let out = certs::issue(dir, role, name, san, *days)?;

@@ -1,5 +1,5 @@
 //! `agile-station router-config`: the fleet router's zenohd configuration, with the access
-//! policy for exactly the cells, stations, viewers and cameras named.
+//! policy for exactly the cells, stations, viewers, operators and cameras named.
 
 use agile_shared::config::{AccessConfig, RouterSpec, TlsConfig};
 use anyhow::{Context, Result};
@@ -17,6 +17,9 @@ pub struct Args {
     /// Read-only viewers.
     #[arg(long = "viewer", value_delimiter = ',')]
     viewers: Vec<String>,
+    /// Operators: any cell's e-stop, and telemetry; nothing else.
+    #[arg(long = "operator", value_delimiter = ',')]
+    operators: Vec<String>,
     /// Camera nodes; each publishes only under its own id.
     #[arg(long = "camera", value_delimiter = ',')]
     cameras: Vec<String>,
@@ -45,6 +48,7 @@ pub fn run(a: &Args) -> Result<()> {
             robots: a.robots.clone(),
             viewers: a.viewers.clone(),
             cameras: a.cameras.clone(),
+            operators: a.operators.clone(),
         },
     };
     spec.validate()
@@ -57,6 +61,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if !a.viewers.is_empty() {
         names.push(format!("--viewer {}", a.viewers.join(",")));
+    }
+    if !a.operators.is_empty() {
+        names.push(format!("--operator {}", a.operators.join(",")));
     }
     if !a.cameras.is_empty() {
         names.push(format!("--camera {}", a.cameras.join(",")));

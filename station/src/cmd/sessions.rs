@@ -24,6 +24,19 @@ pub struct Args {
 
 /// What the listing's last column says of a file.
 fn state(s: &SessionInfo) -> String {
+    let ended = ended(s);
+    if s.duplicate_robot_id {
+        format!(
+            "{ended}; TWO PUBLISHERS AS {}: check for a second edge with this robot_id",
+            s.robot
+        )
+    } else {
+        ended
+    }
+}
+
+/// How the file ended.
+fn ended(s: &SessionInfo) -> String {
     match (s.complete, s.end, s.being_written) {
         (true, Some(end), _) => end.describe().to_string(),
         (true, None, _) => "closed".to_string(),

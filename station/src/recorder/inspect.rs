@@ -26,6 +26,8 @@ pub struct SessionInfo {
     pub end: Option<SessionEnd>,
     /// Whether a recorder holds it open now (only ever for a file not closed).
     pub being_written: bool,
+    /// Whether its recorder saw two publishers under the robot's id (from the metadata).
+    pub duplicate_robot_id: bool,
 }
 
 impl SessionInfo {
@@ -89,6 +91,7 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
         complete: false,
         end: None,
         being_written: false,
+        duplicate_robot_id: false,
     };
     // A file cut short has no footer: the summary read fails, the scan below takes over.
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
@@ -112,6 +115,8 @@ pub fn inspect(path: &Path) -> Result<SessionInfo, InspectError> {
                     info.robot = v;
                 } else if k == END_KEY {
                     info.end = SessionEnd::parse(&v);
+                } else if k == super::DUPLICATE_KEY {
+                    info.duplicate_robot_id = v == "true";
                 }
             }
             info.complete = true;

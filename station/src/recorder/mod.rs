@@ -36,6 +36,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+/// Session metadata key set (`"true"`) when two publishers shared the robot's id.
+pub const DUPLICATE_KEY: &str = "duplicate_robot_id";
+
 /// Name of the metadata record written when a session closes.
 pub const SESSION_METADATA: &str = "agile.session";
 
@@ -113,6 +116,8 @@ pub struct SessionSummary {
     pub rejected: u64,
     /// Why it was closed.
     pub end: SessionEnd,
+    /// Whether two publishers shared the robot's id ([`seq_gaps::SeqGaps::duplicate`]).
+    pub duplicate_robot_id: bool,
 }
 
 /// The channels of one session, by role.
@@ -322,8 +327,17 @@ impl SessionWriter {
         })
     }
 
-    fn track(&mut self, topic: &'static str, seq: u64) {
-        self.gaps.track(topic, seq);
+    fn track(&mut self, topic: &'static str, seq: u64, at_ns: u64) {
+        let was = self.gaps.duplicate();
+        self.gaps.track_at(topic, seq, Some(at_ns));
+        if self.gaps.duplicate() && !was {
+            tracing::error!(
+                "two publishers claim robot id {}: its {topic} sequence keeps going back \
+                 (a second edge with the same robot_id?); {} is flagged",
+                self.robot,
+                self.path.display()
+            );
+        }
     }
 
     /// Records one sample of `topic` received at `log_time_ns` (ns since the epoch). Camera
@@ -339,7 +353,7 @@ impl SessionWriter {
         match topic {
             Topic::State => {
                 let m: StateMsg = self.decode(payload)?;
-                self.track("state", m.header.seq);
+                self.track("state", m.header.seq, log_time_ns);
                 let t = m.header.stamp_ns;
                 self.write(Channel::State, payload, log_time_ns, t)?;
                 let tf = base_to(t, "tcp", &m.tcp);
@@ -347,7 +361,7 @@ impl SessionWriter {
             }
             Topic::Anchor => {
                 let m: AnchorMsg = self.decode(payload)?;
-                self.track("anchor", m.header.seq);
+                self.track("anchor", m.header.seq, log_time_ns);
                 self.write(Channel::Anchor, payload, log_time_ns, m.header.stamp_ns)?;
             }
             Topic::CameraColor => {
@@ -359,7 +373,7 @@ impl SessionWriter {
                     });
                 };
                 let m: CameraFrameMeta = self.decode(att)?;
-                self.track("camera/color", m.header.seq);
+                self.track("camera/color", m.header.seq, log_time_ns);
                 let t = m.header.stamp_ns;
                 self.write(Channel::CameraMeta, att, log_time_ns, t)?;
                 let img = json!({
@@ -406,7 +420,7 @@ impl SessionWriter {
             }
             Topic::Event => {
                 let m: EventMsg = self.decode(payload)?;
-                self.track("event", m.header.seq);
+                self.track("event", m.header.seq, log_time_ns);
                 self.robot_said_shutdown |= matches!(m.event, EventKind::Shutdown { .. });
                 let t = m.header.stamp_ns;
                 self.write(Channel::Event, payload, log_time_ns, t)?;
@@ -429,10 +443,10 @@ impl SessionWriter {
             }
             Topic::Metrics => {
                 let m: MetricsMsg = self.decode(payload)?;
-                self.track("metrics", m.header.seq);
+                self.track("metrics", m.header.seq, log_time_ns);
                 self.write(Channel::Metrics, payload, log_time_ns, m.header.stamp_ns)?;
             }
-            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame => return Ok(()),
+            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame | Topic::EStop => return Ok(()),
         }
         let due = self
             .last_flush_ns
@@ -476,6 +490,9 @@ impl SessionWriter {
         md.insert("robot".to_string(), self.robot.to_string());
         md.insert("rejected".to_string(), self.rejected.to_string());
         md.extend(self.gaps.metadata());
+        if self.gaps.duplicate() {
+            md.insert(DUPLICATE_KEY.to_string(), "true".to_string());
+        }
         let metadata = mcap::records::Metadata {
             name: SESSION_METADATA.to_string(),
             metadata: md,
@@ -490,6 +507,7 @@ impl SessionWriter {
             gaps: self.gaps.take(),
             rejected: self.rejected,
             end,
+            duplicate_robot_id: self.gaps.duplicate(),
         })
     }
 }

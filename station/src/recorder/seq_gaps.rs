@@ -5,23 +5,54 @@ use std::collections::BTreeMap;
 /// The wire topics whose `seq` is counted, by their metadata names.
 pub const TOPICS: [&str; 5] = ["state", "anchor", "camera/color", "event", "metrics"];
 
-/// Counts what is missing between consecutive `seq` values of each topic.
+/// A sequence going back this often within [`DUPLICATE_WINDOW_NS`] is two publishers, not a
+/// restart (an edge restarts once; two edges under one id interleave two sequences, stepping
+/// back on almost every message).
+pub const DUPLICATE_BACKSTEPS: usize = 3;
+/// The window [`DUPLICATE_BACKSTEPS`] is counted over (ns of receive time).
+pub const DUPLICATE_WINDOW_NS: u64 = 10_000_000_000;
+
+/// Counts what is missing between consecutive `seq` values of each topic, and notices two
+/// publishers under one robot id.
 #[derive(Debug, Default, Clone)]
 pub struct SeqGaps {
     last: BTreeMap<&'static str, u64>,
     gaps: BTreeMap<&'static str, u64>,
+    /// Receive times of the latest steps back, per topic (a restart steps back once on each).
+    backsteps: BTreeMap<&'static str, Vec<u64>>,
+    duplicate: bool,
 }
 
 impl SeqGaps {
     /// Counts what is missing between the previous `seq` of `topic` and this one. A sequence
     /// that goes back is an edge restart: counting starts again.
     pub fn track(&mut self, topic: &'static str, seq: u64) {
+        self.track_at(topic, seq, None);
+    }
+
+    /// [`SeqGaps::track`] for a message received at `at_ns`, which also watches for a second
+    /// publisher ([`SeqGaps::duplicate`]).
+    pub fn track_at(&mut self, topic: &'static str, seq: u64, at_ns: Option<u64>) {
         if let Some(&last) = self.last.get(topic) {
             if seq > last + 1 {
                 *self.gaps.entry(topic).or_insert(0) += seq - last - 1;
             }
+            if let (true, Some(t)) = (seq <= last, at_ns) {
+                let steps = self.backsteps.entry(topic).or_default();
+                steps.push(t);
+                let from = t.saturating_sub(DUPLICATE_WINDOW_NS);
+                steps.retain(|&b| b >= from);
+                self.duplicate |= steps.len() >= DUPLICATE_BACKSTEPS;
+            }
         }
         self.last.insert(topic, seq);
+    }
+
+    /// Whether two publishers share this robot id: its sequences went back
+    /// [`DUPLICATE_BACKSTEPS`] times within [`DUPLICATE_WINDOW_NS`] (a misconfigured second
+    /// edge, or one that got past the liveliness check in a race). Sticky once seen.
+    pub fn duplicate(&self) -> bool {
+        self.duplicate
     }
 
     /// Missing messages so far, per topic (topics without any are absent).
@@ -43,7 +74,7 @@ impl SeqGaps {
     pub fn continued(&self) -> SeqGaps {
         SeqGaps {
             last: self.last.clone(),
-            gaps: BTreeMap::new(),
+            ..SeqGaps::default()
         }
     }
 
@@ -74,5 +105,31 @@ mod tests {
         assert!(next.gaps().is_empty());
         next.track("state", 12);
         assert_eq!(next.gaps().get("state"), Some(&2));
+    }
+
+    #[test]
+    fn interleaved_sequences_are_two_publishers_and_one_restart_is_not() {
+        const S: u64 = 1_000_000_000;
+        let mut g = SeqGaps::default();
+        // One restart: every topic back to 0 once.
+        for (i, s) in [5, 6, 7, 0, 1, 2].into_iter().enumerate() {
+            for t in TOPICS {
+                g.track_at(t, s, Some(i as u64 * S / 50));
+            }
+        }
+        assert!(!g.duplicate());
+        // Two edges: 100, 3, 101, 4, … within a second.
+        let mut two = SeqGaps::default();
+        for i in 0..8u64 {
+            let s = if i % 2 == 0 { 100 + i } else { i };
+            two.track_at("state", s, Some(i * S / 100));
+        }
+        assert!(two.duplicate());
+        // Steps back further apart than the window are restarts.
+        let mut slow = SeqGaps::default();
+        for (i, s) in [9u64, 1, 9, 1, 9, 1].into_iter().enumerate() {
+            slow.track_at("state", s, Some(i as u64 * 6 * S));
+        }
+        assert!(!slow.duplicate());
     }
 }

@@ -472,7 +472,7 @@ impl Visualizer {
                 Some(m) => self.metrics(&m).map(|()| true),
                 None => Ok(false),
             },
-            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame => Ok(false),
+            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame | Topic::EStop => Ok(false),
         }
     }
 

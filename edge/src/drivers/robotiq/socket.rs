@@ -3,7 +3,7 @@
 
 use super::{RobotiqError, Transport};
 use agile_shared::robotiq::Var;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpStream, ToSocketAddrs};
 use std::time::Duration;
 
@@ -15,6 +15,40 @@ pub struct SocketTransport {
     conn: Option<BufReader<TcpStream>>,
     line: String,
     out: String,
+}
+
+/// The longest answer line read (bytes): the URCap's are under 16.
+const MAX_LINE: u64 = 256;
+
+/// What one answer line to `GET <var>` says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GetAnswer {
+    /// `<VAR> <0..255>`.
+    Value(u8),
+    /// `<VAR> ?`: not readable now (the URCap's answer during an e-stop).
+    NotReadable,
+    /// Anything else.
+    Bad,
+}
+
+/// Reads the URCap's answer `a` (trimmed) to `GET v`: the variable's name, white space, then a
+/// byte or `?`.
+fn get_answer(v: Var, a: &str) -> GetAnswer {
+    let Some(rest) = a.strip_prefix(v.name()) else {
+        return GetAnswer::Bad;
+    };
+    // `POS5` or `POSITION 5` is not an answer about POS.
+    if !rest.starts_with(char::is_whitespace) {
+        return GetAnswer::Bad;
+    }
+    let value = rest.trim();
+    if value == "?" {
+        return GetAnswer::NotReadable;
+    }
+    match value.parse::<u8>() {
+        Ok(x) if value.bytes().all(|b| b.is_ascii_digit()) => GetAnswer::Value(x),
+        _ => GetAnswer::Bad,
+    }
 }
 
 impl SocketTransport {
@@ -56,11 +90,23 @@ impl SocketTransport {
         for _ in 0..lines {
             self.line.clear();
             let conn = self.conn.as_mut().ok_or(RobotiqError::NotConnected)?;
-            match conn.read_line(&mut self.line) {
+            // Bounded: a peer that never sends a newline cannot grow the buffer without end.
+            let read = conn.by_ref().take(MAX_LINE).read_line(&mut self.line);
+            match read {
                 Ok(0) => {
                     return Err(RobotiqError::Io {
                         endpoint: self.endpoint(),
                         source: std::io::ErrorKind::UnexpectedEof.into(),
+                    })
+                }
+                Ok(_) if !self.line.ends_with('\n') && self.line.len() as u64 >= MAX_LINE => {
+                    return Err(RobotiqError::BadAnswer {
+                        endpoint: self.endpoint(),
+                        request: self.out.trim().to_owned(),
+                        answer: format!(
+                            "{}… (over {MAX_LINE} bytes, no end of line)",
+                            &self.line[..16.min(self.line.len())]
+                        ),
                     })
                 }
                 Ok(_) => answers.push(self.line.trim().to_owned()),
@@ -103,23 +149,17 @@ impl Transport for SocketTransport {
         }
         let answers = self.exchange(vars.len())?;
         for ((v, a), slot) in vars.iter().zip(&answers).zip(out.iter_mut()) {
-            let value =
-                a.strip_prefix(v.name())
-                    .map(str::trim)
-                    .ok_or_else(|| RobotiqError::BadAnswer {
+            *slot = match get_answer(*v, a) {
+                GetAnswer::Value(x) => x,
+                GetAnswer::NotReadable => return Err(RobotiqError::NotReadable { var: v.name() }),
+                GetAnswer::Bad => {
+                    return Err(RobotiqError::BadAnswer {
                         endpoint: self.endpoint(),
                         request: format!("GET {}", v.name()),
                         answer: a.clone(),
-                    })?;
-            // The URCap answers `?` while the gripper cannot be read (an e-stop).
-            if value.starts_with('?') {
-                return Err(RobotiqError::NotReadable { var: v.name() });
-            }
-            *slot = value.parse().map_err(|_| RobotiqError::BadAnswer {
-                endpoint: self.endpoint(),
-                request: format!("GET {}", v.name()),
-                answer: a.clone(),
-            })?;
+                    })
+                }
+            };
         }
         Ok(())
     }
@@ -144,5 +184,77 @@ impl Transport for SocketTransport {
                 answer: other.unwrap_or_default().to_owned(),
             }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use agile_shared::mutate::Mutator;
+
+    const VARS: [Var; 11] = [
+        Var::Act,
+        Var::Gto,
+        Var::Atr,
+        Var::Ard,
+        Var::Pos,
+        Var::Spe,
+        Var::For,
+        Var::Sta,
+        Var::Pre,
+        Var::Obj,
+        Var::Flt,
+    ];
+
+    #[test]
+    fn answers_are_read_by_name_value_or_question_mark() {
+        assert_eq!(get_answer(Var::Pos, "POS 123"), GetAnswer::Value(123));
+        assert_eq!(get_answer(Var::Pos, "POS   7"), GetAnswer::Value(7));
+        assert_eq!(get_answer(Var::Obj, "OBJ ?"), GetAnswer::NotReadable);
+        for bad in [
+            "POS",
+            "POS5",
+            "POSITION 5",
+            "POS 256",
+            "POS -1",
+            "POS +5",
+            "SPE 5",
+            "POS 5 6",
+            "",
+        ] {
+            assert_eq!(get_answer(Var::Pos, bad), GetAnswer::Bad, "{bad:?}");
+        }
+    }
+
+    /// 100,000 mutated answers (issue 31, bad input): no panic, and every value read is one
+    /// that the answer, rewritten canonically, reads the same.
+    #[test]
+    fn mutated_answers_never_panic_and_read_only_well_formed_values() {
+        let mut m = Mutator::new(0x5EED_0B07);
+        let (mut values, mut refusals) = (0u32, 0u32);
+        for i in 0..100_000usize {
+            let v = VARS[i % VARS.len()];
+            let seed = format!("{} {}", v.name(), (i * 37) % 256);
+            let bytes = m.mutate(seed.as_bytes());
+            let text = String::from_utf8_lossy(&bytes);
+            let a = text.trim();
+            match get_answer(v, a) {
+                GetAnswer::Value(x) => {
+                    values += 1;
+                    assert_eq!(
+                        get_answer(v, &format!("{} {x}", v.name())),
+                        GetAnswer::Value(x)
+                    );
+                    let digits = a[v.name().len()..].trim();
+                    assert_eq!(digits.parse::<u8>(), Ok(x), "{a:?}");
+                }
+                GetAnswer::NotReadable => assert!(a.ends_with('?'), "{a:?}"),
+                GetAnswer::Bad => refusals += 1,
+            }
+        }
+        assert!(
+            values > 1_000 && refusals > 10_000,
+            "{values} read, {refusals} refused"
+        );
     }
 }

@@ -5,10 +5,12 @@
 //! It only pops the agent's drop-oldest queues: a slow network costs telemetry messages (counted
 //! as gaps by the receiver through `seq`), never a control deadline.
 
+mod commands;
+
 use super::events::to_wire;
 use super::late_log::LateLog;
 use super::session::NetError;
-use crate::agent::realtime::{AgentHandle, Request};
+use crate::agent::realtime::AgentHandle;
 use crate::agent::sync::StateSample;
 use crate::deploy::Deployer;
 use crate::drivers::{CellOperator, CellRecovery};
@@ -16,8 +18,8 @@ use crate::servo::timing::{epoch_ns, monotonic_ns};
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, CmdReply, CmdRequest, Command, EventMsg, GripperState,
-    Header, MetricsMsg, Pose, RobotMode, StateMsg, WireMessage, Wrench,
+    self, AnchorMsg, CameraFrameMeta, EventMsg, GripperState, Header, MetricsMsg, Pose, StateMsg,
+    WireMessage, Wrench,
 };
 use agile_vision::camera::MountedCamera;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -52,6 +54,8 @@ pub struct LinkSettings {
     pub state_decimation: u32,
     /// Checks and swaps deployed models.
     pub deployer: Arc<Deployer>,
+    /// The task in flight on disk (`[task] journal`).
+    pub journal: super::journal::Journal,
 }
 
 /// Messages published, per topic suffix.
@@ -83,7 +87,14 @@ struct Link {
     /// Control states popped so far: the decimation's phase.
     states_seen: u64,
     late: LateLog,
+    /// The task an earlier run left without an outcome, until reported.
+    interrupted: Option<super::journal::InFlight>,
+    /// Tells, until then, whether another process subscribes to this robot's events.
+    remote_probe: Option<Publisher<'static>>,
 }
+
+/// How long an interrupted task's report waits for a subscriber before it is published anyway.
+const INTERRUPTED_WAIT: Duration = Duration::from_secs(30);
 
 /// Serves the agent behind `handle` on `session` until `stop` turns true; returns what was sent.
 pub async fn serve(
@@ -131,21 +142,20 @@ pub async fn serve(
         .declare_token(alive.clone())
         .await
         .map_err(declare("liveliness token", &alive))?;
-    let cmd_key = s.robot.key(Topic::Cmd);
-    let cmd = session
-        .declare_queryable(cmd_key.clone())
-        .await
-        .map_err(declare("queryable", &cmd_key))?;
-    let model_key = s.robot.key(Topic::Model);
-    let model = session
-        .declare_queryable(model_key.clone())
-        .await
-        .map_err(declare("queryable", &model_key))?;
-    let frame_key = s.robot.key(Topic::Frame);
-    let frame = session
-        .declare_queryable(frame_key.clone())
-        .await
-        .map_err(declare("queryable", &frame_key))?;
+    let queryable = |t: Topic| {
+        let key = s.robot.key(t);
+        async move {
+            let q = session
+                .declare_queryable(key.clone())
+                .await
+                .map_err(declare("queryable", &key))?;
+            Ok::<_, NetError>((key, q))
+        }
+    };
+    let (cmd_key, cmd) = queryable(Topic::Cmd).await?;
+    let (model_key, model) = queryable(Topic::Model).await?;
+    let (estop_key, estop) = queryable(Topic::EStop).await?;
+    let (frame_key, frame) = queryable(Topic::Frame).await?;
     let epoch_offset_ns = i128::from(epoch_ns()) - i128::from(monotonic_ns());
     let mut link = Link {
         pubs,
@@ -159,8 +169,31 @@ pub async fn serve(
         moving_since: None,
         states_seen: 0,
         late: LateLog::default(),
+        interrupted: None,
+        remote_probe: None,
     };
     tracing::info!("serving {} on zenoh", link.s.robot);
+    link.interrupted = link.s.journal.take().unwrap_or_else(|e| {
+        tracing::warn!("{e}");
+        None
+    });
+    if let Some(t) = &link.interrupted {
+        tracing::error!(
+            "task {} on {} did not finish: this edge stopped during it; reporting it as \
+             interrupted once a recorder listens",
+            t.task_id,
+            t.part
+        );
+        link.task_id = t.task_id;
+        // Subscribers in other processes only: this process hears its own events (the run's
+        // log), which is no recorder.
+        link.remote_probe = session
+            .declare_publisher(link.s.robot.key(Topic::Event))
+            .allowed_destination(zenoh::sample::Locality::Remote)
+            .await
+            .ok();
+    }
+    let since = tokio::time::Instant::now();
     let mut flush = tokio::time::interval(Duration::from_secs_f64(FLUSH_S));
     flush.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     // The first metrics message after the first full second, when the loop's first window closed.
@@ -176,6 +209,14 @@ pub async fn serve(
                 Ok(q) => {
                     if addressed_to(&q, &cmd_key).await {
                         link.answer(q).await;
+                    }
+                }
+                Err(_) => break,
+            },
+            q = estop.recv_async() => match q {
+                Ok(q) => {
+                    if addressed_to(&q, &estop_key).await {
+                        link.answer_estop(q).await;
                     }
                 }
                 Err(_) => break,
@@ -198,7 +239,10 @@ pub async fn serve(
                 }
                 Err(_) => break,
             },
-            _ = flush.tick() => link.flush().await,
+            _ = flush.tick() => {
+                link.flush().await;
+                link.report_interrupted(since.elapsed()).await;
+            }
             _ = metrics.tick() => link.metrics().await,
         }
     }
@@ -253,6 +297,62 @@ impl Link {
 
     /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
     /// and the message travels as the attachment.
+    /// Reports the task an earlier run of this edge left without an outcome (it was stopped
+    /// mid-task): the fault `edge_restart`, then the task's outcome `interrupted`. Published
+    /// once someone subscribes to events (a recorder: published before, it would reach no one),
+    /// or after [`INTERRUPTED_WAIT`] since the link came up regardless.
+    async fn report_interrupted(&mut self, up_for: Duration) {
+        if self.interrupted.is_none() {
+            return;
+        }
+        let heard = match &self.remote_probe {
+            Some(p) => p.matching_status().await.is_ok_and(|m| m.matching()),
+            None => false,
+        };
+        if !heard && up_for < INTERRUPTED_WAIT {
+            return;
+        }
+        let Some(t) = self.interrupted.take() else {
+            return;
+        };
+        self.remote_probe = None;
+        let now = monotonic_ns();
+        let duration_s = self.epoch(now).saturating_sub(t.started_epoch_ns) as f64 / 1e9;
+        for (level, event) in [
+            (
+                agile_shared::wire::Level::Error,
+                agile_shared::wire::EventKind::Fault {
+                    code: "edge_restart".into(),
+                    detail: format!(
+                        "task {} on {} was cut by an edge restart; the arm stopped with the \
+                         edge (the controller's watchdog) and the part is where it was left",
+                        t.task_id, t.part
+                    ),
+                },
+            ),
+            (
+                agile_shared::wire::Level::Error,
+                agile_shared::wire::EventKind::Outcome {
+                    task_id: t.task_id,
+                    outcome: "interrupted".into(),
+                    duration_s,
+                },
+            ),
+        ] {
+            self.put(
+                Topic::Event,
+                now,
+                |header| EventMsg {
+                    header,
+                    level,
+                    event,
+                },
+                None,
+            )
+            .await;
+        }
+    }
+
     /// Publishes an `info` event the link itself originates, stamped `mono_ns`.
     async fn put_info_event(&mut self, mono_ns: u64, event: agile_shared::wire::EventKind) {
         let level = agile_shared::wire::Level::Info;
@@ -311,6 +411,11 @@ impl Link {
                 break;
             };
             for (level, event) in to_wire(&e, self.task_id, self.task_started_ns, at) {
+                if matches!(event, agile_shared::wire::EventKind::Outcome { .. }) {
+                    if let Err(e) = self.s.journal.end() {
+                        tracing::warn!("{e}");
+                    }
+                }
                 self.put(
                     Topic::Event,
                     at,
@@ -414,191 +519,6 @@ impl Link {
             None,
         )
         .await;
-    }
-
-    async fn answer(&mut self, q: Query) {
-        let bytes = q.payload().map(|p| p.to_bytes().into_owned());
-        let req = bytes.as_deref().map(wire::decode_cmd);
-        if let Some(Ok(CmdRequest {
-            command: Command::RollbackModel,
-            ..
-        })) = req
-        {
-            // Waits for the perception stream: answered beside the link, not in it.
-            tokio::spawn(super::model_query::answer_rollback(
-                q,
-                self.s.deployer.clone(),
-            ));
-            return;
-        }
-        let (ok, detail) = match req {
-            None => (
-                false,
-                "empty query: send a CmdRequest as the payload".to_string(),
-            ),
-            Some(Err(e)) => (false, format!("refused: {e}")),
-            Some(Ok(req)) => self.command(req.command).await,
-        };
-        let now = monotonic_ns();
-        let stamp_ns = self.epoch(now);
-        let reply = CmdReply {
-            header: Header {
-                schema: CmdReply::SCHEMA,
-                stamp_ns,
-                seq: 0,
-            },
-            ok,
-            detail,
-        };
-        match wire::encode(&reply) {
-            Ok(b) => {
-                if let Err(e) = q.reply(q.key_expr().clone(), b).await {
-                    tracing::warn!("replying to a cmd query: {e}");
-                }
-            }
-            Err(e) => tracing::error!("encoding a cmd reply: {e}"),
-        }
-    }
-
-    /// The refusal of a command not accepted in the robot's current `mode`, if it is one of
-    /// `not_in`.
-    fn refuse_if(&self, mode: Option<RobotMode>, not_in: &[RobotMode]) -> Option<(bool, String)> {
-        match mode.filter(|m| not_in.contains(m))? {
-            RobotMode::EmergencyStop => Some((false, "e-stop engaged: send reset first".into())),
-            _ => Some((
-                false,
-                format!(
-                    "busy: the arm is moving (task {} or homing); stop it first",
-                    self.task_id
-                ),
-            )),
-        }
-    }
-
-    /// The mode commands are judged against: e-stop as soon as one is raised (before a state
-    /// says so: a `home` right behind an `e-stop` was accepted), running while a request that
-    /// moves the arm waits for the control thread, else the newest state's.
-    fn mode(&self) -> Option<RobotMode> {
-        if self.handle.estop_raised() {
-            return Some(RobotMode::EmergencyStop);
-        }
-        match self.moving_since {
-            Some(_) => Some(RobotMode::Running),
-            None => self.last_state.map(|s| s.mode),
-        }
-    }
-
-    async fn command(&mut self, c: Command) -> (bool, String) {
-        let mode = self.mode();
-        match c {
-            Command::RollbackModel => (false, "rollback is answered by the deployer".into()),
-            Command::Recover { action } => {
-                if let Some(refusal) = self.refuse_if(mode, &[RobotMode::Running]) {
-                    return refusal;
-                }
-                let Some(r) = self.s.recovery.as_mut() else {
-                    return (
-                        false,
-                        "this cell has no controller to recover (the in-process simulated cell)"
-                            .into(),
-                    );
-                };
-                // A short blocking exchange with the dashboard: off the async workers' queue.
-                match tokio::task::block_in_place(|| r.recover(action)) {
-                    Ok(answer) => (true, format!("{}: {answer}", action.dashboard_command())),
-                    Err(e) => (false, e.to_string()),
-                }
-            }
-            Command::EStop => {
-                self.handle.estop();
-                tracing::warn!("e-stop from the network");
-                (true, "e-stop engaged".into())
-            }
-            Command::Reset => {
-                self.handle.reset();
-                (true, "e-stop cleared; holding".into())
-            }
-            Command::OpenGripper => {
-                if let Some(refusal) = self.refuse_if(mode, &[RobotMode::Running]) {
-                    return refusal;
-                }
-                self.handle.request(Request::OpenGripper);
-                (true, "opening the gripper".into())
-            }
-            Command::Home => {
-                let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
-                if let Some(refusal) = self.refuse_if(mode, &not_now) {
-                    return refusal;
-                }
-                self.handle.request(Request::Home);
-                // Read after the push: a state stamped later comes from a cycle that saw it.
-                self.moving_since = Some(monotonic_ns());
-                (true, "moving home".into())
-            }
-            Command::Stop => {
-                self.handle.request(Request::Stop);
-                (true, format!("stopping task {}", self.task_id))
-            }
-            Command::StartTask {
-                part,
-                goal_xy_m,
-                place_face,
-                ..
-            } => {
-                let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
-                if let Some(refusal) = self.refuse_if(mode, &not_now) {
-                    return refusal;
-                }
-                let (lo, hi) = (
-                    &self.s.safety.workspace_min_m,
-                    &self.s.safety.workspace_max_m,
-                );
-                let inside = (0..2).all(|i| {
-                    goal_xy_m[i].is_finite() && goal_xy_m[i] >= lo[i] && goal_xy_m[i] <= hi[i]
-                });
-                if !inside {
-                    return (
-                        false,
-                        format!(
-                            "goal {goal_xy_m:?} is outside the workspace x {:.2}..{:.2}, y {:.2}..{:.2} m",
-                            lo[0], hi[0], lo[1], hi[1]
-                        ),
-                    );
-                }
-                if let Err(e) = self.load(&part, place_face) {
-                    return (false, e);
-                }
-                // Events still queued belong to the previous task.
-                self.flush().await;
-                self.task_id += 1;
-                let now = monotonic_ns();
-                self.task_started_ns = now;
-                self.handle.request(Request::Start { goal_xy_m });
-                // Read after the push: a state stamped later comes from a cycle that saw it.
-                self.moving_since = Some(monotonic_ns());
-                let task_id = self.task_id;
-                let event = agile_shared::wire::EventKind::TaskStarted {
-                    task_id,
-                    part: part.clone(),
-                };
-                self.put_info_event(now, event).await;
-                (true, format!("task {task_id} started on {part}"))
-            }
-        }
-    }
-
-    /// Has the operator put `part` down (with `face` up when given); a cell without one starts
-    /// on whatever is on the table, and cannot choose a face.
-    fn load(&mut self, part: &str, face: Option<agile_shared::Face>) -> Result<(), String> {
-        match (&mut self.s.operator, face) {
-            (Some(op), _) => op.set_up(part, face).map_err(|e| e.to_string()),
-            (None, Some(_)) => Err(
-                "place_face needs a cell that puts parts down itself (the simulated cell); \
-                 this cell starts on the part on the table"
-                    .into(),
-            ),
-            (None, None) => Ok(()),
-        }
     }
 }
 
