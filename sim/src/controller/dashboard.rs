@@ -14,7 +14,7 @@ pub(crate) fn serve(stream: TcpStream, shared: Arc<Shared>, _id: u64) {
 }
 
 /// The answer to one command, and whether the connection ends.
-fn answer(shared: &Shared, cmd: &str) -> (String, bool) {
+pub(crate) fn answer(shared: &Shared, cmd: &str) -> (String, bool) {
     if let Some(sim) = cmd.strip_prefix("sim ") {
         return (sim_command(shared, sim), false);
     }

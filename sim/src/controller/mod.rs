@@ -502,3 +502,127 @@ pub fn catalog_world(
         pose,
     ))
 }
+
+#[cfg(test)]
+impl Shared {
+    /// A controller's shared state without its threads or ports: what the line protocols'
+    /// tests answer against.
+    pub(crate) fn detached(world: World) -> Self {
+        Shared {
+            core: Mutex::new(Core::new(world, Identity::default())),
+            subscribers: Mutex::new(Vec::new()),
+            stop: AtomicBool::new(false),
+            conns: Mutex::new(Vec::new()),
+            refuse_until: Mutex::new(None),
+            input_owner: Mutex::new(HashMap::new()),
+            next_conn: AtomicU64::new(1),
+        }
+    }
+}
+
+#[cfg(test)]
+mod mutated_lines {
+    #![allow(clippy::unwrap_used)] // tests may panic
+    //! Issue 31, bad input: the simulated controller's text protocols (dashboard server, the
+    //! gripper's URCap socket, the script port's program reader) fed 100,000 mutated inputs
+    //! each, against one controller state: no panic, every answer one line.
+
+    use super::*;
+    use agile_shared::mutate::Mutator;
+
+    fn shared() -> Shared {
+        Shared::detached(catalog_world(agile_shared::kinematics::Joints::default(), 3).unwrap())
+    }
+
+    /// `n` mutated inputs, each cut into lines as the line server reads them.
+    fn lines(seed: u64, seeds: &[&str], n: usize, mut f: impl FnMut(&str)) {
+        let mut m = Mutator::new(seed);
+        for i in 0..n {
+            let bytes = m.mutate(seeds[i % seeds.len()].as_bytes());
+            for line in String::from_utf8_lossy(&bytes).lines() {
+                f(line.trim());
+            }
+        }
+    }
+
+    #[test]
+    fn mutated_dashboard_commands_are_answered_in_one_line() {
+        let s = shared();
+        let seeds = [
+            "robotmode",
+            "safetystatus",
+            "programState",
+            "power on",
+            "brake release",
+            "load agile.urp",
+            "play",
+            "unlock protective stop",
+            "close safety popup",
+            "sim part",
+            "sim gripper",
+            "sim judge 0.45 0.0",
+            "sim gripper_fault 0x0E",
+            // A stall's effect is time (the core held that long): asked without a number.
+            "sim stall x",
+            "sim drop_connections 0",
+            "sim estop_release",
+        ];
+        let mut ends = 0;
+        lines(0xDA5B, &seeds, 100_000, |l| {
+            let (a, end) = dashboard::answer(&s, l);
+            assert!(!a.contains('\n'), "{l:?} → {a:?}");
+            ends += usize::from(end);
+        });
+        assert!(ends < 100_000);
+    }
+
+    #[test]
+    fn mutated_gripper_socket_requests_are_answered_in_one_line() {
+        let s = shared();
+        let seeds = [
+            "GET POS",
+            "GET STA",
+            "SET ACT 1 GTO 1",
+            "SET POS 120 SPE 255 FOR 150",
+            "GET OBJ",
+        ];
+        let (mut acks, mut refusals) = (0u32, 0u32);
+        lines(0x6A1B, &seeds, 100_000, |l| {
+            let a = gripper_socket::answer(&s, l);
+            assert!(!a.contains('\n'), "{l:?} → {a:?}");
+            acks += u32::from(a == "ack");
+            refusals += u32::from(a == "?");
+        });
+        assert!(
+            acks > 100 && refusals > 10_000,
+            "{acks} acks, {refusals} refusals"
+        );
+    }
+
+    #[test]
+    fn mutated_scripts_parse_to_a_named_program_or_a_typed_refusal() {
+        let text = "def agile_servo():\n  # comment\n  rtde_set_watchdog(\"input_int_register_0\", 16.7, \"stop\")\n  while True:\n    sync()\n  end\nend\n";
+        let mut m = Mutator::new(0x5C41);
+        let mut read = 0;
+        for _ in 0..100_000 {
+            let bytes = m.mutate(text.as_bytes());
+            match program::parse(&String::from_utf8_lossy(&bytes)) {
+                Ok(program::Script::Primary(p)) => {
+                    read += 1;
+                    assert!(!p.name.is_empty());
+                    assert!(p
+                        .name
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '_'));
+                    if let Some(w) = p.watchdog {
+                        assert!(w.min_hz.is_finite() && w.min_hz > 0.0);
+                        assert!(w.register < core::REGISTERS);
+                    }
+                }
+                Ok(program::Script::Secondary(n)) => assert!(!n.is_empty()),
+                Err(e) => assert!(!e.to_string().is_empty()),
+            }
+        }
+        assert!(read > 1_000, "{read} programs read");
+    }
+}
