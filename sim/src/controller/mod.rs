@@ -134,6 +134,19 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 }
 
 impl Shared {
+    /// The state of a controller around `world`, before any thread or port.
+    fn new(world: World, identity: Identity) -> Self {
+        Shared {
+            core: Mutex::new(Core::new(world, identity)),
+            subscribers: Mutex::new(Vec::new()),
+            stop: AtomicBool::new(false),
+            conns: Mutex::new(Vec::new()),
+            refuse_until: Mutex::new(None),
+            input_owner: Mutex::new(HashMap::new()),
+            next_conn: AtomicU64::new(1),
+        }
+    }
+
     pub(crate) fn core(&self) -> MutexGuard<'_, Core> {
         lock(&self.core)
     }
@@ -256,15 +269,7 @@ impl ControllerHandle {
     /// Starts the controller around `world` on `ports`.
     pub fn spawn(world: World, identity: Identity, ports: Ports) -> Result<Self, ControllerError> {
         let rate_hz = identity.rate_hz;
-        let shared = Arc::new(Shared {
-            core: Mutex::new(Core::new(world, identity)),
-            subscribers: Mutex::new(Vec::new()),
-            stop: AtomicBool::new(false),
-            conns: Mutex::new(Vec::new()),
-            refuse_until: Mutex::new(None),
-            input_owner: Mutex::new(HashMap::new()),
-            next_conn: AtomicU64::new(1),
-        });
+        let shared = Arc::new(Shared::new(world, identity));
         let bind = |what, addr| {
             TcpListener::bind(addr).map_err(|source| ControllerError::Bind { what, addr, source })
         };
@@ -504,23 +509,6 @@ pub fn catalog_world(
 }
 
 #[cfg(test)]
-impl Shared {
-    /// A controller's shared state without its threads or ports: what the line protocols'
-    /// tests answer against.
-    pub(crate) fn detached(world: World) -> Self {
-        Shared {
-            core: Mutex::new(Core::new(world, Identity::default())),
-            subscribers: Mutex::new(Vec::new()),
-            stop: AtomicBool::new(false),
-            conns: Mutex::new(Vec::new()),
-            refuse_until: Mutex::new(None),
-            input_owner: Mutex::new(HashMap::new()),
-            next_conn: AtomicU64::new(1),
-        }
-    }
-}
-
-#[cfg(test)]
 mod mutated_lines {
     #![allow(clippy::unwrap_used)] // tests may panic
     //! Issue 31, bad input: the simulated controller's text protocols (dashboard server, the
@@ -531,7 +519,11 @@ mod mutated_lines {
     use agile_shared::mutate::Mutator;
 
     fn shared() -> Shared {
-        Shared::detached(catalog_world(agile_shared::kinematics::Joints::default(), 3).unwrap())
+        // Without its threads or ports: the line protocols answer against its state alone.
+        Shared::new(
+            catalog_world(agile_shared::kinematics::Joints::default(), 3).unwrap(),
+            Identity::default(),
+        )
     }
 
     /// `n` mutated inputs, each cut into lines as the line server reads them.
