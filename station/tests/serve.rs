@@ -332,7 +332,27 @@ fn with_task_split_each_task_gets_its_own_file_from_start_to_outcome() {
 
 #[test]
 fn a_station_killed_mid_session_leaves_a_file_the_next_station_repairs_and_records_on() {
+    use zenoh::Wait;
     let (mut edge, mut station1, dir) = cell("kill", 40);
+    // A watcher of the edge's own metrics, beside the stations: the control loop's deadline
+    // misses over the fault, whatever the recordings hold.
+    let toml = std::fs::read_to_string(dir.join("station.toml")).unwrap();
+    let endpoint = toml
+        .split('"')
+        .find(|t| t.starts_with("tcp/"))
+        .unwrap()
+        .to_string();
+    let mut zc = zenoh::Config::default();
+    zc.insert_json5("mode", "\"peer\"").unwrap();
+    zc.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .unwrap();
+    zc.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
+    let watcher = zenoh::open(zc).wait().unwrap();
+    let metrics = watcher
+        .declare_subscriber("agile/robot/cell-9/metrics")
+        .wait()
+        .unwrap();
     // Wait until the session file has data, let it record a few seconds, then SIGKILL.
     let end = Instant::now() + Duration::from_secs(30);
     while sessions(&dir).is_empty() {
@@ -397,6 +417,26 @@ fn a_station_killed_mid_session_leaves_a_file_the_next_station_repairs_and_recor
         .unwrap()
         .is_some());
     assert!(cut.with_extension("mcap.cut").exists());
+
+    // The edge's loop through it all: every 1 s metrics window from the kill to the new file.
+    let resumed_at = agile_station::recorder::inspect::inspect(&next)
+        .unwrap()
+        .span_ns
+        .0;
+    let (mut windows, mut misses) = (0u64, 0u64);
+    while let Ok(Some(m)) = metrics.try_recv() {
+        let v: serde_json::Value = serde_json::from_slice(&m.payload().to_bytes()).unwrap();
+        let stamp = v["stamp_ns"].as_u64().unwrap();
+        if stamp + 1_000_000_000 >= killed_at && stamp <= resumed_at + 1_000_000_000 {
+            windows += 1;
+            misses += v["control"]["deadline_misses"].as_u64().unwrap();
+        }
+    }
+    assert!(windows >= 1, "the edge's metrics went on");
+    println!(
+        "edge control loop from the station's kill to the next recording: {misses} deadline \
+         misses over {windows} one-second windows"
+    );
 
     // Then the edge dies (SIGKILL: no shutdown event): its session closes as "robot lost".
     std::thread::sleep(Duration::from_secs(3));
