@@ -258,6 +258,13 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
             .any(|e| matches!(&e.event, EventKind::Phase { .. })),
         "{ev:?}"
     );
+    // Every accepted command is an event, with the key it was asked on.
+    assert!(
+        ev.iter().any(|e| matches!(&e.event,
+            EventKind::Command { command, via, .. }
+                if command == "start_task" && *via == robot.key(Topic::Cmd))),
+        "{ev:?}"
+    );
 
     // The gripper is not the operator's while a task runs.
     let r = cmd(&s, &robot, Command::OpenGripper).await;
@@ -300,6 +307,13 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
         ev.iter().any(
             |e| matches!(&e.event, EventKind::Fault { detail, .. } if detail.contains("e-stop"))
         ),
+        "{ev:?}"
+    );
+    // Every accepted command is an event, with the key it came on: the e-stop's own.
+    assert!(
+        ev.iter().any(|e| matches!(&e.event,
+            EventKind::Command { command, via, .. }
+                if command == "e_stop" && *via == robot.key(Topic::EStop))),
         "{ev:?}"
     );
 

@@ -170,6 +170,11 @@ fn camera_event_metrics_and_replies_round_trip() {
         EventKind::Shutdown {
             reason: "stopped".into(),
         },
+        EventKind::Command {
+            command: "e_stop".into(),
+            via: "agile/robot/cell-1/estop".into(),
+            detail: "e-stop engaged".into(),
+        },
     ] {
         roundtrip(EventMsg {
             header: h(5),

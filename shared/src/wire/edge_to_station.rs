@@ -160,6 +160,17 @@ pub enum EventKind {
         /// Previous version.
         previous: String,
     },
+    /// A command the robot accepted (and so carries out), with the key it was asked on: `cmd`
+    /// is the stations' alone, `estop` also operators' (Zenoh does not tell the robot which
+    /// identity asked; the access list decides who may ask where).
+    Command {
+        /// The command's wire name (`start_task`, `e_stop`, …).
+        command: String,
+        /// The key expression it was asked on.
+        via: String,
+        /// The robot's answer.
+        detail: String,
+    },
     /// The edge is going offline on purpose (SIGTERM, Ctrl-C, the end of a timed run): its
     /// last event, so a recorder tells an edge that stopped from one that died.
     Shutdown {
@@ -189,6 +200,11 @@ impl std::fmt::Display for EventKind {
             EventKind::ModelSwapped { version, previous } => {
                 write!(f, "model {version} swapped in (was {previous})")
             }
+            EventKind::Command {
+                command,
+                via,
+                detail,
+            } => write!(f, "{command} accepted on {via}: {detail}"),
             EventKind::Shutdown { reason } => write!(f, "edge going offline: {reason}"),
         }
     }

@@ -44,6 +44,20 @@ pub enum Command {
 }
 
 impl Command {
+    /// Its name on the wire (the `cmd` tag).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Command::StartTask { .. } => "start_task",
+            Command::Stop => "stop",
+            Command::EStop => "e_stop",
+            Command::Reset => "reset",
+            Command::OpenGripper => "open_gripper",
+            Command::Home => "home",
+            Command::RollbackModel => "rollback_model",
+            Command::Recover { .. } => "recover",
+        }
+    }
+
     /// The robot's queryable this command is asked on: the e-stop on its own `estop` key (which
     /// an access list can open to operators), everything else on `cmd`.
     pub fn topic(&self) -> crate::keyexpr::Topic {

@@ -208,7 +208,7 @@ pub fn anchor() -> ChannelSchema {
 pub fn event() -> ChannelSchema {
     ours(
         "agile.Event",
-        "Task events: started, phase, outcome, fault, model swapped, shutdown",
+        "Task events: started, phase, outcome, fault, model swapped, command accepted, shutdown",
         json!({
             "level": {"type": "string", "enum": ["info", "warn", "error"]},
             "event": {"type": "object", "properties": {"kind": {"type": "string"}}}

@@ -501,6 +501,6 @@ pub fn event_text(e: &EventKind) -> String {
         EventKind::ModelSwapped { version, previous } => {
             format!("model {version} swapped in (was {previous})")
         }
-        EventKind::Shutdown { .. } => e.to_string(),
+        EventKind::Shutdown { .. } | EventKind::Command { .. } => e.to_string(),
     }
 }

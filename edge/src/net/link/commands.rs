@@ -29,9 +29,28 @@ impl Link {
                 "empty query: send a CmdRequest as the payload".to_string(),
             ),
             Some(Err(e)) => (false, format!("refused: {e}")),
-            Some(Ok(req)) => self.command(req.command).await,
+            Some(Ok(req)) => {
+                let name = req.command.name();
+                let (ok, detail) = self.command(req.command).await;
+                if ok {
+                    self.accepted(name, q.key_expr().as_str(), &detail).await;
+                }
+                (ok, detail)
+            }
         };
         self.reply(q, ok, detail).await;
+    }
+
+    /// Logs an accepted command and sends it as an event: what the robot was told to do, and
+    /// on which key (so by which class of identity the access list lets ask there).
+    async fn accepted(&mut self, command: &str, via: &str, detail: &str) {
+        tracing::info!("{command} accepted on {via}: {detail}");
+        let event = agile_shared::wire::EventKind::Command {
+            command: command.into(),
+            via: via.into(),
+            detail: detail.into(),
+        };
+        self.put_info_event(monotonic_ns(), event).await;
     }
 
     /// The `estop` queryable: whatever the payload, the e-stop is raised (an operator's stop is
@@ -39,6 +58,10 @@ impl Link {
     pub(super) async fn answer_estop(&mut self, q: Query) {
         tracing::warn!("e-stop asked on {}", q.key_expr());
         let (ok, detail) = self.command(Command::EStop).await;
+        if ok {
+            self.accepted(Command::EStop.name(), q.key_expr().as_str(), &detail)
+                .await;
+        }
         self.reply(q, ok, detail).await;
     }
 
