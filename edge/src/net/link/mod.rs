@@ -295,8 +295,6 @@ impl Link {
         h
     }
 
-    /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
-    /// and the message travels as the attachment.
     /// Reports the task an earlier run of this edge left without an outcome (it was stopped
     /// mid-task): the fault `edge_restart`, then the task's outcome `interrupted`. Published
     /// once someone subscribes to events (a recorder: published before, it would reach no one),
@@ -339,23 +337,23 @@ impl Link {
                 },
             ),
         ] {
-            self.put(
-                Topic::Event,
-                now,
-                |header| EventMsg {
-                    header,
-                    level,
-                    event,
-                },
-                None,
-            )
-            .await;
+            self.put_event(now, level, event).await;
         }
     }
 
     /// Publishes an `info` event the link itself originates, stamped `mono_ns`.
     async fn put_info_event(&mut self, mono_ns: u64, event: agile_shared::wire::EventKind) {
-        let level = agile_shared::wire::Level::Info;
+        self.put_event(mono_ns, agile_shared::wire::Level::Info, event)
+            .await;
+    }
+
+    /// Publishes one event stamped `mono_ns`.
+    async fn put_event(
+        &mut self,
+        mono_ns: u64,
+        level: agile_shared::wire::Level,
+        event: agile_shared::wire::EventKind,
+    ) {
         self.put(
             Topic::Event,
             mono_ns,
@@ -369,6 +367,8 @@ impl Link {
         .await;
     }
 
+    /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
+    /// and the message travels as the attachment.
     async fn put<T: WireMessage>(
         &mut self,
         topic: Topic,
@@ -416,17 +416,7 @@ impl Link {
                         tracing::warn!("{e}");
                     }
                 }
-                self.put(
-                    Topic::Event,
-                    at,
-                    |header| EventMsg {
-                        header,
-                        level,
-                        event,
-                    },
-                    None,
-                )
-                .await;
+                self.put_event(at, level, event).await;
             }
         }
         let every = u64::from(self.s.state_decimation.max(1));
