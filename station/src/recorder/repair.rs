@@ -6,7 +6,7 @@
 //! left incomplete (the recorder closes a chunk every `flush_ms`, so about that much is lost).
 
 use super::end::{self, SessionEnd};
-use super::seq_gaps::{SeqGaps, TOPICS};
+use super::seq_gaps::SeqGaps;
 use super::SESSION_METADATA;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
@@ -77,17 +77,16 @@ pub fn is_closed(bytes: &[u8]) -> bool {
         if s.metadata_indexes.iter().any(|i| i.name == SESSION_METADATA))
 }
 
-/// The wire topic whose `seq` a channel's schema carries.
+/// The wire topic (one of [`super::seq_gaps::TOPICS`]) whose `seq` a channel's schema carries.
 fn seq_topic(schema: &str) -> Option<&'static str> {
-    let t = match schema {
+    Some(match schema {
         "agile.State" => "state",
         "agile.Anchor" => "anchor",
         "agile.CameraFrameMeta" => "camera/color",
         "agile.Event" => "event",
         "agile.Metrics" => "metrics",
         _ => return None,
-    };
-    TOPICS.iter().copied().find(|x| *x == t)
+    })
 }
 
 /// Repairs `path` in place: the readable messages into `<file>.repairing`, which then takes
@@ -248,4 +247,25 @@ fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     s.push(".");
     s.push(suffix);
     PathBuf::from(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_counted_topic_has_its_schema() {
+        let mapped: Vec<&str> = [
+            "agile.State",
+            "agile.Anchor",
+            "agile.CameraFrameMeta",
+            "agile.Event",
+            "agile.Metrics",
+        ]
+        .into_iter()
+        .filter_map(seq_topic)
+        .collect();
+        assert_eq!(mapped, super::super::seq_gaps::TOPICS);
+        assert_eq!(seq_topic("foxglove.Log"), None);
+    }
 }
