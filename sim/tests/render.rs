@@ -306,3 +306,19 @@ fn saved_frames_are_plain_pngs_that_read_back_unchanged() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_kept_table_texture_renders_the_same_frames_as_a_fresh_renderer() {
+    let (part, pose) = (plate(0.6), centre(Face::Back));
+    let mut r = rng(5);
+    let looks: Vec<Look> = (0..6).map(|_| Look::randomized(&mut r)).collect();
+    let kept = cell_renderer();
+    // More looks than the renderer keeps, revisited, so hits, misses and evictions all occur.
+    for (k, i) in [0, 1, 0, 2, 3, 4, 5, 0, 5].into_iter().enumerate() {
+        let a = kept.render(&part, &pose, &looks[i], &mut rng(k as u64));
+        let b = cell_renderer().render(&part, &pose, &looks[i], &mut rng(k as u64));
+        assert_eq!(a.color.data, b.color.data, "colour, look {i}");
+        assert_eq!(a.depth.data, b.depth.data, "depth, look {i}");
+        assert_eq!(a.truth.mask, b.truth.mask, "mask, look {i}");
+    }
+}

@@ -18,6 +18,11 @@ use agile_shared::Face;
 use agile_vision::camera::MountedCamera;
 use nalgebra::{Point2, Point3, Vector3};
 use rand::Rng;
+use std::sync::{Arc, Mutex, PoisonError};
+
+/// Table textures kept per renderer: a handful of looks in flight at once (one per episode a
+/// thread runs) without the cache growing with every look ever seen.
+const TABLE_TEXTURES_KEPT: usize = 4;
 
 /// One rendered frame with its ground truth.
 #[derive(Debug, Clone)]
@@ -37,7 +42,14 @@ pub struct Renderer {
     rays: Vec<Vector3<f64>>,
     /// Per pixel, the ray's component along the optical axis: depth = t · axial.
     axial: Vec<f64>,
+    /// The table's texture gain per pixel for recent looks, newest last: the table and the
+    /// camera do not move, so a look's texture is the same in every frame, and computing it
+    /// was most of a frame's time.
+    table_textures: Mutex<Vec<(TableKey, Arc<Vec<f64>>)>>,
 }
+
+/// What the table's texture depends on.
+type TableKey = u64;
 
 /// Which surface a pixel's ray hits first.
 #[derive(Clone, Copy, PartialEq)]
@@ -67,7 +79,41 @@ impl Renderer {
             origin,
             rays,
             axial,
+            table_textures: Mutex::new(Vec::new()),
         }
+    }
+
+    /// The table texture's gain per pixel under `look` (0 where the ray misses the table).
+    fn table_texture(&self, look: &Look) -> Arc<Vec<f64>> {
+        let key = look.table_seed;
+        // A poisoned lock only means another thread panicked mid-push; the list is still valid.
+        let mut kept = self
+            .table_textures
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        if let Some((_, t)) = kept.iter().find(|(k, _)| *k == key) {
+            return t.clone();
+        }
+        let o = self.origin;
+        let gains = self
+            .rays
+            .iter()
+            .map(|d| {
+                if d.z >= -1e-9 {
+                    return 0.0;
+                }
+                let p = o + d * (o.z / -d.z);
+                let tex = 0.6 * value_noise(p.x * 200.0, p.y * 40.0, look.table_seed)
+                    + 0.4 * value_noise(p.x * 900.0, p.y * 900.0, look.table_seed ^ 7);
+                0.88 + 0.24 * tex
+            })
+            .collect::<Vec<_>>();
+        let gains = Arc::new(gains);
+        if kept.len() >= TABLE_TEXTURES_KEPT {
+            kept.remove(0);
+        }
+        kept.push((key, gains.clone()));
+        gains
     }
 
     /// The camera this renderer images through.
@@ -101,6 +147,7 @@ impl Renderer {
         let outline = &part.def.outline_mm;
         let holes = &part.def.holes_mm;
         let reflect = part.def.appearance.reflectivity;
+        let table_gain = self.table_texture(look);
 
         for v in 0..h {
             for u in 0..w {
@@ -148,9 +195,7 @@ impl Renderer {
                 let diffuse = n.dot(&look.to_light).max(0.0);
                 let (albedo, spec_gain) = match hit {
                     Hit::Table => {
-                        let tex = 0.6 * value_noise(p.x * 200.0, p.y * 40.0, look.table_seed)
-                            + 0.4 * value_noise(p.x * 900.0, p.y * 900.0, look.table_seed ^ 7);
-                        let g = 0.88 + 0.24 * tex;
+                        let g = table_gain[i];
                         (look.table_rgb.map(|c| f64::from(c) / 255.0 * g), 0.0)
                     }
                     Hit::Top => {
@@ -188,7 +233,7 @@ impl Renderer {
                     if look.color_noise_std > 0.0 {
                         x += look.color_noise_std * noise::gaussian(rng);
                     }
-                    rgb[c] = x.round().clamp(0.0, 255.0);
+                    rgb[c] = noise::round_half_away(x).clamp(0.0, 255.0);
                 }
                 color.data[i * 3..i * 3 + 3].copy_from_slice(&rgb.map(|x| x as u8));
 
@@ -209,7 +254,7 @@ impl Renderer {
                     let p_drop = reflect * 0.9 * (-dist / 3.0).exp() + reflect * 0.03;
                     valid = rng.gen::<f64>() >= p_drop;
                 }
-                let raw = (z / intr.depth_unit_m).round();
+                let raw = noise::round_half_away(z / intr.depth_unit_m);
                 depth.data[i] = if valid && raw > 0.0 && raw < f64::from(u16::MAX) {
                     raw as u16
                 } else {

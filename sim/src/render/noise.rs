@@ -39,6 +39,25 @@ pub fn gaussian(rng: &mut impl Rng) -> f64 {
     (s - 2.0) * 3f64.sqrt()
 }
 
+/// `x.round()` (half away from zero), exactly, without the libm call the default x86-64 target
+/// makes for it (no SSE4.1 rounding instruction): a pixel's colour and depth are rounded four
+/// times per pixel, and the call was a sixth of a frame's time. Values beyond ±2^52 are already
+/// integers and NaN stays NaN.
+#[inline]
+pub fn round_half_away(x: f64) -> f64 {
+    if !(x.abs() < 4_503_599_627_370_496.0) {
+        return x;
+    }
+    let t = x as i64 as f64;
+    // Exact: subtracting the truncation of a double from it loses nothing. Selects, not
+    // branches: the fraction of a noisy pixel is a coin toss, which no predictor guesses.
+    let f = x - t;
+    let up = if f >= 0.5 { 1.0 } else { 0.0 };
+    let down = if f <= -0.5 { 1.0 } else { 0.0 };
+    // The sign of a zero result is the input's, as `round` gives it (-0.3 rounds to -0.0).
+    (t + up - down).copysign(x)
+}
+
 /// Stereo baseline of the D435 (m).
 pub const STEREO_BASELINE_M: f64 = 0.050;
 /// Sub-pixel disparity noise of the D435's matcher (px), Intel's depth-quality white paper.
@@ -56,4 +75,48 @@ pub fn standard_normal(rng: &mut impl Rng) -> f64 {
     let u1: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
     let u2: f64 = rng.gen();
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::round_half_away;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn round_half_away_matches_std_round_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let specials = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1.5,
+            2.5,
+            -2.5,
+            254.5,
+            255.49999999999997,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            9.1e18,
+            -9.3e18,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+        ];
+        let random = (0..200_000).map(|i| match i % 3 {
+            0 => rng.gen_range(-300.0..300.0),
+            1 => f64::from(rng.gen_range(-70_000i32..70_000)) + 0.5,
+            _ => f64::from_bits(rng.gen()),
+        });
+        for x in specials.into_iter().chain(random) {
+            let (a, b) = (round_half_away(x), x.round());
+            assert!(
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                "{x:e}: {a:e} vs {b:e}"
+            );
+        }
+    }
 }
