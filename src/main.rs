@@ -1,6 +1,8 @@
 //! `agile`: the Agile-VLA entry point for whole-system jobs: the demo (station + simulated edge
-//! on loopback, a batch of tasks, MCAP + .rrd, a summary) and the simulator showcase.
+//! on loopback, a batch of tasks, MCAP + .rrd, a summary), the bench (the paper's tables in
+//! virtual time) and the simulator showcase.
 
+mod bench;
 mod demo;
 mod sim_serve;
 mod sim_show;
@@ -28,6 +30,15 @@ enum Command {
         after_help = "Examples:\n  agile demo\n  agile demo --episodes 6 --out out/demo --rerun-grpc rerun+http://127.0.0.1:9876/proxy"
     )]
     Demo(demo::Args),
+    /// The paper's evaluation: every part of a set × K episodes × each row (the system,
+    /// its synchronous ablation, latency profiles, the centre anchor), judged; writes
+    /// bench.md, bench.json, episodes.csv and plots.
+    #[command(after_help = "Examples:
+  agile bench --out out/bench
+  agile bench --parts held-out --episodes-per-part 2 --rows agile,sync,sync-125ms,center --out out/b
+  agile bench --parts my-parts/ --episodes-per-part 3 --jobs 2 --out out/mine
+  agile bench --only did-042 --episode 3 --seed 20261221 --rows sync --out out/one")]
+    Bench(bench::Args),
     /// Render a DID-127-sim part front and back up, with ground-truth anchors drawn, and report
     /// what the contact model says of flipping it.
     #[command(after_help = "Example:\n  agile sim-show --part 3 --out out/sim-show --randomize")]
@@ -46,6 +57,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(args) => demo::run(&args),
+        Command::Bench(args) => bench::run(&args),
         Command::SimShow(args) => sim_show::run(&args),
         Command::SimServe(args) => sim_serve::run(&args),
     };

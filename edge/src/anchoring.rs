@@ -188,7 +188,11 @@ pub fn anchor(obs: &AnchorObservation, pre_tilt_rad: f64) -> Result<Primitive, A
         }
         Face::Back => {
             let t = obs.tangent.ok_or(AnchorError::NoTangent)?;
-            let inward = inward(&t, &obs.anchor, &obs.centroid).ok_or(AnchorError::NoLever)?;
+            // Toward the centroid; for an anchor at the centroid (the × Center ablation),
+            // toward the pivot perception found on the far side.
+            let inward = inward(&t, &obs.anchor, &obs.centroid)
+                .or_else(|| obs.pivot.and_then(|p| inward(&t, &obs.anchor, &p)))
+                .ok_or(AnchorError::NoLever)?;
             let pivot = obs.pivot.ok_or(AnchorError::NoPivot)?;
             let t = Vector3::new(t.x, t.y, 0.0).normalize();
             // Approach axis tilted from straight down away from the part by θ_pre, in the plane

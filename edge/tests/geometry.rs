@@ -228,6 +228,33 @@ fn the_outline_puts_a_rim_anchor_the_model_placed_loosely_on_the_farthest_tip() 
 }
 
 #[test]
+fn the_centre_anchor_ablation_anchors_a_back_part_at_its_centroid_along_its_long_axis() {
+    let f = back_frame(&kite(), 0.7);
+    let t = &f.truth;
+    let g = measure(
+        &f.depth.data,
+        None,
+        &cell_camera(),
+        t.rim_px,
+        Some(RimAnchor::Centroid),
+    )
+    .unwrap();
+    assert!(
+        dist(g.anchor_px, t.centroid_px) < 3.0,
+        "{:?} vs the centroid at {:?}",
+        g.anchor_px,
+        t.centroid_px
+    );
+    // No rim to take a tangent from: the flip's axis runs along the principal axis.
+    let tan = g.tangent.unwrap();
+    assert!(
+        angle_mod_pi(tan.y.atan2(tan.x), g.yaw_rad) < 1e-9,
+        "{tan} vs yaw {}",
+        g.yaw_rad
+    );
+}
+
+#[test]
 fn tied_corners_go_to_the_one_nearest_the_robot_unless_snapping_to_the_models_choice() {
     // A rectangle: four corners at the same distance from the centroid. The protocol's rim
     // anchor is the corner nearest the robot base.

@@ -14,7 +14,7 @@ use crate::drivers::{Arm, ArmState, Gripper, ServoSettings};
 use crate::primitives::{GripperCmd, GripperReading};
 use crate::servo::{DropOldest, Latest, SafetyGate};
 use crate::spline::SplineStream;
-use agile_shared::config::EdgeConfig;
+use agile_shared::config::{EdgeConfig, TaskClock};
 use agile_shared::kinematics::{DhParams, Joints};
 use agile_shared::tool::{SPEED_MM_S, STROKE_MM};
 use agile_shared::wire::RobotMode;
@@ -71,6 +71,8 @@ pub struct Controller {
     homing: Option<Homing>,
     view: Option<agile_vision::camera::MountedCamera>,
     planner: Box<dyn Planner + Send>,
+    /// When the previous cycle ran (ns), for `control.task_clock = "elapsed"`.
+    last_cycle_ns: Option<u64>,
 }
 
 impl Controller {
@@ -99,6 +101,7 @@ impl Controller {
             homing: None,
             view: None,
             planner: Box::new(InlinePlanner::default()),
+            last_cycle_ns: None,
         }
     }
 
@@ -234,7 +237,8 @@ impl Controller {
             }
         };
         let tcp = self.gate.tcp(&state.q);
-        let q_cmd = self.control(now_ns, &state, &tcp, g, arm, gripper);
+        let dt_s = self.task_dt_s(now_ns);
+        let q_cmd = self.control(now_ns, dt_s, &state, &tcp, g, arm, gripper);
         let q = tcp.rotation.quaternion();
         let sample = StateSample {
             stamp_ns: now_ns,
@@ -252,11 +256,23 @@ impl Controller {
         self.ch.telemetry.push(sample);
     }
 
+    /// How far this cycle moves the task along its trajectory (s): one period, or with
+    /// `control.task_clock = "elapsed"` the time since the previous cycle.
+    fn task_dt_s(&mut self, now_ns: u64) -> f64 {
+        let prev = self.last_cycle_ns.replace(now_ns);
+        match (self.cfg.control.task_clock, prev) {
+            (TaskClock::Elapsed, Some(p)) if now_ns > p => (now_ns - p) as f64 / 1e9,
+            _ => self.period_s,
+        }
+    }
+
     /// The cycle's decisions: e-stop, task step, safety gate, spline, servoJ. Returns the joint
     /// target sent, if one was.
+    #[allow(clippy::too_many_arguments)] // one cycle's inputs, each named
     fn control(
         &mut self,
         now_ns: u64,
+        dt_s: f64,
         state: &ArmState,
         tcp: &Isometry3<f64>,
         g: GripperReading,
@@ -297,7 +313,7 @@ impl Controller {
         let cmd = self.task.as_mut().and_then(|t| {
             t.step(
                 now_ns,
-                self.period_s,
+                dt_s,
                 tcp,
                 &self.commanded,
                 g,
@@ -412,6 +428,38 @@ fn step_homing(
         Err(e) => {
             *homing = None;
             Some(TaskEvent::HomingFailed(e.to_string()))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use agile_shared::kinematics::UR5E;
+
+    fn controller(clock: TaskClock) -> Controller {
+        let mut cfg = EdgeConfig::default();
+        cfg.control.task_clock = clock;
+        Controller::new(&cfg, UR5E, cfg.task.home_q_rad, Channels::new(4, 4))
+    }
+
+    #[test]
+    fn the_elapsed_task_clock_moves_the_task_by_the_time_since_the_last_cycle() {
+        let mut c = controller(TaskClock::Elapsed);
+        // The first cycle has no previous one: one period.
+        assert!((c.task_dt_s(0) - 0.02).abs() < 1e-12);
+        // A cycle 6 ms late (an inference in the loop), then one back on the grid.
+        assert!((c.task_dt_s(26_000_000) - 0.026).abs() < 1e-12);
+        assert!((c.task_dt_s(40_000_000) - 0.014).abs() < 1e-12);
+        // A 125 ms stall.
+        assert!((c.task_dt_s(165_000_000) - 0.125).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_nominal_task_clock_moves_one_period_whatever_the_stall() {
+        let mut c = controller(TaskClock::Nominal);
+        for t in [0, 26_000_000, 40_000_000, 165_000_000] {
+            assert!((c.task_dt_s(t) - 0.02).abs() < 1e-12);
         }
     }
 }

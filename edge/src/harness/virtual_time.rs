@@ -23,12 +23,16 @@ use agile_sim::render::{Look, Renderer};
 use agile_sim::scene::yaw_period;
 use agile_sim::workpiece::Workpiece;
 use agile_sim::world::World;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
 /// Camera exposures lag control deadlines by this much (ns): the camera runs on its own clock.
 const CAMERA_PHASE_NS: u64 = 3_000_000;
 /// After the task ends the world runs this much longer, so a released part settles (s).
 const SETTLE_S: f64 = 0.5;
+/// Mixed into the episode's seed for the latency profile's draws.
+const LATENCY_STREAM: u64 = 0x6c61_7465_6e63_7921;
 
 /// One episode's set-up.
 pub struct Episode<'a> {
@@ -61,6 +65,9 @@ pub struct EpisodeReport {
     pub sync_rejected: u64,
     /// Measured inference times (µs).
     pub t_inf_us: Vec<u64>,
+    /// The latency each inference was delivered with (ms): the measured T_inf, or the emulated
+    /// one of `perception.virtual_latency_ms` (± its jitter).
+    pub latency_ms: Vec<f64>,
     /// Control cycles run.
     pub cycles: u64,
     /// Control deadlines missed (the synchronous mode's stalls).
@@ -69,6 +76,8 @@ pub struct EpisodeReport {
     pub primitives: u32,
     /// Measured TCP positions, one per control cycle (m).
     pub tcp_path_m: Vec<[f64; 3]>,
+    /// Every control cycle's state sample (measured joints, commanded joints, wrist wrench).
+    pub states: Vec<StateSample>,
 }
 
 /// Runs one episode to its end (or the judge's timeout) in virtual time.
@@ -90,6 +99,8 @@ pub fn run_episode(
     let cam_period_ns = (1e9 / cfg.perception.rate_hz).round() as u64;
     let sync_mode = cfg.control.synchronous;
     let mut history = StateHistory::new(256, cfg.perception.sync_eps_ms);
+    // Its own stream, so a latency profile's draws leave the frames' noise as it was.
+    let mut latency_rng = ChaCha8Rng::seed_from_u64(ep.seed ^ LATENCY_STREAM);
     let log = cell.lock().episode_log();
     let mut report = EpisodeReport {
         agent: None,
@@ -99,10 +110,12 @@ pub fn run_episode(
         frames: 0,
         sync_rejected: 0,
         t_inf_us: Vec::new(),
+        latency_ms: Vec::new(),
         cycles: 0,
         deadline_misses: 0,
         primitives: 0,
         tcp_path_m: Vec::new(),
+        states: Vec::new(),
     };
     let mut now_ns = 0u64;
     let advance = |to_ns: u64, now_ns: &mut u64| {
@@ -119,6 +132,7 @@ pub fn run_episode(
     let drain = |history: &mut StateHistory, report: &mut EpisodeReport| {
         while let Some(s) = ch.states.pop() {
             report.tcp_path_m.push(s.tcp_m);
+            report.states.push(s);
             history.push(s);
         }
     };
@@ -133,9 +147,14 @@ pub fn run_episode(
         report.sync_rejected += u64::from(r.sync_rejected);
         report.t_inf_us.push(r.perceived.t_inf_us);
         let latency_ns = match cfg.perception.virtual_latency_ms {
-            Some(ms) => (ms * 1e6) as u64,
+            Some(ms) => {
+                let sd = cfg.perception.virtual_latency_jitter_ms.unwrap_or(0.0);
+                let z = agile_sim::render::standard_normal(&mut latency_rng).clamp(-3.0, 3.0);
+                ((ms + sd * z).max(0.0) * 1e6) as u64
+            }
             None => r.perceived.t_inf_us * 1000,
         };
+        report.latency_ms.push(latency_ns as f64 / 1e6);
         Some((r.observation, latency_ns))
     };
     loop {

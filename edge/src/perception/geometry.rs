@@ -129,6 +129,9 @@ pub fn measure(
                 });
             outline_rim(&outline, cam, &centroid, top_m, near).unwrap_or(anchor_px)
         }
+        Some(RimAnchor::Centroid) => cam
+            .project_world(&centroid)
+            .map_or(anchor_px, |p| [p.x, p.y]),
         _ => anchor_px,
     };
     // Depth at the anchor: median over mask pixels within 6 px (the anchor itself may sit on an
@@ -151,7 +154,10 @@ pub fn measure(
             let t = (centroid.z - o.z) / d.z;
             (d.z.abs() > 1e-6 && t > 0.0).then(|| o + d * t)
         });
-    let tangent = if rim.is_some() {
+    let tangent = if rim == Some(RimAnchor::Centroid) {
+        // No rim at the middle: the flip's axis runs along the part's principal axis.
+        Some(Vector3::new(yaw_rad.cos(), yaw_rad.sin(), 0.0))
+    } else if rim.is_some() {
         let boundary: Vec<[f64; 2]> = mask
             .iter()
             .filter(|&&i| {

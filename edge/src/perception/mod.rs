@@ -214,7 +214,12 @@ impl Perception {
         if let Some(anchor) = world_point {
             // The pivot: the footprint's far side along the inward direction.
             let pivot = g.tangent.and_then(|t| {
-                let n = crate::anchoring::inward(&t, &anchor, &g.centroid)?;
+                // An anchor at the centroid (the × Center ablation) has no inward side: the far
+                // side is the one away from the robot's base, as for a rim nearest the base.
+                let n = crate::anchoring::inward(&t, &anchor, &g.centroid).or_else(|| {
+                    let origin = nalgebra::Point3::new(0.0, 0.0, anchor.z);
+                    crate::anchoring::inward(&t, &origin, &anchor)
+                })?;
                 let r = g.reach(&anchor, &n);
                 r.is_finite().then(|| {
                     let p = anchor + n * r;

@@ -75,6 +75,22 @@ pub struct ControlConfig {
     pub lock_memory: bool,
     /// Run perception and control in one loop (the ablation), instead of two streams.
     pub synchronous: bool,
+    /// How far a control cycle moves the task along its trajectory: one control period
+    /// (`nominal`, the default), or the time since the previous cycle (`elapsed`), as a naive
+    /// synchronous controller commands where the trajectory should be now after a stall.
+    pub task_clock: TaskClock,
+}
+
+/// How a control cycle advances the task's trajectory time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TaskClock {
+    /// One control period per executed cycle: a stalled loop moves slower, never jumps.
+    #[default]
+    Nominal,
+    /// The time since the previous cycle: after a stall the next target is where the
+    /// trajectory should be by the clock, a jump the servo has to take in one period.
+    Elapsed,
 }
 
 impl Default for ControlConfig {
@@ -88,6 +104,7 @@ impl Default for ControlConfig {
             spin_us: 200.0,
             lock_memory: true,
             synchronous: false,
+            task_clock: TaskClock::Nominal,
         }
     }
 }
@@ -117,6 +134,9 @@ pub enum RimAnchor {
     Outline,
     /// Of the outline's tied farthest corners, the one nearest the model's pixel.
     Snap,
+    /// The segmented centroid, as for a Front part: the "× Center" ablation of the paper's
+    /// Table V (a Back part flipped about its middle instead of its rim).
+    Centroid,
 }
 
 /// Where a Front (centroid) anchor is taken from.
@@ -162,6 +182,9 @@ pub struct PerceptionConfig {
     /// In virtual time, deliver each inference this long after its capture (ms) instead of
     /// after the measured T_inf: how a slower accelerator is emulated in the benchmark.
     pub virtual_latency_ms: Option<f64>,
+    /// With `virtual_latency_ms`, each inference's latency varies by a normal draw of this
+    /// standard deviation (ms), cut at ±3σ and at zero: a latency profile such as 125 ± 12 ms.
+    pub virtual_latency_jitter_ms: Option<f64>,
     /// Where a Back anchor is taken from: the model's pixel, or the depth outline's farthest
     /// corner that the model's anchor points at (docs/perception.md measures both).
     pub rim_anchor: RimAnchor,
@@ -194,6 +217,7 @@ impl Default for PerceptionConfig {
             execution_provider: ExecutionProvider::Cpu,
             tensorrt_cache_dir: None,
             virtual_latency_ms: None,
+            virtual_latency_jitter_ms: None,
             rim_anchor: RimAnchor::Outline,
             front_anchor: FrontAnchor::Centroid,
             outline_colour: true,
@@ -376,6 +400,15 @@ impl EdgeConfig {
         in_range("perception.threads", p.threads as f64, 1.0, 64.0)?;
         if let Some(l) = p.virtual_latency_ms {
             in_range("perception.virtual_latency_ms", l, 0.0, 5000.0)?;
+        }
+        if let Some(j) = p.virtual_latency_jitter_ms {
+            in_range("perception.virtual_latency_jitter_ms", j, 0.0, 1000.0)?;
+            if p.virtual_latency_ms.is_none() {
+                return Err(Invalid::new(
+                    "perception.virtual_latency_jitter_ms",
+                    "varies perception.virtual_latency_ms, which is not set",
+                ));
+            }
         }
         if p.model.as_os_str().is_empty() {
             return Err(Invalid::new("perception.model", "must name an .onnx file"));

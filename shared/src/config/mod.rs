@@ -19,7 +19,8 @@ pub use backend::{
 };
 pub use edge::{
     ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider, FrontAnchor, PerceptionConfig,
-    RimAnchor, SafetyConfig, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
+    RimAnchor, SafetyConfig, TaskClock, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS,
+    MAX_FACE_VIEWS,
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
 pub use router::RouterSpec;

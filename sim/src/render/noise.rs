@@ -45,7 +45,7 @@ pub fn gaussian(rng: &mut impl Rng) -> f64 {
 /// integers and NaN stays NaN.
 #[inline]
 pub fn round_half_away(x: f64) -> f64 {
-    if !(x.abs() < 4_503_599_627_370_496.0) {
+    if x.is_nan() || x.abs() >= 4_503_599_627_370_496.0 {
         return x;
     }
     let t = x as i64 as f64;

@@ -1,0 +1,279 @@
+//! One bench episode: its draw from (bench seed, part, index) alone, so every row starts the
+//! same part from the same pose under the same look, and any episode re-runs by itself; then
+//! the virtual-time run and the record the tables are made from.
+
+use super::parts::BenchPart;
+use super::rows::Row;
+use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::harness::metrics::{measure, EpisodeMetrics};
+use agile_edge::harness::virtual_time::{run_episode, Episode};
+use agile_shared::config::EdgeConfig;
+use agile_sim::judge::{Outcome, CRITERIA};
+use agile_sim::pose::PartPose;
+use agile_sim::render::{Look, Renderer};
+use agile_sim::scene::random_pose;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Where an episode starts, from its identity.
+pub struct Draw {
+    /// The part's start pose (position, yaw, face up).
+    pub pose: PartPose,
+    /// Lighting and appearance.
+    pub look: Look,
+    /// Sensor noise seed.
+    pub noise_seed: u64,
+    /// The seed all of it came from.
+    pub episode_seed: u64,
+}
+
+/// The draw of episode `k` of `part` under bench seed `seed`.
+pub fn draw(seed: u64, part: &str, k: usize) -> Draw {
+    let episode_seed = mix(mix(seed, fnv(part.as_bytes())), k as u64);
+    let mut rng = ChaCha8Rng::seed_from_u64(episode_seed);
+    let pose = random_pose(&mut rng, None);
+    let look = Look::randomized(&mut rng);
+    Draw {
+        pose,
+        look,
+        noise_seed: rng.gen(),
+        episode_seed,
+    }
+}
+
+fn fnv(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// SplitMix64's finaliser over `a` and `b`: nearby inputs give unrelated seeds.
+fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b
+        .wrapping_add(0x9E37_79B9_7F4A_7C15)
+        .wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// One episode's line of `episodes.csv`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Record {
+    /// Part name.
+    pub part: String,
+    /// `train`, `held-out` or `user`.
+    pub set: String,
+    /// Whether the part is hard.
+    pub hard: bool,
+    /// Why, `;`-separated.
+    pub hard_reasons: String,
+    /// The face up at the start.
+    pub face: String,
+    /// The row.
+    pub row: String,
+    /// The bench seed.
+    pub seed: u64,
+    /// The episode's index for this part.
+    pub episode: usize,
+    /// The seed its draw came from.
+    pub episode_seed: u64,
+    /// The judge's verdict.
+    pub outcome: String,
+    /// The judge's reason.
+    pub reason: String,
+    /// What the agent claimed (`placed`, or its fault).
+    pub agent: String,
+    /// Episode time (s, virtual).
+    pub time_s: f64,
+    /// Primitives the agent started.
+    pub primitives: u32,
+    /// Frames perceived.
+    pub frames: u64,
+    /// Control deadlines missed.
+    pub deadline_misses: u64,
+    /// The measures (flattened into the record's JSON; the CSV lists them by name).
+    #[serde(flatten)]
+    pub metrics: EpisodeMetrics,
+    /// Wall time the episode took here (s).
+    pub wall_s: f64,
+}
+
+/// The columns of `episodes.csv`, in order.
+pub const CSV_HEADER: [&str; 29] = [
+    "part",
+    "set",
+    "hard",
+    "hard_reasons",
+    "face",
+    "row",
+    "seed",
+    "episode",
+    "episode_seed",
+    "outcome",
+    "reason",
+    "agent",
+    "time_s",
+    "collided",
+    "jerk_rms_m_s3",
+    "jerk_peak_m_s3",
+    "jitter_rms_mm",
+    "jitter_max_mm",
+    "jitter_lag_cycles",
+    "peak_wrist_torque_nm",
+    "min_manipulability",
+    "singularity",
+    "t_inf_p50_ms",
+    "latency_mean_ms",
+    "primitives",
+    "frames",
+    "deadline_misses",
+    "wall_s",
+    "rerun",
+];
+
+impl Record {
+    /// The record as `episodes.csv` writes it, in [`CSV_HEADER`]'s order.
+    pub fn csv_fields(&self) -> Vec<String> {
+        let m = &self.metrics;
+        let f = |x: f64, d: usize| format!("{x:.d$}");
+        vec![
+            self.part.clone(),
+            self.set.clone(),
+            self.hard.to_string(),
+            self.hard_reasons.clone(),
+            self.face.clone(),
+            self.row.clone(),
+            self.seed.to_string(),
+            self.episode.to_string(),
+            self.episode_seed.to_string(),
+            self.outcome.clone(),
+            self.reason.clone(),
+            self.agent.clone(),
+            f(self.time_s, 3),
+            m.collided.to_string(),
+            f(m.jerk_rms_m_s3, 3),
+            f(m.jerk_peak_m_s3, 2),
+            f(m.jitter_rms_mm, 3),
+            f(m.jitter_max_mm, 3),
+            m.jitter_lag_cycles.to_string(),
+            f(m.peak_wrist_torque_nm, 4),
+            f(m.min_manipulability, 5),
+            m.singularity.to_string(),
+            f(m.t_inf_p50_ms, 3),
+            f(m.latency_mean_ms, 3),
+            self.primitives.to_string(),
+            self.frames.to_string(),
+            self.deadline_misses.to_string(),
+            f(self.wall_s, 2),
+            self.rerun_command(),
+        ]
+    }
+
+    /// The command that runs this episode alone.
+    pub fn rerun_command(&self) -> String {
+        format!(
+            "agile bench --parts {} --only {} --episode {} --seed {} --rows {} --out OUT",
+            if self.set == "user" { "DIR" } else { "did127" },
+            self.part,
+            self.episode,
+            self.seed,
+            self.row
+        )
+    }
+
+    /// Whether the judge called it a success.
+    pub fn success(&self) -> bool {
+        self.outcome == outcome_name(Outcome::Success)
+    }
+}
+
+/// An outcome as the judge's serialisation spells it (`wrong_face`).
+pub fn outcome_name(o: Outcome) -> String {
+    serde_json::to_value(o)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_else(|| format!("{o:?}"))
+}
+
+/// What a worker keeps for a row: its config and perception stage (the stage's only state
+/// between episodes is its observation counter, which the controller does not read, so
+/// episodes do not depend on which ran before on the same worker).
+pub struct RowRig {
+    /// The row's config.
+    pub cfg: EdgeConfig,
+    /// Its perception stage.
+    pub stage: PerceptionStage,
+}
+
+/// Runs episode `k` of `part` in `row` and records it.
+pub fn run(
+    rig: &mut RowRig,
+    renderer: &Arc<Renderer>,
+    row: Row,
+    seed: u64,
+    part: &BenchPart,
+    k: usize,
+) -> Record {
+    let d = draw(seed, &part.name, k);
+    let t0 = std::time::Instant::now();
+    let r = run_episode(
+        &Episode {
+            cfg: &rig.cfg,
+            part: &part.part,
+            pose: d.pose,
+            look: d.look,
+            seed: d.noise_seed,
+        },
+        &mut rig.stage,
+        renderer,
+    );
+    let period_s = 1.0 / rig.cfg.control.rate_hz;
+    Record {
+        part: part.name.clone(),
+        set: part.set.to_string(),
+        hard: !part.hard.is_empty(),
+        hard_reasons: part.hard.join(";"),
+        face: format!("{:?}", d.pose.face).to_lowercase(),
+        row: row.name().to_string(),
+        seed,
+        episode: k,
+        episode_seed: d.episode_seed,
+        outcome: outcome_name(r.verdict.outcome),
+        reason: r.verdict.reason.clone(),
+        agent: match &r.agent {
+            Some(Ok(())) => "placed".to_string(),
+            Some(Err(e)) => e.to_string(),
+            None => "running".to_string(),
+        },
+        time_s: r.log.duration_s,
+        primitives: r.primitives,
+        frames: r.frames,
+        deadline_misses: r.deadline_misses,
+        metrics: measure(&r, &CRITERIA, period_s),
+        wall_s: t0.elapsed().as_secs_f64(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_draw_depends_on_seed_part_and_index_only() {
+        let a = draw(7, "did-001", 3);
+        let b = draw(7, "did-001", 3);
+        assert_eq!(a.pose, b.pose);
+        assert_eq!(a.noise_seed, b.noise_seed);
+        for other in [
+            draw(8, "did-001", 3),
+            draw(7, "did-002", 3),
+            draw(7, "did-001", 4),
+        ] {
+            assert_ne!(other.episode_seed, a.episode_seed);
+            assert_ne!(other.pose, a.pose);
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! System test: `agile bench` on a small folder of part files, as a user runs it: the tables,
+//! the CSV's columns, the plots, a bad part file named and left out, a configuration that
+//! fails every episode reported as failures, bad arguments refused, and Ctrl-C keeping what
+//! finished.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The columns `episodes.csv` promises (docs/metrics.md), in order.
+const COLUMNS: [&str; 29] = [
+    "part",
+    "set",
+    "hard",
+    "hard_reasons",
+    "face",
+    "row",
+    "seed",
+    "episode",
+    "episode_seed",
+    "outcome",
+    "reason",
+    "agent",
+    "time_s",
+    "collided",
+    "jerk_rms_m_s3",
+    "jerk_peak_m_s3",
+    "jitter_rms_mm",
+    "jitter_max_mm",
+    "jitter_lag_cycles",
+    "peak_wrist_torque_nm",
+    "min_manipulability",
+    "singularity",
+    "t_inf_p50_ms",
+    "latency_mean_ms",
+    "primitives",
+    "frames",
+    "deadline_misses",
+    "wall_s",
+    "rerun",
+];
+
+const PLATE: &str = r#"
+name = "test-plate"
+family = "battery"
+outline_mm = [[-30, -20], [30, -20], [30, 20], [-30, 20]]
+thickness_mm = 6.0
+mass_kg = 0.06
+friction_table = 0.5
+friction_finger = 0.8
+[appearance]
+front_rgb = [60, 90, 160]
+back_rgb = [40, 40, 45]
+side_rgb = [50, 70, 120]
+reflectivity = 0.1
+[[front_features]]
+kind = "label"
+shape = "rect"
+center_mm = [0, 0]
+size_mm = [36, 20]
+rgb = [250, 250, 240]
+"#;
+
+fn agile() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_agile"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("agile-bench-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A part folder: the example bracket, a plate, and a file that is not a part.
+fn part_folder(root: &Path) -> PathBuf {
+    let dir = root.join("parts");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/parts/example-bracket.toml"),
+        dir.join("bracket.toml"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("plate.toml"), PLATE).unwrap();
+    std::fs::write(dir.join("broken.toml"), "name = 3\n").unwrap();
+    dir
+}
+
+fn records(out: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(out.join("episodes.csv")).unwrap();
+    let header = r.headers().unwrap().iter().map(str::to_string).collect();
+    (header, r.records().map(Result::unwrap).collect())
+}
+
+fn col(header: &[String], name: &str) -> usize {
+    header.iter().position(|h| h == name).unwrap()
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+    let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    (be(16), be(20))
+}
+
+#[test]
+fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
+    let root = scratch("run");
+    let parts = part_folder(&root);
+    let out = root.join("out");
+    let o = agile()
+        .args(["bench", "--episodes-per-part", "1", "--rows", "agile,sync"])
+        .args(["--jobs", "2", "--seed", "7", "--parts"])
+        .arg(&parts)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("broken.toml"),
+        "the bad file is named: {stderr}"
+    );
+    let (header, recs) = records(&out);
+    assert_eq!(header, COLUMNS);
+    assert_eq!(recs.len(), 4, "2 parts × 1 episode × 2 rows");
+    let (row, part, outcome) = (
+        col(&header, "row"),
+        col(&header, "part"),
+        col(&header, "outcome"),
+    );
+    for r in ["agile", "sync"] {
+        let mut ps: Vec<&str> = recs
+            .iter()
+            .filter(|x| &x[row] == r)
+            .map(|x| &x[part])
+            .collect();
+        ps.sort_unstable();
+        assert_eq!(ps, ["example-bracket", "test-plate"], "row {r}");
+    }
+    let known = [
+        "success",
+        "wrong_face",
+        "misplaced",
+        "slip",
+        "drop",
+        "collision",
+        "torque_overload",
+        "singularity",
+        "ik_failure",
+        "timeout",
+    ];
+    for x in &recs {
+        assert!(known.contains(&&x[outcome]), "{:?}", &x[outcome]);
+        let t: f64 = x[col(&header, "time_s")].parse().unwrap();
+        assert!(t > 0.0 && t <= 61.0, "time {t}");
+        let frames: u64 = x[col(&header, "frames")].parse().unwrap();
+        assert!(frames > 0);
+        assert_eq!(&x[col(&header, "seed")], "7");
+    }
+    // The same episode starts the same in both rows.
+    for p in ["example-bracket", "test-plate"] {
+        let seeds: Vec<&str> = recs
+            .iter()
+            .filter(|x| &x[part] == p)
+            .map(|x| &x[col(&header, "episode_seed")])
+            .collect();
+        assert_eq!(seeds[0], seeds[1], "{p}");
+    }
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    for needle in [
+        "## Table II",
+        "Agile-VLA (async)",
+        "Sync (trajectory by the clock)",
+        "## RQ3",
+        "left out",
+        "broken.toml",
+    ] {
+        assert!(md.contains(needle), "bench.md lacks {needle:?}:\n{md}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().unwrap().len(), 2);
+    assert_eq!(json["episodes"].as_array().unwrap().len(), 4);
+    assert_eq!(json["setup"]["interrupted"], false);
+    let agile_n = json["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["row"] == "agile")
+        .map(|r| r["all"]["n"].as_u64().unwrap());
+    assert_eq!(agile_n, Some(2));
+    for png in [
+        "success.png",
+        "time.png",
+        "jerk.png",
+        "jitter.png",
+        "wrist_torque.png",
+    ] {
+        assert_eq!(png_size(&out.join(png)), (960, 540), "{png}");
+    }
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn a_configuration_that_fails_every_episode_is_reported_as_failures_not_a_crash() {
+    // The camera's clock 50 ms ahead of the agent's: soft sync rejects every frame, so no
+    // primitive starts and each task ends part_not_found (docs/closed-loop.md).
+    let root = scratch("fail");
+    let parts = part_folder(&root);
+    let out = root.join("out");
+    let o = agile()
+        .args(["bench", "--episodes-per-part", "1", "--rows", "agile"])
+        .args(["--set", "backend.sim_camera_clock_offset_ms=50", "--parts"])
+        .arg(&parts)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (header, recs) = records(&out);
+    assert_eq!(recs.len(), 2);
+    for x in &recs {
+        assert_ne!(&x[col(&header, "outcome")], "success");
+        assert!(
+            x[col(&header, "agent")].starts_with("part_not_found"),
+            "{:?}",
+            &x[col(&header, "agent")]
+        );
+    }
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert!(md.contains("0.0 % (0/2"), "{md}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+fn refused(args: &[&str], out: &Path) -> String {
+    let o = agile()
+        .arg("bench")
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{args:?} was accepted");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn bad_arguments_are_refused_by_name_before_any_episode_runs() {
+    let root = scratch("bad");
+    let out = root.join("out");
+    let e = refused(&["--rows", "agile,fast"], &out);
+    assert!(e.contains("unknown row `fast`"), "{e}");
+    let e = refused(&["--rows", "direct"], &out);
+    assert!(e.contains("not built yet"), "{e}");
+    let e = refused(&["--episodes-per-part", "0"], &out);
+    assert!(e.contains("at least 1"), "{e}");
+    let e = refused(&["--only", "did-999"], &out);
+    assert!(e.contains("did-999"), "{e}");
+    let e = refused(&["--parts", "/nonexistent/parts"], &out);
+    assert!(e.contains("not did127"), "{e}");
+    let e = refused(&["--set", "perception.virtual_latency_jitter_ms=5"], &out);
+    assert!(e.contains("virtual_latency_jitter_ms"), "{e}");
+    assert!(!out.exists(), "nothing was written for a refused run");
+    std::fs::create_dir_all(&out).unwrap();
+    let e = refused(&["--parts", "held-out"], &out);
+    assert!(e.contains("exists") && e.contains("--force"), "{e}");
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn ctrl_c_mid_run_writes_the_tables_of_what_finished() {
+    let root = scratch("sigint");
+    let parts = part_folder(&root);
+    let out = root.join("out");
+    let mut child = agile()
+        .args(["bench", "--episodes-per-part", "20", "--rows", "agile"])
+        .args(["--jobs", "1", "--parts"])
+        .arg(&parts)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = out.join("episodes.csv");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 2 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no episode finished in 120 s"
+        );
+        assert!(child.try_wait().unwrap().is_none(), "the bench ended early");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t1.elapsed() < Duration::from_secs(90),
+            "the bench did not stop within 90 s of Ctrl-C"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(status.success(), "{status}");
+    let (_, recs) = records(&out);
+    assert!(
+        !recs.is_empty() && recs.len() < 40,
+        "{} episodes",
+        recs.len()
+    );
+    let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
+    assert!(md.contains("interrupted"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("bench.json")).unwrap()).unwrap();
+    assert_eq!(json["episodes"].as_array().unwrap().len(), recs.len());
+    assert_eq!(json["setup"]["interrupted"], true);
+    std::fs::remove_dir_all(&root).unwrap();
+}
