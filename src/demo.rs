@@ -48,7 +48,12 @@ struct Episode {
     split: &'static str,
     face: Face,
     primitives: Vec<String>,
+    /// What the agent claimed (its outcome event).
     outcome: String,
+    /// The judge's verdict on the same episode (the simulated cell's fixed criteria).
+    judge: String,
+    /// The judge's reason.
+    judge_reason: String,
     time_s: f64,
 }
 
@@ -102,7 +107,7 @@ pub fn run(a: &Args) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("station config {}: {}", e.key, e.message))?;
     let episodes_plan = plan(a.episodes, a.seed)?;
 
-    let edge = sim_edge::start(&edge_cfg).context("starting the simulated edge")?;
+    let (edge, judge) = sim_edge::start_judged(&edge_cfg).context("starting the simulated edge")?;
     let robot = edge.link.robot.clone();
     let handle = edge.agent.handle();
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -130,7 +135,15 @@ pub fn run(a: &Args) -> Result<()> {
         let op = zenoh::open(op)
             .await
             .map_err(|e| anyhow::anyhow!("the operator's zenoh peer: {e}"))?;
-        let run = operate(&op, &robot, &episodes_plan, a, edge_cfg.task.goal_xy_m).await;
+        let run = operate(
+            &op,
+            &robot,
+            &episodes_plan,
+            a,
+            edge_cfg.task.goal_xy_m,
+            &judge,
+        )
+        .await;
         // Stop the edge first: its token goes, the station closes the session after its grace.
         let _ = edge_stop.send(true);
         let sent = edge_task.await.context("the edge link task")?;
@@ -155,24 +168,29 @@ pub fn run(a: &Args) -> Result<()> {
     let total = stopped.control;
 
     println!(
-        "\n{:<3} {:<8} {:<9} {:<6} {:<24} {:<16} {:>7}",
-        "#", "part", "split", "face", "primitives", "outcome", "time s"
+        "\n{:<3} {:<8} {:<9} {:<6} {:<24} {:<16} {:<16} {:>7}",
+        "#", "part", "split", "face", "primitives", "outcome (agent)", "judge", "time s"
     );
     for (i, e) in episodes.iter().enumerate() {
         println!(
-            "{:<3} {:<8} {:<9} {:<6} {:<24} {:<16} {:>7.1}",
+            "{:<3} {:<8} {:<9} {:<6} {:<24} {:<16} {:<16} {:>7.1}",
             i + 1,
             e.part,
             e.split,
             format!("{:?}", e.face),
             e.primitives.join(" → "),
             e.outcome,
+            e.judge,
             e.time_s
         );
+        if e.judge != "success" {
+            println!("    judge: {}", e.judge_reason);
+        }
     }
-    let ok = episodes.iter().filter(|e| e.outcome == "success").count();
+    let ok = episodes.iter().filter(|e| e.judge == "success").count();
+    let claimed = episodes.iter().filter(|e| e.outcome == "success").count();
     println!(
-        "\n{ok}/{} succeeded in {:.0} s of wall time",
+        "\n{ok}/{} succeeded by the judge (the agent claimed {claimed}) in {:.0} s of wall time",
         episodes.len(),
         t0.elapsed().as_secs_f64()
     );
@@ -299,6 +317,7 @@ async fn operate(
     plan: &[(String, &'static str, Face)],
     a: &Args,
     goal_xy_m: [f64; 2],
+    judge: &sim_edge::SimJudge,
 ) -> Result<(Vec<Episode>, Option<MetricsMsg>)> {
     let z = |e: zenoh::Error| anyhow::anyhow!("subscribing: {e}");
     let states = op
@@ -370,6 +389,8 @@ async fn operate(
             face: *face,
             primitives: Vec::new(),
             outcome: String::new(),
+            judge: String::new(),
+            judge_reason: String::new(),
             time_s: 0.0,
         };
         let mut task_id = None;
@@ -405,6 +426,11 @@ async fn operate(
                 _ => {}
             }
         }
+        // The judge reads the world once a released part has settled, as in virtual time.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+        let v = judge.verdict(goal_xy_m);
+        ep.judge = v.outcome.name().to_string();
+        ep.judge_reason = v.reason;
         while let Ok(Some(m)) = metrics.try_recv() {
             if let Ok(m) = wire::decode::<MetricsMsg>(&m.payload().to_bytes()) {
                 last_metrics = Some(m);
@@ -412,14 +438,15 @@ async fn operate(
         }
         // One line per episode, above the bar (or alone where there is no terminal).
         let line = format!(
-            "episode {}/{}: {} {:?} up, {} → {} in {:.1} s",
+            "episode {}/{}: {} {:?} up, {} → {} in {:.1} s (judge: {})",
             out.len() + 1,
             plan.len(),
             ep.part,
             ep.face,
             ep.primitives.join(" + "),
             ep.outcome,
-            ep.time_s
+            ep.time_s,
+            ep.judge
         );
         if progress.is_hidden() {
             eprintln!("{line}");

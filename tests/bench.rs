@@ -113,8 +113,16 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     let parts = part_folder(&root);
     let out = root.join("out");
     let o = agile()
-        .args(["bench", "--episodes-per-part", "1", "--rows", "agile,sync"])
-        .args(["--jobs", "2", "--seed", "7", "--parts"])
+        .args(["bench", "--episodes-per-part", "1"])
+        .args([
+            "--rows",
+            "agile,sync,sync-125ms",
+            "--jobs",
+            "2",
+            "--seed",
+            "7",
+            "--parts",
+        ])
         .arg(&parts)
         .arg("--out")
         .arg(&out)
@@ -128,13 +136,13 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     );
     let (header, recs) = records(&out);
     assert_eq!(header, COLUMNS);
-    assert_eq!(recs.len(), 4, "2 parts × 1 episode × 2 rows");
+    assert_eq!(recs.len(), 6, "2 parts × 1 episode × 3 rows");
     let (row, part, outcome) = (
         col(&header, "row"),
         col(&header, "part"),
         col(&header, "outcome"),
     );
-    for r in ["agile", "sync"] {
+    for r in ["agile", "sync", "sync-125ms"] {
         let mut ps: Vec<&str> = recs
             .iter()
             .filter(|x| &x[row] == r)
@@ -163,14 +171,48 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         assert!(frames > 0);
         assert_eq!(&x[col(&header, "seed")], "7");
     }
-    // The same episode starts the same in both rows.
+    // The same episode starts the same in every row.
     for p in ["example-bracket", "test-plate"] {
         let seeds: Vec<&str> = recs
             .iter()
             .filter(|x| &x[part] == p)
             .map(|x| &x[col(&header, "episode_seed")])
             .collect();
-        assert_eq!(seeds[0], seeds[1], "{p}");
+        assert!(seeds.iter().all(|s| *s == seeds[0]), "{p}: {seeds:?}");
+    }
+    // Any one episode re-runs alone, the same, from its part, row and seed. A latency profile's
+    // row, because its inference latencies are drawn from the seed: the other rows deliver
+    // after the T_inf measured on this host, which a loaded host can stretch past a tick.
+    let x = recs.iter().find(|x| &x[row] == "sync-125ms").unwrap();
+    let again = root.join("again");
+    let o = agile()
+        .args([
+            "bench",
+            "--seed",
+            "7",
+            "--episodes-per-part",
+            "1",
+            "--episode",
+            "0",
+        ])
+        .args(["--only", &x[part], "--rows", "sync-125ms", "--parts"])
+        .arg(&parts)
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, one) = records(&again);
+    assert_eq!(one.len(), 1);
+    for c in [
+        "episode_seed",
+        "face",
+        "outcome",
+        "reason",
+        "time_s",
+        "frames",
+    ] {
+        assert_eq!(one[0][col(&header, c)], x[col(&header, c)], "{c}");
     }
     let md = std::fs::read_to_string(out.join("bench.md")).unwrap();
     for needle in [
@@ -185,8 +227,8 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     }
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("bench.json")).unwrap()).unwrap();
-    assert_eq!(json["rows"].as_array().unwrap().len(), 2);
-    assert_eq!(json["episodes"].as_array().unwrap().len(), 4);
+    assert_eq!(json["rows"].as_array().unwrap().len(), 3);
+    assert_eq!(json["episodes"].as_array().unwrap().len(), 6);
     assert_eq!(json["setup"]["interrupted"], false);
     let agile_n = json["rows"]
         .as_array()

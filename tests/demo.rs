@@ -33,7 +33,9 @@ fn the_demo_runs_both_primitives_and_records_mcap_and_rrd() {
         String::from_utf8_lossy(&run.stderr)
     );
     assert!(
-        stdout.contains("primitives") && stdout.contains("outcome"),
+        stdout.contains("primitives")
+            && stdout.contains("outcome")
+            && stdout.contains("by the judge"),
         "{stdout}"
     );
 
@@ -46,8 +48,23 @@ fn the_demo_runs_both_primitives_and_records_mcap_and_rrd() {
         .map(|e| e["face"].as_str().unwrap())
         .collect();
     assert_eq!(faces, ["front", "back"]);
+    let verdicts = [
+        "success",
+        "wrong_face",
+        "misplaced",
+        "slip",
+        "drop",
+        "collision",
+        "torque_overload",
+        "singularity",
+        "ik_failure",
+        "timeout",
+    ];
     for e in episodes {
         assert!(!e["outcome"].as_str().unwrap().is_empty(), "{e}");
+        // The judge's verdict beside the agent's claim, never instead of it.
+        assert!(verdicts.contains(&e["judge"].as_str().unwrap()), "{e}");
+        assert!(!e["judge_reason"].as_str().unwrap().is_empty(), "{e}");
         assert!(!e["primitives"].as_array().unwrap().is_empty(), "{e}");
     }
     assert!(summary["control"]["cycles"].as_u64().unwrap() > 100);

@@ -147,6 +147,24 @@ pub enum Outcome {
     Timeout,
 }
 
+impl Outcome {
+    /// As files and tables spell it (the serialised name: `wrong_face`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::WrongFace => "wrong_face",
+            Outcome::Misplaced => "misplaced",
+            Outcome::Slip => "slip",
+            Outcome::Drop => "drop",
+            Outcome::Collision => "collision",
+            Outcome::TorqueOverload => "torque_overload",
+            Outcome::Singularity => "singularity",
+            Outcome::IkFailure => "ik_failure",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
 /// Outcome plus an explanation a person can check.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Verdict {

@@ -168,3 +168,24 @@ fn an_infeasible_low_friction_pivot_is_judged_slip_not_success() {
     let v = judge(&CRITERIA, &GOAL, &log);
     assert_eq!(v.outcome, Outcome::Slip, "{}", v.reason);
 }
+
+#[test]
+fn every_outcome_is_named_as_it_serialises() {
+    for o in [
+        Outcome::Success,
+        Outcome::WrongFace,
+        Outcome::Misplaced,
+        Outcome::Slip,
+        Outcome::Drop,
+        Outcome::Collision,
+        Outcome::TorqueOverload,
+        Outcome::Singularity,
+        Outcome::IkFailure,
+        Outcome::Timeout,
+    ] {
+        assert_eq!(
+            serde_json::to_value(o).unwrap(),
+            serde_json::Value::from(o.name())
+        );
+    }
+}

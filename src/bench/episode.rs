@@ -186,16 +186,8 @@ impl Record {
 
     /// Whether the judge called it a success.
     pub fn success(&self) -> bool {
-        self.outcome == outcome_name(Outcome::Success)
+        self.outcome == Outcome::Success.name()
     }
-}
-
-/// An outcome as the judge's serialisation spells it (`wrong_face`).
-pub fn outcome_name(o: Outcome) -> String {
-    serde_json::to_value(o)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_else(|| format!("{o:?}"))
 }
 
 /// What a worker keeps for a row: its config and perception stage (the stage's only state
@@ -241,7 +233,7 @@ pub fn run(
         seed,
         episode: k,
         episode_seed: d.episode_seed,
-        outcome: outcome_name(r.verdict.outcome),
+        outcome: r.verdict.outcome.name().to_string(),
         reason: r.verdict.reason.clone(),
         agent: match &r.agent {
             Some(Ok(())) => "placed".to_string(),

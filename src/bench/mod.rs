@@ -49,7 +49,7 @@ pub struct Args {
     /// Only these parts (comma-separated names): with `--episode`, one episode alone.
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
-    /// Only this episode index of each part (0-based).
+    /// Only this episode index of each part (0-based; `--episodes-per-part` is then not used).
     #[arg(long)]
     episode: Option<usize>,
     /// An edge config to start every row from (default: the built-in defaults).
@@ -88,14 +88,6 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
         bail!("--jobs must be at least 1");
-    }
-    if let Some(k) = a.episode {
-        if k >= a.episodes_per_part {
-            bail!(
-                "--episode {k} is past --episodes-per-part {} (indices start at 0)",
-                a.episodes_per_part
-            );
-        }
     }
     let mut rows = a.rows.clone();
     rows.sort();

@@ -1,14 +1,46 @@
 //! The edge agent brought up against the simulated cell: a DID-127-sim part on the table, the
-//! simulated drivers, and the simulated operator for later tasks.
+//! simulated drivers, the simulated operator for later tasks, and the judge's view of the same
+//! world, so a caller can set the agent's claim about a task beside the judge's verdict.
 
 use crate::bringup::{self, Edge, StartError};
-use crate::drivers::sim::realtime_cell;
+use crate::drivers::sim::{realtime_cell, SimCell};
 use agile_shared::config::EdgeConfig;
+use agile_sim::judge::{judge, Goal, Verdict, CRITERIA};
+use agile_sim::scene::yaw_period;
 
 /// Starts the agent on a simulated cell as `cfg` says.
 pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
+    start_judged(cfg).map(|(edge, _)| edge)
+}
+
+/// Starts the agent on a simulated cell, with the judge of that cell.
+pub fn start_judged(cfg: &EdgeConfig) -> Result<(Edge, SimJudge), StartError> {
     let (mut rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
     rig.camera
         .set_clock_offset_ms(cfg.backend.sim_camera_clock_offset_ms);
-    bringup::start(cfg, rig, Some(Box::new(operator)), None)
+    let judge = SimJudge {
+        cell: operator.cell().clone(),
+    };
+    let edge = bringup::start(cfg, rig, Some(Box::new(operator)), None)?;
+    Ok((edge, judge))
+}
+
+/// The judge of a running simulated cell: its fixed criteria over the world's log since the
+/// operator last set a part up (each task with a face to set up starts a new log).
+#[derive(Clone)]
+pub struct SimJudge {
+    cell: SimCell,
+}
+
+impl SimJudge {
+    /// The verdict on the episode so far, for the part centred on `goal_xy_m`, any yaw.
+    pub fn verdict(&self, goal_xy_m: [f64; 2]) -> Verdict {
+        let world = self.cell.lock();
+        let goal = Goal {
+            xy_m: goal_xy_m,
+            yaw_rad: None,
+            yaw_period_rad: yaw_period(world.part()),
+        };
+        judge(&CRITERIA, &goal, &world.episode_log())
+    }
 }
