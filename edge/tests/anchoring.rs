@@ -70,12 +70,25 @@ fn back_maps_to_a_tilted_pinch_whose_inward_direction_points_at_the_centroid() {
 }
 
 #[test]
+fn an_anchor_at_the_centroid_pivots_toward_the_far_side_perception_found() {
+    // The × Center ablation: no rim, so the inward direction is the one toward the pivot.
+    let mut o = obs(Face::Back);
+    o.centroid = o.anchor;
+    let Primitive::PivotFlip(p) = anchor(&o, 0.3).unwrap() else {
+        panic!("back must pivot");
+    };
+    assert!((p.inward - Vector3::x()).norm() < 1e-12, "{:?}", p.inward);
+    assert_eq!(p.pivot, Point3::new(0.50, 0.02, 0.0));
+}
+
+#[test]
 fn unusable_observations_are_named_errors() {
     let mut o = obs(Face::Back);
     o.tangent = None;
     assert_eq!(anchor(&o, 0.3), Err(AnchorError::NoTangent));
     let mut o = obs(Face::Back);
     o.centroid = o.anchor;
+    o.pivot = None;
     assert_eq!(anchor(&o, 0.3), Err(AnchorError::NoLever));
     let mut o = obs(Face::Front);
     o.normal = -Vector3::z();
