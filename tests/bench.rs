@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The columns `episodes.csv` promises (docs/metrics.md), in order.
-const COLUMNS: [&str; 29] = [
+const COLUMNS: [&str; 30] = [
     "part",
     "set",
     "hard",
@@ -31,6 +31,7 @@ const COLUMNS: [&str; 29] = [
     "jitter_max_mm",
     "jitter_lag_cycles",
     "peak_wrist_torque_nm",
+    "flip_wrist_torque_nm",
     "min_manipulability",
     "singularity",
     "t_inf_p50_ms",
@@ -116,7 +117,7 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         .args(["bench", "--episodes-per-part", "1"])
         .args([
             "--rows",
-            "agile,sync,sync-125ms",
+            "agile,sync,sync-125ms,direct",
             "--jobs",
             "2",
             "--seed",
@@ -136,13 +137,13 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     );
     let (header, recs) = records(&out);
     assert_eq!(header, COLUMNS);
-    assert_eq!(recs.len(), 6, "2 parts × 1 episode × 3 rows");
+    assert_eq!(recs.len(), 8, "2 parts × 1 episode × 4 rows");
     let (row, part, outcome) = (
         col(&header, "row"),
         col(&header, "part"),
         col(&header, "outcome"),
     );
-    for r in ["agile", "sync", "sync-125ms"] {
+    for r in ["agile", "sync", "sync-125ms", "direct"] {
         let mut ps: Vec<&str> = recs
             .iter()
             .filter(|x| &x[row] == r)
@@ -170,6 +171,12 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         let frames: u64 = x[col(&header, "frames")].parse().unwrap();
         assert!(frames > 0);
         assert_eq!(&x[col(&header, "seed")], "7");
+        // A part that started back up and ended front up was flipped (nothing else turns a
+        // part over): its turn was measured.
+        let flip: f64 = x[col(&header, "flip_wrist_torque_nm")].parse().unwrap();
+        if &x[col(&header, "face")] == "back" && &x[outcome] == "success" {
+            assert!(flip > 0.0, "{:?}", x);
+        }
     }
     // The same episode starts the same in every row.
     for p in ["example-bracket", "test-plate"] {
@@ -219,6 +226,7 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         "## Table II",
         "Agile-VLA (async)",
         "Sync (trajectory by the clock)",
+        "× Direct flip",
         "## RQ3",
         "left out",
         "broken.toml",
@@ -227,8 +235,8 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     }
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("bench.json")).unwrap()).unwrap();
-    assert_eq!(json["rows"].as_array().unwrap().len(), 3);
-    assert_eq!(json["episodes"].as_array().unwrap().len(), 6);
+    assert_eq!(json["rows"].as_array().unwrap().len(), 4);
+    assert_eq!(json["episodes"].as_array().unwrap().len(), 8);
     assert_eq!(json["setup"]["interrupted"], false);
     let agile_n = json["rows"]
         .as_array()
@@ -243,6 +251,7 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         "jerk.png",
         "jitter.png",
         "wrist_torque.png",
+        "flip_torque.png",
     ] {
         assert_eq!(png_size(&out.join(png)), (960, 540), "{png}");
     }
@@ -298,8 +307,8 @@ fn bad_arguments_are_refused_by_name_before_any_episode_runs() {
     let out = root.join("out");
     let e = refused(&["--rows", "agile,fast"], &out);
     assert!(e.contains("unknown row `fast`"), "{e}");
-    let e = refused(&["--rows", "direct"], &out);
-    assert!(e.contains("not built yet"), "{e}");
+    let e = refused(&["--set", "primitives.flip_support=sideways"], &out);
+    assert!(e.contains("flip_support"), "{e}");
     let e = refused(&["--episodes-per-part", "0"], &out);
     assert!(e.contains("at least 1"), "{e}");
     let e = refused(&["--only", "did-999"], &out);

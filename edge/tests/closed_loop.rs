@@ -288,3 +288,53 @@ fn guarded_descents_on_a_calibrated_table_meet_nothing() {
     assert_outcome(&r, Outcome::Success);
     assert!(contacts_of(&r).is_empty(), "{:?}", contacts_of(&r));
 }
+
+/// The largest wrist torque over the first quarter of the flip's turn (N·m), where the table
+/// still carries a pivoting part (past about 30° the pivot's 2 mm margin lifts its edge clear).
+fn early_turn_wrist_torque_nm(r: &EpisodeReport) -> f64 {
+    let profile = agile_edge::harness::metrics::turn_torque_profile(r, 41);
+    assert_eq!(profile.len(), 41, "one flip, sampled through its turn");
+    profile
+        .iter()
+        .filter(|p| p[0] <= 0.25)
+        .map(|p| p[1])
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn a_flip_in_the_air_lifts_turns_and_sets_down_and_loads_the_wrist_more_than_the_pivot() {
+    let mut cfg = EdgeConfig::default();
+    cfg.primitives.flip_support = agile_shared::config::FlipSupport::Air;
+    let air = episode("did-032", BACK_UP, &cfg);
+    let phases = phases_of(&air);
+    let direct: Vec<&str> = phases
+        .iter()
+        .take_while(|p| p.0 == "direct_flip")
+        .map(|p| p.1)
+        .collect();
+    assert_eq!(
+        direct,
+        [
+            "tangential_approach",
+            "tangential_descend",
+            "pivoting_grasp",
+            "lift",
+            "aerial_rotation",
+            "set_down",
+            "release",
+            "retract",
+            "clear"
+        ]
+    );
+    // A light part held at its rim survives the turn. While the pivot's table still carries
+    // the part, the wrist carries over twice as much in the air, on the same part, pose and
+    // frames (0.17 against 0.05 N·m when this was written).
+    assert_outcome(&air, Outcome::Success);
+    let table = episode("did-032", BACK_UP, &EdgeConfig::default());
+    let t_air = early_turn_wrist_torque_nm(&air);
+    let t_table = early_turn_wrist_torque_nm(&table);
+    assert!(
+        t_air > 2.0 * t_table,
+        "air {t_air} N·m, table {t_table} N·m"
+    );
+}

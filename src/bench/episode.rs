@@ -5,7 +5,7 @@
 use super::parts::BenchPart;
 use super::rows::Row;
 use agile_edge::agent::perception_stream::PerceptionStage;
-use agile_edge::harness::metrics::{measure, EpisodeMetrics};
+use agile_edge::harness::metrics::{measure, turn_torque_profile, EpisodeMetrics};
 use agile_edge::harness::virtual_time::{run_episode, Episode};
 use agile_shared::config::EdgeConfig;
 use agile_sim::judge::{Outcome, CRITERIA};
@@ -99,10 +99,17 @@ pub struct Record {
     pub metrics: EpisodeMetrics,
     /// Wall time the episode took here (s).
     pub wall_s: f64,
+    /// Wrist torque over the first flip's turn, `[progress, N·m]` (for the plot; empty
+    /// without a flip; not in the CSV or JSON).
+    #[serde(skip)]
+    pub turn_torque: Vec<[f64; 2]>,
 }
 
+/// Points of the flip-turn torque profile kept per episode for the plot.
+const TURN_PROFILE_POINTS: usize = 41;
+
 /// The columns of `episodes.csv`, in order.
-pub const CSV_HEADER: [&str; 29] = [
+pub const CSV_HEADER: [&str; 30] = [
     "part",
     "set",
     "hard",
@@ -123,6 +130,7 @@ pub const CSV_HEADER: [&str; 29] = [
     "jitter_max_mm",
     "jitter_lag_cycles",
     "peak_wrist_torque_nm",
+    "flip_wrist_torque_nm",
     "min_manipulability",
     "singularity",
     "t_inf_p50_ms",
@@ -160,6 +168,7 @@ impl Record {
             f(m.jitter_max_mm, 3),
             m.jitter_lag_cycles.to_string(),
             f(m.peak_wrist_torque_nm, 4),
+            f(m.flip_wrist_torque_nm, 4),
             f(m.min_manipulability, 5),
             m.singularity.to_string(),
             f(m.t_inf_p50_ms, 3),
@@ -246,6 +255,7 @@ pub fn run(
         deadline_misses: r.deadline_misses,
         metrics: measure(&r, &CRITERIA, period_s),
         wall_s: t0.elapsed().as_secs_f64(),
+        turn_torque: turn_torque_profile(&r, TURN_PROFILE_POINTS),
     }
 }
 

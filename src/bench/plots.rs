@@ -1,11 +1,12 @@
 //! The bench's PNG plots (plotters' bitmap backend, encoded with the `png` crate; text in the
 //! bundled DejaVu Sans, so no system font or fontconfig is read): success by row with its
 //! intervals, times of successes, jerk and TCP jitter, and peak wrist torque, one point per
-//! episode.
+//! episode; and the wrist torque over the flip's turn, pivot against direct (RQ3).
 
 use super::episode::Record;
 use super::summary::RowSummary;
 use anyhow::{anyhow, Context};
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use std::path::Path;
@@ -82,6 +83,7 @@ pub fn write_all(
         Some(r.metrics.peak_wrist_torque_nm)
     });
     write("wrist_torque.png", &|buf| strip_plot(buf, &names, &torque))?;
+    write("flip_torque.png", &|buf| turn_plot(buf, &names, records))?;
     Ok(out)
 }
 
@@ -169,13 +171,7 @@ fn success_plot(buf: &mut [u8], rows: &[RowSummary]) -> anyhow::Result<()> {
             .label(name)
             .legend(move |(x, y)| Circle::new((x, y), 5, colour.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FONT, 13))
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
+    legend_drawn(&mut chart)?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
 }
@@ -234,4 +230,110 @@ fn strip_plot(buf: &mut [u8], names: &[&str], s: &Strip<'_>) -> anyhow::Result<(
         .map_err(|e| anyhow!("{e}"))?;
     root.present().map_err(|e| anyhow!("{e}"))?;
     Ok(())
+}
+
+/// Colours of the rows in line plots, in table order.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+/// The wrist torque over the first flip's turn of each episode (thin), and each row's mean
+/// at every progress point (thick): on the RQ3 extreme parts where any flipped, else on all.
+fn turn_plot(buf: &mut [u8], names: &[&str], records: &[Record]) -> anyhow::Result<()> {
+    let flipped: Vec<&Record> = records
+        .iter()
+        .filter(|r| !r.turn_torque.is_empty())
+        .collect();
+    let extreme: Vec<&Record> = flipped
+        .iter()
+        .copied()
+        .filter(|r| super::summary::is_extreme(r))
+        .collect();
+    let (shown, which) = if extreme.is_empty() {
+        (flipped, "all parts")
+    } else {
+        (extreme, "extreme parts")
+    };
+    let root = BitMapBackend::with_buffer(buf, (W, H)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let top = shown
+        .iter()
+        .flat_map(|r| r.turn_torque.iter().map(|p| p[1]))
+        .fold(0.0, f64::max);
+    let top = if top > 0.0 { top * 1.08 } else { 1.0 };
+    let title = format!("Wrist torque over the flip's turn ({which}; thick: row mean)");
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 20))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0f64..1.0, 0.0f64..top)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("progress through the turn")
+        .y_desc("wrist torque (N·m)")
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 14))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    for (i, name) in names.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let mine: Vec<&&Record> = shown.iter().filter(|r| r.row == *name).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        for r in &mine {
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    r.turn_torque
+                        .iter()
+                        .map(|p| (p[0], p[1]))
+                        .collect::<Vec<_>>(),
+                    colour.mix(0.18).stroke_width(1),
+                )))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        let mut sums: std::collections::BTreeMap<u64, (f64, usize)> = Default::default();
+        for p in mine.iter().flat_map(|r| r.turn_torque.iter()) {
+            let e = sums.entry((p[0] * 1e6).round() as u64).or_insert((0.0, 0));
+            e.0 += p[1];
+            e.1 += 1;
+        }
+        let mean: Vec<(f64, f64)> = sums
+            .iter()
+            .map(|(x, (s, n))| (*x as f64 / 1e6, s / *n as f64))
+            .collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                mean,
+                colour.stroke_width(3),
+            )))
+            .map_err(|e| anyhow!("{e}"))?
+            .label(format!("{name} ({} turns)", mine.len()))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+            });
+    }
+    legend_drawn(&mut chart)?;
+    root.present().map_err(|e| anyhow!("{e}"))?;
+    Ok(())
+}
+
+/// Draws the labelled series' legend in the plots' one style.
+fn legend_drawn<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(|e| anyhow!("{e}"))
 }

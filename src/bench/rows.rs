@@ -24,10 +24,12 @@ pub enum Row {
     Sync835,
     /// Back parts anchored at the centroid, flipped with the same pivot primitive.
     Center,
+    /// Back parts pinched at the rim anchor and turned in the air, without the table's support.
+    Direct,
 }
 
 /// Every row, in table order.
-pub const ALL: [Row; 7] = [
+pub const ALL: [Row; 8] = [
     Row::Agile,
     Row::Sync,
     Row::SyncNominal,
@@ -35,6 +37,7 @@ pub const ALL: [Row; 7] = [
     Row::Sync245,
     Row::Sync835,
     Row::Center,
+    Row::Direct,
 ];
 
 /// Why a row name was refused.
@@ -43,13 +46,6 @@ pub enum RowError {
     /// Not a row at all.
     #[error("unknown row `{0}`: known rows are {known}", known = names())]
     Unknown(String),
-    /// A row of the paper this build does not run yet.
-    #[error(
-        "row `direct` (Table V \"× Direct\", an in-air flip) is not built yet: this build has no \
-         in-air flip primitive to run it with; known rows are {known}",
-        known = names()
-    )]
-    DirectNotBuilt,
 }
 
 fn names() -> String {
@@ -67,6 +63,7 @@ impl Row {
             Row::Sync245 => "sync-245ms",
             Row::Sync835 => "sync-835ms",
             Row::Center => "center",
+            Row::Direct => "direct",
         }
     }
 
@@ -80,6 +77,7 @@ impl Row {
             Row::Sync245 => "Sync, latency profile 245 ± 18 ms (Octo-Base's T_inf)",
             Row::Sync835 => "Sync, latency profile 835 ± 42 ms (OpenVLA-4bit's T_inf)",
             Row::Center => "× Center anchor (Back parts flipped about the centroid)",
+            Row::Direct => "× Direct flip (Back parts turned in the air, not on the table)",
         }
     }
 
@@ -108,6 +106,10 @@ impl Row {
                 "control.synchronous=false".to_string(),
                 "perception.rim_anchor=centroid".to_string(),
             ],
+            Row::Direct => vec![
+                "control.synchronous=false".to_string(),
+                "primitives.flip_support=air".to_string(),
+            ],
         };
         text.into_iter().filter_map(|t| t.parse().ok()).collect()
     }
@@ -123,9 +125,6 @@ impl FromStr for Row {
     type Err = RowError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        if s == "direct" {
-            return Err(RowError::DirectNotBuilt);
-        }
         ALL.iter()
             .copied()
             .find(|r| r.name() == s)
@@ -143,7 +142,7 @@ mod tests {
             assert_eq!(r.name().parse::<Row>().ok(), Some(r));
             let n = match r {
                 Row::Agile => 1,
-                Row::Sync | Row::SyncNominal | Row::Center => 2,
+                Row::Sync | Row::SyncNominal | Row::Center | Row::Direct => 2,
                 Row::Sync125 | Row::Sync245 | Row::Sync835 => 4,
             };
             assert_eq!(r.overrides().len(), n, "{r}");
@@ -151,13 +150,11 @@ mod tests {
     }
 
     #[test]
-    fn unknown_and_unbuilt_rows_are_refused_by_name() {
+    fn unknown_rows_are_refused_by_name_with_the_known_ones_listed() {
         let e = "fast".parse::<Row>().unwrap_err().to_string();
         assert!(
-            e.contains("unknown row `fast`") && e.contains("sync-835ms"),
+            e.contains("unknown row `fast`") && e.contains("sync-835ms") && e.contains("direct"),
             "{e}"
         );
-        let e = "direct".parse::<Row>().unwrap_err().to_string();
-        assert!(e.contains("not built yet"), "{e}");
     }
 }

@@ -91,10 +91,16 @@ pub struct RowSummary {
     pub peak_wrist_torque_mean_nm: f64,
     /// Largest peak wrist torque (N·m).
     pub peak_wrist_torque_max_nm: f64,
+    /// Mean of the flip turns' peak wrist torque, over episodes with a flip (N·m).
+    pub flip_wrist_torque_mean_nm: Option<f64>,
+    /// Largest flip-turn peak (N·m).
+    pub flip_wrist_torque_max_nm: Option<f64>,
     /// Share of episodes whose path came under the singularity threshold.
     pub singularity: Rate,
-    /// The same two on the RQ3 extreme parts (heavy off-centre, near-stroke, concave).
+    /// The same on the RQ3 extreme parts (heavy off-centre, near-stroke, concave).
     pub extreme_peak_wrist_torque_mean_nm: Option<f64>,
+    /// Mean flip-turn peak on the extreme parts (N·m).
+    pub extreme_flip_wrist_torque_mean_nm: Option<f64>,
     /// Singularity trigger rate on the extreme parts.
     pub extreme_singularity: Rate,
     /// How the episodes ended, by the judge's outcome.
@@ -117,6 +123,14 @@ fn median(mut x: Vec<f64>) -> f64 {
     x.retain(|v| v.is_finite());
     x.sort_by(f64::total_cmp);
     x.get(x.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// The flip-turn peaks of the episodes that flipped.
+fn flips<'a>(rs: impl IntoIterator<Item = &'a Record>) -> Vec<f64> {
+    rs.into_iter()
+        .map(|r| r.metrics.flip_wrist_torque_nm)
+        .filter(|t| t.is_finite())
+        .collect()
 }
 
 /// Summarises the records of `row`.
@@ -155,10 +169,13 @@ pub fn summarise(row: Row, records: &[Record]) -> RowSummary {
             .iter()
             .map(|r| r.metrics.peak_wrist_torque_nm)
             .fold(0.0, f64::max),
+        flip_wrist_torque_mean_nm: mean(flips(rs.iter().copied()).into_iter()),
+        flip_wrist_torque_max_nm: flips(rs.iter().copied()).into_iter().reduce(f64::max),
         singularity: rate(&|r| r.metrics.singularity, &|_| true),
         extreme_peak_wrist_torque_mean_nm: mean(
             extreme.iter().map(|r| r.metrics.peak_wrist_torque_nm),
         ),
+        extreme_flip_wrist_torque_mean_nm: mean(flips(extreme.iter().map(|r| **r)).into_iter()),
         extreme_singularity: Rate::of(
             extreme.iter().filter(|r| r.metrics.singularity).count(),
             extreme.len(),
@@ -294,19 +311,22 @@ pub fn markdown(setup: &Setup, rows: &[RowSummary]) -> String {
     let _ = writeln!(s, "\n## RQ3: wrist load and singularities\n");
     let _ = writeln!(
         s,
-        "| Method | Peak wrist torque, mean / max (N·m) | Singularity trigger | Extreme parts: peak wrist torque mean (N·m) | Extreme parts: singularity trigger |"
+        "| Method | Flip turn: peak wrist torque, mean / max (N·m) | Episode: peak wrist torque, mean / max (N·m) | Singularity trigger | Extreme parts: flip turn / episode peak torque mean (N·m) | Extreme parts: singularity trigger |"
     );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- |");
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    let opt = |t: Option<f64>| t.map_or("—".into(), |t| num(t, 3));
     for r in rows {
         let _ = writeln!(
             s,
-            "| {} | {} / {} | {} | {} | {} |",
+            "| {} | {} / {} | {} / {} | {} | {} / {} | {} |",
             r.label,
+            opt(r.flip_wrist_torque_mean_nm),
+            opt(r.flip_wrist_torque_max_nm),
             num(r.peak_wrist_torque_mean_nm, 3),
             num(r.peak_wrist_torque_max_nm, 3),
             r.singularity.cell(),
-            r.extreme_peak_wrist_torque_mean_nm
-                .map_or("—".into(), |t| num(t, 3)),
+            opt(r.extreme_flip_wrist_torque_mean_nm),
+            opt(r.extreme_peak_wrist_torque_mean_nm),
             r.extreme_singularity.cell(),
         );
     }

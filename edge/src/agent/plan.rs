@@ -9,6 +9,7 @@
 use super::gated_arm::GatedArm;
 use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
+use crate::primitives::sequence::Phases;
 use crate::primitives::{
     check_reach, check_reach_from, ArmModel, Command, PickPlace, PivotFlip, Runner, Status, Tick,
     Unreachable,
@@ -57,7 +58,7 @@ impl Active {
     pub(crate) fn name(&self) -> &'static str {
         match self {
             Active::Pick(..) => "pick_place",
-            Active::Pivot(_) => "pivot_flip",
+            Active::Pivot(r) => r.phases().name(),
         }
     }
     /// The face the part should show once this primitive is done: Primitive I sets a part down
@@ -330,7 +331,7 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
         check_reach(&flip, tcp, arm).map(|_| ())
     } else {
         Err(Unreachable {
-            primitive: "pivot_flip",
+            primitive: flip.name(),
             phase: "release",
             why: "out_of_view",
         })

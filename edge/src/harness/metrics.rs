@@ -8,12 +8,16 @@
 //! - **TCP jitter**: the measured TCP's distance from the commanded path (forward kinematics of
 //!   the joint targets sent), at the constant lag of whole cycles (0..=[`MAX_JITTER_LAG`]) that
 //!   makes it smallest, so the servo's steady lag is not counted as jitter; RMS and max (mm).
-//! - **Peak wrist torque**: the largest norm of the wrist wrench's torque the arm reported (N·m).
+//! - **Peak wrist torque**: the largest norm of the wrist wrench's torque the arm reported (N·m),
+//!   over the episode and over the turns of its flips alone ([`TURN_PHASES`]): the paper's RQ3
+//!   reads it "at the flipping instant".
 //! - **Collision**: any evidence the judge counts as a collision, whatever verdict took
 //!   precedence: fingers deeper than the tolerance, the wrist below the table, a reported
 //!   collision, the part pressed in beyond the tolerance.
 
 use super::virtual_time::EpisodeReport;
+use crate::agent::sync::StateSample;
+use crate::agent::TaskEvent;
 use agile_shared::kinematics::UR5E;
 use agile_sim::judge::{Criteria, Incident};
 use serde::Serialize;
@@ -23,6 +27,8 @@ use serde::Serialize;
 pub const JERK_SMOOTHING_SAMPLES: usize = 5;
 /// Largest constant lag (cycles) tried when aligning the measured path to the commanded one.
 pub const MAX_JITTER_LAG: usize = 10;
+/// The phases in which a flip turns the part over: on the table, or in the air.
+pub const TURN_PHASES: [&str; 2] = ["leverage_rotation", "aerial_rotation"];
 
 /// One episode's measures.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -39,6 +45,8 @@ pub struct EpisodeMetrics {
     pub jitter_lag_cycles: usize,
     /// Largest wrist torque norm the arm reported (N·m).
     pub peak_wrist_torque_nm: f64,
+    /// Largest wrist torque norm while a flip turned the part (N·m); NaN without a flip.
+    pub flip_wrist_torque_nm: f64,
     /// Lowest manipulability along the executed path.
     pub min_manipulability: f64,
     /// Whether that fell under the judge's singularity threshold.
@@ -63,11 +71,17 @@ pub fn measure(r: &EpisodeReport, c: &Criteria, period_s: f64) -> EpisodeMetrics
         .map(|s| (UR5E.fk(&s.q_cmd) * tool).translation.vector.into())
         .collect();
     let (jitter_rms_mm, jitter_max_mm, jitter_lag_cycles) = jitter(&measured, &commanded);
-    let peak_wrist_torque_nm = r
-        .states
-        .iter()
-        .map(|s| norm([s.wrench[3], s.wrench[4], s.wrench[5]]))
-        .fold(0.0, f64::max);
+    let peak_wrist_torque_nm = r.states.iter().map(wrist_torque).fold(0.0, f64::max);
+    let turns = turn_windows(r);
+    let flip_wrist_torque_nm = if turns.is_empty() {
+        f64::NAN
+    } else {
+        r.states
+            .iter()
+            .filter(|s| turns.iter().any(|w| w.contains(&s.stamp_ns)))
+            .map(wrist_torque)
+            .fold(0.0, f64::max)
+    };
     let log = &r.log;
     let collided = log.min_finger_clearance_m < -c.penetration_tol_m
         || log.min_wrist_clearance_m < 0.0
@@ -85,12 +99,69 @@ pub fn measure(r: &EpisodeReport, c: &Criteria, period_s: f64) -> EpisodeMetrics
         jitter_max_mm,
         jitter_lag_cycles,
         peak_wrist_torque_nm,
+        flip_wrist_torque_nm,
         min_manipulability: log.min_manipulability.0,
         singularity: log.min_manipulability.0 < c.min_manipulability,
         collided,
         t_inf_p50_ms: t_inf.get(t_inf.len() / 2).copied().unwrap_or(f64::NAN),
         latency_mean_ms: mean(&r.latency_ms),
     }
+}
+
+fn wrist_torque(s: &StateSample) -> f64 {
+    norm([s.wrench[3], s.wrench[4], s.wrench[5]])
+}
+
+/// The stamp ranges (ns) of every flip's turn: from its phase's start to the next phase's.
+pub fn turn_windows(r: &EpisodeReport) -> Vec<std::ops::Range<u64>> {
+    let phases: Vec<(u64, &str)> = r
+        .events
+        .iter()
+        .filter_map(|(t, e)| match e {
+            TaskEvent::Phase { phase, .. } => Some((*t, *phase)),
+            _ => None,
+        })
+        .collect();
+    let end = r.states.last().map_or(0, |s| s.stamp_ns + 1);
+    phases
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, p))| TURN_PHASES.contains(p))
+        .map(|(i, (t, _))| *t..phases.get(i + 1).map_or(end, |n| n.0))
+        .collect()
+}
+
+/// The wrist torque over the first flip's turn, as `[progress 0..=1, torque N·m]` at `n`
+/// evenly spaced progress points (each the largest torque of the cycles nearest it); empty
+/// without a flip.
+pub fn turn_torque_profile(r: &EpisodeReport, n: usize) -> Vec<[f64; 2]> {
+    let Some(w) = turn_windows(r).into_iter().next() else {
+        return Vec::new();
+    };
+    let samples: Vec<(f64, f64)> = r
+        .states
+        .iter()
+        .filter(|s| w.contains(&s.stamp_ns))
+        .map(|s| {
+            let span = (w.end - w.start).max(1) as f64;
+            ((s.stamp_ns - w.start) as f64 / span, wrist_torque(s))
+        })
+        .collect();
+    if samples.is_empty() || n < 2 {
+        return Vec::new();
+    }
+    let bin = 1.0 / (n - 1) as f64;
+    (0..n)
+        .filter_map(|k| {
+            let at = k as f64 * bin;
+            let peak = samples
+                .iter()
+                .filter(|(p, _)| (p - at).abs() <= bin / 2.0)
+                .map(|(_, t)| *t)
+                .fold(f64::NAN, f64::max);
+            peak.is_finite().then_some([at, peak])
+        })
+        .collect()
 }
 
 fn norm(v: [f64; 3]) -> f64 {

@@ -13,13 +13,21 @@
 //!
 //! The descent is guarded ([`super::guard`]): a table met early moves the pinch and the pivot
 //! axis up to where it is.
+//!
+//! With `flip_support = "air"` (the paper's Table V "× Direct" ablation) the same pinch is
+//! lifted `aerial_lift_m` clear of the table, the same rotation is made about the pivot line
+//! raised by that much — the grasp alone carries the part's weight and moment through the turn —
+//! and a guarded descent sets the far edge down where the pivot would have held it before the
+//! same release. Only the support during the turn differs; a full 180° turn in the air is not
+//! made because a parallel gripper that has turned a part over holds it from below and can only
+//! drop it.
 
 use super::guard::{descent, Guard};
 use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine, Rotation};
 use super::pick_place::{RETARGET_GATE_M, RETARGET_TAU_S};
 use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
 use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
-use agile_shared::config::PrimitivesConfig;
+use agile_shared::config::{FlipSupport, PrimitivesConfig};
 use agile_shared::tool::{PAD_HALF_LENGTH_M, PAD_HALF_WIDTH_M};
 use agile_shared::Face;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -34,6 +42,19 @@ const PHASES: &[&str] = &[
     "clear",
 ];
 
+/// The phases of a flip in the air: the pinch is lifted, turned, and set down on its far edge.
+const AIR_PHASES: &[&str] = &[
+    "tangential_approach",
+    "tangential_descend",
+    "pivoting_grasp",
+    "lift",
+    "aerial_rotation",
+    "set_down",
+    "release",
+    "retract",
+    "clear",
+];
+
 /// Distance back along the approach axis the descent starts from (m).
 const STANDOFF_M: f64 = 0.06;
 /// The retract lifts the open fingers this far (m).
@@ -41,7 +62,12 @@ const RETRACT_M: f64 = 0.06;
 /// The leverage rotation turns about a point this far beyond the perceived pivot (m). The
 /// footprint's far side is measured to about a pixel (~1 mm on the table); rotating about a
 /// point just outside the true edge lifts that edge by at most this·sin θ, where an axis inside
-/// it would press the far corner into the table.
+/// it would press the far corner into the table. The price: once the edge is more than the
+/// simulator's 1 mm contact tolerance up (past about 30° for an edge where it was perceived),
+/// the grasp carries the part in the air. An axis also 2 mm below the table keeps the edge
+/// within 0.83 mm of it from 0 to 90°, but where the edge was perceived short it pressed the
+/// part 2.0–2.8 mm into the table (4 of 29 held-out episodes on dev seed 7): keeping the
+/// contact through the turn needs the wrist force in the loop, not a fixed offset.
 const PIVOT_MARGIN_M: f64 = 0.002;
 
 /// The leverage rotation stops short of this tilt (deg). Past vertical the part rests on the
@@ -62,6 +88,9 @@ pub struct PivotFlip {
     cfg: PrimitivesConfig,
     reference: UnitQuaternion<f64>,
     past_vertical: bool,
+    /// Where a flip in the air sets the part down: the end of its turn, lowered by the lift
+    /// (planned when the turn is entered; moved up with a table met early).
+    set_down: Option<Isometry3<f64>>,
 }
 
 impl PivotFlip {
@@ -72,6 +101,14 @@ impl PivotFlip {
             cfg: cfg.clone(),
             reference,
             past_vertical: false,
+            set_down: None,
+        }
+    }
+
+    fn phases(&self) -> &'static [&'static str] {
+        match self.cfg.flip_support {
+            FlipSupport::Table => PHASES,
+            FlipSupport::Air => AIR_PHASES,
         }
     }
 
@@ -170,22 +207,39 @@ impl PivotFlip {
 
 impl Phases for PivotFlip {
     fn name(&self) -> &'static str {
-        "pivot_flip"
+        match self.cfg.flip_support {
+            FlipSupport::Table => "pivot_flip",
+            FlipSupport::Air => "direct_flip",
+        }
     }
 
     fn phase_names(&self) -> &'static [&'static str] {
-        PHASES
+        self.phases()
     }
 
     fn guard(&self, i: usize) -> Option<Guard> {
-        (PHASES.get(i) == Some(&"tangential_descend") && self.cfg.guard_contact).then(|| Guard {
+        if !self.cfg.guard_contact {
+            return None;
+        }
+        let clearance_m = match self.phases().get(i) {
+            Some(&"tangential_descend") => self.lowest_clearance_m(),
+            // The far edge is planned onto the table: the pivot's line, less the lift.
+            Some(&"set_down") => 0.0,
+            _ => return None,
+        };
+        Some(Guard {
             force_n: self.cfg.contact_force_n,
-            clearance_m: self.lowest_clearance_m(),
+            clearance_m,
         })
     }
 
-    fn touched(&mut self, _i: usize, table_offset_m: f64) {
+    fn touched(&mut self, i: usize, table_offset_m: f64) {
         self.cfg.table_z_m += table_offset_m;
+        if self.phases().get(i) == Some(&"set_down") {
+            self.set_down = self
+                .set_down
+                .map(|g| Translation3::new(0.0, 0.0, table_offset_m) * g);
+        }
     }
 
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {
@@ -200,7 +254,8 @@ impl Phases for PivotFlip {
         let line = |to, lim| -> Result<Action, PrimitiveFault> {
             Ok(Action::Move(Path::Line(Line::new(*from, to, lim)?)))
         };
-        match PHASES[i] {
+        let lift = Vector3::z() * self.cfg.aerial_lift_m;
+        match self.phases()[i] {
             "tangential_approach" => Ok(Action::Move(Path::Retargetable(RetargetableLine::new(
                 *from,
                 self.standoff(),
@@ -211,22 +266,41 @@ impl Phases for PivotFlip {
             "pivoting_grasp" => Ok(Action::Grip(GripperCmd::Close {
                 force_n: self.cfg.grip_force_n,
             })),
-            "leverage_rotation" => {
+            "lift" => line(Translation3::from(lift) * from, slow),
+            turn @ ("leverage_rotation" | "aerial_rotation") => {
                 let p = &self.plan;
                 // Lifting the rim over the pivot: rim − pivot = −L·inward rotates toward +z.
                 let axis = Unit::new_normalize(Vector3::z().cross(&p.inward));
-                // The pivot lies on the table, where the descent found it.
+                // The pivot lies on the table, where the descent found it; in the air, the
+                // same line raised by the lift.
                 let on_table = Vector3::z() * (self.cfg.table_z_m - p.pivot.z);
-                Ok(Action::Move(Path::Rotation(Rotation::new(
+                let raised = if turn == "aerial_rotation" {
+                    lift
+                } else {
+                    Vector3::zeros()
+                };
+                let path = Path::Rotation(Rotation::new(
                     *from,
-                    p.pivot + p.inward * PIVOT_MARGIN_M + on_table,
+                    p.pivot + p.inward * PIVOT_MARGIN_M + on_table + raised,
                     axis,
                     self.rotation_rad(),
                     Limits {
                         speed: self.cfg.pivot_speed_rad_s,
                         accel: self.cfg.pivot_speed_rad_s * 2.0,
                     },
-                )?)))
+                )?);
+                if turn == "aerial_rotation" {
+                    self.set_down = Some(Translation3::from(-lift) * path.at(path.duration_s()));
+                }
+                Ok(Action::Move(path))
+            }
+            "set_down" => {
+                // The turn that precedes this phase planned where it ends; entered without it
+                // (never, in phase order), the part goes straight down by the lift.
+                let goal = self
+                    .set_down
+                    .unwrap_or_else(|| Translation3::from(-lift) * from);
+                Ok(Action::Move(descent(*from, goal, &self.cfg)?))
             }
             "release" => Ok(Action::Grip(GripperCmd::Open)),
             "retract" => {

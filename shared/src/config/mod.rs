@@ -27,7 +27,7 @@ pub use router::RouterSpec;
 pub use station::{
     RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
 };
-pub use task::{PrimitivesConfig, TaskConfig};
+pub use task::{FlipSupport, PrimitivesConfig, TaskConfig};
 pub use zenoh::{ZenohConfig, ZenohMode};
 
 use std::path::{Path, PathBuf};

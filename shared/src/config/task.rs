@@ -46,6 +46,25 @@ pub struct PrimitivesConfig {
     /// once the force has risen past `contact_force_n`), so the pads press into the table about
     /// this times the period further: 0.3 mm at 15 mm/s and 50 Hz.
     pub search_speed_m_s: f64,
+    /// What carries a Back part while Primitive II turns it over: the table it pivots on, or
+    /// the grasp alone in the air (the paper's Table V "× Direct" ablation).
+    pub flip_support: FlipSupport,
+    /// How high a flip in the air lifts the pinched part before turning it, and lowers it
+    /// again to set its far edge down (m).
+    pub aerial_lift_m: f64,
+}
+
+/// What carries the part while it is turned over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FlipSupport {
+    /// Pivoting on the table about the footprint's far edge (extrinsic dexterity).
+    #[default]
+    Table,
+    /// Lifted clear and turned in the air by the grasp alone, then set down on its far edge
+    /// at the same tilt and let go: the same anchor and release as the pivot, without the
+    /// table's support during the turn.
+    Air,
 }
 
 impl Default for PrimitivesConfig {
@@ -66,6 +85,8 @@ impl Default for PrimitivesConfig {
             contact_force_n: 10.0,
             contact_band_m: 0.008,
             search_speed_m_s: 0.015,
+            flip_support: FlipSupport::Table,
+            aerial_lift_m: 0.05,
         }
     }
 }
@@ -154,6 +175,7 @@ impl PrimitivesConfig {
             100.0,
         )?;
         in_range("primitives.contact_band_m", self.contact_band_m, 0.0, 0.05)?;
+        in_range("primitives.aerial_lift_m", self.aerial_lift_m, 0.01, 0.3)?;
         in_range(
             "primitives.search_speed_m_s",
             self.search_speed_m_s,
