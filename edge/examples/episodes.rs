@@ -154,11 +154,11 @@ fn main() -> anyhow::Result<()> {
                     if rel.toppled { ": toppled over" } else { "" }
                 );
             }
-            if let Some(p) = r.tcp_path_m.last() {
+            if let Some(p) = r.states.last().map(|s| s.tcp_m) {
                 let reach = r
-                    .tcp_path_m
+                    .states
                     .iter()
-                    .map(|p| p[0].hypot(p[1]))
+                    .map(|s| s.tcp_m[0].hypot(s.tcp_m[1]))
                     .fold(0.0, f64::max);
                 println!(
                     "      TCP at the end ({:.3}, {:.3}, {:.3}) m; farthest from the base axis {reach:.3} m",

@@ -129,10 +129,11 @@ fn frames_stamped_past_eps_sync_are_rejected_and_the_task_holds_instead_of_actin
     // Nothing was acted on: no primitive, the arm held at home, the part where it lay.
     assert_eq!(r.primitives, 0);
     assert_eq!(r.agent, Some(Err(TaskFault::PartNotFound)));
-    let first = r.tcp_path_m[0];
+    let first = r.states[0].tcp_m;
     let moved = r
-        .tcp_path_m
+        .states
         .iter()
+        .map(|s| s.tcp_m)
         .map(|p| {
             (0..3)
                 .map(|i| (p[i] - first[i]).powi(2))

@@ -263,6 +263,20 @@ pub enum HardReason {
     NearStroke,
 }
 
+impl HardReason {
+    /// As files and tables spell it (the serialised name: `heavy_off_centre`).
+    pub fn name(self) -> &'static str {
+        match self {
+            HardReason::HeavyOffCentre => "heavy_off_centre",
+            HardReason::LowFriction => "low_friction",
+            HardReason::ThinRim => "thin_rim",
+            HardReason::Concave => "concave",
+            HardReason::Reflective => "reflective",
+            HardReason::NearStroke => "near_stroke",
+        }
+    }
+}
+
 /// The thresholds behind [`HardReason`], fixed before any experiment.
 pub struct HardnessThresholds {
     /// `m·g·|com offset|` at or above this (N·m) is heavy off-centre.

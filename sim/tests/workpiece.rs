@@ -160,3 +160,19 @@ fn mutated_part_files_load_or_name_what_is_wrong_never_a_panic() {
     }
     assert!(loaded > 100, "{loaded} loaded");
 }
+
+#[test]
+fn hardness_names_are_the_serialised_spelling() {
+    use HardReason as H;
+    for h in [
+        H::HeavyOffCentre,
+        H::LowFriction,
+        H::ThinRim,
+        H::Concave,
+        H::Reflective,
+        H::NearStroke,
+    ] {
+        let serde_name = serde_json::to_value(h).unwrap();
+        assert_eq!(serde_name, serde_json::Value::String(h.name().to_owned()));
+    }
+}

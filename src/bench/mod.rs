@@ -126,7 +126,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
 
     let setup = summary::Setup {
         command: std::env::args().collect::<Vec<_>>().join(" "),
-        date: utc_date(),
+        date: agile_station::utc::date(agile_station::utc::now_unix_s()),
         seed: a.seed,
         parts: a.parts.clone(),
         part_count: parts.len(),
@@ -324,21 +324,4 @@ fn rig(cfg: &EdgeConfig) -> anyhow::Result<RowRig> {
         cfg: cfg.clone(),
         stage,
     })
-}
-
-/// Today's date, UTC, as `YYYY-MM-DD` (civil-from-days, Howard Hinnant's algorithm).
-fn utc_date() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let z = (secs / 86_400) as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}")
 }

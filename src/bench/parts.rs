@@ -45,23 +45,11 @@ pub fn load(spec: &str) -> anyhow::Result<(Vec<BenchPart>, Vec<Skipped>)> {
                 Split::Train => "train",
                 Split::HeldOut => "held-out",
             },
-            hard: p.hard.iter().map(|h| hard_name(*h)).collect(),
+            hard: p.hard.iter().map(|h| h.name()).collect(),
             part: p.part,
         })
         .collect();
     Ok((parts, Vec::new()))
-}
-
-fn hard_name(h: agile_sim::workpiece::HardReason) -> &'static str {
-    use agile_sim::workpiece::HardReason as H;
-    match h {
-        H::HeavyOffCentre => "heavy_off_centre",
-        H::LowFriction => "low_friction",
-        H::ThinRim => "thin_rim",
-        H::Concave => "concave",
-        H::Reflective => "reflective",
-        H::NearStroke => "near_stroke",
-    }
 }
 
 fn load_dir(dir: &Path) -> anyhow::Result<(Vec<BenchPart>, Vec<Skipped>)> {
@@ -90,7 +78,11 @@ fn load_dir(dir: &Path) -> anyhow::Result<(Vec<BenchPart>, Vec<Skipped>)> {
                     continue;
                 }
                 parts.push(BenchPart {
-                    hard: part.hard_reasons().into_iter().map(hard_name).collect(),
+                    hard: part
+                        .hard_reasons()
+                        .into_iter()
+                        .map(agile_sim::workpiece::HardReason::name)
+                        .collect(),
                     name,
                     set: "user",
                     part,

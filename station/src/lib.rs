@@ -12,4 +12,5 @@ pub mod recorder;
 pub mod registry;
 pub mod serve;
 pub mod task;
+pub mod utc;
 pub mod viz;

@@ -74,8 +74,6 @@ pub struct EpisodeReport {
     pub deadline_misses: u64,
     /// Primitives started.
     pub primitives: u32,
-    /// Measured TCP positions, one per control cycle (m).
-    pub tcp_path_m: Vec<[f64; 3]>,
     /// Every control cycle's state sample (measured joints, commanded joints, wrist wrench).
     pub states: Vec<StateSample>,
 }
@@ -114,7 +112,6 @@ pub fn run_episode(
         cycles: 0,
         deadline_misses: 0,
         primitives: 0,
-        tcp_path_m: Vec::new(),
         states: Vec::new(),
     };
     let mut now_ns = 0u64;
@@ -131,7 +128,6 @@ pub fn run_episode(
     let mut end_ns: Option<u64> = None;
     let drain = |history: &mut StateHistory, report: &mut EpisodeReport| {
         while let Some(s) = ch.states.pop() {
-            report.tcp_path_m.push(s.tcp_m);
             report.states.push(s);
             history.push(s);
         }

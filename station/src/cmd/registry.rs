@@ -62,7 +62,7 @@ pub fn run(c: &RegistryCommand) -> Result<()> {
                     "{:<28} {:<28} {:>17} {:>12}  {}",
                     m.version,
                     m.parent_version.as_deref().unwrap_or("-"),
-                    utc_minutes(m.created_unix_s),
+                    agile_station::utc::minutes(m.created_unix_s),
                     m.metrics
                         .get("val_median_px")
                         .map_or("-".into(), |v| format!("{v:.2}")),
@@ -90,40 +90,5 @@ pub fn run(c: &RegistryCommand) -> Result<()> {
             );
             Ok(())
         }
-    }
-}
-
-/// `unix_s` as `YYYY-MM-DD HH:MM` in UTC (the proleptic Gregorian calendar).
-fn utc_minutes(unix_s: u64) -> String {
-    let days = (unix_s / 86_400) as i64;
-    let secs = unix_s % 86_400;
-    // Days since 1970-01-01 to a civil date (H. Hinnant's algorithm, eras of 400 years).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}",
-        secs / 3600,
-        (secs % 3600) / 60
-    )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::utc_minutes;
-
-    #[test]
-    fn creation_times_read_as_utc_dates() {
-        assert_eq!(utc_minutes(0), "1970-01-01 00:00");
-        // 2000-02-29 (a leap day of a century year) 12:34 UTC.
-        assert_eq!(utc_minutes(951_827_640), "2000-02-29 12:34");
-        // 2026-12-20 16:05 UTC.
-        assert_eq!(utc_minutes(1_797_782_700), "2026-12-20 16:05");
     }
 }
