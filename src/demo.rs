@@ -17,6 +17,9 @@ use rand::SeedableRng;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// The yaw every demo task asks for: the part's major axis along the base's x (rad).
+const GOAL_YAW_RAD: f64 = 0.0;
+
 /// Arguments of `agile demo`.
 #[derive(clap::Args)]
 pub struct Args {
@@ -374,7 +377,7 @@ async fn operate(
             Command::StartTask {
                 part: part.clone(),
                 goal_xy_m,
-                goal_yaw_rad: 0.0,
+                goal_yaw_rad: GOAL_YAW_RAD,
                 place_face: Some(*face),
             },
         )
@@ -428,7 +431,7 @@ async fn operate(
         }
         // The judge reads the world once a released part has settled, as in virtual time.
         tokio::time::sleep(Duration::from_millis(500)).await;
-        let v = judge.verdict(goal_xy_m);
+        let v = judge.verdict(goal_xy_m, Some(GOAL_YAW_RAD));
         ep.judge = v.outcome.name().to_string();
         ep.judge_reason = v.reason;
         while let Ok(Some(m)) = metrics.try_recv() {

@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The columns `episodes.csv` promises (docs/metrics.md), in order.
-const COLUMNS: [&str; 30] = [
+const COLUMNS: [&str; 32] = [
     "part",
     "set",
     "hard",
@@ -20,6 +20,8 @@ const COLUMNS: [&str; 30] = [
     "seed",
     "episode",
     "episode_seed",
+    "goal_yaw_deg",
+    "yaw_judged",
     "outcome",
     "reason",
     "agent",
@@ -171,6 +173,9 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         let frames: u64 = x[col(&header, "frames")].parse().unwrap();
         assert!(frames > 0);
         assert_eq!(&x[col(&header, "seed")], "7");
+        // Each task asked for a yaw, in [−90°, 90°).
+        let yaw: f64 = x[col(&header, "goal_yaw_deg")].parse().unwrap();
+        assert!((-90.0..90.0).contains(&yaw), "{yaw}");
         // A part that started back up and ended front up was flipped (nothing else turns a
         // part over): its turn was measured.
         let flip: f64 = x[col(&header, "flip_wrist_torque_nm")].parse().unwrap();
@@ -266,7 +271,14 @@ fn a_configuration_that_fails_every_episode_is_reported_as_failures_not_a_crash(
     let parts = part_folder(&root);
     let out = root.join("out");
     let o = agile()
-        .args(["bench", "--episodes-per-part", "1", "--rows", "agile"])
+        .args([
+            "bench",
+            "--episodes-per-part",
+            "1",
+            "--rows",
+            "agile",
+            "--any-yaw",
+        ])
         .args(["--set", "backend.sim_camera_clock_offset_ms=50", "--parts"])
         .arg(&parts)
         .arg("--out")
@@ -278,6 +290,10 @@ fn a_configuration_that_fails_every_episode_is_reported_as_failures_not_a_crash(
     assert_eq!(recs.len(), 2);
     for x in &recs {
         assert_ne!(&x[col(&header, "outcome")], "success");
+        // --any-yaw: no goal yaw asked or judged, and the re-run command keeps it so.
+        assert_eq!(&x[col(&header, "goal_yaw_deg")], "NaN");
+        assert_eq!(&x[col(&header, "yaw_judged")], "false");
+        assert!(x[col(&header, "rerun")].contains("--any-yaw"));
         assert!(
             x[col(&header, "agent")].starts_with("part_not_found"),
             "{:?}",

@@ -117,6 +117,7 @@ fn main() -> anyhow::Result<()> {
                 pose,
                 look: d.look.clone(),
                 seed: d.seed,
+                goal_yaw_rad: None,
             },
             &mut stage,
             &renderer,

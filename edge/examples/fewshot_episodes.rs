@@ -216,6 +216,7 @@ fn main() -> anyhow::Result<()> {
                         pose,
                         look,
                         seed: rng.gen(),
+                        goal_yaw_rad: None,
                     },
                     &mut stage,
                     &renderer,

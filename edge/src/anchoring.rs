@@ -17,6 +17,9 @@ pub struct AnchorObservation {
     pub centroid: Point3<f64>,
     /// Part yaw (major axis).
     pub yaw_rad: f64,
+    /// The footprint's spread along the major axis over that along the minor (≥ 1): how well
+    /// the shape defines the yaw (near 1, a round or square part, it does not).
+    pub elongation: f64,
     /// Outline tangent at the anchor (rim anchors).
     pub tangent: Option<Vector3<f64>>,
     /// Surface normal.

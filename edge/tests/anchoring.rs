@@ -12,6 +12,7 @@ fn obs(class: Face) -> AnchorObservation {
         anchor: Point3::new(0.40, 0.02, 0.005),
         centroid: Point3::new(0.45, 0.02, 0.005),
         yaw_rad: 0.3,
+        elongation: 2.0,
         tangent: Some(Vector3::new(0.0, 1.0, 0.0)),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.50, 0.02, 0.0)),

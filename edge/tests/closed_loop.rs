@@ -66,6 +66,15 @@ const BACK_UP: PartPose = PartPose {
 };
 
 fn run(part: &Workpiece, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
+    run_to_yaw(part, pose, cfg, None)
+}
+
+fn run_to_yaw(
+    part: &Workpiece,
+    pose: PartPose,
+    cfg: &EdgeConfig,
+    goal_yaw_rad: Option<f64>,
+) -> EpisodeReport {
     let model_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx");
     let model = AnchorModel::load(&model_path, SessionSettings::default()).unwrap();
     let mut stage = PerceptionStage::new(Perception::configured(
@@ -80,6 +89,7 @@ fn run(part: &Workpiece, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
             pose,
             look: Look::default(),
             seed: 5,
+            goal_yaw_rad,
         },
         &mut stage,
         &Arc::new(cell_renderer()),
@@ -338,4 +348,31 @@ fn a_flip_in_the_air_lifts_turns_and_sets_down_and_loads_the_wrist_more_than_the
         t_air > 2.0 * t_table,
         "air {t_air} N·m, table {t_table} N·m"
     );
+}
+
+/// The world yaw of the part's major axis where it rests (rad, modulo π).
+fn final_major_yaw(r: &EpisodeReport, part: &Workpiece) -> f64 {
+    r.log.final_pose.unwrap().yaw_rad + part.principal_axis().0
+}
+
+#[test]
+fn a_goal_yaw_turns_the_part_on_its_way_and_the_judge_checks_it() {
+    let part = catalog_part("did-032");
+    let (_, elongation) = part.principal_axis();
+    assert!(elongation >= agile_sim::judge::CRITERIA.yaw_min_elongation);
+    let cfg = EdgeConfig::default();
+    use agile_edge::primitives::pick_place::half_turn_wrapped;
+    // Without a goal yaw the part keeps the yaw it was picked at; ask for 70° from that.
+    let any = run_to_yaw(&part, FRONT_UP, &cfg, None);
+    let goal = half_turn_wrapped(final_major_yaw(&any, &part) + 70f64.to_radians());
+    for (pose, primitives) in [(FRONT_UP, 1), (BACK_UP, 2)] {
+        let r = run_to_yaw(&part, pose, &cfg, Some(goal));
+        // Judged with the yaw (the episode's goal carries it), and within 10° of it.
+        let judged = agile_edge::harness::virtual_time::goal(&cfg, &part, Some(goal));
+        assert!(judged.yaw_rad.is_some());
+        assert_outcome(&r, Outcome::Success);
+        assert_eq!(r.primitives, primitives);
+        let err = half_turn_wrapped(final_major_yaw(&r, &part) - goal);
+        assert!(err.abs() < 5f64.to_radians(), "{:.1}°", err.to_degrees());
+    }
 }

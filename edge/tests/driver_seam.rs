@@ -372,7 +372,10 @@ fn run_task(xy: [f64; 2], yaw: f64, front_up: bool) -> (Vec<TaskEvent>, Shared) 
     let handle = edge.agent.handle();
     // A second of frames before the task, as a station's start would come.
     std::thread::sleep(Duration::from_millis(500));
-    handle.request(Request::Start { goal_xy_m: goal });
+    handle.request(Request::Start {
+        goal_xy_m: goal,
+        goal_yaw_rad: None,
+    });
     let events_q = handle.shared().ch.events.clone();
     let mut events = Vec::new();
     let t0 = Instant::now();

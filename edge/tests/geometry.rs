@@ -325,6 +325,7 @@ fn primitive_i_grasps_where_the_closing_pads_centre_an_irregular_part() {
         anchor: at,
         centroid: g.centroid,
         yaw_rad: g.yaw_rad,
+        elongation: g.elongation,
         tangent: None,
         normal: g.normal,
         pivot: None,

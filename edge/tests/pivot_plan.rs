@@ -22,6 +22,7 @@ fn flip_of_height(h: f64) -> (PivotFlip, PrimitivesConfig) {
         anchor: Point3::new(0.40, 0.02, h),
         centroid: Point3::new(0.45, 0.02, h),
         yaw_rad: 0.0,
+        elongation: 2.0,
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.50, 0.02, 0.0)),

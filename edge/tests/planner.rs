@@ -30,6 +30,7 @@ fn request(x: f64, cfg: &EdgeConfig, arm: &dyn ArmModel, g: &SafetyGate) -> Plan
     PlanRequest {
         obs: back_up_at(x),
         goal: cfg.task.goal_xy_m,
+        goal_yaw_rad: None,
         tcp: g.tcp(&cfg.task.home_q_rad),
         q: arm.joints(),
         prim: cfg.primitives.clone(),

@@ -152,6 +152,7 @@ fn back_up_near_the_border() -> AnchorObservation {
         anchor: Point3::new(0.42, 0.12, 0.01),
         centroid: Point3::new(0.42, 0.17, 0.01),
         yaw_rad: std::f64::consts::FRAC_PI_2,
+        elongation: 2.0,
         tangent: Some(Vector3::x()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(0.42, 0.22, 0.0)),

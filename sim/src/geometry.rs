@@ -52,6 +52,55 @@ pub fn area_centroid(outer: &[P2], holes: &[Vec<P2>]) -> (f64, P2) {
     (a, [m[0] / a, m[1] / a])
 }
 
+/// Second moments `[∫x², ∫y², ∫xy]` of a ring's signed area about the origin.
+fn ring_second_moments(ring: &[P2]) -> [f64; 3] {
+    let n = ring.len();
+    let mut m = [0.0; 3];
+    for i in 0..n {
+        let (p, q) = (ring[i], ring[(i + 1) % n]);
+        let cross = p[0] * q[1] - q[0] * p[1];
+        m[0] += cross * (p[0] * p[0] + p[0] * q[0] + q[0] * q[0]) / 12.0;
+        m[1] += cross * (p[1] * p[1] + p[1] * q[1] + q[1] * q[1]) / 12.0;
+        m[2] += cross * (p[0] * q[1] + 2.0 * p[0] * p[1] + 2.0 * q[0] * q[1] + q[0] * p[1]) / 24.0;
+    }
+    m
+}
+
+/// The principal axes of an outline with holes (holes subtract): the major axis' angle (rad,
+/// in (−π/2, π/2]) and the spread along it over that along the minor axis (the square root of
+/// the central second moments' ratio, ≥ 1).
+pub fn principal_axis(outer: &[P2], holes: &[Vec<P2>]) -> (f64, f64) {
+    let (a, c) = area_centroid(outer, holes);
+    let oriented = |ring: &[P2], sign: f64| {
+        let m = ring_second_moments(ring);
+        let s = sign * signed_area(ring).signum();
+        m.map(|v| v * s)
+    };
+    let mut m = oriented(outer, 1.0);
+    for h in holes {
+        let hm = oriented(h, 1.0);
+        m = [m[0] - hm[0], m[1] - hm[1], m[2] - hm[2]];
+    }
+    let (sxx, syy, sxy) = (
+        m[0] - a * c[0] * c[0],
+        m[1] - a * c[1] * c[1],
+        m[2] - a * c[0] * c[1],
+    );
+    let mean = (sxx + syy) / 2.0;
+    let half_gap = ((sxx - syy) / 2.0).hypot(sxy);
+    let (major, minor) = (mean + half_gap, mean - half_gap);
+    let elongation = if minor > 0.0 {
+        (major / minor).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let mut angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    if angle <= -std::f64::consts::FRAC_PI_2 {
+        angle += std::f64::consts::PI;
+    }
+    (angle, elongation)
+}
+
 /// Orients a ring counter-clockwise (`ccw = true`) or clockwise.
 pub fn normalize_ring(ring: &mut [P2], ccw: bool) {
     if (signed_area(ring) > 0.0) != ccw {

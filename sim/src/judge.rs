@@ -23,6 +23,10 @@ pub struct Criteria {
     pub drop_height_m: f64,
     /// The pivot contact sliding farther than this across the table is slip (m).
     pub pivot_slide_tol_m: f64,
+    /// A goal yaw is judged only for parts whose outline is at least this elongated (major
+    /// over minor spread, [`crate::workpiece::Workpiece::principal_axis`]): rounder parts
+    /// have no major axis to set down at a yaw.
+    pub yaw_min_elongation: f64,
 }
 
 /// The criteria every reported number is judged by.
@@ -34,6 +38,7 @@ pub const CRITERIA: Criteria = Criteria {
     timeout_s: 60.0,
     drop_height_m: 0.010,
     pivot_slide_tol_m: 0.005,
+    yaw_min_elongation: 1.2,
 };
 
 /// Where the part should end.
@@ -45,6 +50,33 @@ pub struct Goal {
     pub yaw_rad: Option<f64>,
     /// Rotational symmetry period of the part's outline (rad): 2π for none, π for a rectangle.
     pub yaw_period_rad: f64,
+}
+
+impl Goal {
+    /// The goal of a task that puts `part` front up centred on `xy_m` with its outline's major
+    /// axis at `major_yaw_rad` (world, rad, modulo π; `None`: any yaw). The yaw is judged
+    /// only when the outline has a major axis ([`Criteria::yaw_min_elongation`]), as the
+    /// final pose's yaw of the part frame plus the axis' angle in that frame.
+    pub fn for_part(
+        part: &crate::workpiece::Workpiece,
+        xy_m: [f64; 2],
+        major_yaw_rad: Option<f64>,
+        c: &Criteria,
+    ) -> Self {
+        let (axis_rad, elongation) = part.principal_axis();
+        match major_yaw_rad.filter(|_| elongation >= c.yaw_min_elongation) {
+            Some(yaw) => Goal {
+                xy_m,
+                yaw_rad: Some(yaw - axis_rad),
+                yaw_period_rad: std::f64::consts::PI,
+            },
+            None => Goal {
+                xy_m,
+                yaw_rad: None,
+                yaw_period_rad: crate::scene::yaw_period(part),
+            },
+        }
+    }
 }
 
 /// Something that happened during an episode, reported by the world as it stepped.

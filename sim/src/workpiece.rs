@@ -449,6 +449,13 @@ impl Workpiece {
         &self.def.name
     }
 
+    /// The outline's major axis in the part frame (rad, in (−π/2, π/2]) and its elongation,
+    /// the spread along it over that along the minor axis (holes subtract): what a placement
+    /// goal's yaw refers to (sim/README.md).
+    pub fn principal_axis(&self) -> (f64, f64) {
+        geometry::principal_axis(&self.def.outline_mm, &self.def.holes_mm)
+    }
+
     /// Thickness (m).
     pub fn thickness_m(&self) -> f64 {
         self.def.thickness_mm / 1000.0

@@ -176,3 +176,33 @@ fn hardness_names_are_the_serialised_spelling() {
         assert_eq!(serde_name, serde_json::Value::String(h.name().to_owned()));
     }
 }
+
+#[test]
+fn a_rectangles_major_axis_is_its_long_side_and_a_square_has_none() {
+    use agile_sim::geometry::{principal_axis, rotate};
+    let rect = |w: f64, h: f64, turn: f64| -> Vec<[f64; 2]> {
+        [[-w, -h], [w, -h], [w, h], [-w, h]]
+            .iter()
+            .map(|p| rotate([p[0] / 2.0, p[1] / 2.0], turn))
+            .collect()
+    };
+    // 80 × 40 mm turned by 0.5 rad: spreads in the ratio of the sides.
+    let (angle, elongation) = principal_axis(&rect(80.0, 40.0, 0.5), &[]);
+    assert!((angle - 0.5).abs() < 1e-9, "{angle}");
+    assert!((elongation - 2.0).abs() < 1e-9, "{elongation}");
+    let (_, square) = principal_axis(&rect(50.0, 50.0, 0.3), &[]);
+    assert!((square - 1.0).abs() < 1e-9, "{square}");
+    // A hole off the middle of a square makes it longer the other way: 50 × 50 with a
+    // 10 × 50 mm strip cut out at one side is a 40 × 50 rectangle plus nothing.
+    let mut strip = rect(10.0, 50.0, 0.0)
+        .iter()
+        .map(|p| [p[0] + 20.0, p[1]])
+        .collect::<Vec<_>>();
+    strip.reverse(); // holes run clockwise
+    let (angle, elongation) = principal_axis(&rect(50.0, 50.0, 0.0), &[strip]);
+    assert!(
+        (angle.abs() - std::f64::consts::FRAC_PI_2).abs() < 1e-9,
+        "{angle}"
+    );
+    assert!((elongation - 1.25).abs() < 1e-9, "{elongation}");
+}

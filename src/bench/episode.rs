@@ -8,7 +8,7 @@ use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::harness::metrics::{measure, turn_torque_profile, EpisodeMetrics};
 use agile_edge::harness::virtual_time::{run_episode, Episode};
 use agile_shared::config::EdgeConfig;
-use agile_sim::judge::{Outcome, CRITERIA};
+use agile_sim::judge::{Goal, Outcome, CRITERIA};
 use agile_sim::pose::PartPose;
 use agile_sim::render::{Look, Renderer};
 use agile_sim::scene::random_pose;
@@ -16,6 +16,21 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::sync::Arc;
+
+/// What the episodes are drawn from: the bench seed, and whether each task asks for a goal
+/// yaw.
+#[derive(Debug, Clone, Copy)]
+pub struct DrawSpec {
+    /// The bench seed.
+    pub seed: u64,
+    /// Each task asks for a goal yaw of the part's major axis, drawn with its start; `false`
+    /// (`--any-yaw`): any yaw is accepted, as in the bench's runs before goal yaw existed.
+    pub goal_yaw: bool,
+}
+
+/// The stream a goal yaw is drawn from, apart from the start's own stream so that the start
+/// pose, face, look and noise are the same with and without goal yaws.
+const GOAL_YAW_STREAM: u64 = 0x9_0A1_7A3;
 
 /// Where an episode starts, from its identity.
 pub struct Draw {
@@ -27,6 +42,8 @@ pub struct Draw {
     pub noise_seed: u64,
     /// The seed all of it came from.
     pub episode_seed: u64,
+    /// The goal yaw of the part's major axis (world, rad, in [−π/2, π/2)).
+    pub goal_yaw_rad: f64,
 }
 
 /// The draw of episode `k` of `part` under bench seed `seed`.
@@ -35,11 +52,15 @@ pub fn draw(seed: u64, part: &str, k: usize) -> Draw {
     let mut rng = ChaCha8Rng::seed_from_u64(episode_seed);
     let pose = random_pose(&mut rng, None);
     let look = Look::randomized(&mut rng);
+    let half = std::f64::consts::FRAC_PI_2;
+    let goal_yaw_rad =
+        ChaCha8Rng::seed_from_u64(mix(episode_seed, GOAL_YAW_STREAM)).gen_range(-half..half);
     Draw {
         pose,
         look,
         noise_seed: rng.gen(),
         episode_seed,
+        goal_yaw_rad,
     }
 }
 
@@ -80,6 +101,10 @@ pub struct Record {
     pub episode: usize,
     /// The seed its draw came from.
     pub episode_seed: u64,
+    /// The goal yaw of the part's major axis the task asked for (deg); NaN for any yaw.
+    pub goal_yaw_deg: f64,
+    /// Whether the judge judged that yaw (the part's outline has a major axis).
+    pub yaw_judged: bool,
     /// The judge's verdict.
     pub outcome: String,
     /// The judge's reason.
@@ -109,7 +134,7 @@ pub struct Record {
 const TURN_PROFILE_POINTS: usize = 41;
 
 /// The columns of `episodes.csv`, in order.
-pub const CSV_HEADER: [&str; 30] = [
+pub const CSV_HEADER: [&str; 32] = [
     "part",
     "set",
     "hard",
@@ -119,6 +144,8 @@ pub const CSV_HEADER: [&str; 30] = [
     "seed",
     "episode",
     "episode_seed",
+    "goal_yaw_deg",
+    "yaw_judged",
     "outcome",
     "reason",
     "agent",
@@ -157,6 +184,8 @@ impl Record {
             self.seed.to_string(),
             self.episode.to_string(),
             self.episode_seed.to_string(),
+            f(self.goal_yaw_deg, 2),
+            self.yaw_judged.to_string(),
             self.outcome.clone(),
             self.reason.clone(),
             self.agent.clone(),
@@ -184,12 +213,17 @@ impl Record {
     /// The command that runs this episode alone.
     pub fn rerun_command(&self) -> String {
         format!(
-            "agile bench --parts {} --only {} --episode {} --seed {} --rows {} --out OUT",
+            "agile bench --parts {} --only {} --episode {} --seed {} --rows {}{} --out OUT",
             if self.set == "user" { "DIR" } else { "did127" },
             self.part,
             self.episode,
             self.seed,
-            self.row
+            self.row,
+            if self.goal_yaw_deg.is_nan() {
+                " --any-yaw"
+            } else {
+                ""
+            }
         )
     }
 
@@ -214,11 +248,13 @@ pub fn run(
     rig: &mut RowRig,
     renderer: &Arc<Renderer>,
     row: Row,
-    seed: u64,
+    spec: DrawSpec,
     part: &BenchPart,
     k: usize,
 ) -> Record {
-    let d = draw(seed, &part.name, k);
+    let d = draw(spec.seed, &part.name, k);
+    let goal_yaw_rad = spec.goal_yaw.then_some(d.goal_yaw_rad);
+    let judged = Goal::for_part(&part.part, rig.cfg.task.goal_xy_m, goal_yaw_rad, &CRITERIA);
     let t0 = std::time::Instant::now();
     let r = run_episode(
         &Episode {
@@ -227,6 +263,7 @@ pub fn run(
             pose: d.pose,
             look: d.look,
             seed: d.noise_seed,
+            goal_yaw_rad,
         },
         &mut rig.stage,
         renderer,
@@ -239,9 +276,11 @@ pub fn run(
         hard_reasons: part.hard.join(";"),
         face: format!("{:?}", d.pose.face).to_lowercase(),
         row: row.name().to_string(),
-        seed,
+        seed: spec.seed,
         episode: k,
         episode_seed: d.episode_seed,
+        goal_yaw_deg: goal_yaw_rad.map_or(f64::NAN, f64::to_degrees),
+        yaw_judged: judged.yaw_rad.is_some(),
         outcome: r.verdict.outcome.name().to_string(),
         reason: r.verdict.reason.clone(),
         agent: match &r.agent {

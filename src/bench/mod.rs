@@ -15,7 +15,7 @@ use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_shared::config::{EdgeConfig, Override};
 use agile_sim::scene::{cell_camera, cell_renderer};
 use anyhow::{bail, Context};
-use episode::{Record, RowRig, CSV_HEADER};
+use episode::{DrawSpec, Record, RowRig, CSV_HEADER};
 use rows::Row;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long, default_value_t = DEFAULT_SEED)]
     seed: u64,
     /// Rows, comma-separated: agile, sync, sync-nominal, sync-125ms, sync-245ms, sync-835ms,
-    /// center.
+    /// center, direct.
     #[arg(long, value_delimiter = ',', default_value = "agile,sync")]
     rows: Vec<Row>,
     /// Worker threads (default: the cores available).
@@ -64,6 +64,11 @@ pub struct Args {
     /// Write into an output folder that exists (its bench files are replaced).
     #[arg(long)]
     force: bool,
+    /// Accept any yaw: tasks ask for no goal yaw (the bench's runs before goal yaw existed).
+    /// By default each task asks for a yaw of the part's major axis, drawn with its start,
+    /// and the judge checks it on parts whose outline has one.
+    #[arg(long)]
+    any_yaw: bool,
 }
 
 /// One episode to run.
@@ -121,13 +126,18 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         .collect();
     let stop = Arc::new(AtomicBool::new(false));
     watch_ctrl_c(stop.clone());
-    let records = execute(&plan, &parts, &configs, a.seed, jobs, &stop, &a.out)?;
+    let spec = DrawSpec {
+        seed: a.seed,
+        goal_yaw: !a.any_yaw,
+    };
+    let records = execute(&plan, &parts, &configs, spec, jobs, &stop, &a.out)?;
     let interrupted = records.len() < plan.len();
 
     let setup = summary::Setup {
         command: std::env::args().collect::<Vec<_>>().join(" "),
         date: agile_station::utc::date(agile_station::utc::now_unix_s()),
         seed: a.seed,
+        goal_yaw: !a.any_yaw,
         parts: a.parts.clone(),
         part_count: parts.len(),
         episodes_per_part: ks.len(),
@@ -230,7 +240,7 @@ fn execute(
     plan: &[Job],
     parts: &[parts::BenchPart],
     configs: &HashMap<Row, EdgeConfig>,
-    seed: u64,
+    spec: DrawSpec,
     jobs: usize,
     stop: &AtomicBool,
     out: &Path,
@@ -275,7 +285,7 @@ fn execute(
                             }
                         }
                     };
-                    let r = episode::run(rig, &renderer, job.row, seed, &parts[job.part], job.k);
+                    let r = episode::run(rig, &renderer, job.row, spec, &parts[job.part], job.k);
                     if tx.send(Ok((i, r))).is_err() {
                         return;
                     }

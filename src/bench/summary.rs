@@ -193,6 +193,8 @@ pub struct Setup {
     pub date: String,
     /// Bench seed.
     pub seed: u64,
+    /// Whether the tasks asked for a goal yaw (else any yaw).
+    pub goal_yaw: bool,
     /// The part set.
     pub parts: String,
     /// Parts run.
@@ -239,11 +241,16 @@ pub fn markdown(setup: &Setup, rows: &[RowSummary]) -> String {
     let _ = writeln!(s, "```\n{}\n```\n", setup.command);
     let _ = writeln!(
         s,
-        "Seed {}, parts `{}` ({} parts × {} episodes), {} jobs, {:.0} s wall{}.\n",
+        "Seed {}, parts `{}` ({} parts × {} episodes), {}, {} jobs, {:.0} s wall{}.\n",
         setup.seed,
         setup.parts,
         setup.part_count,
         setup.episodes_per_part,
+        if setup.goal_yaw {
+            "a goal yaw per task (judged on parts with a major axis)"
+        } else {
+            "any yaw (`--any-yaw`)"
+        },
         setup.jobs,
         setup.wall_s,
         if setup.interrupted {

@@ -73,6 +73,8 @@ pub struct Controller {
     planner: Box<dyn Planner + Send>,
     /// When the previous cycle ran (ns), for `control.task_clock = "elapsed"`.
     last_cycle_ns: Option<u64>,
+    /// Goal yaw of the part's major axis for the tasks started from now on (rad).
+    goal_yaw_rad: Option<f64>,
 }
 
 impl Controller {
@@ -102,6 +104,7 @@ impl Controller {
             view: None,
             planner: Box::new(InlinePlanner::default()),
             last_cycle_ns: None,
+            goal_yaw_rad: None,
         }
     }
 
@@ -130,7 +133,8 @@ impl Controller {
 
     /// Starts a task (replacing any finished one); frames captured from `now_ns` on count.
     pub fn start_task(&mut self, now_ns: u64) {
-        let task = Task::new(&self.cfg.primitives, &self.cfg.task, now_ns);
+        let task = Task::new(&self.cfg.primitives, &self.cfg.task, now_ns)
+            .with_goal_yaw(self.goal_yaw_rad);
         self.task = Some(match self.view {
             Some(cam) => task.with_view(cam),
             None => task,
@@ -186,9 +190,11 @@ impl Controller {
         }
     }
 
-    /// Sets the goal of the tasks started from now on.
-    pub fn set_goal(&mut self, goal_xy_m: [f64; 2]) {
+    /// Sets the goal of the tasks started from now on: the centroid's place, and the yaw of
+    /// the part's major axis (`None`: any yaw).
+    pub fn set_goal(&mut self, goal_xy_m: [f64; 2], goal_yaw_rad: Option<f64>) {
         self.cfg.task.goal_xy_m = goal_xy_m;
+        self.goal_yaw_rad = goal_yaw_rad;
     }
 
     /// Whether an e-stop holds the arm.

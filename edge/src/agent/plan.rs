@@ -91,6 +91,8 @@ pub struct PlanRequest {
     pub obs: AnchorObservation,
     /// Where the part goes (m, base frame).
     pub goal: [f64; 2],
+    /// The yaw its major axis goes to (rad, modulo π), or `None` for any yaw.
+    pub goal_yaw_rad: Option<f64>,
     /// The TCP the arm holds (last commanded).
     pub tcp: Isometry3<f64>,
     /// The joints of that TCP (the spline's newest waypoint).
@@ -307,7 +309,7 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
     let plan = anchor(obs, pre_tilt).map_err(|e| TaskFault::Primitive(e.into()))?;
     let plan = match plan {
         Primitive::PickPlace(p) => {
-            let pick = PickPlace::new(p, &req.prim, goal, tcp.rotation);
+            let pick = PickPlace::new(p, &req.prim, goal, tcp.rotation).to_yaw(req.goal_yaw_rad);
             check_reach(&pick, tcp, arm).map_err(TaskFault::Unreachable)?;
             return Ok(Plan::new(Active::Pick(
                 Runner::new(pick, *tcp),

@@ -42,6 +42,8 @@ pub enum Request {
     Start {
         /// Goal `[x, y]` (m).
         goal_xy_m: [f64; 2],
+        /// Goal yaw of the part's major axis (rad), or `None` for any yaw.
+        goal_yaw_rad: Option<f64>,
     },
     /// End the running task; the arm comes to rest.
     Stop,
@@ -193,8 +195,11 @@ impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
         let now = monotonic_ns();
         while let Some(r) = self.shared.requests.pop() {
             match r {
-                Request::Start { goal_xy_m } => {
-                    self.ctrl.set_goal(goal_xy_m);
+                Request::Start {
+                    goal_xy_m,
+                    goal_yaw_rad,
+                } => {
+                    self.ctrl.set_goal(goal_xy_m, goal_yaw_rad);
                     self.ctrl.start_task(now);
                 }
                 Request::Stop => self.ctrl.stop_task("operator stop", now),

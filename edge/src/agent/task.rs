@@ -13,6 +13,7 @@ use super::recheck::{Places, Recheck};
 use super::task_event::LOOK_PATIENCE_S;
 pub use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::AnchorObservation;
+use crate::primitives::pick_place::half_turn_wrapped;
 use crate::primitives::{ArmModel, Command, GripperReading, Status, Tick};
 use agile_shared::config::{PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
@@ -24,6 +25,13 @@ pub const VOTES: usize = 3;
 /// Waiting longer than this for a plan ends the task (s): the relocation search takes tens of
 /// milliseconds at worst.
 const PLAN_PATIENCE_S: f64 = 2.0;
+/// A footprint at least this elongated (major over minor spread, measured) has a major axis
+/// the task places to its goal yaw; rounder parts are placed at any yaw. Under the judge's 1.2
+/// (sim/README.md) so that every part judged for yaw is placed to it.
+pub const YAW_DEFINED_ELONGATION: f64 = 1.1;
+/// The task counts a part placed only with its major axis this close to the goal yaw (deg):
+/// the judge's 10° less margin for the yaw measured from depth.
+pub const PLACE_YAW_TOLERANCE_DEG: f64 = 5.0;
 
 /// The face a look decides on: the majority of `votes`, unless the last primitive left the part
 /// with a known face up (`expected`: Primitive I sets a part down as it picked it up) — then a
@@ -81,6 +89,7 @@ pub struct Task {
     recheck: Recheck,
     outcome: Option<Result<(), TaskFault>>,
     view: Option<MountedCamera>,
+    goal_yaw_rad: Option<f64>,
 }
 
 impl Task {
@@ -102,7 +111,22 @@ impl Task {
             recheck: Recheck::Idle,
             outcome: None,
             view: None,
+            goal_yaw_rad: None,
         }
+    }
+
+    /// The same task setting the part's major axis down at `goal_yaw_rad` (world, rad, modulo
+    /// π) when its shape defines one ([`YAW_DEFINED_ELONGATION`]); `None`: any yaw.
+    pub fn with_goal_yaw(mut self, goal_yaw_rad: Option<f64>) -> Self {
+        self.goal_yaw_rad = goal_yaw_rad;
+        self
+    }
+
+    /// The goal yaw this observation's part is placed to: none when the task has none or the
+    /// part's footprint is too round or square for a major axis.
+    fn goal_yaw_for(&self, obs: &AnchorObservation) -> Option<f64> {
+        self.goal_yaw_rad
+            .filter(|_| obs.elongation >= YAW_DEFINED_ELONGATION)
     }
 
     /// The same task knowing the camera's calibration: a flip that would land the part where
@@ -396,7 +420,11 @@ impl Task {
             }
         };
         let goal = self.cfg.goal_xy_m;
+        let yaw_ok = self.goal_yaw_for(&obs).is_none_or(|g| {
+            half_turn_wrapped(obs.yaw_rad - g).abs() <= PLACE_YAW_TOLERANCE_DEG.to_radians()
+        });
         if class == Face::Front
+            && yaw_ok
             && (obs.centroid.x - goal[0]).hypot(obs.centroid.y - goal[1])
                 <= self.cfg.place_tolerance_m
         {
@@ -429,6 +457,7 @@ impl Task {
             Job::Choose(PlanRequest {
                 obs,
                 goal,
+                goal_yaw_rad: self.goal_yaw_for(&obs),
                 tcp: *tcp,
                 q: arm.joints(),
                 prim: self.prim.clone(),

@@ -6,7 +6,6 @@ use crate::bringup::{self, Edge, StartError};
 use crate::drivers::sim::{realtime_cell, SimCell};
 use agile_shared::config::EdgeConfig;
 use agile_sim::judge::{judge, Goal, Verdict, CRITERIA};
-use agile_sim::scene::yaw_period;
 
 /// Starts the agent on a simulated cell as `cfg` says.
 pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
@@ -33,14 +32,11 @@ pub struct SimJudge {
 }
 
 impl SimJudge {
-    /// The verdict on the episode so far, for the part centred on `goal_xy_m`, any yaw.
-    pub fn verdict(&self, goal_xy_m: [f64; 2]) -> Verdict {
+    /// The verdict on the episode so far, for the part centred on `goal_xy_m` with its major
+    /// axis at `goal_yaw_rad` (where it has one; `None`: any yaw).
+    pub fn verdict(&self, goal_xy_m: [f64; 2], goal_yaw_rad: Option<f64>) -> Verdict {
         let world = self.cell.lock();
-        let goal = Goal {
-            xy_m: goal_xy_m,
-            yaw_rad: None,
-            yaw_period_rad: yaw_period(world.part()),
-        };
+        let goal = Goal::for_part(world.part(), goal_xy_m, goal_yaw_rad, &CRITERIA);
         judge(&CRITERIA, &goal, &world.episode_log())
     }
 }

@@ -20,7 +20,6 @@ use agile_shared::kinematics::UR5E;
 use agile_sim::judge::{judge, EpisodeLog, Goal, Incident, Verdict, CRITERIA};
 use agile_sim::pose::PartPose;
 use agile_sim::render::{Look, Renderer};
-use agile_sim::scene::yaw_period;
 use agile_sim::workpiece::Workpiece;
 use agile_sim::world::World;
 use rand::SeedableRng;
@@ -46,6 +45,8 @@ pub struct Episode<'a> {
     pub look: Look,
     /// Sensor-noise seed.
     pub seed: u64,
+    /// Goal yaw of the part's major axis (world, rad, modulo π), or `None` for any yaw.
+    pub goal_yaw_rad: Option<f64>,
 }
 
 /// What an episode gave.
@@ -102,7 +103,7 @@ pub fn run_episode(
     let log = cell.lock().episode_log();
     let mut report = EpisodeReport {
         agent: None,
-        verdict: judge(&CRITERIA, &goal(cfg, ep.part), &log),
+        verdict: judge(&CRITERIA, &goal(cfg, ep.part, ep.goal_yaw_rad), &log),
         log,
         events: Vec::new(),
         frames: 0,
@@ -121,6 +122,7 @@ pub fn run_episode(
             *now_ns = to_ns;
         }
     };
+    ctrl.set_goal(cfg.task.goal_xy_m, ep.goal_yaw_rad);
     ctrl.start_task(0);
     let (mut next_ctrl, mut next_cam) = (0u64, CAMERA_PHASE_NS);
     let mut pending: Option<(u64, Observation)> = None;
@@ -218,15 +220,12 @@ pub fn run_episode(
         }
     }
     report.log = cell.lock().episode_log();
-    report.verdict = judge(&CRITERIA, &goal(cfg, ep.part), &report.log);
+    report.verdict = judge(&CRITERIA, &goal(cfg, ep.part, ep.goal_yaw_rad), &report.log);
     report
 }
 
-/// The judge's goal for a task: front up, centred on the configured goal, any yaw.
-pub fn goal(cfg: &EdgeConfig, part: &Workpiece) -> Goal {
-    Goal {
-        xy_m: cfg.task.goal_xy_m,
-        yaw_rad: None,
-        yaw_period_rad: yaw_period(part),
-    }
+/// The judge's goal for a task: front up, centred on the configured goal, the major axis at
+/// `goal_yaw_rad` where the part has one (`None`: any yaw).
+pub fn goal(cfg: &EdgeConfig, part: &Workpiece, goal_yaw_rad: Option<f64>) -> Goal {
+    Goal::for_part(part, cfg.task.goal_xy_m, goal_yaw_rad, &CRITERIA)
 }

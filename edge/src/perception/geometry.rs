@@ -27,6 +27,9 @@ pub struct PartGeometry {
     pub centroid: Point3<f64>,
     /// Yaw of the part's major axis (rad, world), in (−π/2, π/2].
     pub yaw_rad: f64,
+    /// The footprint's spread along its major axis over that along its minor axis (≥ 1; the
+    /// square root of the second moments' ratio): near 1 the yaw is not defined by the shape.
+    pub elongation: f64,
     /// Unit outline tangent near the anchor (world), for rim anchors.
     pub tangent: Option<Vector3<f64>>,
     /// Unit surface normal (world), from a plane fit over the mask.
@@ -100,7 +103,7 @@ pub fn measure(
     if pts.len() < 10 {
         return None;
     }
-    let yaw_rad = principal_yaw(pts.iter().map(|p| [p.x, p.y]));
+    let (yaw_rad, elongation) = principal_axes(pts.iter().map(|p| [p.x, p.y]));
     let centroid =
         Point3::from(pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / pts.len() as f64);
     let is_edge = |i: usize| {
@@ -179,6 +182,7 @@ pub fn measure(
         world_point,
         centroid,
         yaw_rad,
+        elongation,
         tangent,
         normal: plane_normal(&pts),
         footprint_xy: pts.iter().map(|p| [p.x, p.y]).collect(),
@@ -270,6 +274,12 @@ fn outline_rim(
 
 /// Angle of the major principal axis of 2-D points.
 pub fn principal_yaw(points: impl Iterator<Item = [f64; 2]>) -> f64 {
+    principal_axes(points).0
+}
+
+/// Angle of the major principal axis of 2-D points, and their spread along it over that along
+/// the minor axis (the square root of the second moments' ratio; 1 for none).
+pub fn principal_axes(points: impl Iterator<Item = [f64; 2]>) -> (f64, f64) {
     let pts: Vec<[f64; 2]> = points.collect();
     let n = pts.len().max(1) as f64;
     let (mx, my) = (
@@ -283,7 +293,15 @@ pub fn principal_yaw(points: impl Iterator<Item = [f64; 2]>) -> f64 {
         syy += dy * dy;
         sxy += dx * dy;
     }
-    0.5 * (2.0 * sxy).atan2(sxx - syy)
+    let mean = (sxx + syy) / 2.0;
+    let half_gap = ((sxx - syy) / 2.0).hypot(sxy);
+    let (major, minor) = (mean + half_gap, mean - half_gap);
+    let elongation = if minor > 0.0 {
+        (major / minor).sqrt()
+    } else {
+        1.0
+    };
+    (0.5 * (2.0 * sxy).atan2(sxx - syy), elongation)
 }
 
 /// Least-squares plane `z = a·x + b·y + c` through the points; its upward unit normal.

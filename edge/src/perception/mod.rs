@@ -240,6 +240,7 @@ impl Perception {
                 anchor,
                 centroid: g.centroid,
                 yaw_rad: g.yaw_rad,
+                elongation: g.elongation,
                 tangent: g.tangent,
                 normal: g.normal,
                 pivot,

@@ -29,6 +29,7 @@ pub struct PickPlace {
     plan: PickPlan,
     cfg: PrimitivesConfig,
     goal_xy_m: [f64; 2],
+    goal_yaw_rad: Option<f64>,
     pre_tilt_rad: f64,
     reference: UnitQuaternion<f64>,
 }
@@ -49,9 +50,29 @@ impl PickPlace {
             plan,
             cfg: cfg.clone(),
             goal_xy_m,
+            goal_yaw_rad: None,
             pre_tilt_rad: cfg.pre_tilt_deg.to_radians(),
             reference,
         }
+    }
+
+    /// The same primitive setting the part's major axis down at `goal_yaw_rad` (world, rad;
+    /// an axis, so modulo π); `None` keeps the yaw it was picked at.
+    pub fn to_yaw(mut self, goal_yaw_rad: Option<f64>) -> Self {
+        self.goal_yaw_rad = goal_yaw_rad;
+        self
+    }
+
+    /// The turn about the vertical between grasp and place that sets the major axis on the
+    /// goal yaw (rad, within ±π/2: the axis has no direction, and the smaller turn asks less of
+    /// the wrist); 0 without a goal yaw.
+    pub fn place_turn_rad(&self) -> f64 {
+        let Some(goal) = self.goal_yaw_rad else {
+            return 0.0;
+        };
+        // The grasp frame's x lies along the major axis (anchoring::anchor).
+        let x = self.plan.grasp.rotation * Vector3::x();
+        half_turn_wrapped(goal - x.y.atan2(x.x))
     }
 
     /// The plan as last re-targeted.
@@ -84,14 +105,17 @@ impl PickPlace {
     fn place_tcp(&self) -> Isometry3<f64> {
         let mut p = self.grasp_tcp();
         // The centroid goes on the goal; the fingers hold the part where they grasped it, off
-        // the centroid by what the grasp point is. Set down a little above where it was
-        // picked.
+        // the centroid by what the grasp point is, turned with the part. Set down a little
+        // above where it was picked.
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.place_turn_rad());
         let (g, c) = (self.plan.grasp.translation.vector, self.plan.centroid);
+        let off = turn * Vector3::new(g.x - c.x, g.y - c.y, 0.0);
         p.translation = Translation3::new(
-            self.goal_xy_m[0] + g.x - c.x,
-            self.goal_xy_m[1] + g.y - c.y,
+            self.goal_xy_m[0] + off.x,
+            self.goal_xy_m[1] + off.y,
             p.translation.z + SET_DOWN_M,
         );
+        p.rotation = turn * p.rotation;
         p
     }
 
@@ -107,6 +131,17 @@ impl PickPlace {
             speed: self.cfg.contact_speed_m_s,
             accel: self.cfg.accel_m_s2,
         }
+    }
+}
+
+/// `a` moved by whole half turns into (−π/2, π/2].
+pub fn half_turn_wrapped(a: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let w = a - PI * (a / PI).round();
+    if w <= -FRAC_PI_2 {
+        w + PI
+    } else {
+        w
     }
 }
 

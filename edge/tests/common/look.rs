@@ -21,6 +21,7 @@ pub fn back_up_at_xy(x: f64, y: f64) -> AnchorObservation {
         anchor: Point3::new(x - 0.05, y, 0.01),
         centroid: Point3::new(x, y, 0.01),
         yaw_rad: 0.0,
+        elongation: 2.0,
         tangent: Some(Vector3::y()),
         normal: Vector3::z(),
         pivot: Some(Point3::new(x + 0.05, y, 0.0)),

@@ -12,6 +12,7 @@ pub fn sheet_at(dy: f64) -> AnchorObservation {
         anchor: c,
         centroid: c,
         yaw_rad: 0.3,
+        elongation: 2.0,
         tangent: None,
         normal: Vector3::z(),
         pivot: None,

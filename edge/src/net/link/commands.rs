@@ -169,8 +169,8 @@ impl Link {
             Command::StartTask {
                 part,
                 goal_xy_m,
+                goal_yaw_rad,
                 place_face,
-                ..
             } => {
                 let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
                 if let Some(refusal) = self.refuse_if(mode, &not_now) {
@@ -200,7 +200,10 @@ impl Link {
                 self.task_id += 1;
                 let now = monotonic_ns();
                 self.task_started_ns = now;
-                self.handle.request(Request::Start { goal_xy_m });
+                self.handle.request(Request::Start {
+                    goal_xy_m,
+                    goal_yaw_rad: Some(goal_yaw_rad),
+                });
                 // Read after the push: a state stamped later comes from a cycle that saw it.
                 self.moving_since = Some(monotonic_ns());
                 let task_id = self.task_id;
