@@ -19,7 +19,8 @@ pub struct Args {
     /// Goal position on the table, `X,Y` in metres (base frame).
     #[arg(long, value_delimiter = ',', default_values_t = [0.45, 0.0], allow_negative_numbers = true)]
     goal: Vec<f64>,
-    /// Goal yaw (degrees).
+    /// Goal yaw of the part's major axis (degrees, base frame; modulo 180: an axis has no
+    /// direction). Round or square parts, with no major axis, are placed at any yaw.
     #[arg(long, default_value_t = 0.0)]
     yaw_deg: f64,
     /// The station TOML file (`[zenoh]`).
