@@ -38,6 +38,10 @@ pub struct Args {
     /// Give up on an episode after this long (s).
     #[arg(long, default_value_t = 90.0)]
     episode_timeout_s: f64,
+    /// Run the episodes on your own part(s) instead of catalog parts: a part TOML file (or a
+    /// glob), repeatable. The simulated cell loads them as `backend.parts`.
+    #[arg(long = "part-file")]
+    part_files: Vec<String>,
     /// Also stream the dashboard live to a Rerun viewer at this address
     /// (e.g. rerun+http://127.0.0.1:9876/proxy).
     #[arg(long)]
@@ -88,6 +92,7 @@ pub fn run(a: &Args) -> Result<()> {
     };
     edge_cfg.perception.model = a.model.clone();
     edge_cfg.backend.sim_seed = a.seed;
+    edge_cfg.backend.parts = a.part_files.clone();
     // One process holds the station too: its memory need not be pinned.
     edge_cfg.control.lock_memory = false;
     edge_cfg
@@ -108,7 +113,11 @@ pub fn run(a: &Args) -> Result<()> {
     station_cfg
         .validate()
         .map_err(|e| anyhow::anyhow!("station config {}: {}", e.key, e.message))?;
-    let episodes_plan = plan(a.episodes, a.seed)?;
+    let episodes_plan = if a.part_files.is_empty() {
+        plan(a.episodes, a.seed)?
+    } else {
+        user_plan(a.episodes, &a.part_files)?
+    };
 
     let (edge, judge) = sim_edge::start_judged(&edge_cfg).context("starting the simulated edge")?;
     let robot = edge.link.robot.clone();
@@ -265,6 +274,24 @@ fn plan(n: usize, seed: u64) -> Result<Vec<(String, &'static str, Face)>> {
             };
             let face = if i % 2 == 0 { Face::Front } else { Face::Back };
             (p.part.name().to_string(), split, face)
+        })
+        .collect())
+}
+
+/// The user's parts in turn, faces alternating from Front.
+fn user_plan(n: usize, patterns: &[String]) -> Result<Vec<(String, &'static str, Face)>> {
+    let catalog = did127(DID127_SEED).context("building the DID-127-sim catalog")?;
+    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
+    let names = agile_sim::part_files::load(patterns, &taken)
+        .context("--part-file")?
+        .names();
+    if names.is_empty() {
+        bail!("--part-file {}: no part file matched", patterns.join(", "));
+    }
+    Ok((0..n)
+        .map(|i| {
+            let face = if i % 2 == 0 { Face::Front } else { Face::Back };
+            (names[i % names.len()].clone(), "user", face)
         })
         .collect())
 }

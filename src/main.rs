@@ -27,7 +27,7 @@ enum Command {
     /// Bring up a station and a simulated edge as Zenoh peers on loopback, run a batch of
     /// rectification tasks (both primitives), record MCAP + .rrd, and print a summary.
     #[command(
-        after_help = "Examples:\n  agile demo\n  agile demo --episodes 6 --out out/demo --rerun-grpc rerun+http://127.0.0.1:9876/proxy"
+        after_help = "Examples:\n  agile demo\n  agile demo --episodes 6 --out out/demo --rerun-grpc rerun+http://127.0.0.1:9876/proxy\n  agile demo --part-file configs/parts/example-bracket.toml --episodes 2"
     )]
     Demo(demo::Args),
     /// The paper's evaluation: every part of a set × K episodes × each row (the system,
@@ -46,9 +46,10 @@ enum Command {
     /// Serve the simulated cell on the real protocols as its own process: a UR5e controller
     /// (RTDE, script ports, dashboard), the 2F-85 (URCap socket, Modbus RTU) and the RGB-D
     /// camera over Zenoh, for an edge with backend.kind = "real".
-    #[command(after_help = "Example:
+    #[command(after_help = "Examples:
   agile sim-serve --seed 7 --camera-listen tcp/127.0.0.1:7460
-                        (then: agile-edge run --config configs/edge-sim-serve.toml)")]
+                        (then: agile-edge run --config configs/edge-sim-serve.toml)
+  agile sim-serve --part-file configs/parts/example-bracket.toml --seed 3")]
     SimServe(sim_serve::Args),
 }
 

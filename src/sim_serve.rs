@@ -10,7 +10,7 @@ use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::controller::core::Identity;
 use agile_sim::controller::{catalog_world, ControllerHandle, Ports};
 use agile_sim::render::Look;
-use agile_sim::scene::{cell_renderer, draw_episode};
+use agile_sim::scene::{cell_renderer, draw_episode, random_pose};
 use agile_sim::world::World;
 use anyhow::{Context, Result};
 use rand_chacha::rand_core::SeedableRng;
@@ -57,6 +57,9 @@ pub struct Args {
     /// same part, start pose and lighting), instead of a catalog part drawn by `--seed`.
     #[arg(long)]
     episode: Option<usize>,
+    /// Put your own part on the table instead (a part TOML file), at a pose drawn by `--seed`.
+    #[arg(long, conflicts_with = "episode")]
+    part_file: Option<PathBuf>,
     /// The catalog split episodes are drawn from.
     #[arg(long, value_enum, default_value_t = SplitArg::HeldOut)]
     split: SplitArg,
@@ -76,6 +79,24 @@ enum SplitArg {
 
 /// The world, the camera's look and its noise seed: episode `i` of `seed`, or a catalog part.
 fn cell(a: &Args, home_q: [f64; 6]) -> Result<(World, Look, u64)> {
+    if let Some(f) = &a.part_file {
+        let catalog = did127(DID127_SEED)?;
+        let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
+        let files = agile_sim::part_files::load(&[f.display().to_string()], &taken)
+            .context("--part-file")?;
+        let part = files
+            .workpieces()
+            .into_iter()
+            .next()
+            .with_context(|| format!("--part-file {}: no such file", f.display()))?;
+        let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
+        let pose = random_pose(&mut rng, None);
+        return Ok((
+            World::new(UR5E, home_q, part, pose),
+            Look::default(),
+            a.seed ^ 0xCA3E_4A00,
+        ));
+    }
     let Some(i) = a.episode else {
         return Ok((
             catalog_world(home_q, a.seed)?,

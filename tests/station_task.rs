@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 mod common;
-use common::{free_port, Killed};
+use common::{free_port, text, Killed};
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -18,14 +18,6 @@ fn bin(name: &str) -> PathBuf {
 
 fn run(name: &str, args: &[&str]) -> Output {
     Command::new(bin(name)).args(args).output().unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 #[test]

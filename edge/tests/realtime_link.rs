@@ -227,6 +227,17 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     );
     let r = start_task(&s, &robot, "no-such-part", [0.45, 0.0]).await;
     assert!(!r.ok && r.detail.contains("unknown part"), "{}", r.detail);
+    assert!(r.detail.contains("did-000..did-126"), "{}", r.detail);
+    // The operator puts a part down without a task: a known one (either face: the pose the
+    // task below would have drawn itself), then an unknown one.
+    let place = |part: &str| Command::PlacePart {
+        part: part.into(),
+        face: None,
+    };
+    let r = cmd(&s, &robot, place("did-032")).await;
+    assert!(r.ok && r.detail == "did-032 put down", "{}", r.detail);
+    let r = cmd(&s, &robot, place("no-such-part")).await;
+    assert!(!r.ok && r.detail.contains("unknown part"), "{}", r.detail);
     let r = start_task(&s, &robot, "did-032", [3.0, 0.0]).await;
     assert!(
         !r.ok && r.detail.contains("outside the workspace"),
@@ -243,15 +254,24 @@ async fn the_edge_serves_telemetry_and_commands_over_zenoh() {
     assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
     let r = cmd(&s, &robot, Command::Home).await;
     assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
+    // Nothing is put down under a running task.
+    let r = cmd(&s, &robot, place("did-032")).await;
+    assert!(!r.ok && r.detail.contains("busy"), "{}", r.detail);
     let ev: Vec<EventMsg> = collect(&events, 15.0, |v: &[EventMsg]| {
         v.iter()
             .any(|e| matches!(&e.event, EventKind::Phase { phase, .. } if phase != "start"))
     })
     .await;
+    // The first event after the put-down's own `command` event.
+    let first = ev
+        .iter()
+        .find(
+            |e| !matches!(&e.event, EventKind::Command { command, .. } if command == "place_part"),
+        )
+        .expect("events");
     assert!(
-        matches!(&ev[0].event, EventKind::TaskStarted { task_id: 1, part } if part == "did-032"),
-        "{:?}",
-        ev[0]
+        matches!(&first.event, EventKind::TaskStarted { task_id: 1, part } if part == "did-032"),
+        "{first:?}"
     );
     assert!(
         ev.iter()

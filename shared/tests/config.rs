@@ -523,3 +523,28 @@ fn guarded_contact_settings_are_checked_against_each_other() {
     let msg = edge_err("[primitives]\ntable_z_m = 0.5\n");
     assert!(msg.contains("primitives.table_z_m"), "{msg}");
 }
+
+#[test]
+fn part_files_are_for_the_simulated_cell_and_each_entry_names_something() {
+    let e = EdgeConfig::parse(
+        "[backend]\nparts = [\"configs/parts/*.toml\", \"my/t-plate.toml\"]\n",
+        Path::new("mem.toml"),
+    )
+    .unwrap();
+    assert_eq!(e.backend.parts, ["configs/parts/*.toml", "my/t-plate.toml"]);
+    let msg = edge_err("[backend]\nparts = [\"a.toml\", \" \"]\n");
+    assert!(
+        msg.contains("backend.parts") && msg.contains("entry 1 is empty"),
+        "{msg}"
+    );
+    let msg = edge_err("[backend]\nkind = \"real\"\nparts = [\"a.toml\"]\n");
+    assert!(
+        msg.contains("backend.parts") && msg.contains("real cell"),
+        "{msg}"
+    );
+    let msg = edge_err("[backend]\nparts = \"a.toml\"\n");
+    assert!(msg.contains("parts"), "{msg}");
+    // The simulated camera's clock offset is the sim backend's, and checked there.
+    let msg = edge_err("[backend]\nsim_camera_clock_offset_ms = 5000\n");
+    assert!(msg.contains("backend.sim_camera_clock_offset_ms"), "{msg}");
+}

@@ -89,6 +89,10 @@ fn wire_seeds() -> Vec<Vec<u8>> {
             place_face: Some(agile_shared::Face::Back),
         },
         Command::EStop,
+        Command::PlacePart {
+            part: "t-plate".into(),
+            face: Some(agile_shared::Face::Front),
+        },
         Command::Recover {
             action: RecoverAction::UnlockProtectiveStop,
         },

@@ -405,6 +405,50 @@ fn the_edge_takes_a_cmd_request_only_as_the_protocol_writes_it() {
     v["command"]["action"] = "shutdown".into();
     assert!(refusal(&serde_json::to_vec(&v).unwrap()).contains("shutdown"));
 
+    // Putting a part down: its name and an optional face, bounded as start_task's part.
+    let place = |part: &str| {
+        encode(&CmdRequest {
+            header: h(5),
+            command: Command::PlacePart {
+                part: part.into(),
+                face: Some(agile_shared::Face::Back),
+            },
+        })
+        .unwrap()
+    };
+    let text = String::from_utf8_lossy(&place("t-plate")).into_owned();
+    assert!(
+        text.contains(r#""cmd":"place_part","part":"t-plate","face":"back""#),
+        "{text}"
+    );
+    assert_eq!(
+        decode_cmd(&place("t-plate")).unwrap().command,
+        Command::PlacePart {
+            part: "t-plate".into(),
+            face: Some(agile_shared::Face::Back)
+        }
+    );
+    assert_eq!(
+        Command::PlacePart {
+            part: "a".into(),
+            face: None
+        }
+        .name(),
+        "place_part"
+    );
+    let e = refusal(&place(&"y".repeat(65)));
+    assert!(
+        e.starts_with("`command.part` must be 1 to 64 bytes (got 65)"),
+        "{e}"
+    );
+    assert!(refusal(&place("a\nb")).contains("control characters"));
+    let mut v: serde_json::Value = serde_json::from_slice(&place("t-plate")).unwrap();
+    v["command"]["goal_xy_m"] = serde_json::json!([0.5, 0.0]);
+    assert_eq!(
+        refusal(&serde_json::to_vec(&v).unwrap()),
+        "unknown field `command.goal_xy_m`"
+    );
+
     // Bounded strings and numbers, the field named; nothing echoed back.
     let e = refusal(&encode(&start(&"x".repeat(65), 0.0)).unwrap());
     assert!(

@@ -7,6 +7,7 @@ pub mod controller;
 pub mod geometry;
 pub mod gripper;
 pub mod judge;
+pub mod part_files;
 pub mod pose;
 pub mod render;
 pub mod scene;

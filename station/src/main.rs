@@ -71,7 +71,7 @@ enum Command {
     Deploy(cmd::deploy::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
     #[command(
-        after_help = "Example:\n  agile-station capture --robot cell-1 --count 5 --out shots/part-a"
+        after_help = "Examples:\n  agile-station capture --robot cell-1 --count 5 --out shots/part-a   # move the part between frames\n  agile-station capture --robot sim-1 --count 5 --part t-plate --out shots/t-plate   # a simulated cell puts it down"
     )]
     Capture(cmd::capture::Args),
     /// Serve a page on localhost to label captured shots: click the anchor, `t` toggles

@@ -2,7 +2,7 @@
 
 pub mod cell;
 
-use std::process::Child;
+use std::process::{Child, Output};
 
 /// A loopback TCP port free a moment ago.
 pub fn free_port() -> u16 {
@@ -21,4 +21,14 @@ impl Drop for Killed {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// A finished process's stdout then stderr, for assertions and their messages.
+#[allow(dead_code)] // not every test crate that holds this module reads output
+pub fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
 }

@@ -34,4 +34,7 @@ pub trait CellOperator: Send {
     /// Puts `part` on the table, with `face` up when given; keeps a part already there when no
     /// face is asked for.
     fn set_up(&mut self, part: &str, face: Option<Face>) -> Result<(), OperatorError>;
+    /// Puts `part` down afresh at a new pose, with `face` up when given (either when not): what
+    /// a person does between the frames taken of a new part.
+    fn put_down(&mut self, part: &str, face: Option<Face>) -> Result<(), OperatorError>;
 }

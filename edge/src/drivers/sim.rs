@@ -306,6 +306,31 @@ impl SimOperator {
     pub fn cell(&self) -> &SimCell {
         &self.cell
     }
+
+    /// What it knows, for a person who asked for something else: the catalog as a range
+    /// (`did-000..did-126`), the user's parts by name.
+    fn known(&self) -> String {
+        let (catalog, user): (Vec<&Workpiece>, Vec<&Workpiece>) =
+            self.parts.iter().partition(|p| is_catalog_name(p.name()));
+        let mut said = Vec::new();
+        if let (Some(a), Some(b)) = (catalog.first(), catalog.last()) {
+            said.push(format!("{}..{}", a.name(), b.name()));
+        }
+        if !user.is_empty() {
+            let names: Vec<&str> = user.iter().map(|p| p.name()).collect();
+            said.push(format!("the part files' {}", names.join(", ")));
+        }
+        if said.is_empty() {
+            return "no parts".into();
+        }
+        said.join(" and ")
+    }
+}
+
+/// DID-127-sim's names are `did-NNN`.
+fn is_catalog_name(name: &str) -> bool {
+    name.strip_prefix("did-")
+        .is_some_and(|n| n.len() == 3 && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
 impl CellOperator for SimOperator {
@@ -318,13 +343,14 @@ impl CellOperator for SimOperator {
         if on_table == part && face.is_none() {
             return Ok(());
         }
+        self.put_down(part, face)
+    }
+
+    fn put_down(&mut self, part: &str, face: Option<Face>) -> Result<(), OperatorError> {
         let Some(p) = self.parts.iter().find(|p| p.name() == part) else {
             return Err(OperatorError::UnknownPart {
                 part: part.into(),
-                known: match (self.parts.first(), self.parts.last()) {
-                    (Some(a), Some(b)) => format!("{}..{}", a.name(), b.name()),
-                    _ => "no parts".into(),
-                },
+                known: self.known(),
             });
         };
         let pose = random_pose(&mut self.rng, face);
@@ -347,6 +373,10 @@ pub enum SimError {
     /// The catalog has no parts.
     #[error("the DID-127-sim catalog came out empty")]
     EmptyCatalog,
+    /// The user's part files (`backend.parts`) did not load; the cell does not start without
+    /// them rather than run with a silent gap.
+    #[error("backend.parts: {0}")]
+    PartFiles(#[from] agile_sim::part_files::PartFilesError),
 }
 
 /// The DID-127-sim parts the simulated operator can put down.
@@ -365,12 +395,40 @@ pub fn catalog_parts() -> Result<Vec<Workpiece>, SimError> {
 /// The simulated drivers.
 pub type SimRig = Rig<SimArm, SimGripper, SimCamera>;
 
+/// The catalog and the part files `patterns` name (`backend.parts`), in that order.
+pub fn cell_parts(patterns: &[String]) -> Result<Vec<Workpiece>, SimError> {
+    let mut parts = catalog_parts()?;
+    if patterns.is_empty() {
+        return Ok(parts);
+    }
+    let taken: Vec<&str> = parts.iter().map(Workpiece::name).collect();
+    let files = agile_sim::part_files::load(patterns, &taken)?;
+    tracing::info!(
+        "simulated cell: {} part file(s) besides DID-127-sim: {}",
+        files.parts.len(),
+        files.names().join(", ")
+    );
+    parts.extend(files.workpieces());
+    Ok(parts)
+}
+
 /// A simulated cell in real time: a random catalog part on the table (drawn from `seed`), the
-/// arm at `home_q`, the cell's camera, and the operator for later tasks.
-pub fn realtime_cell(home_q: Joints, seed: u64) -> Result<(SimRig, SimOperator), SimError> {
-    let parts = catalog_parts()?;
+/// arm at `home_q`, the cell's camera, and the operator for later tasks, who can put down any
+/// of `parts` (the catalog first: [`cell_parts`]).
+pub fn realtime_cell(
+    home_q: Joints,
+    seed: u64,
+    parts: Vec<Workpiece>,
+) -> Result<(SimRig, SimOperator), SimError> {
+    let catalog = parts.iter().filter(|p| is_catalog_name(p.name())).count();
+    // The first part is drawn from the catalog alone, so a seed sets the same cell up whatever
+    // part files are added.
+    let drawn_from = if catalog > 0 { catalog } else { parts.len() };
+    if drawn_from == 0 {
+        return Err(SimError::EmptyCatalog);
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let first = parts[rng.gen_range(0..parts.len())].clone();
+    let first = parts[rng.gen_range(0..drawn_from)].clone();
     let pose = random_pose(&mut rng, None);
     tracing::info!(
         "simulated cell: {} at ({:.3}, {:.3}) m, {:?} up",

@@ -1,11 +1,13 @@
-//! The edge agent brought up against the simulated cell: a DID-127-sim part on the table, the
-//! simulated drivers, the simulated operator for later tasks, and the judge's view of the same
+//! The edge agent brought up against the simulated cell: a DID-127-sim part on the table (and
+//! the user's part files of `backend.parts` for later tasks), the simulated drivers, the simulated operator for later tasks, and the judge's view of the same
 //! world, so a caller can set the agent's claim about a task beside the judge's verdict.
 
 use crate::bringup::{self, Edge, StartError};
-use crate::drivers::sim::{realtime_cell, SimCell};
+use crate::drivers::sim::{cell_parts, realtime_cell, SimCell};
 use agile_shared::config::EdgeConfig;
 use agile_sim::judge::{judge, Goal, Verdict, CRITERIA};
+use agile_sim::pose::PartPose;
+use agile_sim::workpiece::Workpiece;
 
 /// Starts the agent on a simulated cell as `cfg` says.
 pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
@@ -14,7 +16,8 @@ pub fn start(cfg: &EdgeConfig) -> Result<Edge, StartError> {
 
 /// Starts the agent on a simulated cell, with the judge of that cell.
 pub fn start_judged(cfg: &EdgeConfig) -> Result<(Edge, SimJudge), StartError> {
-    let (mut rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed)?;
+    let parts = cell_parts(&cfg.backend.parts)?;
+    let (mut rig, operator) = realtime_cell(cfg.task.home_q_rad, cfg.backend.sim_seed, parts)?;
     rig.camera
         .set_clock_offset_ms(cfg.backend.sim_camera_clock_offset_ms);
     let judge = SimJudge {
@@ -38,5 +41,14 @@ impl SimJudge {
         let world = self.cell.lock();
         let goal = Goal::for_part(world.part(), goal_xy_m, goal_yaw_rad, &CRITERIA);
         judge(&CRITERIA, &goal, &world.episode_log())
+    }
+
+    /// The part on the table and its pose while it rests (`None` while held): the truth a
+    /// person labeling a captured shot would see, for tests that stand in for them.
+    pub fn part_at_rest(&self) -> Option<(Workpiece, PartPose)> {
+        let world = self.cell.lock();
+        world
+            .resting_pose()
+            .map(|pose| (world.part().clone(), pose))
     }
 }

@@ -41,6 +41,11 @@ pub struct BackendConfig {
     /// A networked camera's clock is its own; soft sync rejects frames whose stamp pairs with
     /// no state within `perception.sync_eps_ms` (kind = "sim").
     pub sim_camera_clock_offset_ms: f64,
+    /// The user's part files the simulated cell can put down beside DID-127-sim (kind = "sim"):
+    /// paths or globs (`configs/parts/*.toml`), relative to the working directory as the model's
+    /// path is. A pattern matching nothing is warned about; a file that does not load, or whose
+    /// part's name is taken, stops the cell from starting.
+    pub parts: Vec<String>,
     /// The UR controller (kind = "real").
     pub ur: UrConfig,
     /// The gripper (kind = "real").
@@ -55,6 +60,7 @@ impl Default for BackendConfig {
             kind: BackendKind::Sim,
             sim_seed: 1,
             sim_camera_clock_offset_ms: 0.0,
+            parts: Vec::new(),
             ur: UrConfig::default(),
             gripper: GripperConfig::default(),
             camera: CameraConfig::default(),
@@ -194,10 +200,29 @@ impl Default for CameraConfig {
 }
 
 impl BackendConfig {
-    /// Checks the real backend's settings (the sim backend has none to check).
+    /// Checks the settings of the backend `kind` names.
     pub fn validate(&self) -> Result<(), Invalid> {
         if self.kind != BackendKind::Real {
+            in_range(
+                "backend.sim_camera_clock_offset_ms",
+                self.sim_camera_clock_offset_ms,
+                -1000.0,
+                1000.0,
+            )?;
+            if let Some(i) = self.parts.iter().position(|p| p.trim().is_empty()) {
+                return Err(Invalid::new(
+                    "backend.parts",
+                    format!("entry {i} is empty; give a part file's path or a glob"),
+                ));
+            }
             return Ok(());
+        }
+        if !self.parts.is_empty() {
+            return Err(Invalid::new(
+                "backend.parts",
+                "part files are put down by the simulated cell's operator; a real cell \
+                 (kind = \"real\") works on the part that lies on its table",
+            ));
         }
         if self.ur.host.trim().is_empty() {
             return Err(Invalid::new(
@@ -205,12 +230,6 @@ impl BackendConfig {
                 "must be set for kind = \"real\"",
             ));
         }
-        in_range(
-            "backend.sim_camera_clock_offset_ms",
-            self.sim_camera_clock_offset_ms,
-            -1000.0,
-            1000.0,
-        )?;
         in_range(
             "backend.ur.watchdog_periods",
             self.ur.watchdog_periods,

@@ -20,6 +20,7 @@ const REQUEST_FIELDS: &[&str] = &["schema", "stamp_ns", "seq", "command"];
 /// The fields of a `start_task` command besides its tag.
 const START_TASK_FIELDS: &[&str] = &["part", "goal_xy_m", "goal_yaw_rad", "place_face"];
 const RECOVER_FIELDS: &[&str] = &["action"];
+const PLACE_PART_FIELDS: &[&str] = &["part", "face"];
 
 /// Why a `cmd` request was refused.
 #[derive(Debug, thiserror::Error)]
@@ -67,6 +68,7 @@ pub fn decode_cmd(bytes: &[u8]) -> Result<CmdRequest, CmdError> {
             let allowed: &[&str] = match req.command {
                 Command::StartTask { .. } => START_TASK_FIELDS,
                 Command::Recover { .. } => RECOVER_FIELDS,
+                Command::PlacePart { .. } => PLACE_PART_FIELDS,
                 _ => &[],
             };
             if let Some(k) = cmd
@@ -82,28 +84,18 @@ pub fn decode_cmd(bytes: &[u8]) -> Result<CmdRequest, CmdError> {
 }
 
 fn check_bounds(c: &Command) -> Result<(), CmdError> {
-    let Command::StartTask {
-        part,
-        goal_xy_m,
-        goal_yaw_rad,
-        ..
-    } = c
-    else {
-        return Ok(());
-    };
     let field = |field, message: String| Err(CmdError::Field { field, message });
-    if part.is_empty() || part.len() > MAX_PART_NAME_BYTES {
-        return field(
-            "command.part",
-            format!(
-                "must be 1 to {MAX_PART_NAME_BYTES} bytes (got {})",
-                part.len()
-            ),
-        );
-    }
-    if part.chars().any(char::is_control) {
-        return field("command.part", "must not hold control characters".into());
-    }
+    let (part, goal_xy_m, goal_yaw_rad) = match c {
+        Command::StartTask {
+            part,
+            goal_xy_m,
+            goal_yaw_rad,
+            ..
+        } => (part, goal_xy_m, goal_yaw_rad),
+        Command::PlacePart { part, .. } => return check_part_name(part),
+        _ => return Ok(()),
+    };
+    check_part_name(part)?;
     if !goal_xy_m.iter().all(|v| v.is_finite()) {
         return field(
             "command.goal_xy_m",
@@ -115,6 +107,27 @@ fn check_bounds(c: &Command) -> Result<(), CmdError> {
             "command.goal_yaw_rad",
             format!("must be within ±{MAX_GOAL_YAW_RAD:.3} rad (got {goal_yaw_rad})"),
         );
+    }
+    Ok(())
+}
+
+/// A part name as a command may carry it: 1 to [`MAX_PART_NAME_BYTES`] bytes, no control
+/// characters (it is echoed in replies and logs).
+fn check_part_name(part: &str) -> Result<(), CmdError> {
+    let field = |message: String| {
+        Err(CmdError::Field {
+            field: "command.part",
+            message,
+        })
+    };
+    if part.is_empty() || part.len() > MAX_PART_NAME_BYTES {
+        return field(format!(
+            "must be 1 to {MAX_PART_NAME_BYTES} bytes (got {})",
+            part.len()
+        ));
+    }
+    if part.chars().any(char::is_control) {
+        return field("must not hold control characters".into());
     }
     Ok(())
 }

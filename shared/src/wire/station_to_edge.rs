@@ -21,6 +21,17 @@ pub enum Command {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         place_face: Option<Face>,
     },
+    /// Simulated cells only: the cell's operator puts `part` down afresh at a new pose, with
+    /// `face` up when given — what a person does between the frames `capture` takes of a new
+    /// part. No task starts. A real cell refuses it (a person moves its parts); refused while a
+    /// task runs or the e-stop holds.
+    PlacePart {
+        /// Part name (from the catalog or a user's part file).
+        part: String,
+        /// The face to put up (`None`: either, drawn by the cell).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        face: Option<Face>,
+    },
     /// Finish the current motion segment and hold.
     Stop,
     /// Stop the servo within one control period.
@@ -48,6 +59,7 @@ impl Command {
     pub fn name(&self) -> &'static str {
         match self {
             Command::StartTask { .. } => "start_task",
+            Command::PlacePart { .. } => "place_part",
             Command::Stop => "stop",
             Command::EStop => "e_stop",
             Command::Reset => "reset",

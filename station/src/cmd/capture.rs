@@ -5,8 +5,10 @@
 use agile_learn::fewshot::shots::{depth_name, Coco, CocoImage};
 use agile_shared::config::StationConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
-use agile_shared::wire::{self, CameraFrameMeta};
+use agile_shared::wire::{self, CameraFrameMeta, Command};
+use agile_shared::Face;
 use agile_sim::render::{DepthImage, RgbImage};
+use agile_station::deploy;
 use agile_station::serve::zenoh_config;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
@@ -27,9 +29,39 @@ pub struct Args {
     /// Seconds between frames (move the part between them).
     #[arg(long, default_value_t = 1.0)]
     interval_s: f64,
+    /// Simulated cells: have the cell's operator put this part (a catalog part or one of the
+    /// cell's `backend.parts` files) down afresh before each frame, as a person moves a real
+    /// part between frames. A real cell refuses.
+    #[arg(long)]
+    part: Option<String>,
+    /// With `--part`: the face to put up — `front`, `back`, or `alternate` (front first).
+    #[arg(long, value_enum, default_value_t = Faces::Alternate, requires = "part")]
+    faces: Faces,
     /// The station TOML file (`[zenoh]`).
     #[arg(long, default_value = "configs/station.toml")]
     config: PathBuf,
+}
+
+/// Which face `--part` puts up.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Faces {
+    /// Front up in every frame.
+    Front,
+    /// Back up in every frame.
+    Back,
+    /// Front, Back, Front, …: both faces among the shots.
+    Alternate,
+}
+
+impl Faces {
+    fn nth(self, i: usize) -> Face {
+        match self {
+            Faces::Front => Face::Front,
+            Faces::Back => Face::Back,
+            Faces::Alternate if i.is_multiple_of(2) => Face::Front,
+            Faces::Alternate => Face::Back,
+        }
+    }
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -50,7 +82,22 @@ pub fn run(a: &Args) -> Result<()> {
             .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))?;
         let mut images = Vec::new();
         for i in 0..a.count {
-            if i > 0 {
+            if let Some(part) = &a.part {
+                let face = a.faces.nth(i);
+                let place = Command::PlacePart {
+                    part: part.clone(),
+                    face: Some(face),
+                };
+                let reply = deploy::command(&cfg.zenoh, &robot, place, Duration::from_secs(5))
+                    .await
+                    .with_context(|| format!("asking {robot} to put {part} down"))?;
+                if !reply.ok {
+                    bail!("{robot} refused to put {part} down: {}", reply.detail);
+                }
+                // The camera's next frames show the part where it now lies; a frame rendered
+                // before the put-down may still be in flight, so wait past it.
+                tokio::time::sleep(Duration::from_secs_f64(a.interval_s.max(0.3))).await;
+            } else if i > 0 {
                 tokio::time::sleep(Duration::from_secs_f64(a.interval_s.max(0.0))).await;
             }
             let (color, depth) = frame(&session, &robot).await?;

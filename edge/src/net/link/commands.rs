@@ -162,6 +162,30 @@ impl Link {
                 self.moving_since = Some(monotonic_ns());
                 (true, "moving home".into())
             }
+            Command::PlacePart { part, face } => {
+                let not_now = [RobotMode::EmergencyStop, RobotMode::Running];
+                if let Some(refusal) = self.refuse_if(mode, &not_now) {
+                    return refusal;
+                }
+                let Some(op) = self.s.operator.as_mut() else {
+                    return (
+                        false,
+                        "place_part needs a cell that puts parts down itself (the simulated \
+                         cell); on this cell a person moves the part"
+                            .into(),
+                    );
+                };
+                match op.put_down(&part, face) {
+                    Ok(()) => (
+                        true,
+                        match face {
+                            Some(f) => format!("{part} put down, {f:?} up"),
+                            None => format!("{part} put down"),
+                        },
+                    ),
+                    Err(e) => (false, e.to_string()),
+                }
+            }
             Command::Stop => {
                 self.handle.request(Request::Stop);
                 (true, format!("stopping task {}", self.task_id))

@@ -1,0 +1,275 @@
+//! System test: a user's own part, end to end. A part file in a temporary folder is loaded by
+//! the running simulated cell (`[backend] parts`); `agile-station capture --part` has the cell
+//! put it down afresh before each of five frames, taken over Zenoh; the frames are labeled by
+//! the label rule (the simulator's truth stands in for the person at the labeling page);
+//! `agile-station adapt` makes a signed registry version from them, `deploy` hot-swaps it into
+//! the running edge, and `task` runs a task on the part, which the cell's judge then judges.
+//!
+//! The edge runs in this process (so the judge can read its world); every station step is a
+//! separate `agile-station` process talking to it over loopback Zenoh.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
+
+mod common;
+use common::{free_port, text};
+
+use agile_edge::harness::sim_edge;
+use agile_edge::net;
+use agile_shared::config::{EdgeConfig, ZenohConfig};
+use agile_shared::Face;
+use agile_sim::judge::Outcome;
+use agile_sim::render::{DepthImage, Look, RgbImage};
+use rand::SeedableRng;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+const ROBOT: &str = "user-1";
+/// A 9 V battery from the outside-the-generator catalog, renamed as a user's own part.
+const PART: &str = "my-battery";
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn station(args: &[&str], cfg: &Path) -> Output {
+    Command::new(Path::new(env!("CARGO_BIN_EXE_agile")).with_file_name("agile-station"))
+        .args(args)
+        .arg("--config")
+        .arg(cfg)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
+    let dir = std::env::temp_dir().join(format!("agile-user-part-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let parts = dir.join("parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    let battery = std::fs::read_to_string(repo("configs/parts/real/battery-9v-6lr61.toml"))
+        .unwrap()
+        .replace("name = \"battery-9v-6lr61\"", &format!("name = \"{PART}\""));
+    std::fs::write(parts.join("battery.toml"), battery).unwrap();
+
+    let port = free_port();
+    let cfg = dir.join("station.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[registry]\ndir = \"{}\"\nkey_path = \"{}\"\n",
+            dir.join("registry").display(),
+            dir.join("keys/station.ed25519").display()
+        ),
+    )
+    .unwrap();
+    let o = station(&["key"], &cfg);
+    assert!(o.status.success(), "{}", text(&o));
+    let public = String::from_utf8(o.stdout).unwrap().trim().to_string();
+    let base = repo("models/anchor-base.onnx");
+    let o = station(&["registry", "add", base.to_str().unwrap()], &cfg);
+    assert!(o.status.success(), "{}", text(&o));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(repo("models/anchor-base.json")).unwrap()).unwrap();
+    let base_version = manifest["version"].as_str().unwrap().to_string();
+
+    let mut edge_cfg = EdgeConfig {
+        robot_id: ROBOT.into(),
+        zenoh: ZenohConfig {
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            multicast_scouting: false,
+            ..ZenohConfig::default()
+        },
+        ..EdgeConfig::default()
+    };
+    edge_cfg.perception.model = base;
+    edge_cfg.backend.parts = vec![format!("{}/*.toml", parts.display())];
+    edge_cfg.deploy.trusted_station_keys = vec![public];
+    edge_cfg.control.lock_memory = false;
+    edge_cfg.validate().unwrap();
+    let (edge, judge) = sim_edge::start_judged(&edge_cfg).unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let robot = edge.link.robot.clone();
+    let handle = edge.agent.handle();
+    let session = rt.block_on(net::open(&edge_cfg.zenoh, &robot)).unwrap();
+    let (stop, stop_rx) = tokio::sync::watch::channel(false);
+    let link = {
+        let s = session.clone();
+        rt.spawn(async move { net::serve(&s, handle, edge.link, stop_rx).await })
+    };
+
+    // A part the cell does not know: the refusal lists the user's part beside the catalog.
+    let start = Instant::now();
+    let refused = loop {
+        let o = station(
+            &[
+                "task", "--robot", ROBOT, "--part", "no-such", "--wait-s", "0",
+            ],
+            &cfg,
+        );
+        if text(&o).contains("refused") || start.elapsed() > Duration::from_secs(60) {
+            break o;
+        }
+        std::thread::sleep(Duration::from_millis(500)); // the link is still coming up
+    };
+    assert!(!refused.status.success());
+    assert!(
+        text(&refused).contains(&format!("did-000..did-126 and the part files' {PART}")),
+        "{}",
+        text(&refused)
+    );
+
+    // Five shots, both faces, each after the cell put the part down afresh.
+    let renderer = agile_sim::scene::cell_renderer();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut shots = Vec::new();
+    let mut centres = Vec::new();
+    for i in 0..5 {
+        let face = if i % 2 == 0 { Face::Front } else { Face::Back };
+        let out = dir.join(format!("capture-{i}"));
+        let o = station(
+            &[
+                "capture",
+                "--robot",
+                ROBOT,
+                "--count",
+                "1",
+                "--part",
+                PART,
+                "--faces",
+                if face == Face::Front { "front" } else { "back" },
+                "--interval-s",
+                "0.3",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &cfg,
+        );
+        assert!(o.status.success(), "capture {i}: {}", text(&o));
+        let (part, pose) = judge.part_at_rest().expect("the part rests on the table");
+        assert_eq!((part.name(), pose.face), (PART, face));
+        centres.push([pose.x_m, pose.y_m]);
+        let truth = renderer
+            .render(&part, &pose, &Look::default(), &mut rng)
+            .truth;
+        let color = RgbImage::load_png(&out.join("frame-000.png")).unwrap();
+        let depth = DepthImage::load_png(&out.join("frame-000.depth.png")).unwrap();
+        shots.push((
+            format!("shot-{i}"),
+            color,
+            depth,
+            truth.face,
+            truth.anchor_px,
+        ));
+    }
+    // Put down afresh each time: five different places.
+    for i in 1..centres.len() {
+        let moved = (centres[i][0] - centres[i - 1][0]).hypot(centres[i][1] - centres[i - 1][1]);
+        assert!(moved > 1e-3, "shot {i} at the same place as shot {}", i - 1);
+    }
+    let list: Vec<_> = shots
+        .iter()
+        .map(|(n, c, d, f, a)| (n.clone(), c, d, *f, *a))
+        .collect();
+    let labels = agile_learn::fewshot::shots::write(&dir.join("shots"), &list).unwrap();
+
+    let o = station(
+        &[
+            "adapt",
+            "--base",
+            &base_version,
+            "--shots",
+            labels.to_str().unwrap(),
+            "--out",
+            "my-battery-1",
+            "--epochs",
+            "3",
+        ],
+        &cfg,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = station(
+        &["deploy", "--model", "my-battery-1", "--robot", ROBOT],
+        &cfg,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    // Hot-swapped: the edge's metrics name the new version.
+    let start = Instant::now();
+    loop {
+        let o = station(&["status", "--listen-s", "1.5"], &cfg);
+        if text(&o).contains("my-battery-1") {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "never swapped: {}",
+            text(&o)
+        );
+    }
+
+    // A task on the part as it lies (Front up, the last shot's), then the judge's verdict.
+    let o = station(
+        &["task", "--robot", ROBOT, "--part", PART, "--wait-s", "120"],
+        &cfg,
+    );
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains(&format!("started on {PART}")), "{out}");
+    std::thread::sleep(Duration::from_millis(500)); // a released part settles
+    let v = judge.verdict([0.45, 0.0], Some(0.0));
+    assert_eq!(
+        v.outcome,
+        Outcome::Success,
+        "judge: {}; agent: {out}",
+        v.reason
+    );
+    assert!(out.contains("ended: success"), "{out}");
+
+    let _ = stop.send(true);
+    rt.block_on(async {
+        let _ = link.await;
+        let _ = session.close().await;
+    });
+    let _stopped = edge.agent.shutdown();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_broken_part_file_among_good_ones_stops_the_cell_from_starting_and_names_it() {
+    let dir = std::env::temp_dir().join(format!("agile-user-part-bad-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let good = std::fs::read_to_string(repo("configs/parts/real/airtag.toml")).unwrap();
+    std::fs::write(dir.join("a-good.toml"), &good).unwrap();
+    std::fs::write(
+        dir.join("b-bad.toml"),
+        good.replace("name = \"airtag\"", "name = \"tag-2\"")
+            .replace("mass_kg = 0.011", "mass_kg = 9.0"),
+    )
+    .unwrap();
+    let mut cfg = EdgeConfig::default();
+    cfg.perception.model = repo("models/anchor-base.onnx");
+    cfg.control.lock_memory = false;
+    cfg.backend.parts = vec![format!("{}/*.toml", dir.display())];
+    let err = match sim_edge::start(&cfg) {
+        Ok(_) => panic!("the cell started without one of its part files"),
+        Err(e) => format!("{e}"),
+    };
+    assert!(
+        err.contains("backend.parts") && err.contains("b-bad.toml") && err.contains("mass_kg"),
+        "{err}"
+    );
+    // A glob that matches nothing is no gap: the cell has the catalog and the good file.
+    let parts = agile_edge::drivers::sim::cell_parts(&[
+        format!("{}/a-*.toml", dir.display()),
+        format!("{}/none/*.toml", dir.display()),
+    ])
+    .unwrap();
+    assert_eq!(parts.len(), 128);
+    assert_eq!(parts.last().unwrap().name(), "airtag");
+    let _ = std::fs::remove_dir_all(&dir);
+}
