@@ -38,7 +38,9 @@ use std::sync::Arc;
   cargo run -p agile-edge --features adapt --example fewshot_episodes -- \\
       --base models/no-ring/no-ring-2.onnx --parts 7 --episodes 4 --kind family:ring
   cargo run -p agile-edge --features adapt --example fewshot_episodes -- --part did-041 --events \\
-      --set task.recheck=false")]
+      --set task.recheck=false
+  cargo run -p agile-edge --features adapt --example fewshot_episodes -- \\
+      --part-files 'configs/parts/real/*.toml' --parts 12 --episodes 3   # Table IV, outside the generator")]
 struct Args {
     /// How many unseen parts (the first of those `--kind` takes).
     #[arg(long, default_value_t = 4)]
@@ -59,6 +61,11 @@ struct Args {
     /// Only this part of the ones asked for (with the shots and episodes it has among them).
     #[arg(long)]
     part: Option<String>,
+    /// Parts from part files instead of the catalog's unseen ones (paths or globs, e.g.
+    /// `configs/parts/real/*.toml`: parts the generator never drew); `--parts` takes the first
+    /// of them, in file order. Repeatable.
+    #[arg(long = "part-files", value_name = "GLOB")]
+    part_files: Vec<String>,
     /// Train the whole face head this many epochs instead of refitting its dense layer, as
     /// `--face-train-epochs` of the `adapt` commands (0: refit).
     #[arg(long, default_value_t = 0)]
@@ -82,16 +89,26 @@ const EVAL_FRAMES: usize = 50;
 mod quantile;
 use quantile::q;
 
-/// Front/Back accuracy and the median and p95 anchor error (px, right-class frames) of
-/// `perception` on [`EVAL_FRAMES`] fully visible frames of `part` drawn from `seed`.
+/// Front/Back accuracy, the median and p95 anchor error (px, right-class frames), and the
+/// median error on Front-up and on Back-up frames alone, of `perception` on [`EVAL_FRAMES`]
+/// fully visible frames of `part` drawn from `seed`.
+struct FrameEval {
+    front_back: f64,
+    median_px: f64,
+    p95_px: f64,
+    front_median_px: f64,
+    back_median_px: f64,
+}
+
 fn frame_eval(
     perception: &mut Perception,
     part: &agile_sim::workpiece::Workpiece,
     renderer: &agile_sim::render::Renderer,
     seed: u64,
-) -> anyhow::Result<(f64, f64, f64)> {
+) -> anyhow::Result<FrameEval> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut right, mut seen, mut errs) = (0usize, 0usize, Vec::new());
+    let (mut front, mut back) = (Vec::new(), Vec::new());
     while seen < EVAL_FRAMES {
         let pose = random_pose(&mut rng, None);
         let look = Look::randomized(&mut rng);
@@ -104,21 +121,58 @@ fn frame_eval(
         if let Some(d) = out.detection.filter(|d| d.class == f.truth.face) {
             right += 1;
             let gt = f.truth.anchor_px;
-            errs.push((d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]));
+            let e = (d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]);
+            errs.push(e);
+            match f.truth.face {
+                agile_shared::Face::Front => front.push(e),
+                agile_shared::Face::Back => back.push(e),
+            }
         }
     }
-    Ok((
-        right as f64 / seen as f64,
-        q(&mut errs, 0.5),
-        q(&mut errs, 0.95),
-    ))
+    Ok(FrameEval {
+        front_back: right as f64 / seen as f64,
+        median_px: q(&mut errs, 0.5),
+        p95_px: q(&mut errs, 0.95),
+        front_median_px: q(&mut front, 0.5),
+        back_median_px: q(&mut back, 0.5),
+    })
+}
+
+/// The parts to measure, with whether each is hard: the first `n` of the part files, or of the
+/// catalog's parts the base never saw.
+fn measured_parts(
+    a: &Args,
+    base: &agile_shared::manifest::ModelManifest,
+) -> anyhow::Result<Vec<(agile_sim::workpiece::Workpiece, bool)>> {
+    if a.part_files.is_empty() {
+        return Ok(unseen_parts(base, a.kind)?
+            .into_iter()
+            .take(a.parts)
+            .map(|p| {
+                let hard = p.is_hard();
+                (p.part, hard)
+            })
+            .collect());
+    }
+    let catalog = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED)?;
+    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
+    let files = agile_sim::part_files::load(&a.part_files, &taken)?;
+    Ok(files
+        .workpieces()
+        .into_iter()
+        .take(a.parts)
+        .map(|p| {
+            let hard = !p.hard_reasons().is_empty();
+            (p, hard)
+        })
+        .collect())
 }
 
 fn main() -> anyhow::Result<()> {
     // As the `adapt` commands do.
     agile_learn::memory::keep_freed_memory();
     let a = Args::parse();
-    let (n_parts, episodes, seed) = (a.parts, a.episodes, a.seed);
+    let (episodes, seed) = (a.episodes, a.seed);
     let base_path = a.base.clone().unwrap_or_else(|| {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx")
     });
@@ -132,47 +186,63 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let rehearsal = rehearsal_set(settings.rehearsal, settings.seed, &base)?;
-    let kind = a.kind;
-    let parts: Vec<_> = unseen_parts(&base, kind)?
-        .into_iter()
-        .take(n_parts)
-        .collect();
+    let parts = measured_parts(&a, &base)?;
     let work = std::env::temp_dir().join(format!("fewshot-episodes-{}", std::process::id()));
     let mut totals: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     println!(
-        "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>8} {:>9}  failures",
-        "part", "kind", "model", "tune s", "F/B", "px med / p95", "success", "mean s"
+        "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>15} {:>8} {:>9}  failures",
+        "part",
+        "kind",
+        "model",
+        "tune s",
+        "F/B",
+        "px med / p95",
+        "px F / B med",
+        "success",
+        "mean s"
     );
     let only = a.part.clone();
     if let Some(name) = &only {
         anyhow::ensure!(
-            parts.iter().any(|p| p.part.name() == name),
+            parts.iter().any(|(p, _)| p.name() == name),
             "--part {name} is not among the {} parts asked for ({})",
             parts.len(),
             parts
                 .iter()
-                .map(|p| p.part.name().to_owned())
+                .map(|(p, _)| p.name().to_owned())
                 .collect::<Vec<_>>()
                 .join(", ")
         );
     }
     let show_events = a.events;
-    for (pi, p) in parts.iter().enumerate() {
-        if only.as_ref().is_some_and(|n| n != p.part.name()) {
+    for (pi, (part, hard)) in parts.iter().enumerate() {
+        if only.as_ref().is_some_and(|n| n != part.name()) {
             continue;
         }
         let mut models = vec![("base".to_string(), base_onnx.clone(), 0.0, false)];
+        let mut refused = None;
         for n in [1usize, 5, 10] {
-            let dir = work.join(format!("{}-{n}", p.part.name()));
-            let labels = shots::write_simulated(&dir, &p.part, n, seed + 1000 * n as u64)?;
-            let shots = shots::import(&labels, &camera)?;
+            let dir = work.join(format!("{}-{n}", part.name()));
+            let labels = shots::write_simulated(&dir, part, n, seed + 1000 * n as u64)?;
+            // Shots the importer refuses (a part the camera cannot see in depth) are a result
+            // for this part, not the end of the run.
+            let shots = match shots::import(&labels, &camera) {
+                Ok(s) => s,
+                Err(e) => {
+                    refused = Some(format!(
+                        "N={n}: {}",
+                        agile_shared::error_chain::one_line(&e)
+                    ));
+                    break;
+                }
+            };
             let t0 = std::time::Instant::now();
             let a = adapt(
                 &base_onnx,
                 &base,
                 &shots,
                 &rehearsal,
-                &format!("{}-n{n}", p.part.name()),
+                &format!("{}-n{n}", part.name()),
                 &camera,
                 &settings,
                 &mut |_, _, _| {},
@@ -180,24 +250,31 @@ fn main() -> anyhow::Result<()> {
             let kept = a.report.face_memory.as_ref().is_some_and(|m| m.kept);
             models.push((format!("N={n}"), a.onnx, t0.elapsed().as_secs_f64(), kept));
         }
+        if let Some(why) = refused {
+            println!(
+                "{:<8} {:<5} shots refused, not adapted: {why}",
+                part.name(),
+                if *hard { "hard" } else { "easy" }
+            );
+            continue;
+        }
         for (name, onnx, tune_s, memory) in &models {
             // Front/Back by the model alone, on the same frames, where it carries a memory.
             let without = if *memory {
                 let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
                 let mut alone =
                     Perception::configured(model, camera, &cfg.perception).with_face_memory(false);
-                let (fb, _, _) =
-                    frame_eval(&mut alone, &p.part, &renderer, seed * 104_729 + pi as u64)?;
-                format!(" ({:.0} %)", fb * 100.0)
+                let e = frame_eval(&mut alone, part, &renderer, seed * 104_729 + pi as u64)?;
+                format!(" ({:.0} %)", e.front_back * 100.0)
             } else {
                 String::new()
             };
             let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
             let mut stage =
                 PerceptionStage::new(Perception::configured(model, camera, &cfg.perception));
-            let (fb, med, p95) = frame_eval(
+            let e = frame_eval(
                 stage.perception_mut(),
-                &p.part,
+                part,
                 &renderer,
                 seed * 104_729 + pi as u64,
             )?;
@@ -212,7 +289,7 @@ fn main() -> anyhow::Result<()> {
                 let r = run_episode(
                     &Episode {
                         cfg: &cfg,
-                        part: &p.part,
+                        part,
                         pose,
                         look,
                         seed: rng.gen(),
@@ -246,17 +323,18 @@ fn main() -> anyhow::Result<()> {
             t.0 += ok;
             t.1 += episodes;
             println!(
-                "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>8} {:>9}  {}",
-                p.part.name(),
-                if p.is_hard() { "hard" } else { "easy" },
+                "{:<8} {:<5} {:<6} {:>8} {:>12} {:>15} {:>15} {:>8} {:>9}  {}",
+                part.name(),
+                if *hard { "hard" } else { "easy" },
                 name,
                 if *tune_s > 0.0 {
                     format!("{tune_s:.1}")
                 } else {
                     "-".into()
                 },
-                format!("{:.0} %{without}", fb * 100.0),
-                format!("{med:.2} / {p95:.1}"),
+                format!("{:.0} %{without}", e.front_back * 100.0),
+                format!("{:.2} / {:.1}", e.median_px, e.p95_px),
+                format!("{:.2} / {:.2}", e.front_median_px, e.back_median_px),
                 format!("{ok}/{episodes}"),
                 if ok > 0 {
                     format!("{:.1}", ok_s / ok as f64)

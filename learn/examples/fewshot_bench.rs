@@ -13,7 +13,7 @@
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
 use agile_learn::fewshot::evaluate::{evaluate_samples as eval, evaluate_with_memory};
 use agile_learn::fewshot::shots;
-use agile_learn::fewshot::unseen::{unseen_parts, PartKind};
+use agile_learn::fewshot::unseen::unseen_parts;
 use agile_learn::model::dataset::render_frame;
 use agile_learn::model::file::read_model_with_manifest;
 use agile_sim::scene::{cell_camera, cell_renderer};
@@ -29,7 +29,9 @@ mod base;
 #[command(after_help = "Examples:
   cargo run -p agile-learn --example fewshot_bench -- --parts 4 --kind easy
   cargo run -p agile-learn --example fewshot_bench -- --base models/no-ring/no-ring-2.onnx \\
-      --parts 7 --kind family:ring --reference models/anchor-base.onnx --shots 5,50")]
+      --parts 7 --kind family:ring --reference models/anchor-base.onnx --shots 5,50
+  cargo run -p agile-learn --example fewshot_bench -- --part-files 'configs/parts/real/*.toml' \\
+      --parts 12 --seed 20261224   # Table IV, outside the generator")]
 struct Args {
     #[command(flatten)]
     set: base::PartsArgs,
@@ -52,6 +54,42 @@ struct Args {
     /// say: what the network can do on it).
     #[arg(long)]
     reference: Option<PathBuf>,
+    /// Parts from part files instead of the catalog's unseen ones (paths or globs, e.g.
+    /// `configs/parts/real/*.toml`: parts the generator never drew); `--parts` takes the first
+    /// of them, in file order. Repeatable.
+    #[arg(long = "part-files", value_name = "GLOB")]
+    part_files: Vec<String>,
+}
+
+/// The parts measured: the first `n` of the part files (numbered in file order, as the seeds
+/// of their shots), or of the catalog's parts the base never saw.
+fn measured_parts(
+    a: &Args,
+    base: &agile_shared::manifest::ModelManifest,
+    n: usize,
+) -> anyhow::Result<Vec<agile_sim::catalog::CatalogPart>> {
+    if a.part_files.is_empty() {
+        return Ok(unseen_parts(base, a.set.kind)?
+            .into_iter()
+            .take(n)
+            .collect());
+    }
+    let catalog = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED)?;
+    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
+    let files = agile_sim::part_files::load(&a.part_files, &taken)?;
+    Ok(files
+        .workpieces()
+        .into_iter()
+        .take(n)
+        .enumerate()
+        .map(|(index, part)| agile_sim::catalog::CatalogPart {
+            index,
+            hard: part.hard_reasons(),
+            part,
+            // Never trained on: held out by construction.
+            split: agile_sim::catalog::Split::HeldOut,
+        })
+        .collect())
 }
 
 fn main() -> anyhow::Result<()> {
@@ -63,11 +101,7 @@ fn main() -> anyhow::Result<()> {
     let (base_onnx, base) = read_model_with_manifest(&a.set.base_path())?;
     let camera = cell_camera();
     let renderer = cell_renderer();
-    let kind: PartKind = a.set.kind;
-    let parts: Vec<_> = unseen_parts(&base, kind)?
-        .into_iter()
-        .take(n_parts)
-        .collect();
+    let parts = measured_parts(&a, &base, n_parts)?;
     let mut settings = AdaptSettings::default();
     if let Some(layers) = &a.train_layers {
         settings.trainable = layers.clone();
@@ -151,7 +185,21 @@ fn main() -> anyhow::Result<()> {
         for &n in &shot_counts {
             let dir = work.join(format!("{}-{n}", p.part.name()));
             let labels = shots::write_simulated(&dir, &p.part, n, seed ^ (p.index as u64) << 8)?;
-            let shots = shots::import(&labels, &camera)?;
+            // Shots the importer refuses (a part the camera cannot see in depth) are a result
+            // for this part, not the end of the run.
+            let shots = match shots::import(&labels, &camera) {
+                Ok(s) => s,
+                Err(e) => {
+                    println!(
+                        "{:<8} {:<5} {:>3} shots refused, not adapted: {}",
+                        p.part.name(),
+                        kind,
+                        n,
+                        agile_shared::error_chain::one_line(&e)
+                    );
+                    continue;
+                }
+            };
             let adapted = adapt(
                 &base_onnx,
                 &base,

@@ -12,6 +12,7 @@ use super::sync::StateSample;
 use super::task::{Task, TaskEvent, TaskFault};
 use crate::drivers::{Arm, ArmState, Gripper, ServoSettings};
 use crate::primitives::{GripperCmd, GripperReading};
+use crate::servo::safety::ToolState;
 use crate::servo::{DropOldest, Latest, SafetyGate};
 use crate::spline::SplineStream;
 use agile_shared::config::{EdgeConfig, TaskClock};
@@ -81,7 +82,8 @@ impl Controller {
     /// A controller for `arm` starting at joints `q0`.
     pub fn new(cfg: &EdgeConfig, arm: DhParams, q0: Joints, ch: Channels) -> Self {
         let period_s = 1.0 / cfg.control.rate_hz;
-        let gate = SafetyGate::new(arm, agile_shared::tool::TCP_OFFSET_M, cfg.safety.clone());
+        let gate = SafetyGate::new(arm, agile_shared::tool::TCP_OFFSET_M, cfg.safety.clone())
+            .with_table(cfg.primitives.table_z_m);
         let commanded = gate.tcp(&q0);
         Self {
             cfg: cfg.clone(),
@@ -348,9 +350,19 @@ impl Controller {
             // spline, which would keep pressing for the servo's lookahead behind them.
             self.spline = SplineStream::new(state.q, self.period_s);
             self.commanded = *tcp;
-        } else if let Some(target) = cmd.map(|c| c.tcp) {
+        } else if let Some(c) = cmd {
+            let target = c.tcp;
             let last = self.spline.last_waypoint();
-            match self.gate.check(&target, &last, self.period_s) {
+            // The pads as they are open now, and what they hold, above the table.
+            let tool = ToolState {
+                opening_m: g.width_mm / 1000.0,
+                held: c.held,
+            };
+            let checked = self
+                .gate
+                .check_table(&target, &tool)
+                .and_then(|()| self.gate.check(&target, &last, self.period_s));
+            match checked {
                 Ok(q_wp) => {
                     let lim = &self.arm.limits;
                     match self

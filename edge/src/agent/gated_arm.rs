@@ -3,6 +3,7 @@
 
 use crate::primitives::sequence::Path;
 use crate::primitives::ArmModel;
+use crate::servo::safety::ToolState;
 use crate::servo::time_scaling::{self, LIMIT_SHARE};
 use crate::servo::SafetyGate;
 use agile_shared::kinematics::Joints;
@@ -51,10 +52,16 @@ impl ArmModel for GatedArm<'_> {
         )
     }
 
-    fn follow(&self, path: &Path, seed: Option<&Joints>) -> Result<Joints, &'static str> {
+    fn follow(
+        &self,
+        path: &Path,
+        seed: Option<&Joints>,
+        tool: &ToolState,
+    ) -> Result<Joints, &'static str> {
         self.gate
             .check_path(
                 seed.unwrap_or(&self.from),
+                tool,
                 PLAN_STEP_S,
                 path.duration_s(),
                 &|t| path.at(t),

@@ -8,10 +8,11 @@ use super::guard::{descent, Guard};
 use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine};
 use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
 use crate::anchoring::{anchor, AnchorObservation, PickPlan, Primitive};
+use crate::servo::safety::HELD_POINTS;
 use agile_shared::config::PrimitivesConfig;
 use agile_shared::tool::PAD_HALF_LENGTH_M;
 use agile_shared::Face;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 const PHASES: &[&str] = &[
     "approach", "descend", "grasp", "lift", "transfer", "lower", "release", "retreat",
@@ -178,6 +179,15 @@ impl Phases for PickPlace {
 
     fn touched(&mut self, _i: usize, table_offset_m: f64) {
         self.cfg.table_z_m += table_offset_m;
+    }
+
+    /// Under the centroid and under the grasp: the part is carried flat, so its underside is
+    /// the plane through them.
+    fn underside(&self) -> [Point3<f64>; HELD_POINTS] {
+        let z = self.cfg.table_z_m;
+        let (c, g) = (self.plan.centroid, self.grasp_tcp().translation.vector);
+        let (c, g) = (Point3::new(c.x, c.y, z), Point3::new(g.x, g.y, z));
+        [c, g, c, g]
     }
 
     fn enter(&mut self, i: usize, from: &Isometry3<f64>) -> Result<Action, PrimitiveFault> {

@@ -27,10 +27,11 @@ use super::motion::{nearest_flip, path_length, Limits, Line, RetargetableLine, R
 use super::pick_place::{RETARGET_GATE_M, RETARGET_TAU_S};
 use super::sequence::{Action, GripperCmd, Path, Phases, PrimitiveFault};
 use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
+use crate::servo::safety::HELD_POINTS;
 use agile_shared::config::{FlipSupport, PrimitivesConfig};
 use agile_shared::tool::{PAD_HALF_LENGTH_M, PAD_HALF_WIDTH_M};
 use agile_shared::Face;
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 const PHASES: &[&str] = &[
     "tangential_approach",
@@ -231,6 +232,21 @@ impl Phases for PivotFlip {
             force_n: self.cfg.contact_force_n,
             clearance_m,
         })
+    }
+
+    /// The pinched rim, the pivot (the footprint's far side), the centroid and the midpoint
+    /// between rim and pivot: turning about the pivot line lifts all of them, so one that goes
+    /// under the table is a plan that presses the part into it.
+    fn underside(&self) -> [Point3<f64>; HELD_POINTS] {
+        let z = self.cfg.table_z_m;
+        let p = &self.plan;
+        let on_table = |q: Point3<f64>| Point3::new(q.x, q.y, z);
+        [
+            on_table(p.rim),
+            on_table(p.pivot),
+            on_table(p.centroid),
+            on_table(nalgebra::center(&p.rim, &p.pivot)),
+        ]
     }
 
     fn touched(&mut self, i: usize, table_offset_m: f64) {

@@ -7,9 +7,11 @@ use super::guard::{table_offset, Contact, Guard, Watch, MAX_TABLE_OFFSET_M};
 use super::hold::{speed_at, Override};
 use super::motion::{Descent, Line, RetargetableLine, Rotation};
 use super::profile::ProfileError;
+use super::reach::held_in_tcp;
 use crate::anchoring::{AnchorError, AnchorObservation};
+use crate::servo::safety::{ToolState, HELD_POINTS};
 use agile_shared::kinematics::Joints;
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 
 /// The arm has arrived when the measured TCP is this close to the path's end (m) and the
 /// commanded joints are at rest ([`ArmModel::at_rest`]).
@@ -45,9 +47,15 @@ pub trait ArmModel {
     fn slowdown(&self, path: &Path) -> f64;
 
     /// Follows `path` through IK from joints `seed` (the joints last commanded when `None`),
-    /// every sample inside the workspace box, the joint limits and the singularity margins; the
-    /// joints at its end, or the code of the first check it fails.
-    fn follow(&self, path: &Path, seed: Option<&Joints>) -> Result<Joints, &'static str>;
+    /// every sample inside the workspace box, the joint limits and the singularity margins, and
+    /// the tool (`tool`: its opening, a held part) above the table plane; the joints at its
+    /// end, or the code of the first check it fails.
+    fn follow(
+        &self,
+        path: &Path,
+        seed: Option<&Joints>,
+        tool: &ToolState,
+    ) -> Result<Joints, &'static str>;
 
     /// The joints last commanded, which paths start from.
     fn joints(&self) -> Joints;
@@ -58,59 +66,6 @@ pub trait ArmModel {
     /// degree at the TCP is a fast wrist), and the next path's first step would then be an
     /// acceleration its time scaling never planned for.
     fn at_rest(&self) -> bool;
-}
-
-/// Why a primitive cannot be run from where the arm is.
-#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
-#[error("{primitive} would fail {why} in phase {phase}")]
-pub struct Unreachable {
-    /// The primitive.
-    pub primitive: &'static str,
-    /// The first phase whose path fails.
-    pub phase: &'static str,
-    /// The safety gate's code for why (`singularity`, `ik_failure`, `workspace`).
-    pub why: &'static str,
-}
-
-/// Checks every path of `phases`, entered in order from the TCP `from` as the runner would
-/// enter them (each from where the previous one ends), against the arm: a primitive that would
-/// stop half way — with a part in the fingers — is refused before it starts. Returns the TCP
-/// where the primitive ends.
-pub fn check_reach<P: Phases + Clone>(
-    phases: &P,
-    from: &Isometry3<f64>,
-    arm: &dyn ArmModel,
-) -> Result<Isometry3<f64>, Unreachable> {
-    check_reach_from(phases, 0, from, arm)
-}
-
-/// [`check_reach`] of the phases from `first` on, entered from `from`: what is left of a
-/// primitive whose earlier phases have run (and whose plan they may have re-targeted).
-pub fn check_reach_from<P: Phases + Clone>(
-    phases: &P,
-    first: usize,
-    from: &Isometry3<f64>,
-    arm: &dyn ArmModel,
-) -> Result<Isometry3<f64>, Unreachable> {
-    let mut p = phases.clone();
-    let mut at = *from;
-    let mut q: Option<Joints> = None;
-    for (i, phase) in phases.phase_names().iter().enumerate().skip(first) {
-        let refused = |why| Unreachable {
-            primitive: phases.name(),
-            phase,
-            why,
-        };
-        match p.enter(i, &at) {
-            Ok(Action::Move(path)) => {
-                q = Some(arm.follow(&path, q.as_ref()).map_err(refused)?);
-                at = path.at(path.duration_s());
-            }
-            Ok(Action::Grip(_)) => {}
-            Err(_) => return Err(refused("profile")),
-        }
-    }
-    Ok(at)
 }
 
 /// What a primitive sees each control tick.
@@ -156,6 +111,9 @@ pub struct Command {
     /// arm is to hold there — the joint stream restarts from the measured joints — before the
     /// phase backs off to its clearance.
     pub contact: Option<Contact>,
+    /// The held part's underside in the TCP frame, from the close that took it until the grip
+    /// opens: what the safety gate's table check carries with `tcp`.
+    pub held: Option<[Point3<f64>; HELD_POINTS]>,
 }
 
 /// Why a primitive stopped.
@@ -285,6 +243,17 @@ pub trait Phases {
     /// Phase `i` met the table `table_offset_m` higher than planned: the goals of this phase
     /// (entered again from where the arm stopped) and of the later ones are to use it.
     fn touched(&mut self, _i: usize, _table_offset_m: f64) {}
+    /// Points of the part's underside (world, on the table where it lies) that stand for it
+    /// once the grip closes: the table check keeps them above the table plane wherever the
+    /// pads then carry it. From what the plan measured (anchor, centroid, pivot), at the
+    /// table's height — the part lies on it when the grip closes.
+    fn underside(&self) -> [Point3<f64>; HELD_POINTS];
+    /// The pads' opening once closed on the part (m); by default 0: neither primitive's plan
+    /// measures the width the pads close on, and the part's own points ([`Self::underside`])
+    /// stand for what is between them.
+    fn grip_opening_m(&self) -> f64 {
+        0.0
+    }
 }
 
 /// Steps a [`Phases`] implementation tick by tick.
@@ -300,6 +269,8 @@ pub struct Runner<P> {
     retargets: u32,
     watch: Option<Watch>,
     held: Override,
+    /// The held part's underside in the TCP frame while the grip holds it.
+    underside: Option<[Point3<f64>; HELD_POINTS]>,
 }
 
 impl<P: Phases> Runner<P> {
@@ -316,6 +287,7 @@ impl<P: Phases> Runner<P> {
             retargets: 0,
             watch: None,
             held: Override::default(),
+            underside: None,
         }
     }
 
@@ -354,6 +326,7 @@ impl<P: Phases> Runner<P> {
                     tcp: self.commanded,
                     gripper: None,
                     contact: None,
+                    held: self.underside,
                 },
                 Status::Failed(f),
             ),
@@ -382,6 +355,7 @@ impl<P: Phases> Runner<P> {
                     tcp: self.commanded,
                     gripper: None,
                     contact: Some(contact),
+                    held: self.underside,
                 },
                 Status::Running,
             ));
@@ -441,6 +415,9 @@ impl<P: Phases> Runner<P> {
                         && self.phases.settles_before_close(self.index);
                     if !waits || off < SETTLED_M || self.t_s > SETTLE_PATIENCE_S {
                         self.sent_grip = true;
+                        if matches!(cmd, GripperCmd::Open) {
+                            self.underside = None;
+                        }
                         // The gripper's own patience starts with its command.
                         self.t_s = 0.0;
                         grip = Some(*cmd);
@@ -454,6 +431,10 @@ impl<P: Phases> Runner<P> {
                                 return Err(PrimitiveFault::GraspMissed {
                                     width_mm: g.width_mm,
                                 });
+                            }
+                            if g.object {
+                                self.underside =
+                                    Some(held_in_tcp(&self.phases.underside(), &self.commanded));
                             }
                             g.object
                         }
@@ -483,6 +464,7 @@ impl<P: Phases> Runner<P> {
                 tcp: self.commanded,
                 gripper: grip,
                 contact: None,
+                held: self.underside,
             },
             status,
         ))
@@ -529,6 +511,7 @@ impl<P: Phases> Runner<P> {
             tcp: self.commanded,
             gripper: None,
             contact: None,
+            held: self.underside,
         }
     }
 }

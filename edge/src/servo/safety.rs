@@ -1,10 +1,11 @@
 //! The gate every commanded pose passes before it is sent: workspace box, IK (nearest solution to
-//! the current joints), joint limits, joint and TCP speed, singularity margin. A violation is a
-//! named fault; nothing is sent.
+//! the current joints), joint limits, joint and TCP speed, singularity margin, and the table
+//! plane (no pad corner and no held part's lowest point below it by more than a margin). A
+//! violation is a named fault; nothing is sent.
 
 use agile_shared::config::SafetyConfig;
 use agile_shared::kinematics::{DhParams, IkError, Joints, Singularity, SingularityMargins};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
 /// Why a command was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,6 +51,49 @@ pub enum Fault {
         /// Yoshikawa manipulability.
         manipulability: f64,
     },
+    /// A pad corner or the held part would go below the table plane by more than the margin.
+    #[error(
+        "table_plane: the {what} would be {depth_mm:.1} mm below the table plane (at most {margin_mm:.1} mm)"
+    )]
+    TablePlane {
+        /// `pads` or `held part`.
+        what: &'static str,
+        /// How far below (mm).
+        depth_mm: f64,
+        /// The margin allowed (mm).
+        margin_mm: f64,
+    },
+}
+
+/// How many points stand for a held part's underside ([`ToolState::held`]).
+pub const HELD_POINTS: usize = 4;
+
+/// The tool as the table check needs it at one pose: the pads' opening and, while a part is
+/// held, points of the part's underside in the TCP frame (fixed when the grip closed: the part
+/// moves with the pads). A fixed-size array: the check runs on the control thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ToolState {
+    /// Distance between the pads (m).
+    pub opening_m: f64,
+    /// The held part's underside (TCP frame), or `None` with nothing in the fingers.
+    pub held: Option<[Point3<f64>; HELD_POINTS]>,
+}
+
+impl ToolState {
+    /// Open fully, nothing held.
+    pub fn open() -> Self {
+        Self {
+            opening_m: agile_shared::tool::STROKE_MM / 1000.0,
+            held: None,
+        }
+    }
+}
+
+/// The plane the tool must stay above.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TablePlane {
+    z_m: f64,
+    margin_m: f64,
 }
 
 impl Fault {
@@ -61,6 +105,7 @@ impl Fault {
             Fault::JointSpeed { .. } => "joint_speed",
             Fault::TcpSpeed { .. } => "tcp_speed",
             Fault::Singularity { .. } => "singularity",
+            Fault::TablePlane { .. } => "table_plane",
         }
     }
 }
@@ -73,6 +118,7 @@ pub struct SafetyGate {
     tool: Isometry3<f64>,
     cfg: SafetyConfig,
     margins: SingularityMargins,
+    table: Option<TablePlane>,
 }
 
 impl SafetyGate {
@@ -86,7 +132,57 @@ impl SafetyGate {
             ),
             cfg,
             margins: SingularityMargins::default(),
+            table: None,
         }
+    }
+
+    /// The same gate guarding the table top at height `z_m` (base frame) with the configured
+    /// `table_margin_m` ([`Self::check_table`]).
+    pub fn with_table(self, z_m: f64) -> Self {
+        let margin_m = self.cfg.table_margin_m;
+        Self {
+            table: Some(TablePlane { z_m, margin_m }),
+            ..self
+        }
+    }
+
+    /// Checks the tool at TCP pose `tcp` against the table plane: every pad corner at the
+    /// opening `tool` gives, and every point of a held part's underside, no lower than the
+    /// plane by more than the margin. Passes when the gate guards no table.
+    pub fn check_table(&self, tcp: &Isometry3<f64>, tool: &ToolState) -> Result<(), Fault> {
+        let Some(t) = self.table else {
+            return Ok(());
+        };
+        let floor = t.z_m - t.margin_m;
+        let refuse = |what, z: f64| Fault::TablePlane {
+            what,
+            depth_mm: (t.z_m - z) * 1000.0,
+            margin_mm: t.margin_m * 1000.0,
+        };
+        // The deepest point under the floor; NaN first, which is never above the table (a
+        // folded minimum would skip it).
+        let below = |zs: &mut dyn Iterator<Item = f64>| {
+            let mut worst: Option<f64> = None;
+            for z in zs {
+                if z.is_nan() {
+                    return Some(z);
+                }
+                if z < floor && worst.is_none_or(|w| z < w) {
+                    worst = Some(z);
+                }
+            }
+            worst
+        };
+        let pads = agile_shared::tool::pad_corners(tcp, tool.opening_m);
+        if let Some(z) = below(&mut pads.iter().map(|p| p.z)) {
+            return Err(refuse("pads", z));
+        }
+        if let Some(held) = &tool.held {
+            if let Some(z) = below(&mut held.iter().map(|p| (tcp * p).z)) {
+                return Err(refuse("held part", z));
+            }
+        }
+        Ok(())
     }
 
     /// The arm this gate guards.
@@ -126,12 +222,14 @@ impl SafetyGate {
         Ok(q)
     }
 
-    /// [`Self::check_pose`] along a path sampled every `step_s` of its time from 0 to
-    /// `duration_s` (`pose_at` gives the TCP), each sample's IK seeded by the previous one's
-    /// joints as the control stream would; the joints at its end.
+    /// [`Self::check_pose`] and [`Self::check_table`] (the tool as `tool`) along a path
+    /// sampled every `step_s` of its time from 0 to `duration_s` (`pose_at` gives the TCP), each
+    /// sample's IK seeded by the previous one's joints as the control stream would; the joints
+    /// at its end.
     pub fn check_path(
         &self,
         seed: &Joints,
+        tool: &ToolState,
         step_s: f64,
         duration_s: f64,
         pose_at: &dyn Fn(f64) -> Isometry3<f64>,
@@ -144,7 +242,9 @@ impl SafetyGate {
         };
         for i in 0..=steps {
             let t = (i as f64 * step_s).min(duration_s.max(0.0));
-            q = self.check_pose(&pose_at(t), &q)?;
+            let pose = pose_at(t);
+            self.check_table(&pose, tool)?;
+            q = self.check_pose(&pose, &q)?;
         }
         Ok(q)
     }

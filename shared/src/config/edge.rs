@@ -255,6 +255,11 @@ pub struct SafetyConfig {
     pub max_tcp_speed_m_s: f64,
     /// Minimum Yoshikawa manipulability.
     pub min_manipulability: f64,
+    /// How far below the table plane (`primitives.table_z_m`) a pad corner or a held part's
+    /// lowest point may be commanded (m): a plan that goes deeper is refused with the fault
+    /// `table_plane` before it moves, and so is any servo command, whatever perception said.
+    /// Half the judge's 2 mm penetration tolerance; a pivot's contact line sits at 0.
+    pub table_margin_m: f64,
 }
 
 impl Default for SafetyConfig {
@@ -264,6 +269,7 @@ impl Default for SafetyConfig {
             workspace_max_m: [0.80, 0.45, 0.60],
             max_tcp_speed_m_s: 0.5,
             min_manipulability: 0.005,
+            table_margin_m: 0.001,
         }
     }
 }
@@ -436,6 +442,7 @@ impl EdgeConfig {
         }
         in_range("safety.max_tcp_speed_m_s", s.max_tcp_speed_m_s, 0.001, 1.0)?;
         in_range("safety.min_manipulability", s.min_manipulability, 0.0, 0.1)?;
+        in_range("safety.table_margin_m", s.table_margin_m, 0.0, 0.01)?;
         self.primitives.validate()?;
         self.task.validate()?;
         in_range(

@@ -52,19 +52,7 @@ pub fn tips(tcp: &Isometry3<f64>, opening_m: f64) -> [Point3<f64>; 2] {
     ]
 }
 
-/// The four corners of the two pads' tip edges (world).
-pub fn pad_corners(tcp: &Isometry3<f64>, opening_m: f64) -> [Point3<f64>; 4] {
-    let (y, x) = (opening_m / 2.0, PAD_HALF_WIDTH_M);
-    [(-x, -y), (x, -y), (-x, y), (x, y)]
-        .map(|(sx, sy)| tcp * Point3::new(sx, sy, PAD_HALF_LENGTH_M))
-}
-
-/// Height of the lowest pad corner above the table (m).
-pub fn lowest_pad_z(tcp: &Isometry3<f64>, opening_m: f64) -> f64 {
-    pad_corners(tcp, opening_m)
-        .iter()
-        .fold(f64::INFINITY, |z, p| z.min(p.z))
-}
+pub use agile_shared::tool::{lowest_pad_z, pad_corners};
 
 /// Height of the lowest point of the flange disc above the table (m), minus nothing: negative
 /// means the wrist is in the table.
