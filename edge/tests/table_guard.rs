@@ -9,7 +9,9 @@
 use agile_edge::agent::gated_arm::GatedArm;
 use agile_edge::anchoring::{anchor, AnchorObservation, Primitive};
 use agile_edge::primitives::sequence::{Action, GripperCmd, Phases};
-use agile_edge::primitives::{check_reach, PickPlace, PivotFlip};
+use agile_edge::primitives::{
+    check_reach, GripperReading, PickPlace, PivotFlip, Runner, Status, Tick,
+};
 use agile_edge::servo::safety::{Fault, ToolState};
 use agile_edge::servo::SafetyGate;
 use agile_shared::config::{EdgeConfig, FlipSupport, SafetyConfig};
@@ -239,4 +241,89 @@ fn a_pivot_flip_with_heights_off_by_5_mm_never_commands_below_the_table() {
 #[test]
 fn a_flip_in_the_air_with_heights_off_by_5_mm_never_commands_below_the_table() {
     never_below(Face::Back, FlipSupport::Air);
+}
+
+/// A pick run by its runner with a perfectly tracking arm: the commands carry the held part's
+/// underside from the close that took it until the release, as the control loop hands them to
+/// the gate before each servo command — at the table while the part lies there, refused once a
+/// command would take it 5 mm lower.
+#[test]
+fn the_runner_carries_the_held_parts_underside_from_the_close_to_the_release() {
+    let cfg = EdgeConfig::default();
+    let g = gate();
+    let q0 = cfg.task.home_q_rad;
+    let home = g.tcp(&q0);
+    let arm = GatedArm::new(&g, q0, PERIOD_S);
+    let Primitive::PickPlace(plan) = anchor(&part(Face::Front, 0.0026), 0.0).unwrap() else {
+        panic!("front up must pick");
+    };
+    let pick = PickPlace::new(plan, &cfg.primitives, [0.45, -0.05], home.rotation);
+    let mut runner = Runner::new(pick, home);
+    let (mut at, mut gripper) = (
+        home,
+        GripperReading {
+            width_mm: 85.0,
+            object: false,
+        },
+    );
+    let (mut held_ticks, mut on_table_ticks, mut lowest) = (0usize, 0usize, f64::INFINITY);
+    let mut released = false;
+    for _ in 0..20_000 {
+        let (cmd, status) = runner.step(&Tick {
+            dt_s: PERIOD_S,
+            hold: false,
+            tcp: at,
+            gripper,
+            force_n: [0.0; 3],
+            observation: None,
+            arm: &arm,
+        });
+        match cmd.gripper {
+            Some(GripperCmd::Close { .. }) => {
+                gripper = GripperReading {
+                    width_mm: 30.0,
+                    object: true,
+                }
+            }
+            Some(GripperCmd::Open) => {
+                gripper = GripperReading {
+                    width_mm: 85.0,
+                    object: false,
+                };
+                released = true;
+            }
+            None => {}
+        }
+        let tool = ToolState {
+            opening_m: gripper.width_mm / 1000.0,
+            held: cmd.held,
+        };
+        g.check_table(&cmd.tcp, &tool).unwrap();
+        if let Some(h) = &cmd.held {
+            assert!(!released || gripper.object, "held points after the release");
+            held_ticks += 1;
+            let low = h
+                .iter()
+                .map(|q| (cmd.tcp * q).z)
+                .fold(f64::INFINITY, f64::min);
+            lowest = lowest.min(low);
+            if low < 0.0005 {
+                // The part on the table (grasp, set-down): 2 mm lower keeps the pads, whose tips
+                // are 1.3 mm up, within the margin, and puts the part's underside under it.
+                on_table_ticks += 1;
+                let lower = Translation3::new(0.0, 0.0, -0.002) * cmd.tcp;
+                let e = g.check_table(&lower, &tool).unwrap_err();
+                assert!(e.to_string().contains("the held part would be"), "{e}");
+            }
+        }
+        at = cmd.tcp;
+        if status == Status::Done {
+            break;
+        }
+    }
+    assert!(released, "the pick never released");
+    assert!(held_ticks > 50, "held for {held_ticks} ticks");
+    assert!(on_table_ticks > 0, "never held on the table");
+    // Set down where it was picked up from: the underside reaches the table, not below it.
+    assert!(lowest.abs() < 0.0015, "lowest held point {lowest}");
 }
