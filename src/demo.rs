@@ -280,9 +280,7 @@ fn plan(n: usize, seed: u64) -> Result<Vec<(String, &'static str, Face)>> {
 
 /// The user's parts in turn, faces alternating from Front.
 fn user_plan(n: usize, patterns: &[String]) -> Result<Vec<(String, &'static str, Face)>> {
-    let catalog = did127(DID127_SEED).context("building the DID-127-sim catalog")?;
-    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
-    let names = agile_sim::part_files::load(patterns, &taken)
+    let names = agile_sim::part_files::load_beside_catalog(patterns)
         .context("--part-file")?
         .names();
     if names.is_empty() {

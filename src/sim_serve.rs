@@ -80,9 +80,7 @@ enum SplitArg {
 /// The world, the camera's look and its noise seed: episode `i` of `seed`, or a catalog part.
 fn cell(a: &Args, home_q: [f64; 6]) -> Result<(World, Look, u64)> {
     if let Some(f) = &a.part_file {
-        let catalog = did127(DID127_SEED)?;
-        let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
-        let files = agile_sim::part_files::load(&[f.display().to_string()], &taken)
+        let files = agile_sim::part_files::load_beside_catalog(&[f.display().to_string()])
             .context("--part-file")?;
         let part = files
             .workpieces()

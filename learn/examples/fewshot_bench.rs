@@ -74,9 +74,7 @@ fn measured_parts(
             .take(n)
             .collect());
     }
-    let catalog = agile_sim::catalog::did127(agile_sim::catalog::DID127_SEED)?;
-    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
-    let files = agile_sim::part_files::load(&a.part_files, &taken)?;
+    let files = agile_sim::part_files::load_beside_catalog(&a.part_files)?;
     Ok(files
         .workpieces()
         .into_iter()

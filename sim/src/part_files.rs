@@ -73,6 +73,9 @@ pub enum PartFilesError {
         /// The file that had it first.
         other: PathBuf,
     },
+    /// The catalog whose names are taken could not be drawn.
+    #[error("drawing the DID-127-sim catalog: {0}")]
+    Catalog(#[from] crate::catalog::CatalogError),
     /// A part takes a name the catalog has.
     #[error("part file {file} defines `{name}`, a DID-127-sim catalog part's name; rename it")]
     CatalogName {
@@ -152,4 +155,11 @@ pub fn load(patterns: &[String], taken: &[&str]) -> Result<PartFiles, PartFilesE
         }
     }
     Ok(out)
+}
+
+/// [`load`] beside DID-127-sim: the catalog's names are taken.
+pub fn load_beside_catalog(patterns: &[String]) -> Result<PartFiles, PartFilesError> {
+    let catalog = crate::catalog::did127(crate::catalog::DID127_SEED)?;
+    let taken: Vec<&str> = catalog.iter().map(|p| p.part.name()).collect();
+    load(patterns, &taken)
 }

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
-use agile_sim::part_files::{load, PartFilesError};
+use agile_sim::part_files::{load, load_beside_catalog, PartFilesError};
 use std::path::{Path, PathBuf};
 
 fn example() -> String {
@@ -105,6 +105,12 @@ fn names_are_unique_and_never_a_catalog_parts() {
     let e = load(&[format!("{}/*.toml", s(&d))], &["did-007"]).unwrap_err();
     assert!(matches!(e, PartFilesError::CatalogName { .. }), "{e}");
     assert!(e.to_string().contains("c.toml"), "{e}");
+    // Beside the catalog itself: its names are taken.
+    let e = load_beside_catalog(&[format!("{}/*.toml", s(&d))]).unwrap_err();
+    assert!(matches!(e, PartFilesError::CatalogName { .. }), "{e}");
+    std::fs::remove_file(d.join("c.toml")).unwrap();
+    let ok = load_beside_catalog(&[format!("{}/*.toml", s(&d))]).unwrap();
+    assert_eq!(ok.names(), ["plate"]);
 }
 
 #[test]
