@@ -41,6 +41,51 @@ fn station(args: &[&str], cfg: &Path) -> Output {
         .unwrap()
 }
 
+/// An edge served over Zenoh from this process, on a runtime of its own.
+struct Served {
+    rt: tokio::runtime::Runtime,
+    session: zenoh::Session,
+    stop: tokio::sync::watch::Sender<bool>,
+    link: tokio::task::JoinHandle<Result<net::SentCounts, net::NetError>>,
+    agent: agile_edge::agent::realtime::Agent,
+}
+
+impl Served {
+    /// Serves `edge` with the Zenoh settings of `cfg`.
+    fn new(cfg: &EdgeConfig, edge: agile_edge::bringup::Edge) -> Self {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        let robot = edge.link.robot.clone();
+        let handle = edge.agent.handle();
+        let session = rt.block_on(net::open(&cfg.zenoh, &robot)).unwrap();
+        let (stop, stop_rx) = tokio::sync::watch::channel(false);
+        let link = {
+            let s = session.clone();
+            rt.spawn(async move { net::serve(&s, handle, edge.link, stop_rx).await })
+        };
+        Self {
+            rt,
+            session,
+            stop,
+            link,
+            agent: edge.agent,
+        }
+    }
+
+    /// Stops the link, closes the session, shuts the agent down.
+    fn shut_down(self) {
+        let _ = self.stop.send(true);
+        self.rt.block_on(async {
+            let _ = self.link.await;
+            let _ = self.session.close().await;
+        });
+        let _stopped = self.agent.shutdown();
+    }
+}
+
 #[test]
 fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     let dir = std::env::temp_dir().join(format!("agile-user-part-{}", std::process::id()));
@@ -88,19 +133,7 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     edge_cfg.control.lock_memory = false;
     edge_cfg.validate().unwrap();
     let (edge, judge) = sim_edge::start_judged(&edge_cfg).unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let robot = edge.link.robot.clone();
-    let handle = edge.agent.handle();
-    let session = rt.block_on(net::open(&edge_cfg.zenoh, &robot)).unwrap();
-    let (stop, stop_rx) = tokio::sync::watch::channel(false);
-    let link = {
-        let s = session.clone();
-        rt.spawn(async move { net::serve(&s, handle, edge.link, stop_rx).await })
-    };
+    let served = Served::new(&edge_cfg, edge);
 
     // A part the cell does not know: the refusal lists the user's part beside the catalog.
     let start = Instant::now();
@@ -229,12 +262,7 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     );
     assert!(out.contains("ended: success"), "{out}");
 
-    let _ = stop.send(true);
-    rt.block_on(async {
-        let _ = link.await;
-        let _ = session.close().await;
-    });
-    let _stopped = edge.agent.shutdown();
+    served.shut_down();
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -272,4 +300,61 @@ fn a_broken_part_file_among_good_ones_stops_the_cell_from_starting_and_names_it(
     assert_eq!(parts.len(), 128);
     assert_eq!(parts.last().unwrap().name(), "airtag");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_cell_without_an_operator_refuses_to_put_a_part_down() {
+    let port = free_port();
+    let mut cfg = EdgeConfig {
+        robot_id: "no-operator-1".into(),
+        zenoh: ZenohConfig {
+            listen: vec![format!("tcp/127.0.0.1:{port}")],
+            multicast_scouting: false,
+            ..ZenohConfig::default()
+        },
+        ..EdgeConfig::default()
+    };
+    cfg.perception.model = repo("models/anchor-base.onnx");
+    cfg.control.lock_memory = false;
+    // The simulated drivers, but nobody to put parts down: as on a real cell.
+    let parts = agile_edge::drivers::sim::cell_parts(&[]).unwrap();
+    let (rig, _operator) =
+        agile_edge::drivers::sim::realtime_cell(cfg.task.home_q_rad, 3, parts).unwrap();
+    let edge = agile_edge::bringup::start(&cfg, rig, None, None).unwrap();
+    let robot = edge.link.robot.clone();
+    let served = Served::new(&cfg, edge);
+    let client_cfg = ZenohConfig {
+        connect: vec![format!("tcp/127.0.0.1:{port}")],
+        multicast_scouting: false,
+        ..ZenohConfig::default()
+    };
+    let reply = served.rt.block_on(async {
+        let client = net::open(&client_cfg, &robot).await.unwrap();
+        let place = agile_shared::wire::Command::PlacePart {
+            part: "did-003".into(),
+            face: Some(Face::Back),
+        };
+        // The link answers once it is up.
+        let mut reply = None;
+        for _ in 0..40 {
+            if let Ok(r) =
+                net::client::command(&client, &robot, place.clone(), Duration::from_secs(1)).await
+            {
+                reply = Some(r);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+        let _ = client.close().await;
+        reply.expect("the link answered")
+    });
+    assert!(!reply.ok, "{}", reply.detail);
+    assert!(
+        reply
+            .detail
+            .contains("needs a cell that puts parts down itself"),
+        "{}",
+        reply.detail
+    );
+    served.shut_down();
 }
