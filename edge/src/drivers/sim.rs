@@ -285,16 +285,44 @@ impl Camera for SimCamera {
     }
 }
 
+/// The parts a simulated cell can put down: DID-127-sim first, then the user's part files
+/// (`backend.parts`). Reads as the slice of all of them.
+#[derive(Debug, Clone)]
+pub struct CellParts {
+    parts: Vec<Workpiece>,
+    catalog_len: usize,
+}
+
+impl CellParts {
+    /// DID-127-sim's parts.
+    pub fn catalog(&self) -> &[Workpiece] {
+        &self.parts[..self.catalog_len]
+    }
+
+    /// The user's part files' parts.
+    pub fn files(&self) -> &[Workpiece] {
+        &self.parts[self.catalog_len..]
+    }
+}
+
+impl std::ops::Deref for CellParts {
+    type Target = [Workpiece];
+
+    fn deref(&self) -> &[Workpiece] {
+        &self.parts
+    }
+}
+
 /// The simulated cell's operator: puts catalog parts down at seeded random poses.
 pub struct SimOperator {
     cell: SimCell,
-    parts: Vec<Workpiece>,
+    parts: CellParts,
     rng: ChaCha8Rng,
 }
 
 impl SimOperator {
     /// An operator for `cell` choosing among `parts`, poses drawn from `seed`.
-    pub fn new(cell: SimCell, parts: Vec<Workpiece>, seed: u64) -> Self {
+    pub fn new(cell: SimCell, parts: CellParts, seed: u64) -> Self {
         Self {
             cell,
             parts,
@@ -310,8 +338,7 @@ impl SimOperator {
     /// What it knows, for a person who asked for something else: the catalog as a range
     /// (`did-000..did-126`), the user's parts by name.
     fn known(&self) -> String {
-        let (catalog, user): (Vec<&Workpiece>, Vec<&Workpiece>) =
-            self.parts.iter().partition(|p| is_catalog_name(p.name()));
+        let (catalog, user) = (self.parts.catalog(), self.parts.files());
         let mut said = Vec::new();
         if let (Some(a), Some(b)) = (catalog.first(), catalog.last()) {
             said.push(format!("{}..{}", a.name(), b.name()));
@@ -325,12 +352,6 @@ impl SimOperator {
         }
         said.join(" and ")
     }
-}
-
-/// DID-127-sim's names are `did-NNN`.
-fn is_catalog_name(name: &str) -> bool {
-    name.strip_prefix("did-")
-        .is_some_and(|n| n.len() == 3 && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
 impl CellOperator for SimOperator {
@@ -396,10 +417,11 @@ pub fn catalog_parts() -> Result<Vec<Workpiece>, SimError> {
 pub type SimRig = Rig<SimArm, SimGripper, SimCamera>;
 
 /// The catalog and the part files `patterns` name (`backend.parts`), in that order.
-pub fn cell_parts(patterns: &[String]) -> Result<Vec<Workpiece>, SimError> {
+pub fn cell_parts(patterns: &[String]) -> Result<CellParts, SimError> {
     let mut parts = catalog_parts()?;
+    let catalog_len = parts.len();
     if patterns.is_empty() {
-        return Ok(parts);
+        return Ok(CellParts { parts, catalog_len });
     }
     let taken: Vec<&str> = parts.iter().map(Workpiece::name).collect();
     let files = agile_sim::part_files::load(patterns, &taken)?;
@@ -409,7 +431,7 @@ pub fn cell_parts(patterns: &[String]) -> Result<Vec<Workpiece>, SimError> {
         files.names().join(", ")
     );
     parts.extend(files.workpieces());
-    Ok(parts)
+    Ok(CellParts { parts, catalog_len })
 }
 
 /// A simulated cell in real time: a random catalog part on the table (drawn from `seed`), the
@@ -418,17 +440,16 @@ pub fn cell_parts(patterns: &[String]) -> Result<Vec<Workpiece>, SimError> {
 pub fn realtime_cell(
     home_q: Joints,
     seed: u64,
-    parts: Vec<Workpiece>,
+    parts: CellParts,
 ) -> Result<(SimRig, SimOperator), SimError> {
-    let catalog = parts.iter().filter(|p| is_catalog_name(p.name())).count();
     // The first part is drawn from the catalog alone, so a seed sets the same cell up whatever
     // part files are added.
-    let drawn_from = if catalog > 0 { catalog } else { parts.len() };
-    if drawn_from == 0 {
+    let catalog = parts.catalog();
+    if catalog.is_empty() {
         return Err(SimError::EmptyCatalog);
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let first = parts[rng.gen_range(0..drawn_from)].clone();
+    let first = catalog[rng.gen_range(0..catalog.len())].clone();
     let pose = random_pose(&mut rng, None);
     tracing::info!(
         "simulated cell: {} at ({:.3}, {:.3}) m, {:?} up",
