@@ -10,7 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// The columns `episodes.csv` promises (docs/metrics.md), in order.
-const COLUMNS: [&str; 32] = [
+const COLUMNS: [&str; 33] = [
     "part",
     "set",
     "hard",
@@ -39,6 +39,7 @@ const COLUMNS: [&str; 32] = [
     "t_inf_p50_ms",
     "latency_mean_ms",
     "primitives",
+    "flips",
     "frames",
     "deadline_misses",
     "wall_s",
@@ -119,7 +120,7 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         .args(["bench", "--episodes-per-part", "1"])
         .args([
             "--rows",
-            "agile,sync,sync-125ms,direct",
+            "agile,sync,sync-125ms,direct,choose",
             "--jobs",
             "2",
             "--seed",
@@ -139,13 +140,13 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     );
     let (header, recs) = records(&out);
     assert_eq!(header, COLUMNS);
-    assert_eq!(recs.len(), 8, "2 parts × 1 episode × 4 rows");
+    assert_eq!(recs.len(), 10, "2 parts × 1 episode × 5 rows");
     let (row, part, outcome) = (
         col(&header, "row"),
         col(&header, "part"),
         col(&header, "outcome"),
     );
-    for r in ["agile", "sync", "sync-125ms", "direct"] {
+    for r in ["agile", "sync", "sync-125ms", "direct", "choose"] {
         let mut ps: Vec<&str> = recs
             .iter()
             .filter(|x| &x[row] == r)
@@ -179,9 +180,24 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         // A part that started back up and ended front up was flipped (nothing else turns a
         // part over): its turn was measured.
         let flip: f64 = x[col(&header, "flip_wrist_torque_nm")].parse().unwrap();
+        let flips = &x[col(&header, "flips")];
         if &x[col(&header, "face")] == "back" && &x[outcome] == "success" {
-            assert!(flip > 0.0, "{:?}", x);
+            assert!(flip > 0.0 && !flips.is_empty(), "{:?}", x);
         }
+        // Each row flips the way it says; `choose` either way.
+        let allowed: &[&str] = match &x[row] {
+            "direct" => &["direct_flip"],
+            "choose" => &["pivot_flip", "direct_flip"],
+            _ => &["pivot_flip"],
+        };
+        assert!(
+            flips
+                .split('+')
+                .filter(|f| !f.is_empty())
+                .all(|f| allowed.contains(&f)),
+            "{:?}",
+            x
+        );
     }
     // The same episode starts the same in every row.
     for p in ["example-bracket", "test-plate"] {
@@ -232,6 +248,7 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
         "Agile-VLA (async)",
         "Sync (trajectory by the clock)",
         "× Direct flip",
+        "Feasibility-aware flip",
         "## RQ3",
         "left out",
         "broken.toml",
@@ -240,8 +257,8 @@ fn bench_writes_tables_csv_and_plots_and_names_the_bad_part_file() {
     }
     let json: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("bench.json")).unwrap()).unwrap();
-    assert_eq!(json["rows"].as_array().unwrap().len(), 4);
-    assert_eq!(json["episodes"].as_array().unwrap().len(), 8);
+    assert_eq!(json["rows"].as_array().unwrap().len(), 5);
+    assert_eq!(json["episodes"].as_array().unwrap().len(), 10);
     assert_eq!(json["setup"]["interrupted"], false);
     let agile_n = json["rows"]
         .as_array()

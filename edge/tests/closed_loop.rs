@@ -7,7 +7,7 @@ use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::{TaskEvent, TaskFault};
 use agile_edge::harness::virtual_time::{run_episode, Episode, EpisodeReport};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
-use agile_shared::config::EdgeConfig;
+use agile_shared::config::{EdgeConfig, FlipSupport};
 use agile_shared::Face;
 use agile_sim::catalog::{did127, DID127_SEED};
 use agile_sim::judge::Outcome;
@@ -29,6 +29,12 @@ fn catalog_part(name: &str) -> Workpiece {
 
 fn episode(part_name: &str, pose: PartPose, cfg: &EdgeConfig) -> EpisodeReport {
     run(&catalog_part(part_name), pose, cfg)
+}
+
+/// A part of the outside-the-generator catalog, configs/parts/real.
+fn real_part(file: &str) -> Workpiece {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/parts/real");
+    Workpiece::load(&dir.join(file)).unwrap()
 }
 
 fn assert_outcome(r: &EpisodeReport, expected: Outcome) {
@@ -315,7 +321,7 @@ fn early_turn_wrist_torque_nm(r: &EpisodeReport) -> f64 {
 #[test]
 fn a_flip_in_the_air_lifts_turns_and_sets_down_and_loads_the_wrist_more_than_the_pivot() {
     let mut cfg = EdgeConfig::default();
-    cfg.primitives.flip_support = agile_shared::config::FlipSupport::Air;
+    cfg.primitives.flip_support = FlipSupport::Air;
     let air = episode("did-032", BACK_UP, &cfg);
     let phases = phases_of(&air);
     let direct: Vec<&str> = phases
@@ -375,4 +381,41 @@ fn a_goal_yaw_turns_the_part_on_its_way_and_the_judge_checks_it() {
         let err = half_turn_wrapped(final_major_yaw(&r, &part) - goal);
         assert!(err.abs() < 5f64.to_radians(), "{:.1}°", err.to_degrees());
     }
+}
+
+#[test]
+fn a_part_the_pivot_slides_on_is_turned_in_the_air_when_the_flip_is_chosen_by_its_friction() {
+    // A phone (glass, part–table friction 0.3): the pivot asks more of the table than that.
+    let part = real_part("iphone-13.toml");
+    let pivot = run(&part, BACK_UP, &EdgeConfig::default());
+    assert_outcome(&pivot, Outcome::Slip);
+    let mut cfg = EdgeConfig::default();
+    cfg.primitives.flip_support = FlipSupport::Choose;
+    let chosen = run(&part, BACK_UP, &cfg);
+    assert_outcome(&chosen, Outcome::Success);
+    let choices: Vec<(&str, f64)> = chosen
+        .events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::FlipChosen { flip, demand, .. } => Some((*flip, *demand)),
+            _ => None,
+        })
+        .collect();
+    // Chosen again after a move that brought the flip into reach, the same way.
+    assert!(
+        !choices.is_empty()
+            && choices
+                .iter()
+                .all(|c| c.0 == "direct_flip" && c.1 > cfg.primitives.table_friction),
+        "{choices:?}"
+    );
+    let flips: Vec<&str> = chosen
+        .events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::Primitive(p) if p.ends_with("_flip") => Some(*p),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(flips, ["direct_flip"]);
 }

@@ -35,7 +35,7 @@ fn request(x: f64, cfg: &EdgeConfig, arm: &dyn ArmModel, g: &SafetyGate) -> Plan
         q: arm.joints(),
         prim: cfg.primitives.clone(),
         view: None,
-        after_flip: false,
+        after_flip: None,
     }
 }
 

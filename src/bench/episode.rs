@@ -5,8 +5,9 @@
 use super::parts::BenchPart;
 use super::rows::Row;
 use agile_edge::agent::perception_stream::PerceptionStage;
+use agile_edge::agent::TaskEvent;
 use agile_edge::harness::metrics::{measure, turn_torque_profile, EpisodeMetrics};
-use agile_edge::harness::virtual_time::{run_episode, Episode};
+use agile_edge::harness::virtual_time::{run_episode, Episode, EpisodeReport};
 use agile_shared::config::EdgeConfig;
 use agile_sim::judge::{Goal, Outcome, CRITERIA};
 use agile_sim::pose::PartPose;
@@ -115,6 +116,9 @@ pub struct Record {
     pub time_s: f64,
     /// Primitives the agent started.
     pub primitives: u32,
+    /// The flips it started, in order, joined by `+` (`pivot_flip`, `direct_flip`); empty
+    /// without one.
+    pub flips: String,
     /// Frames perceived.
     pub frames: u64,
     /// Control deadlines missed.
@@ -130,11 +134,23 @@ pub struct Record {
     pub turn_torque: Vec<[f64; 2]>,
 }
 
+/// The flips `r`'s agent started, in order, joined by `+`.
+fn flips_started(r: &EpisodeReport) -> String {
+    r.events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            TaskEvent::Primitive(p) if p.ends_with("_flip") => Some(*p),
+            _ => None,
+        })
+        .collect::<Vec<_>>()
+        .join("+")
+}
+
 /// Points of the flip-turn torque profile kept per episode for the plot.
 const TURN_PROFILE_POINTS: usize = 41;
 
 /// The columns of `episodes.csv`, in order.
-pub const CSV_HEADER: [&str; 32] = [
+pub const CSV_HEADER: [&str; 33] = [
     "part",
     "set",
     "hard",
@@ -163,6 +179,7 @@ pub const CSV_HEADER: [&str; 32] = [
     "t_inf_p50_ms",
     "latency_mean_ms",
     "primitives",
+    "flips",
     "frames",
     "deadline_misses",
     "wall_s",
@@ -203,6 +220,7 @@ impl Record {
             f(m.t_inf_p50_ms, 3),
             f(m.latency_mean_ms, 3),
             self.primitives.to_string(),
+            self.flips.clone(),
             self.frames.to_string(),
             self.deadline_misses.to_string(),
             f(self.wall_s, 2),
@@ -290,6 +308,7 @@ pub fn run(
         },
         time_s: r.log.duration_s,
         primitives: r.primitives,
+        flips: flips_started(&r),
         frames: r.frames,
         deadline_misses: r.deadline_misses,
         metrics: measure(&r, &CRITERIA, period_s),

@@ -26,10 +26,13 @@ pub enum Row {
     Center,
     /// Back parts pinched at the rim anchor and turned in the air, without the table's support.
     Direct,
+    /// Each flip on the table or in the air, by the pivot's estimated friction demand against
+    /// the friction the cell assumes, and in the air after a pivot that let the part fall back.
+    Choose,
 }
 
 /// Every row, in table order.
-pub const ALL: [Row; 8] = [
+pub const ALL: [Row; 9] = [
     Row::Agile,
     Row::Sync,
     Row::SyncNominal,
@@ -38,6 +41,7 @@ pub const ALL: [Row; 8] = [
     Row::Sync835,
     Row::Center,
     Row::Direct,
+    Row::Choose,
 ];
 
 /// Why a row name was refused.
@@ -64,6 +68,7 @@ impl Row {
             Row::Sync835 => "sync-835ms",
             Row::Center => "center",
             Row::Direct => "direct",
+            Row::Choose => "choose",
         }
     }
 
@@ -78,6 +83,9 @@ impl Row {
             Row::Sync835 => "Sync, latency profile 835 ± 42 ms (OpenVLA-4bit's T_inf)",
             Row::Center => "× Center anchor (Back parts flipped about the centroid)",
             Row::Direct => "× Direct flip (Back parts turned in the air, not on the table)",
+            Row::Choose => {
+                "Feasibility-aware flip (pivot where the friction allows, else in the air)"
+            }
         }
     }
 
@@ -109,6 +117,10 @@ impl Row {
             Row::Direct => vec![
                 "control.synchronous=false".to_string(),
                 "primitives.flip_support=air".to_string(),
+            ],
+            Row::Choose => vec![
+                "control.synchronous=false".to_string(),
+                "primitives.flip_support=choose".to_string(),
             ],
         };
         text.into_iter().filter_map(|t| t.parse().ok()).collect()
@@ -142,7 +154,7 @@ mod tests {
             assert_eq!(r.name().parse::<Row>().ok(), Some(r));
             let n = match r {
                 Row::Agile => 1,
-                Row::Sync | Row::SyncNominal | Row::Center | Row::Direct => 2,
+                Row::Sync | Row::SyncNominal | Row::Center | Row::Direct | Row::Choose => 2,
                 Row::Sync125 | Row::Sync245 | Row::Sync835 => 4,
             };
             assert_eq!(r.overrides().len(), n, "{r}");

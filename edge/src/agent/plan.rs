@@ -9,13 +9,14 @@
 use super::gated_arm::GatedArm;
 use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::{anchor, AnchorObservation, PivotPlan, Primitive};
+use crate::primitives::feasibility::friction_demand;
 use crate::primitives::sequence::Phases;
 use crate::primitives::{
     check_reach, check_reach_from, ArmModel, Command, PickPlace, PivotFlip, Runner, Status, Tick,
     Unreachable,
 };
 use crate::servo::SafetyGate;
-use agile_shared::config::PrimitivesConfig;
+use agile_shared::config::{FlipSupport, PrimitivesConfig};
 use agile_shared::kinematics::Joints;
 use agile_shared::Face;
 use agile_vision::camera::MountedCamera;
@@ -101,10 +102,11 @@ pub struct PlanRequest {
     pub prim: PrimitivesConfig,
     /// The camera, when known: a flip must land the part in its view.
     pub view: Option<MountedCamera>,
-    /// The previous primitive was a flip, or a relocation after one: a part still back up
-    /// then fell back from that flip, and the next lets go past vertical
-    /// ([`PivotFlip::past_vertical`]).
-    pub after_flip: bool,
+    /// The previous primitive was a flip made with this support, or a relocation after one:
+    /// a part still back up then fell back from that flip, and the next lets go past vertical
+    /// ([`PivotFlip::past_vertical`]) — in the air, under `flip_support = "choose"`, after a
+    /// pivot.
+    pub after_flip: Option<FlipSupport>,
 }
 
 /// A running primitive whose approach has ended and fixed the plan: what is left of it, as the
@@ -165,6 +167,8 @@ pub struct Plan {
     pub(crate) active: Box<Active>,
     /// The relocation, when the primitive moves the part before a flip.
     pub relocating: Option<TaskEvent>,
+    /// The flip's support and why, when it was chosen ([`TaskEvent::FlipChosen`]).
+    pub chosen: Option<TaskEvent>,
 }
 
 impl Plan {
@@ -175,6 +179,7 @@ impl Plan {
         Self {
             active,
             relocating: None,
+            chosen: None,
         }
     }
 }
@@ -318,11 +323,12 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
         }
         Primitive::PivotFlip(p) => p,
     };
+    let (prim, chosen) = support_for(req, &plan);
     // A part still back up after a flip was let go short of vertical and fell back: the next
     // flip lets go past vertical.
     let flip_of = |plan, reference| {
-        let f = PivotFlip::new(plan, &req.prim, reference);
-        if req.after_flip {
+        let f = PivotFlip::new(plan, &prim, reference);
+        if req.after_flip.is_some() {
             f.past_vertical()
         } else {
             f
@@ -339,7 +345,10 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
         })
     };
     let Err(refused) = refused else {
-        return Ok(Plan::new(Active::Pivot(Runner::new(flip, *tcp))));
+        return Ok(Plan {
+            chosen,
+            ..Plan::new(Active::Pivot(Runner::new(flip, *tcp)))
+        });
     };
     // Along the line to the base: toward it when the wrist's swing past the pivot leaves
     // the reach, away from it when the tilted wrist folds in too close; toward the goal,
@@ -391,8 +400,40 @@ pub fn choose(req: &PlanRequest, arm: &dyn ArmModel) -> Result<Plan, TaskFault> 
                     flip: refused,
                     shift_m: [d.x, d.y],
                 }),
+                chosen,
             });
         }
     }
     Err(TaskFault::Unreachable(refused))
+}
+
+/// The motion parameters a flip of `plan` is made with: the configured ones, or, under
+/// `flip_support = "choose"`, the support chosen for it and the event that says why. The pivot
+/// is chosen where its friction demand ([`friction_demand`], over the turn it would make) is
+/// within `table_friction`; the air where it is not, and after a pivot that let the part fall
+/// back, so that the next attempt changes what carries the part rather than repeating it.
+fn support_for(req: &PlanRequest, plan: &PivotPlan) -> (PrimitivesConfig, Option<TaskEvent>) {
+    let mut prim = req.prim.clone();
+    if prim.flip_support != FlipSupport::Choose {
+        return (prim, None);
+    }
+    let mut pivot = PivotFlip::new(*plan, &prim, req.tcp.rotation);
+    if req.after_flip.is_some() {
+        pivot = pivot.past_vertical();
+    }
+    let demand = friction_demand(plan, prim.pivot_inset_m, pivot.rotation_rad()).mu;
+    let after_pivot = req.after_flip == Some(FlipSupport::Table);
+    prim.flip_support = if after_pivot || demand > prim.table_friction {
+        FlipSupport::Air
+    } else {
+        FlipSupport::Table
+    };
+    let flip = PivotFlip::new(*plan, &prim, req.tcp.rotation).name();
+    let event = TaskEvent::FlipChosen {
+        flip,
+        demand,
+        assumed: prim.table_friction,
+        after_pivot,
+    };
+    (prim, Some(event))
 }

@@ -15,7 +15,7 @@ pub use super::task_event::{TaskEvent, TaskFault};
 use crate::anchoring::AnchorObservation;
 use crate::primitives::pick_place::half_turn_wrapped;
 use crate::primitives::{ArmModel, Command, GripperReading, Status, Tick};
-use agile_shared::config::{PrimitivesConfig, TaskConfig};
+use agile_shared::config::{FlipSupport, PrimitivesConfig, TaskConfig};
 use agile_shared::Face;
 use agile_vision::camera::MountedCamera;
 use nalgebra::Isometry3;
@@ -83,7 +83,7 @@ pub struct Task {
     used: u32,
     holding: bool,
     expected: Option<Face>,
-    after_flip: bool,
+    after_flip: Option<FlipSupport>,
     /// Where the latest pick-and-place of a part seen front up picked it (m).
     front_seen_at: Option<[f64; 2]>,
     recheck: Recheck,
@@ -106,7 +106,7 @@ impl Task {
             used: 0,
             holding: false,
             expected: None,
-            after_flip: false,
+            after_flip: None,
             front_seen_at: None,
             recheck: Recheck::Idle,
             outcome: None,
@@ -266,9 +266,9 @@ impl Task {
                         // A relocation moves the part without turning it over: that the flip
                         // before it let the part fall back still holds for the next flip.
                         self.after_flip = match &**active {
-                            Active::Pivot(_) => true,
+                            Active::Pivot(r) => Some(r.phases().support()),
                             Active::Pick(_, Face::Back) => self.after_flip,
-                            Active::Pick(..) => false,
+                            Active::Pick(..) => None,
                         };
                         self.look_again(now_ns);
                     }
@@ -492,6 +492,9 @@ impl Task {
             }
             match reply.result {
                 Ok(plan) => {
+                    if let Some(e) = plan.chosen {
+                        emit(e);
+                    }
                     if let Some(e) = plan.relocating {
                         emit(e);
                     }

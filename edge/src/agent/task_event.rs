@@ -92,6 +92,20 @@ pub enum TaskEvent {
         /// How the part is moved on the table (m, base frame x and y).
         shift_m: [f64; 2],
     },
+    /// A flip's support was chosen (`flip_support = "choose"`): on the table where the pivot's
+    /// estimated friction demand ([`crate::primitives::feasibility`]) is within the friction
+    /// the cell assumes, in the air where it is not or where a pivot of this task has already
+    /// let the part fall back.
+    FlipChosen {
+        /// The flip chosen: `pivot_flip` or `direct_flip`.
+        flip: &'static str,
+        /// The friction the pivot would ask of the table (∞: the pivot would lift off).
+        demand: f64,
+        /// The friction the cell assumes (`primitives.table_friction`).
+        assumed: f64,
+        /// A pivot of this task let the part fall back: the next flip is made in the air.
+        after_pivot: bool,
+    },
     /// The approach re-targeted the primitive to where what is left of it cannot be run; it is
     /// given up before the grasp, with nothing in the fingers, and the part is looked at again.
     Replanning {

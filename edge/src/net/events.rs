@@ -86,6 +86,30 @@ pub fn to_wire(
                 ),
             },
         )],
+        TaskEvent::FlipChosen {
+            flip,
+            demand,
+            assumed,
+            after_pivot,
+        } => vec![(
+            Level::Info,
+            EventKind::Fault {
+                code: "flip_choice".into(),
+                detail: if *after_pivot {
+                    format!("{flip}: a pivot of this task let the part fall back")
+                } else if demand <= assumed {
+                    format!(
+                        "{flip}: the pivot asks {demand:.2} of the table's friction, within \
+                         the {assumed:.2} assumed"
+                    )
+                } else {
+                    format!(
+                        "{flip}: the pivot would ask {demand:.2} of the table's friction, more \
+                         than the {assumed:.2} assumed"
+                    )
+                },
+            },
+        )],
         TaskEvent::Replanning { rest } => vec![(
             Level::Warn,
             EventKind::Fault {
@@ -194,5 +218,42 @@ mod tests {
             codes(&TaskEvent::MisreadOverruled),
             [(Level::Warn, "misread".to_string())]
         );
+    }
+
+    #[test]
+    fn a_flip_choice_is_told_with_the_friction_it_was_chosen_by() {
+        let detail = |e: &TaskEvent| match &to_wire(e, 3, 0, 0)[..] {
+            [(Level::Info, EventKind::Fault { code, detail })] if code == "flip_choice" => {
+                detail.clone()
+            }
+            other => panic!("{other:?}"),
+        };
+        let air = detail(&TaskEvent::FlipChosen {
+            flip: "direct_flip",
+            demand: 0.41,
+            assumed: 0.3,
+            after_pivot: false,
+        });
+        assert!(
+            air.contains("ask 0.41") && air.contains("more than the 0.30"),
+            "{air}"
+        );
+        let table = detail(&TaskEvent::FlipChosen {
+            flip: "pivot_flip",
+            demand: 0.21,
+            assumed: 0.3,
+            after_pivot: false,
+        });
+        assert!(
+            table.starts_with("pivot_flip") && table.contains("within"),
+            "{table}"
+        );
+        let again = detail(&TaskEvent::FlipChosen {
+            flip: "direct_flip",
+            demand: 0.21,
+            assumed: 0.3,
+            after_pivot: true,
+        });
+        assert!(again.contains("fall back"), "{again}");
     }
 }

@@ -1,5 +1,6 @@
 //! Action primitives: Primitive I (stable pick-and-place) and Primitive II (pivot flip).
 
+pub mod feasibility;
 pub mod guard;
 pub mod hold;
 pub mod motion;

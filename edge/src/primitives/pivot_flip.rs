@@ -96,10 +96,16 @@ pub struct PivotFlip {
 
 impl PivotFlip {
     /// Flips the part `plan` describes, with the wrist turned the way nearer `reference`.
+    /// `flip_support = "choose"` is the planner's to resolve ([`crate::agent::plan`]); a flip
+    /// built with it is made on the table.
     pub fn new(plan: PivotPlan, cfg: &PrimitivesConfig, reference: UnitQuaternion<f64>) -> Self {
+        let mut cfg = cfg.clone();
+        if cfg.flip_support == FlipSupport::Choose {
+            cfg.flip_support = FlipSupport::Table;
+        }
         Self {
             plan,
-            cfg: cfg.clone(),
+            cfg,
             reference,
             past_vertical: false,
             set_down: None,
@@ -107,10 +113,16 @@ impl PivotFlip {
     }
 
     fn phases(&self) -> &'static [&'static str] {
-        match self.cfg.flip_support {
-            FlipSupport::Table => PHASES,
+        match self.support() {
             FlipSupport::Air => AIR_PHASES,
+            FlipSupport::Table | FlipSupport::Choose => PHASES,
         }
+    }
+
+    /// What carries the part while this flip turns it: the table or the grasp alone (never
+    /// [`FlipSupport::Choose`], which [`PivotFlip::new`] resolves).
+    pub fn support(&self) -> FlipSupport {
+        self.cfg.flip_support
     }
 
     /// The same flip letting go past vertical, once the centre of mass has passed the outer edge
@@ -208,9 +220,9 @@ impl PivotFlip {
 
 impl Phases for PivotFlip {
     fn name(&self) -> &'static str {
-        match self.cfg.flip_support {
-            FlipSupport::Table => "pivot_flip",
+        match self.support() {
             FlipSupport::Air => "direct_flip",
+            FlipSupport::Table | FlipSupport::Choose => "pivot_flip",
         }
     }
 

@@ -38,7 +38,7 @@ impl Planner for Noting {
     fn submit(&mut self, job: Job, arm: &dyn ArmModel) -> u64 {
         let refused = match &job {
             Job::Choose(r) => {
-                self.after_flip.push(r.after_flip);
+                self.after_flip.push(r.after_flip.is_some());
                 self.goals.push(r.goal);
                 self.refuse.as_ref().is_some_and(|f| f(r.goal))
             }
@@ -88,7 +88,11 @@ impl Default for Cell {
 impl Cell {
     /// The default configuration's task, the arm at home.
     pub fn new() -> Self {
-        let cfg = EdgeConfig::default();
+        Self::with(EdgeConfig::default())
+    }
+
+    /// `cfg`'s task, the arm at home.
+    pub fn with(cfg: EdgeConfig) -> Self {
         let gate = SafetyGate::new(UR5E, TCP_OFFSET_M, SafetyConfig::default());
         let q = cfg.task.home_q_rad;
         Self {

@@ -52,6 +52,12 @@ pub struct PrimitivesConfig {
     /// How high a flip in the air lifts the pinched part before turning it, and lowers it
     /// again to set its far edge down (m).
     pub aerial_lift_m: f64,
+    /// The part–table friction coefficient a flip is chosen by (`flip_support = "choose"`):
+    /// the lowest the cell expects of its parts on its table, since a part's own is not
+    /// known before it is handled. A pivot whose estimated friction demand exceeds it is
+    /// made in the air instead. Dry plastics and anodised aluminium on a steel or laminate
+    /// top range about 0.3–0.6: the default takes the low end.
+    pub table_friction: f64,
 }
 
 /// What carries the part while it is turned over.
@@ -65,6 +71,10 @@ pub enum FlipSupport {
     /// at the same tilt and let go: the same anchor and release as the pivot, without the
     /// table's support during the turn.
     Air,
+    /// Chosen per flip: on the table where the pivot's estimated friction demand is within
+    /// `table_friction`, in the air where it is not or where a pivot of this task has
+    /// already let the part fall back (the planner's choice, edge/src/agent/plan.rs).
+    Choose,
 }
 
 impl Default for PrimitivesConfig {
@@ -87,6 +97,7 @@ impl Default for PrimitivesConfig {
             search_speed_m_s: 0.015,
             flip_support: FlipSupport::Table,
             aerial_lift_m: 0.05,
+            table_friction: 0.3,
         }
     }
 }
@@ -176,6 +187,7 @@ impl PrimitivesConfig {
         )?;
         in_range("primitives.contact_band_m", self.contact_band_m, 0.0, 0.05)?;
         in_range("primitives.aerial_lift_m", self.aerial_lift_m, 0.01, 0.3)?;
+        in_range("primitives.table_friction", self.table_friction, 0.05, 1.5)?;
         in_range(
             "primitives.search_speed_m_s",
             self.search_speed_m_s,
