@@ -34,15 +34,19 @@ need=()
 for tool in podman runc podman-compose debootstrap; do
   command -v "$tool" >/dev/null || need+=("$tool")
 done
+# Containers find each other by name (the cells and the station dial `router`) through CNI's
+# dnsname plugin, which podman only recommends: without it a fresh machine's stack cannot
+# resolve the router and every client times out.
+[ -x /usr/lib/cni/dnsname ] || need+=("the CNI dnsname plugin")
 if [ ${#need[@]} -gt 0 ]; then
   say "installing ${need[*]} from Debian"
   export DEBIAN_FRONTEND=noninteractive
-  if ! apt-get install -y -q --no-install-recommends podman runc podman-compose debootstrap \
-    containernetworking-plugins >/dev/null 2>&1; then
+  pkgs=(podman runc podman-compose debootstrap containernetworking-plugins
+    golang-github-containernetworking-plugin-dnsname)
+  if ! apt-get install -y -q --no-install-recommends "${pkgs[@]}" >/dev/null 2>&1; then
     apt-get update -q >/dev/null 2>&1 || true
-    apt-get install -y -q --no-install-recommends podman runc podman-compose debootstrap \
-      containernetworking-plugins >/dev/null 2>&1 ||
-      skip "could not install podman, runc, podman-compose and debootstrap with apt-get"
+    apt-get install -y -q --no-install-recommends "${pkgs[@]}" >/dev/null 2>&1 ||
+      skip "could not install ${pkgs[*]} with apt-get"
   fi
 fi
 podman info >/dev/null 2>&1 || skip "podman is installed but cannot run here: $(podman info 2>&1 | tail -1)"
@@ -83,6 +87,9 @@ trap cleanup EXIT
 cleanup_prior() {
   podman-compose -f docker/compose.yaml -p "$PROJECT" down -v >/dev/null 2>&1 || true
   podman rm -f --ignore "$PROJECT-nokeys" "$PROJECT-rogue" >/dev/null 2>&1 || true
+  # `down` leaves the project's network, and one made before the dnsname plugin was
+  # installed resolves no names: the stack gets a fresh one.
+  podman network rm -f "${PROJECT}_default" >/dev/null 2>&1 || true
 }
 cleanup_prior
 
