@@ -419,10 +419,20 @@ fn a_station_killed_mid_session_leaves_a_file_the_next_station_repairs_and_recor
     assert!(cut.with_extension("mcap.cut").exists());
 
     // The edge's loop through it all: every 1 s metrics window from the kill to the new file.
-    let resumed_at = agile_station::recorder::inspect::inspect(&next)
-        .unwrap()
-        .span_ns
-        .0;
+    // The new file exists before its first flush (flush_ms = 500), and a file with no readable
+    // message yet has no span: wait for its first message.
+    let end = Instant::now() + Duration::from_secs(10);
+    let resumed_at = loop {
+        let first = agile_station::recorder::inspect::inspect(&next)
+            .unwrap()
+            .span_ns
+            .0;
+        if first > 0 {
+            break first;
+        }
+        assert!(Instant::now() < end, "the second station's file stayed empty");
+        std::thread::sleep(Duration::from_millis(100));
+    };
     let (mut windows, mut misses) = (0u64, 0u64);
     while let Ok(Some(m)) = metrics.try_recv() {
         let v: serde_json::Value = serde_json::from_slice(&m.payload().to_bytes()).unwrap();
