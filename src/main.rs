@@ -32,12 +32,15 @@ enum Command {
     Demo(demo::Args),
     /// The paper's evaluation: every part of a set × K episodes × each row (the system,
     /// its synchronous ablation, latency profiles, the centre anchor), judged; writes
-    /// bench.md, bench.json, episodes.csv and plots.
+    /// bench.md, bench.json, episodes.csv and plots. `--table iv`: few-shot adaptation on
+    /// shots captured from the simulated cell (table_iv.md, models.csv, episodes.csv).
     #[command(after_help = "Examples:
   agile bench --out out/bench
   agile bench --parts held-out --episodes-per-part 2 --rows agile,sync,sync-125ms,center --out out/b
   agile bench --parts my-parts/ --episodes-per-part 3 --jobs 2 --out out/mine
-  agile bench --only did-042 --episode 3 --seed 20261221 --rows sync --out out/one")]
+  agile bench --only did-042 --episode 3 --seed 20261221 --rows sync --out out/one
+  agile bench --table iv --parts configs/parts/real --episodes-per-part 3 --out out/table-iv
+  agile bench --table iv --only airtag --shots 5 --episodes-per-part 1 --out out/iv-one")]
     Bench(bench::Args),
     /// Render a DID-127-sim part front and back up, with ground-truth anchors drawn, and report
     /// what the contact model says of flipping it.

@@ -413,3 +413,125 @@ fn ctrl_c_mid_run_writes_the_tables_of_what_finished() {
     assert_eq!(json["setup"]["interrupted"], true);
     std::fs::remove_dir_all(&root).unwrap();
 }
+
+#[test]
+fn table_iv_captures_shots_from_the_cell_adapts_deploys_and_runs_every_model_on_the_same_draws() {
+    let root = scratch("iv");
+    let parts = root.join("parts");
+    std::fs::create_dir_all(&parts).unwrap();
+    std::fs::write(parts.join("plate.toml"), PLATE).unwrap();
+    let out = root.join("out");
+    let o = agile()
+        .args(["bench", "--table", "iv", "--shots", "2,1", "--jobs", "1"])
+        .args(["--episodes-per-part", "1", "--seed", "7", "--parts"])
+        .arg(&parts)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+
+    // The table: base, N = 1, N = 2, and the paper's row beside it (it has no N = 2).
+    let md = std::fs::read_to_string(out.join("table_iv.md")).unwrap();
+    assert!(
+        md.contains("| | base | N = 1 | N = 2 | paper N = 1 / 2 |"),
+        "{md}"
+    );
+    assert!(md.contains("| 18.4 / — |"), "{md}");
+    assert!(md.contains("| test-plate"), "{md}");
+
+    // The capture session: two put-downs, Front then Back, labeled; N = 1 is its first shot.
+    let session = std::fs::read_to_string(out.join("shots/test-plate/session.csv")).unwrap();
+    let lines: Vec<&str> = session.lines().collect();
+    assert_eq!(lines.len(), 3, "{session}");
+    assert!(lines[1].contains(",front,") && lines[2].contains(",back,"));
+    let coco = |n: &str| -> serde_json::Value {
+        serde_json::from_slice(
+            &std::fs::read(out.join(format!("shots/test-plate/{n}/labels.json"))).unwrap(),
+        )
+        .unwrap()
+    };
+    assert_eq!(coco("n1")["images"].as_array().unwrap().len(), 1);
+    assert_eq!(coco("n2")["images"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        std::fs::read(out.join("shots/test-plate/n1/shot-0.png")).unwrap(),
+        std::fs::read(out.join("shots/test-plate/n2/shot-0.png")).unwrap(),
+        "the first N shots of one session"
+    );
+
+    // Each adapted model deployed with its manifest, the sha256 the manifest declares.
+    for n in ["n1", "n2"] {
+        let onnx = std::fs::read(out.join(format!("models/test-plate-{n}.onnx"))).unwrap();
+        let manifest: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join(format!("models/test-plate-{n}.json"))).unwrap(),
+        )
+        .unwrap();
+        use sha2::Digest;
+        let sha: String = sha2::Sha256::digest(&onnx)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(manifest["sha256"].as_str().unwrap(), sha);
+        assert_eq!(
+            manifest["version"].as_str().unwrap(),
+            format!("test-plate-{n}")
+        );
+    }
+
+    // One line per model; the adapted ones took time to tune, on 50 frames each.
+    let mut r = csv::Reader::from_path(out.join("models.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
+    let rows: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    let got: Vec<&str> = rows.iter().map(|x| &x[col(&h, "row")]).collect();
+    assert_eq!(got, ["base", "n1", "n2"]);
+    for x in &rows {
+        assert_eq!(&x[col(&h, "frames")], "50");
+        let fb: f64 = x[col(&h, "deployed_front_back")].parse().unwrap();
+        assert!((0.0..=1.0).contains(&fb));
+        let tune: f64 = x[col(&h, "tune_s")].parse().unwrap();
+        assert_eq!(tune > 0.0, &x[col(&h, "row")] != "base", "{x:?}");
+    }
+
+    // The closed loop: every model on the same draw, each line saying how to re-run it.
+    let (header, eps) = records(&out);
+    assert_eq!(header, COLUMNS);
+    assert_eq!(eps.len(), 3);
+    let seeds: Vec<&str> = eps
+        .iter()
+        .map(|x| &x[col(&header, "episode_seed")])
+        .collect();
+    assert!(seeds.iter().all(|s| *s == seeds[0]), "{seeds:?}");
+    let mut rows: Vec<&str> = eps.iter().map(|x| &x[col(&header, "row")]).collect();
+    rows.sort_unstable();
+    assert_eq!(rows, ["base", "n1", "n2"]);
+    for x in &eps {
+        assert!(
+            x[col(&header, "rerun")].contains("--table iv --parts"),
+            "{x:?}"
+        );
+    }
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("table_iv.json")).unwrap()).unwrap();
+    assert_eq!(json["models"].as_array().unwrap().len(), 3);
+    assert_eq!(png_size(&out.join("table_iv.png")), (960, 540));
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn table_iv_refuses_table_ii_rows_bad_shot_counts_and_a_broken_part_file() {
+    let root = scratch("iv-bad");
+    let out = root.join("out");
+    let e = refused(&["--table", "iv", "--rows", "agile"], &out);
+    assert!(e.contains("--rows is Table II's"), "{e}");
+    let e = refused(&["--table", "iv", "--shots", "5,0"], &out);
+    assert!(e.contains("--shots 0") && e.contains("1..=50"), "{e}");
+    let e = refused(&["--table", "v"], &out);
+    assert!(e.contains("--table"), "{e}");
+    // As the running cell does, a broken file among good ones stops it, named.
+    let parts = part_folder(&root);
+    let e = refused(&["--table", "iv", "--parts", parts.to_str().unwrap()], &out);
+    assert!(e.contains("broken.toml"), "{e}");
+    assert!(!out.exists(), "nothing was written for a refused run");
+    std::fs::remove_dir_all(&root).unwrap();
+}

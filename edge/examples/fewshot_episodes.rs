@@ -14,6 +14,7 @@
 
 use agile_edge::agent::perception_stream::PerceptionStage;
 use agile_edge::agent::TaskEvent;
+use agile_edge::harness::frame_eval::{frame_eval, EVAL_FRAMES};
 use agile_edge::harness::virtual_time::{run_episode, Episode};
 use agile_edge::perception::{AnchorModel, Perception, SessionSettings};
 use agile_learn::fewshot::adapt::{adapt, rehearsal_set, AdaptSettings};
@@ -80,62 +81,6 @@ struct Args {
     /// Print every event of a failed episode, as `episodes --events` does.
     #[arg(long)]
     events: bool,
-}
-
-/// Frames of a part the perception stage is measured on.
-const EVAL_FRAMES: usize = 50;
-
-#[path = "common/quantile.rs"]
-mod quantile;
-use quantile::q;
-
-/// Front/Back accuracy, the median and p95 anchor error (px, right-class frames), and the
-/// median error on Front-up and on Back-up frames alone, of `perception` on [`EVAL_FRAMES`]
-/// fully visible frames of `part` drawn from `seed`.
-struct FrameEval {
-    front_back: f64,
-    median_px: f64,
-    p95_px: f64,
-    front_median_px: f64,
-    back_median_px: f64,
-}
-
-fn frame_eval(
-    perception: &mut Perception,
-    part: &agile_sim::workpiece::Workpiece,
-    renderer: &agile_sim::render::Renderer,
-    seed: u64,
-) -> anyhow::Result<FrameEval> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (mut right, mut seen, mut errs) = (0usize, 0usize, Vec::new());
-    let (mut front, mut back) = (Vec::new(), Vec::new());
-    while seen < EVAL_FRAMES {
-        let pose = random_pose(&mut rng, None);
-        let look = Look::randomized(&mut rng);
-        let f = renderer.render(part, &pose, &look, &mut rng);
-        if !f.truth.fully_visible {
-            continue;
-        }
-        seen += 1;
-        let out = perception.perceive(&f.color.data, &f.depth.data)?;
-        if let Some(d) = out.detection.filter(|d| d.class == f.truth.face) {
-            right += 1;
-            let gt = f.truth.anchor_px;
-            let e = (d.anchor_px[0] - gt[0]).hypot(d.anchor_px[1] - gt[1]);
-            errs.push(e);
-            match f.truth.face {
-                agile_shared::Face::Front => front.push(e),
-                agile_shared::Face::Back => back.push(e),
-            }
-        }
-    }
-    Ok(FrameEval {
-        front_back: right as f64 / seen as f64,
-        median_px: q(&mut errs, 0.5),
-        p95_px: q(&mut errs, 0.95),
-        front_median_px: q(&mut front, 0.5),
-        back_median_px: q(&mut back, 0.5),
-    })
 }
 
 /// The parts to measure, with whether each is hard: the first `n` of the part files, or of the
@@ -262,7 +207,13 @@ fn main() -> anyhow::Result<()> {
                 let model = AnchorModel::from_bytes(onnx, SessionSettings::default())?;
                 let mut alone =
                     Perception::configured(model, camera, &cfg.perception).with_face_memory(false);
-                let e = frame_eval(&mut alone, part, &renderer, seed * 104_729 + pi as u64)?;
+                let e = frame_eval(
+                    &mut alone,
+                    part,
+                    &renderer,
+                    seed * 104_729 + pi as u64,
+                    EVAL_FRAMES,
+                )?;
                 format!(" ({:.0} %)", e.front_back * 100.0)
             } else {
                 String::new()
@@ -275,6 +226,7 @@ fn main() -> anyhow::Result<()> {
                 part,
                 &renderer,
                 seed * 104_729 + pi as u64,
+                EVAL_FRAMES,
             )?;
             // The same episodes for every model of this part.
             let mut rng = ChaCha8Rng::seed_from_u64(seed * 7919 + pi as u64);

@@ -65,14 +65,15 @@ pub fn draw(seed: u64, part: &str, k: usize) -> Draw {
     }
 }
 
-fn fnv(bytes: &[u8]) -> u64 {
+/// FNV-1a of `bytes`: a part's name as a seed.
+pub fn fnv(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
     })
 }
 
 /// SplitMix64's finaliser over `a` and `b`: nearby inputs give unrelated seeds.
-fn mix(a: u64, b: u64) -> u64 {
+pub fn mix(a: u64, b: u64) -> u64 {
     let mut z = a ^ b
         .wrapping_add(0x9E37_79B9_7F4A_7C15)
         .wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -128,6 +129,8 @@ pub struct Record {
     pub metrics: EpisodeMetrics,
     /// Wall time the episode took here (s).
     pub wall_s: f64,
+    /// The command that runs this episode alone.
+    pub rerun: String,
     /// Wrist torque over the first flip's turn, `[progress, N·m]` (for the plot; empty
     /// without a flip; not in the CSV or JSON).
     #[serde(skip)]
@@ -224,12 +227,12 @@ impl Record {
             self.frames.to_string(),
             self.deadline_misses.to_string(),
             f(self.wall_s, 2),
-            self.rerun_command(),
+            self.rerun.clone(),
         ]
     }
 
-    /// The command that runs this episode alone.
-    pub fn rerun_command(&self) -> String {
+    /// The command that runs this Table II episode alone.
+    fn table_ii_rerun(&self) -> String {
         format!(
             "agile bench --parts {} --only {} --episode {} --seed {} --rows {}{} --out OUT",
             if self.set == "user" { "DIR" } else { "did127" },
@@ -270,6 +273,21 @@ pub fn run(
     part: &BenchPart,
     k: usize,
 ) -> Record {
+    let mut r = run_as(rig, renderer, row.name(), spec, part, k);
+    r.rerun = r.table_ii_rerun();
+    r
+}
+
+/// Runs episode `k` of `part` with `rig`, recorded under the row name `row`; the record's
+/// `rerun` is left for the caller, who knows which command ran it.
+pub fn run_as(
+    rig: &mut RowRig,
+    renderer: &Arc<Renderer>,
+    row: &str,
+    spec: DrawSpec,
+    part: &BenchPart,
+    k: usize,
+) -> Record {
     let d = draw(spec.seed, &part.name, k);
     let goal_yaw_rad = spec.goal_yaw.then_some(d.goal_yaw_rad);
     let judged = Goal::for_part(&part.part, rig.cfg.task.goal_xy_m, goal_yaw_rad, &CRITERIA);
@@ -293,7 +311,7 @@ pub fn run(
         hard: !part.hard.is_empty(),
         hard_reasons: part.hard.join(";"),
         face: format!("{:?}", d.pose.face).to_lowercase(),
-        row: row.name().to_string(),
+        row: row.to_string(),
         seed: spec.seed,
         episode: k,
         episode_seed: d.episode_seed,
@@ -314,6 +332,7 @@ pub fn run(
         metrics: measure(&r, &CRITERIA, period_s),
         wall_s: t0.elapsed().as_secs_f64(),
         turn_torque: turn_torque_profile(&r, TURN_PROFILE_POINTS),
+        rerun: String::new(),
     }
 }
 

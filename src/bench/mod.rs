@@ -2,9 +2,12 @@
 //! each row, in virtual time with the real ONNX model on rendered frames, judged by the fixed
 //! criteria; `episodes.csv` (written as episodes finish, so Ctrl-C keeps what finished),
 //! `bench.md` (the tables), `bench.json` and PNG plots. Parts run in parallel over `--jobs`
-//! worker threads, each with its own perception sessions, sharing one renderer.
+//! worker threads, each with its own perception sessions, sharing one renderer. `--table iv`
+//! runs the paper's Table IV instead: few-shot adaptation on parts the generator never drew
+//! ([`fewshot`]).
 
 mod episode;
+mod fewshot;
 mod parts;
 mod plots;
 mod rows;
@@ -29,20 +32,29 @@ pub const DEFAULT_SEED: u64 = 20_261_221;
 /// `agile bench`.
 #[derive(clap::Args)]
 pub struct Args {
+    /// Which table: `ii` (success, time, collisions, jerk, jitter per row) or `iv` (few-shot
+    /// adaptation: shots captured from the simulated cell, adapted, deployed, measured and run).
+    #[arg(long, default_value = "ii")]
+    table: Table,
     /// `did127` (all 127 DID-127-sim parts), `held-out`, `train`, or a folder of part TOML
-    /// files (a bad file is named and left out; the rest run).
-    #[arg(long, default_value = "did127")]
-    parts: String,
+    /// files. Table II: a bad file is named and left out, the rest run; default did127.
+    /// Table IV: a bad file stops the bench, as it stops the cell; default configs/parts/real.
+    #[arg(long)]
+    parts: Option<String>,
     /// Episodes per part (each its own start pose, face and look from the seed).
     #[arg(long, default_value_t = 5)]
     episodes_per_part: usize,
     /// The bench seed: with a part's name and the episode's index it fixes the episode.
     #[arg(long, default_value_t = DEFAULT_SEED)]
     seed: u64,
-    /// Rows, comma-separated: agile, sync, sync-nominal, sync-125ms, sync-245ms, sync-835ms,
-    /// center, direct.
-    #[arg(long, value_delimiter = ',', default_value = "agile,sync")]
+    /// Table II's rows, comma-separated: agile, sync, sync-nominal, sync-125ms, sync-245ms,
+    /// sync-835ms, center, direct, choose (default agile,sync).
+    #[arg(long, value_delimiter = ',')]
     rows: Vec<Row>,
+    /// Table IV's shot counts, comma-separated: the base is adapted on the first N shots of
+    /// each part's capture session, for each N.
+    #[arg(long, value_delimiter = ',', default_value = "1,5,10")]
+    shots: Vec<usize>,
     /// Worker threads (default: the cores available).
     #[arg(long)]
     jobs: Option<usize>,
@@ -71,6 +83,15 @@ pub struct Args {
     any_yaw: bool,
 }
 
+/// Which of the paper's tables a bench measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Table {
+    /// Table II: the rows' closed-loop figures.
+    Ii,
+    /// Table IV: few-shot adaptation.
+    Iv,
+}
+
 /// One episode to run.
 #[derive(Clone, Copy)]
 struct Job {
@@ -81,35 +102,28 @@ struct Job {
 
 /// Runs the bench.
 pub fn run(a: &Args) -> anyhow::Result<()> {
-    let t0 = std::time::Instant::now();
     if a.episodes_per_part == 0 {
         bail!("--episodes-per-part must be at least 1");
     }
-    if a.rows.is_empty() {
-        bail!("--rows names no row");
+    if a.table == Table::Iv {
+        return fewshot::run(a);
     }
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if jobs == 0 {
-        bail!("--jobs must be at least 1");
-    }
-    let mut rows = a.rows.clone();
+    let t0 = std::time::Instant::now();
+    let jobs = jobs(a)?;
+    let mut rows = if a.rows.is_empty() {
+        vec![Row::Agile, Row::Sync]
+    } else {
+        a.rows.clone()
+    };
     rows.sort();
     rows.dedup();
     let configs = row_configs(a, &rows)?;
-    let (mut parts, skipped) = parts::load(&a.parts)?;
+    let parts_arg = a.parts.as_deref().unwrap_or("did127");
+    let (mut parts, skipped) = parts::load(parts_arg)?;
     for s in &skipped {
         eprintln!("left out {}: {}", s.file, s.why);
     }
-    if !a.only.is_empty() {
-        for name in &a.only {
-            if !parts.iter().any(|p| &p.name == name) {
-                bail!("--only {name}: no such part in `{}`", a.parts);
-            }
-        }
-        parts.retain(|p| a.only.contains(&p.name));
-    }
+    keep_only(&mut parts, &a.only, parts_arg)?;
     prepare_out(&a.out, a.force)?;
 
     let ks: Vec<usize> = match a.episode {
@@ -138,7 +152,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         date: agile_station::utc::date(agile_station::utc::now_unix_s()),
         seed: a.seed,
         goal_yaw: !a.any_yaw,
-        parts: a.parts.clone(),
+        parts: parts_arg.to_string(),
         part_count: parts.len(),
         episodes_per_part: ks.len(),
         jobs,
@@ -181,6 +195,31 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             plan.len()
         );
     }
+    Ok(())
+}
+
+/// `--jobs`, or the cores available.
+fn jobs(a: &Args) -> anyhow::Result<usize> {
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    Ok(jobs)
+}
+
+/// Keeps the parts `only` names (all when it names none); a name not in the set is refused.
+fn keep_only(parts: &mut Vec<parts::BenchPart>, only: &[String], set: &str) -> anyhow::Result<()> {
+    if only.is_empty() {
+        return Ok(());
+    }
+    for name in only {
+        if !parts.iter().any(|p| &p.name == name) {
+            bail!("--only {name}: no such part in `{set}`");
+        }
+    }
+    parts.retain(|p| only.contains(&p.name));
     Ok(())
 }
 

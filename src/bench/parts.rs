@@ -19,6 +19,22 @@ pub struct BenchPart {
     pub hard: Vec<&'static str>,
 }
 
+impl BenchPart {
+    /// A part of the user's part files.
+    pub fn user(part: Workpiece) -> Self {
+        Self {
+            hard: part
+                .hard_reasons()
+                .into_iter()
+                .map(agile_sim::workpiece::HardReason::name)
+                .collect(),
+            name: part.name().to_string(),
+            set: "user",
+            part,
+        }
+    }
+}
+
 /// A part file of a folder that did not load.
 pub struct Skipped {
     /// The file.
@@ -77,16 +93,7 @@ fn load_dir(dir: &Path) -> anyhow::Result<(Vec<BenchPart>, Vec<Skipped>)> {
                     });
                     continue;
                 }
-                parts.push(BenchPart {
-                    hard: part
-                        .hard_reasons()
-                        .into_iter()
-                        .map(agile_sim::workpiece::HardReason::name)
-                        .collect(),
-                    name,
-                    set: "user",
-                    part,
-                });
+                parts.push(BenchPart::user(part));
             }
             Err(e) => skipped.push(Skipped {
                 file: f.display().to_string(),

@@ -1,7 +1,8 @@
 //! The bench's PNG plots (plotters' bitmap backend, encoded with the `png` crate; text in the
 //! bundled DejaVu Sans, so no system font or fontconfig is read): success by row with its
 //! intervals, times of successes, jerk and TCP jitter, and peak wrist torque, one point per
-//! episode; and the wrist torque over the flip's turn, pivot against direct (RQ3).
+//! episode; and the wrist torque over the flip's turn, pivot against direct (RQ3). Table IV's
+//! error and success against the shot count, the paper's points beside ours.
 
 use super::episode::Record;
 use super::summary::RowSummary;
@@ -336,4 +337,135 @@ fn legend_drawn<'a, DB: DrawingBackend + 'a>(
         .label_font((FONT, 13))
         .draw()
         .map_err(|e| anyhow!("{e}"))
+}
+
+/// One model row of Table IV, for its plot.
+pub struct FewShotPoint {
+    /// Shots (0: the base).
+    pub shots: usize,
+    /// Model-only anchor error, both faces, Front and Back (px).
+    pub model_px: f64,
+    /// … Front.
+    pub model_front_px: f64,
+    /// … Back.
+    pub model_back_px: f64,
+    /// Closed-loop success (0..=1).
+    pub success: f64,
+}
+
+/// One value of a [`FewShotPoint`].
+type PointValue = fn(&FewShotPoint) -> f64;
+
+/// `table_iv.png`: the model-only anchor error (left) and closed-loop success (right) against
+/// N, ours as lines, the paper's `(N, px, success %, min)` as crosses.
+pub fn table_iv(
+    path: &Path,
+    points: &[FewShotPoint],
+    paper: &[(usize, f64, f64, f64)],
+) -> anyhow::Result<()> {
+    font_registered()?;
+    let mut buf = vec![0u8; (W * H * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+        let (left, right) = root.split_horizontally(W / 2);
+        let x_top = points
+            .iter()
+            .map(|p| p.shots)
+            .chain(paper.iter().map(|p| p.0))
+            .max()
+            .unwrap_or(1) as f64
+            + 0.5;
+        let px_top = points
+            .iter()
+            .flat_map(|p| [p.model_px, p.model_front_px, p.model_back_px])
+            .chain(paper.iter().map(|p| p.1))
+            .filter(|x| x.is_finite())
+            .fold(1.0, f64::max)
+            * 1.1;
+        let mut err = ChartBuilder::on(&left)
+            .caption("Model-only anchor error (median of parts)", (FONT, 16))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(-0.5f64..x_top, 0.0f64..px_top)
+            .map_err(|e| anyhow!("{e}"))?;
+        err.configure_mesh()
+            .x_desc("shots N (0: the base)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc("px")
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 13))
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        let series: [(&str, RGBColor, PointValue); 3] = [
+            ("both faces", PALETTE[0], |p| p.model_px),
+            ("Front", PALETTE[2], |p| p.model_front_px),
+            ("Back", PALETTE[1], |p| p.model_back_px),
+        ];
+        for (name, colour, f) in series {
+            let line: Vec<(f64, f64)> = points
+                .iter()
+                .map(|p| (p.shots as f64, f(p)))
+                .filter(|p| p.1.is_finite())
+                .collect();
+            err.draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))
+                .map_err(|e| anyhow!("{e}"))?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+            err.draw_series(line.iter().map(|&p| Circle::new(p, 4, colour.filled())))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        err.draw_series(
+            paper
+                .iter()
+                .map(|p| Cross::new((p.0 as f64, p.1), 6, BLACK.stroke_width(2))),
+        )
+        .map_err(|e| anyhow!("{e}"))?
+        .label("paper")
+        .legend(|(x, y)| Cross::new((x + 9, y), 5, BLACK.stroke_width(2)));
+        legend_drawn(&mut err)?;
+        let mut ok = ChartBuilder::on(&right)
+            .caption("Closed-loop success as deployed", (FONT, 16))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(48)
+            .build_cartesian_2d(-0.5f64..x_top, 0.0f64..100.0)
+            .map_err(|e| anyhow!("{e}"))?;
+        ok.configure_mesh()
+            .x_desc("shots N (0: the base)")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
+            .y_desc("success (%)")
+            .label_style((FONT, 12))
+            .axis_desc_style((FONT, 13))
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+        let line: Vec<(f64, f64)> = points
+            .iter()
+            .map(|p| (p.shots as f64, 100.0 * p.success))
+            .filter(|p| p.1.is_finite())
+            .collect();
+        ok.draw_series(LineSeries::new(line.clone(), PALETTE[0].stroke_width(2)))
+            .map_err(|e| anyhow!("{e}"))?
+            .label("measured")
+            .legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], PALETTE[0].stroke_width(2))
+            });
+        ok.draw_series(line.iter().map(|&p| Circle::new(p, 4, PALETTE[0].filled())))
+            .map_err(|e| anyhow!("{e}"))?;
+        ok.draw_series(
+            paper
+                .iter()
+                .map(|p| Cross::new((p.0 as f64, p.2), 6, BLACK.stroke_width(2))),
+        )
+        .map_err(|e| anyhow!("{e}"))?
+        .label("paper")
+        .legend(|(x, y)| Cross::new((x + 9, y), 5, BLACK.stroke_width(2)));
+        legend_drawn(&mut ok)?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    encode_png(path, &buf).with_context(|| format!("writing {}", path.display()))
 }

@@ -430,7 +430,10 @@ fn a_station_killed_mid_session_leaves_a_file_the_next_station_repairs_and_recor
         if first > 0 {
             break first;
         }
-        assert!(Instant::now() < end, "the second station's file stayed empty");
+        assert!(
+            Instant::now() < end,
+            "the second station's file stayed empty"
+        );
         std::thread::sleep(Duration::from_millis(100));
     };
     let (mut windows, mut misses) = (0u64, 0u64);
