@@ -383,10 +383,22 @@ pub fn import(labels: &Path, camera: &MountedCamera) -> Result<Vec<Shot>, ShotsE
 
 /// Whether the depth shows a part above the table near the label.
 fn visible(shot: &Shot, camera: &MountedCamera) -> Result<bool, anchor::PreprocessError> {
+    depth_sees_label(&shot.color, &shot.depth, shot.anchor_px, camera)
+}
+
+/// Whether `depth` shows a part standing above the table near the labeled pixel `anchor_px`:
+/// the check [`import`] refuses a shot by, for whoever takes shots and would rather put the
+/// part down again than have the set refused.
+pub fn depth_sees_label(
+    color: &RgbImage,
+    depth: &DepthImage,
+    anchor_px: [f64; 2],
+    camera: &MountedCamera,
+) -> Result<bool, anchor::PreprocessError> {
     let intr = &camera.intrinsics;
     let input = anchor::preprocess(
-        &shot.color.data,
-        &shot.depth.data,
+        &color.data,
+        &depth.data,
         intr.width as usize,
         intr.height as usize,
         intr.depth_unit_m,
@@ -394,10 +406,7 @@ fn visible(shot: &Shot, camera: &MountedCamera) -> Result<bool, anchor::Preproce
     let plane = INPUT_H * INPUT_W;
     let height = &input[3 * plane..4 * plane];
     let scale = intr.width as f64 / INPUT_W as f64;
-    let (cx, cy) = (
-        (shot.anchor_px[0] / scale) as i64,
-        (shot.anchor_px[1] / scale) as i64,
-    );
+    let (cx, cy) = ((anchor_px[0] / scale) as i64, (anchor_px[1] / scale) as i64);
     let r = VISIBLE_RADIUS_CELLS;
     let mut high = 0;
     for y in (cy - r).max(0)..=(cy + r).min(INPUT_H as i64 - 1) {

@@ -2,10 +2,14 @@
 //! labeling page: the cell's operator puts the part down afresh before each frame (what the
 //! wire's `place_part` does), the cell's camera driver takes the frame, and the label rule
 //! (centroid for Front, rim for Back) is applied to where the part really rests — the
-//! simulator's truth standing in for the person's click, as every benchmark here does.
+//! simulator's truth standing in for the person's click, as every benchmark here does. A
+//! frame the person would not keep — the part partly out of view, or a depth frame that does
+//! not show the part at the label, which the importer refuses — is taken again after another
+//! put-down.
 
 use agile_edge::drivers::sim::{CellParts, SimCell, SimOperator};
 use agile_edge::drivers::{Camera, CellOperator};
+use agile_learn::fewshot::shots::depth_sees_label;
 use agile_shared::kinematics::{Joints, UR5E};
 use agile_shared::Face;
 use agile_sim::pose::PartPose;
@@ -19,8 +23,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
-/// Put-downs tried per shot kept: a person puts a part down again when it lies partly out of
-/// view; a part that almost never lies in view is a part-file problem, not something to loop on.
+/// Put-downs tried per shot kept: a person puts a part down again when a frame will not do; a
+/// part that almost never gives one is a part-file problem, not something to loop on.
 const PUT_DOWNS_PER_SHOT: usize = 20;
 
 /// Time between put-downs on the cell's clock (s): the world runs on while the person steps
@@ -39,6 +43,8 @@ pub struct CapturedShot {
     pub anchor_px: [f64; 2],
     /// Where the part rested.
     pub pose: PartPose,
+    /// Put-downs this shot took (1: the first frame was kept).
+    pub put_downs: usize,
 }
 
 /// `n` shots of `part` from a simulated cell that knows `parts` (the arm at `home_q`, out of
@@ -59,10 +65,11 @@ pub fn capture(
     let look = Look::randomized(&mut rng);
     let mut camera = cell.camera(renderer.clone(), look, seed ^ 0x5157_u64);
     let mut operator = SimOperator::new(cell.clone(), parts.clone(), seed);
-    let intrinsics = camera.calibration().intrinsics;
-    let (width, height) = (intrinsics.width, intrinsics.height);
+    let calibration = camera.calibration();
+    let (width, height) = (calibration.intrinsics.width, calibration.intrinsics.height);
     let mut shots = Vec::with_capacity(n);
     let mut now_ns = 0u64;
+    let mut put_downs = 0;
     for _ in 0..n * PUT_DOWNS_PER_SHOT {
         if shots.len() == n {
             break;
@@ -75,6 +82,7 @@ pub fn capture(
         operator
             .put_down(part.name(), Some(face))
             .with_context(|| format!("putting {} down for shot {}", part.name(), shots.len()))?;
+        put_downs += 1;
         cell.lock().step(BETWEEN_SHOTS_S);
         now_ns += (BETWEEN_SHOTS_S * 1e9) as u64;
         let Some(pose) = cell.lock().resting_pose() else {
@@ -95,25 +103,35 @@ pub fn capture(
                 part.name()
             );
         };
+        let color = RgbImage {
+            width,
+            height,
+            data: frame.rgb,
+        };
+        let depth = DepthImage {
+            width,
+            height,
+            data: frame.depth,
+        };
+        if !depth_sees_label(&color, &depth, truth.anchor_px, &calibration)
+            .with_context(|| format!("checking shot {}'s depth", shots.len()))?
+        {
+            continue;
+        }
         shots.push(CapturedShot {
-            color: RgbImage {
-                width,
-                height,
-                data: frame.rgb,
-            },
-            depth: DepthImage {
-                width,
-                height,
-                data: frame.depth,
-            },
+            color,
+            depth,
             face: truth.face,
             anchor_px: truth.anchor_px,
             pose,
+            put_downs,
         });
+        put_downs = 0;
     }
     if shots.len() < n {
         bail!(
-            "{} lay fully in view in only {} of {} put-downs: {} shots asked for",
+            "{} gave a frame to keep (fully in view, seen in depth at the label) in only {} of \
+             {} put-downs: {} shots asked for",
             part.name(),
             shots.len(),
             n * PUT_DOWNS_PER_SHOT,
@@ -156,6 +174,9 @@ mod tests {
             // The frame is the camera's: the part's pixels differ from the empty table's.
             assert_eq!(s.color.data.len(), 640 * 480 * 3);
             assert!(s.depth.data.iter().any(|&d| d > 0));
+            // What the importer would check, it passes.
+            assert!(s.put_downs >= 1);
+            assert!(depth_sees_label(&s.color, &s.depth, s.anchor_px, renderer.camera()).unwrap());
         }
         // The same seed captures the same shots.
         let again = capture(&parts, &part, 4, 11, &renderer, home).unwrap();

@@ -447,8 +447,8 @@ fn deploy(path: &Path, onnx: &[u8], manifest: &ModelManifest) -> anyhow::Result<
     Ok(bytes)
 }
 
-/// `session.csv` of a capture session: where the part rested for each shot and its label, for
-/// a person checking the shots against the frames.
+/// `session.csv` of a capture session: where the part rested for each shot, its label and the
+/// put-downs it took, for a person checking the shots against the frames.
 fn write_session(dir: &Path, captured: &[capture::CapturedShot]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let path = dir.join("session.csv");
@@ -466,6 +466,7 @@ fn write_session(dir: &Path, captured: &[capture::CapturedShot]) -> anyhow::Resu
             format!("{:?}", s.face).to_lowercase(),
             format!("{:.2}", s.anchor_px[0]),
             format!("{:.2}", s.anchor_px[1]),
+            s.put_downs.to_string(),
         ])?;
     }
     w.flush()
