@@ -442,10 +442,16 @@ fn table_iv_captures_shots_from_the_cell_adapts_deploys_and_runs_every_model_on_
     assert!(md.contains("| test-plate"), "{md}");
 
     // The capture session: two put-downs, Front then Back, labeled; N = 1 is its first shot.
-    let session = std::fs::read_to_string(out.join("shots/test-plate/session.csv")).unwrap();
-    let lines: Vec<&str> = session.lines().collect();
-    assert_eq!(lines.len(), 3, "{session}");
-    assert!(lines[1].contains(",front,") && lines[2].contains(",back,"));
+    let mut r = csv::Reader::from_path(out.join("shots/test-plate/session.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(str::to_string).collect();
+    let session: Vec<csv::StringRecord> = r.records().map(Result::unwrap).collect();
+    assert_eq!(session.len(), 2);
+    assert_eq!(&session[0][col(&h, "face")], "front");
+    assert_eq!(&session[1][col(&h, "face")], "back");
+    for s in &session {
+        let put_downs: usize = s[col(&h, "put_downs")].parse().unwrap();
+        assert!(put_downs >= 1, "{s:?}");
+    }
     let coco = |n: &str| -> serde_json::Value {
         serde_json::from_slice(
             &std::fs::read(out.join(format!("shots/test-plate/{n}/labels.json"))).unwrap(),

@@ -455,7 +455,14 @@ fn write_session(dir: &Path, captured: &[capture::CapturedShot]) -> anyhow::Resu
     let mut w =
         csv::Writer::from_path(&path).with_context(|| format!("creating {}", path.display()))?;
     w.write_record([
-        "shot", "x_m", "y_m", "yaw_deg", "face", "anchor_u", "anchor_v",
+        "shot",
+        "x_m",
+        "y_m",
+        "yaw_deg",
+        "face",
+        "anchor_u",
+        "anchor_v",
+        "put_downs",
     ])?;
     for (i, s) in captured.iter().enumerate() {
         w.write_record([
