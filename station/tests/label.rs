@@ -124,7 +124,7 @@ fn clicks_and_keys_in_headless_chromium_write_coco_that_adapt_imports() {
 fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
     let dir = test_dir("label-api");
     let truth = captured(&dir, 2);
-    let mut set = LabelSet::open(&dir).unwrap();
+    let mut set = LabelSet::open(&dir, cell_camera()).unwrap();
     assert_eq!(set.entries().len(), 2);
     assert_eq!(set.labeled(), 0);
     let (file, face, px) = truth[0].clone();
@@ -207,6 +207,36 @@ fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
     // Nothing refused was written.
     assert!(!dir.join(LABELS_FILE).exists());
 
+    // A click on the bare table is taken, with the importer's refusal as a warning …
+    let table = route(
+        &mut set,
+        "POST",
+        "/api/label",
+        label(&file, "front", 3.0, 3.0).as_bytes(),
+    );
+    assert_eq!(table.status, 200);
+    let v: serde_json::Value = serde_json::from_slice(&table.body).unwrap();
+    assert_eq!(
+        (v["labeled"].clone(), v["refused"].clone()),
+        (1.into(), 1.into())
+    );
+    let warning = v["shots"][0]["warning"].as_str().unwrap().to_string();
+    let import = shots::import(&dir.join(LABELS_FILE), &cell_camera()).unwrap_err();
+    assert!(
+        warning.contains("adapt would refuse")
+            && warning.contains("the camera does not see a part there"),
+        "{warning}"
+    );
+    assert!(import
+        .to_string()
+        .contains("the camera does not see a part there"));
+    // … and reopening the folder still says so.
+    let reopened = LabelSet::open(&dir, cell_camera()).unwrap();
+    assert_eq!(
+        reopened.entries()[0].warning.as_deref(),
+        Some(warning.as_str())
+    );
+
     let ok = route(
         &mut set,
         "POST",
@@ -217,10 +247,13 @@ fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
     let v: serde_json::Value = serde_json::from_slice(&ok.body).unwrap();
     assert_eq!(v["labeled"], 1);
     assert_eq!(v["shots"][0]["label"]["face"], "back");
+    // The click on the part clears the warning.
+    assert_eq!(v["refused"], 0);
+    assert!(v["shots"][0]["warning"].is_null(), "{v}");
     let _ = face;
 
     // Reopened, the folder goes on from labels.json.
-    let again = LabelSet::open(&dir).unwrap();
+    let again = LabelSet::open(&dir, cell_camera()).unwrap();
     assert_eq!(again.labeled(), 1);
     assert_eq!(
         again.entries()[0].label,
@@ -235,10 +268,10 @@ fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
 #[test]
 fn a_folder_without_images_is_a_clear_error() {
     let dir: PathBuf = test_dir("label-empty");
-    let e = LabelSet::open(&dir).unwrap_err().to_string();
+    let e = LabelSet::open(&dir, cell_camera()).unwrap_err().to_string();
     assert!(e.contains("has no colour images"), "{e}");
     std::fs::write(dir.join(LABELS_FILE), b"[1, 2]").unwrap();
-    let e = LabelSet::open(&dir).unwrap_err().to_string();
+    let e = LabelSet::open(&dir, cell_camera()).unwrap_err().to_string();
     assert!(e.contains("labels.json"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -355,18 +355,9 @@ pub fn import(labels: &Path, camera: &MountedCamera) -> Result<Vec<Shot>, ShotsE
             sha256: sha256_hex(&color_bytes),
             depth_sha256: sha256_hex(&depth_bytes),
         };
-        match visible(&shot, camera) {
-            Ok(true) => shots.push(shot),
-            Ok(false) => bad(
-                "keypoints",
-                format!(
-                    "nothing stands {:.1} mm above the table within {} px of ({x}, {y}) \
-                     (fewer than {VISIBLE_MIN_CELLS} depth cells): the camera does not see a part there",
-                    VISIBLE_HEIGHT_M * 1e3,
-                    VISIBLE_RADIUS_CELLS * 4
-                ),
-            ),
-            Err(e) => bad("file_name", format!("unusable frame: {e}")),
+        match label_refusal(&shot.color, &shot.depth, shot.anchor_px, camera) {
+            None => shots.push(shot),
+            Some(r) => bad(r.field, r.detail),
         }
     }
     if !problems.is_empty() {
@@ -381,9 +372,41 @@ pub fn import(labels: &Path, camera: &MountedCamera) -> Result<Vec<Shot>, ShotsE
     Ok(shots)
 }
 
-/// Whether the depth shows a part above the table near the label.
-fn visible(shot: &Shot, camera: &MountedCamera) -> Result<bool, anchor::PreprocessError> {
-    depth_sees_label(&shot.color, &shot.depth, shot.anchor_px, camera)
+/// Why [`import`] would refuse a label on one frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Refusal {
+    /// The COCO field at fault (`keypoints`: the label; `file_name`: the frame).
+    pub field: &'static str,
+    /// What is wrong, in the words the importer uses.
+    pub detail: String,
+}
+
+/// What [`import`] would say about a label at `anchor_px` on this frame — the depth check —
+/// or `None` when it takes it: for the labeling page, so a person hears it at the click, not at
+/// `adapt`.
+pub fn label_refusal(
+    color: &RgbImage,
+    depth: &DepthImage,
+    anchor_px: [f64; 2],
+    camera: &MountedCamera,
+) -> Option<Refusal> {
+    let [x, y] = anchor_px;
+    match depth_sees_label(color, depth, anchor_px, camera) {
+        Ok(true) => None,
+        Ok(false) => Some(Refusal {
+            field: "keypoints",
+            detail: format!(
+                "nothing stands {:.1} mm above the table within {} px of ({x}, {y}) \
+                 (fewer than {VISIBLE_MIN_CELLS} depth cells): the camera does not see a part there",
+                VISIBLE_HEIGHT_M * 1e3,
+                VISIBLE_RADIUS_CELLS * 4
+            ),
+        }),
+        Err(e) => Some(Refusal {
+            field: "file_name",
+            detail: format!("unusable frame: {e}"),
+        }),
+    }
 }
 
 /// Whether `depth` shows a part standing above the table near the labeled pixel `anchor_px`:

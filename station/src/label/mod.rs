@@ -1,12 +1,16 @@
 //! The labeling page's state: a shots folder's images, each with at most one label (face and
 //! anchor pixel), written as COCO keypoints `labels.json` — the file `agile-station adapt`
 //! imports — after every change, whole (temporary file + rename), so closing the browser or
-//! killing the server loses nothing. [`server`] serves it on localhost.
+//! killing the server loses nothing. A label the importer would refuse (the depth shows no part
+//! at the anchor) is taken but carries the importer's words as a warning, so the person clicks
+//! again now rather than meeting the refusal at `adapt`. [`server`] serves it on localhost.
 
 pub mod server;
 
-use agile_learn::fewshot::shots::{Coco, CocoImage};
+use agile_learn::fewshot::shots::{depth_name, label_refusal, Coco, CocoImage};
 use agile_shared::Face;
+use agile_sim::render::{DepthImage, RgbImage};
+use agile_vision::camera::MountedCamera;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -93,20 +97,25 @@ pub struct Entry {
     pub height: u32,
     /// The label, once set.
     pub label: Option<Label>,
+    /// Why `adapt` would refuse this label (the importer's words), if it would.
+    pub warning: Option<String>,
 }
 
 /// A shots folder being labeled.
 #[derive(Debug)]
 pub struct LabelSet {
     dir: PathBuf,
+    camera: MountedCamera,
     images: Vec<CocoImage>,
     labels: BTreeMap<u64, Label>,
+    warnings: BTreeMap<u64, String>,
 }
 
 impl LabelSet {
     /// Opens `dir`: its `labels.json` when there is one (labeling goes on where it stopped), else
     /// the image list of `unlabeled.json` (from `capture`), else every `*.png` but depth images.
-    pub fn open(dir: &Path) -> Result<Self, LabelError> {
+    /// Labels are checked as `adapt` will import them with `camera` (the same camera).
+    pub fn open(dir: &Path, camera: MountedCamera) -> Result<Self, LabelError> {
         let labeled = dir.join(LABELS_FILE);
         let unlabeled = dir.join(UNLABELED_FILE);
         let (images, labels) = if labeled.exists() {
@@ -119,11 +128,18 @@ impl LabelSet {
         if images.is_empty() {
             return Err(LabelError::Empty(dir.to_path_buf()));
         }
-        Ok(Self {
+        let mut set = Self {
             dir: dir.to_path_buf(),
+            camera,
             images,
             labels,
-        })
+            warnings: BTreeMap::new(),
+        };
+        let labeled: Vec<u64> = set.labels.keys().copied().collect();
+        for id in labeled {
+            set.check(id);
+        }
+        Ok(set)
     }
 
     /// The folder.
@@ -140,8 +156,14 @@ impl LabelSet {
                 width: i.width,
                 height: i.height,
                 label: self.labels.get(&i.id).copied(),
+                warning: self.warnings.get(&i.id).cloned(),
             })
             .collect()
+    }
+
+    /// How many labels `adapt` would refuse.
+    pub fn refused(&self) -> usize {
+        self.warnings.len()
     }
 
     /// How many images are labeled.
@@ -179,7 +201,9 @@ impl LabelSet {
                 Some(b) => self.labels.insert(id, b),
                 None => self.labels.remove(&id),
             };
-        })
+        })?;
+        self.check(id);
+        Ok(())
     }
 
     /// Removes the label of `file` and writes `labels.json`.
@@ -189,6 +213,7 @@ impl LabelSet {
             self.save().inspect_err(|_| {
                 self.labels.insert(id, before);
             })?;
+            self.warnings.remove(&id);
         }
         Ok(())
     }
@@ -200,6 +225,45 @@ impl LabelSet {
             coco.push_anchor(*id, l.face, l.anchor_px);
         }
         coco
+    }
+
+    /// Records why the importer would refuse image `id`'s label, if it would: the frame's files
+    /// and size as it reads them, then its depth check.
+    fn check(&mut self, id: u64) {
+        let (Some(img), Some(label)) = (
+            self.images.iter().find(|i| i.id == id),
+            self.labels.get(&id),
+        ) else {
+            return;
+        };
+        let color_path = self.dir.join(&img.file_name);
+        let depth_path = self.dir.join(depth_name(&img.file_name));
+        let intr = &self.camera.intrinsics;
+        let warning = match (
+            RgbImage::load_png(&color_path),
+            DepthImage::load_png(&depth_path),
+        ) {
+            (Err(e), _) => Some(format!("{}: {e}", color_path.display())),
+            (_, Err(e)) => Some(format!("its depth {}: {e}", depth_path.display())),
+            (Ok(c), Ok(d))
+                if (c.width, c.height) != (intr.width, intr.height)
+                    || (d.width, d.height) != (intr.width, intr.height) =>
+            {
+                Some(format!(
+                    "the files are {}×{} / {}×{}, the camera gives {}×{}",
+                    c.width, c.height, d.width, d.height, intr.width, intr.height
+                ))
+            }
+            (Ok(c), Ok(d)) => {
+                label_refusal(&c, &d, label.anchor_px, &self.camera).map(|r| r.detail)
+            }
+        };
+        match warning {
+            Some(w) => self
+                .warnings
+                .insert(id, format!("adapt would refuse this label: {w}")),
+            None => self.warnings.remove(&id),
+        };
     }
 
     fn find(&self, file: &str) -> Result<&CocoImage, LabelError> {

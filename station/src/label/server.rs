@@ -172,6 +172,7 @@ fn state(set: &LabelSet) -> Reply {
             "dir": set.dir().display().to_string(),
             "labels_file": super::LABELS_FILE,
             "labeled": set.labeled(),
+            "refused": set.refused(),
             "shots": set.entries(),
         }),
     )

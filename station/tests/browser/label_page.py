@@ -1,6 +1,8 @@
 """Drives the labeling page in headless Debian Chromium (selenium + chromedriver) as a person
 would: for each image, set the face with `t` and click the anchor (before or after the click,
-alternately), go on with `n`; on the last image clear the label with `x` and click it again.
+alternately), go on with `n`; on the first image a click on the bare table comes first, and the
+page must warn that adapt would refuse it; on the last image clear the label with `x` and click
+it again.
 
 usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG
 TRUTH_JSON: [{"file": ..., "face": "front"|"back", "anchor_px": [x, y]}, ...] in page order.
@@ -54,11 +56,20 @@ try:
         driver.execute_script("document.getElementById('status').className = ''")
         ActionChains(driver).move_to_element_with_offset(canvas, dx, dy).click().perform()
 
+    def warning():
+        return driver.find_element(By.ID, "warning").text
+
     for i, t in enumerate(truth):
         wait.until(lambda d: d.find_element(By.ID, "file").text == t["file"])
         if i % 2 == 0:  # face first, then the click
             while face_shown() != t["face"]:
                 key("t")
+            if i == 0:  # a slip onto the bare table first: taken, and the page says adapt would refuse it
+                click([3, 3])
+                wait.until(lambda d: "does not see a part" in warning())
+                assert "adapt would refuse" in driver.find_element(By.ID, "count").text, \
+                    driver.find_element(By.ID, "count").text
+                print(json.dumps({"warned": t["file"], "warning": warning()}), flush=True)
             click(t["anchor_px"])
             saved(t["file"], t["face"], i + 1)
         else:  # click first, then toggle the saved label until it shows the right face
@@ -71,6 +82,7 @@ try:
                 wait.until(lambda d: d.execute_script(
                     "return document.getElementById('status').className === 'saved'"))
             saved(t["file"], t["face"], i + 1)
+        wait.until(lambda d: warning() == "")
         print(json.dumps({"labeled": t["file"], "face": face_shown()}), flush=True)
         if i + 1 < len(truth):
             key("n")
