@@ -63,6 +63,10 @@ pub struct Args {
     /// The catalog split episodes are drawn from.
     #[arg(long, value_enum, default_value_t = SplitArg::HeldOut)]
     split: SplitArg,
+    /// Mount the default calibration board (9 × 6 corners of 20 mm) on the tool, 20 mm beyond
+    /// the TCP, for `agile-edge calibrate` through the real drivers; the camera draws it.
+    #[arg(long)]
+    calibration_board: bool,
     /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration_s: Option<f64>,
@@ -143,7 +147,15 @@ pub fn run(a: &Args) -> Result<()> {
         a.camera_hz
     );
     let cfg = EdgeConfig::load(&a.config)?;
-    let (world, look, noise_seed) = cell(a, cfg.task.home_q_rad)?;
+    let (mut world, look, noise_seed) = cell(a, cfg.task.home_q_rad)?;
+    if a.calibration_board {
+        let board = agile_vision::calib::Board::default();
+        world.mount_board(Some((
+            board,
+            agile_edge::calibrate::plan::mounted_by_hand(&board, 0.02),
+        )));
+        tracing::info!("calibration board mounted on the tool");
+    }
     let identity = Identity {
         version: version(&a.version)?,
         rate_hz: a.rate_hz,
@@ -227,7 +239,7 @@ fn publish_frames(
             if c.world.part().name() != part.name() {
                 part = c.world.part().clone();
             }
-            c.world.resting_pose()
+            (c.world.resting_pose(), c.world.board())
         });
         let line = ctl.part_line();
         if line != last_line {
@@ -236,8 +248,12 @@ fn publish_frames(
         }
         // While the part is held the renderer has nothing to draw (it draws no arm): no frame,
         // as a camera whose view is blocked gives nothing the agent can use.
+        let (pose, board) = pose;
         if let Some(pose) = pose {
-            let f = renderer.render(&part, &pose, &look, &mut rng);
+            let mut f = renderer.render(&part, &pose, &look, &mut rng);
+            if let Some((board, world_from_board)) = board {
+                renderer.overlay_board(&mut f, &board, &world_from_board, &look, &mut rng);
+            }
             let mut payload = f.color.data;
             payload.reserve(f.depth.data.len() * 2);
             for d in &f.depth.data {

@@ -11,27 +11,16 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
 
 mod common;
-use common::{free_port, Killed};
+use common::{free_port, sim_serve};
 
-use std::io::{BufRead, BufReader, Write};
-use std::net::TcpStream;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
 
 /// UR's ports on a loopback address of this test's own.
 const IP: &str = "127.0.0.41";
 
 fn dashboard(cmd: &str) -> std::io::Result<String> {
-    let s = TcpStream::connect((IP, 29999))?;
-    s.set_read_timeout(Some(Duration::from_secs(2)))?;
-    let mut r = BufReader::new(s.try_clone()?);
-    let mut line = String::new();
-    r.read_line(&mut line)?;
-    writeln!(&s, "{cmd}")?;
-    line.clear();
-    r.read_line(&mut line)?;
-    Ok(line.trim().to_owned())
+    sim_serve::dashboard(IP, cmd)
 }
 
 #[test]
@@ -47,36 +36,12 @@ fn the_edge_on_the_real_drivers_runs_a_task_on_the_simulated_cell_in_another_pro
     std::fs::create_dir_all(&dir).unwrap();
     let (camera_port, zenoh_port) = (free_port(), free_port());
 
-    let serve_log = std::fs::File::create(dir.join("serve.log")).unwrap();
-    let _serve = Killed(
-        Command::new(agile)
-            .args([
-                "sim-serve",
-                "--ip",
-                IP,
-                "--seed",
-                "7",
-                "--unlock-delay-s",
-                "0",
-            ])
-            .args(["--camera-listen", &format!("tcp/127.0.0.1:{camera_port}")])
-            .args(["--duration-s", "150"])
-            .stdout(Stdio::null())
-            .stderr(serve_log)
-            .spawn()
-            .unwrap(),
+    let (_serve, start) = sim_serve::spawn(
+        IP,
+        camera_port,
+        &["--seed", "7", "--unlock-delay-s", "0"],
+        &dir.join("serve.log"),
     );
-    let t0 = Instant::now();
-    let start = loop {
-        if let Ok(line) = dashboard("sim part") {
-            break line;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "sim-serve did not come up"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    };
     let part = start.split_whitespace().nth(1).unwrap().to_owned();
 
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/anchor-base.onnx");

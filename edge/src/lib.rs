@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod anchoring;
 pub mod bringup;
+pub mod calibrate;
 pub mod deploy;
 pub mod drivers;
 #[cfg(feature = "sim")]

@@ -47,6 +47,13 @@ enum Command {
         after_help = "Examples:\n  agile-edge health --config configs/edge.toml\n  agile-edge health --config /etc/agile/edge.toml --set robot_id=cell-2 --timeout-s 2"
     )]
     Health(cmd::health::Args),
+    /// Hand-eye calibration of the cell's camera: the arm shows a checkerboard on its tool
+    /// from planned views; prints the camera's pose in the base with residuals, writes a
+    /// report, and with `--write` sets `[camera] base_from_camera` in the config.
+    #[command(
+        after_help = "Examples:\n  agile-edge calibrate --config configs/edge.toml --out out/calibration.toml\n  agile-edge calibrate --config /etc/agile/edge.toml --square-mm 25 --views 15 --write"
+    )]
+    Calibrate(cmd::calibrate::Args),
     /// Fine-tune a model's head on a few labeled shots of a new part, here on the edge
     /// (feature `adapt`), writing `X.onnx` + `X.json` for `[perception] model`.
     #[cfg(feature = "adapt")]
@@ -70,6 +77,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Perceive(args) => cmd::perceive::run(&args),
         Command::Run(args) => cmd::run::run(&args),
         Command::Health(args) => cmd::health::run(&args),
+        Command::Calibrate(args) => cmd::calibrate::run(&args),
         #[cfg(feature = "adapt")]
         Command::Adapt(args) => cmd::adapt::run(&args),
     }

@@ -25,7 +25,7 @@ fn help_lists_only_existing_commands_with_an_example() {
         .take_while(|l| l.starts_with("  "))
         .filter_map(|l| l.split_whitespace().next())
         .collect();
-    let mut want = vec!["check-config", "perceive", "run", "health"];
+    let mut want = vec!["check-config", "perceive", "run", "health", "calibrate"];
     if cfg!(feature = "adapt") {
         want.push("adapt");
     }

@@ -1,6 +1,8 @@
 //! Helpers of the system tests that run our binaries as separate processes.
 
 pub mod cell;
+#[allow(dead_code)] // only the tests on the real drivers start sim-serve
+pub mod sim_serve;
 
 use std::process::{Child, Output};
 

@@ -1,6 +1,7 @@
 #![doc = include_str!("../README.md")]
 
 pub mod anchor;
+pub mod calib;
 pub mod camera;
 pub mod contract;
 pub mod face_memory;

@@ -253,7 +253,12 @@ impl Agent {
         C: Camera + Send + 'static,
     {
         rig.bring_up().map_err(AgentError::Driver)?;
-        let camera = rig.camera.calibration();
+        let mut camera = rig.camera.calibration();
+        // The cell's hand-eye calibration, where it has one, over the driver's extrinsics
+        // (validated with the config).
+        if let Ok(Some(pose)) = cfg.camera.base_from_camera() {
+            camera.world_from_camera = pose;
+        }
         let stage = stage(camera);
         let q0 = match rig.arm.read() {
             Ok(s) => s.q,

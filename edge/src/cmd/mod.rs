@@ -2,6 +2,7 @@
 
 #[cfg(feature = "adapt")]
 pub mod adapt;
+pub mod calibrate;
 pub mod camera_arg;
 pub mod health;
 pub mod perceive;

@@ -262,20 +262,29 @@ impl Camera for SimCamera {
     }
 
     fn capture(&mut self, now_ns: u64) -> Result<Option<Capture>, DriverError> {
-        let pose = {
+        let (pose, board) = {
             let w = self.cell.lock();
             if w.part().name() != self.part.name() {
                 // Another part was loaded: copy it once, render outside the lock as always.
                 self.part = w.part().clone();
             }
-            w.resting_pose()
+            (w.resting_pose(), w.board())
         };
         let Some(pose) = pose else {
             return Ok(None);
         };
-        let f = self
+        let mut f = self
             .renderer
             .render(&self.part, &pose, &self.look, &mut self.rng);
+        if let Some((board, world_from_board)) = board {
+            self.renderer.overlay_board(
+                &mut f,
+                &board,
+                &world_from_board,
+                &self.look,
+                &mut self.rng,
+            );
+        }
         let stamp_ns = (i128::from(now_ns) + i128::from(self.clock_offset_ns)).max(0) as u64;
         Ok(Some(Capture {
             stamp_ns,

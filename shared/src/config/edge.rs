@@ -34,6 +34,8 @@ pub struct EdgeConfig {
     pub backend: BackendConfig,
     /// `[deploy]`.
     pub deploy: DeployConfig,
+    /// `[camera]`.
+    pub camera: CellCameraConfig,
 }
 
 impl Default for EdgeConfig {
@@ -50,6 +52,7 @@ impl Default for EdgeConfig {
             zenoh: ZenohConfig::default(),
             backend: BackendConfig::default(),
             deploy: DeployConfig::default(),
+            camera: CellCameraConfig::default(),
         }
     }
 }
@@ -297,6 +300,68 @@ impl Default for TelemetryConfig {
     }
 }
 
+/// `[camera]`: the cell's own calibration of its camera, where it overrides what the camera
+/// driver reports (a networked camera node's frame metadata, a RealSense's factory
+/// intrinsics with no extrinsics). `agile-edge calibrate --write` fills it in.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CellCameraConfig {
+    /// The camera's pose in the arm's base frame (hand-eye calibration): position (m) and unit
+    /// quaternion `[x, y, z, w]`. Absent: the driver's.
+    pub base_from_camera: Option<PoseConfig>,
+}
+
+/// A rigid pose in a config file: position (m) and unit quaternion `[x, y, z, w]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseConfig {
+    /// Position (m).
+    pub position_m: [f64; 3],
+    /// Orientation quaternion, `[x, y, z, w]`.
+    pub orientation_xyzw: [f64; 4],
+}
+
+impl From<&nalgebra::Isometry3<f64>> for PoseConfig {
+    fn from(iso: &nalgebra::Isometry3<f64>) -> Self {
+        let p = crate::wire::Pose::from(iso);
+        Self {
+            position_m: p.position_m,
+            orientation_xyzw: p.orientation_xyzw,
+        }
+    }
+}
+
+impl CellCameraConfig {
+    /// The camera pose to use, checked: finite, the quaternion a rotation (unit norm within
+    /// 1e-3; normalised).
+    pub fn base_from_camera(&self) -> Result<Option<nalgebra::Isometry3<f64>>, Invalid> {
+        let Some(p) = &self.base_from_camera else {
+            return Ok(None);
+        };
+        if let Some(v) = p.position_m.iter().find(|v| !v.is_finite()) {
+            return Err(Invalid::new(
+                "camera.base_from_camera.position_m",
+                format!("must be finite metres (got {v})"),
+            ));
+        }
+        let q = p.orientation_xyzw;
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
+            return Err(Invalid::new(
+                "camera.base_from_camera.orientation_xyzw",
+                format!("{q:?} is not a rotation: a unit quaternion [x, y, z, w] has norm 1 (got {norm:.4})"),
+            ));
+        }
+        Ok(Some(
+            crate::wire::Pose {
+                position_m: p.position_m,
+                orientation_xyzw: q,
+            }
+            .to_isometry(),
+        ))
+    }
+}
+
 /// `[deploy]`: which models this robot accepts over its `model` queryable.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -464,6 +529,7 @@ impl EdgeConfig {
             500.0,
         )?;
         self.deploy.trusted_keys()?;
+        self.camera.base_from_camera()?;
         in_range(
             "deploy.max_model_mib",
             self.deploy.max_model_mib,

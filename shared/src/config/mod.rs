@@ -18,9 +18,9 @@ pub use backend::{
     BackendConfig, BackendKind, CameraConfig, CameraKind, GripperConfig, GripperTransport, UrConfig,
 };
 pub use edge::{
-    ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider, FrontAnchor, PerceptionConfig,
-    RimAnchor, SafetyConfig, TaskClock, TelemetryConfig, WatchdogConfig, DEFAULT_FACE_VIEWS,
-    MAX_FACE_VIEWS,
+    CellCameraConfig, ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider, FrontAnchor,
+    PerceptionConfig, PoseConfig, RimAnchor, SafetyConfig, TaskClock, TelemetryConfig,
+    WatchdogConfig, DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
 pub use router::RouterSpec;

@@ -2,6 +2,7 @@
 //! extruded part, Lambert + Blinn–Phong shading with a cast shadow, the stereo depth noise model,
 //! depth dropouts on reflective edges, and per-frame ground truth.
 
+mod board;
 mod look;
 mod noise;
 mod truth;

@@ -30,6 +30,7 @@ use crate::pose::PartPose;
 use crate::render::{Frame, Look, Renderer};
 use crate::workpiece::Workpiece;
 use agile_shared::kinematics::{DhParams, Joints, Singularity, SingularityMargins};
+use agile_vision::calib::Board;
 use fingers::PadContact;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -107,6 +108,8 @@ pub struct World {
     wrench: Wrench,
     log: EpisodeLog,
     margins: SingularityMargins,
+    /// A calibration board mounted on the flange, and where on it.
+    board: Option<(Board, Isometry3<f64>)>,
 }
 
 impl World {
@@ -131,6 +134,7 @@ impl World {
             wrench: Wrench::default(),
             log: fresh_log(pose),
             margins: SingularityMargins::default(),
+            board: None,
         };
         w.observe();
         w
@@ -175,6 +179,18 @@ impl World {
     /// TCP pose (fingertip-pad centre).
     pub fn tcp(&self) -> Isometry3<f64> {
         self.arm.flange() * self.tool
+    }
+
+    /// Mounts `board` on the flange at `flange_from_board` (a person fixing the calibration
+    /// target to the tool), or takes it off (`None`). The board has no mass or contact: it is
+    /// only seen.
+    pub fn mount_board(&mut self, board: Option<(Board, Isometry3<f64>)>) {
+        self.board = board;
+    }
+
+    /// The mounted board and where it is now (world frame), from the arm's actual joints.
+    pub fn board(&self) -> Option<(Board, Isometry3<f64>)> {
+        self.board.map(|(b, fb)| (b, self.arm.flange() * fb))
     }
 
     /// The arm's protective stop, if one happened.
