@@ -49,7 +49,8 @@ enum Command {
     Health(cmd::health::Args),
     /// Hand-eye calibration of the cell's camera: the arm shows a checkerboard on its tool
     /// from planned views; prints the camera's pose in the base with residuals, writes a
-    /// report, and with `--write` sets `[camera] base_from_camera` in the config.
+    /// report, and with `--write` sets `[camera]` (pose, table plane) and `[primitives]
+    /// table_z_m` in the config.
     #[command(
         after_help = "Examples:\n  agile-edge calibrate --config configs/edge.toml --out out/calibration.toml\n  agile-edge calibrate --config /etc/agile/edge.toml --square-mm 25 --views 15 --write"
     )]

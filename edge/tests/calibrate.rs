@@ -147,6 +147,14 @@ fn calibration_on_the_simulated_cell_recovers_a_camera_mounted_off_its_drawing_w
         .residuals
         .iter()
         .all(|(mm, deg)| *mm < 3.0 && *deg < 0.5));
+    // The table (the simulator's is the base's z = 0) from the last view's depth, past the board.
+    let table = out.table.as_ref().unwrap();
+    eprintln!("table: {table:?}");
+    assert!(table.table.z_at(0.45, 0.0).abs() < 5e-4, "{table:?}");
+    assert!(
+        table.table.tilt_deg() < 0.05 && table.inlier_fraction > 0.5,
+        "{table:?}"
+    );
     // Back where it started, at rest.
     let w = cell.lock();
     assert!(
@@ -235,6 +243,16 @@ fn the_command_writes_its_report_and_the_pose_into_the_config_keeping_the_rest_o
         "{mm} mm"
     );
     assert_eq!(loaded.control.rate_hz, 125.0);
+    let table = loaded.camera.table.unwrap();
+    assert!(
+        table.z0_m.abs() < 1e-3 && table.dz_dx.abs() < 1e-3,
+        "{table:?}"
+    );
+    assert!(
+        loaded.primitives.table_z_m.abs() < 5e-4,
+        "{}",
+        loaded.primitives.table_z_m
+    );
     let r: toml::Value = toml::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(r["calibration"]["views_used"].as_integer(), Some(6));
     assert_eq!(r["calibration"]["residual_mm"].as_array().unwrap().len(), 6);

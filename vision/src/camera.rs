@@ -129,6 +129,37 @@ impl PinholeCamera {
     }
 }
 
+/// The table's top in the world (the arm's base frame) as the camera's cell knows it:
+/// `z = dz_dx · x + dz_dy · y + z0_m`. The default is the base's z = 0 plane, which is the
+/// table's top for an arm mounted on it and the simulator's table.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseTable {
+    /// Height where the plane crosses the base's z axis (m).
+    pub z0_m: f64,
+    /// Rise per metre along the base's x.
+    pub dz_dx: f64,
+    /// Rise per metre along the base's y.
+    pub dz_dy: f64,
+}
+
+impl BaseTable {
+    /// The table's height under world point `(x, y)` (m).
+    pub fn z_at(&self, x: f64, y: f64) -> f64 {
+        self.dz_dx * x + self.dz_dy * y + self.z0_m
+    }
+
+    /// How far `p` stands above the table (m, vertically).
+    pub fn height_of(&self, p: &Point3<f64>) -> f64 {
+        p.z - self.z_at(p.x, p.y)
+    }
+
+    /// The plane's tilt from level (degrees).
+    pub fn tilt_deg(&self) -> f64 {
+        self.dz_dx.hypot(self.dz_dy).atan().to_degrees()
+    }
+}
+
 /// A camera with its pose in the world: `world_from_camera` maps camera-frame points to world.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MountedCamera {
@@ -136,6 +167,8 @@ pub struct MountedCamera {
     pub intrinsics: PinholeCamera,
     /// Camera-to-world extrinsics.
     pub world_from_camera: Isometry3<f64>,
+    /// The table it looks at, in the world: heights of what it sees are measured from it.
+    pub table: BaseTable,
 }
 
 impl MountedCamera {
@@ -149,6 +182,7 @@ impl MountedCamera {
                 Translation3::from(position_m),
                 UnitQuaternion::from_rotation_matrix(&rot),
             ),
+            table: BaseTable::default(),
         }
     }
 

@@ -11,5 +11,5 @@ pub mod rim;
 pub mod segment;
 pub mod table_plane;
 
-pub use camera::{MountedCamera, PinholeCamera};
+pub use camera::{BaseTable, MountedCamera, PinholeCamera};
 pub use contract::CheckAnchorContract;

@@ -11,7 +11,8 @@ pub const MIN_HEIGHT_M: f64 = 0.0008;
 /// Radius (px) around the anchor searched for the part.
 const SEED_RADIUS_PX: i64 = 16;
 
-/// Heights above the table plane z = 0 of every pixel (NaN where depth is missing).
+/// Heights above the camera's table ([`MountedCamera::table`]) of every pixel (NaN where depth is
+/// missing).
 pub fn height_map(depth: &[u16], cam: &MountedCamera) -> Vec<f64> {
     (0..depth.len())
         .map(|i| pixel_height(depth, cam, i))
@@ -25,7 +26,7 @@ fn pixel_height(depth: &[u16], cam: &MountedCamera, i: usize) -> f64 {
     match intr.depth_m(depth[i]) {
         Some(z) => {
             let px = Point2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            cam.deproject_world(&px, z).z
+            cam.table.height_of(&cam.deproject_world(&px, z))
         }
         None => f64::NAN,
     }

@@ -259,6 +259,13 @@ impl Agent {
         if let Ok(Some(pose)) = cfg.camera.base_from_camera() {
             camera.world_from_camera = pose;
         }
+        if let Some(t) = cfg.camera.table {
+            camera.table = agile_vision::BaseTable {
+                z0_m: t.z0_m,
+                dz_dx: t.dz_dx,
+                dz_dy: t.dz_dy,
+            };
+        }
         let stage = stage(camera);
         let q0 = match rig.arm.read() {
             Ok(s) => s.q,

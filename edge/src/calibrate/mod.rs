@@ -2,17 +2,20 @@
 //! checkerboard mounted on its tool to the camera from planned views ([`plan`]), streaming all
 //! the while on its own thread ([`stream`]); each settled view's frame is searched for the
 //! board's corners and kept with the arm's measured flange pose; the camera's pose in the base
-//! comes out of [`agile_vision::calib::solve`] with its residuals. Works on any rig: the
+//! comes out of [`agile_vision::calib::solve`] with its residuals, and the table's plane from the
+//! last view's depth through the solved camera. Works on any rig: the
 //! simulator renders the board where its arm holds it, a real cell's camera sees a printed one.
 
 pub mod plan;
 pub mod stream;
 
-use crate::drivers::{Arm, Camera, DriverError, ServoSettings};
+use crate::drivers::{Arm, Camera, Capture, DriverError, ServoSettings};
 use crate::servo::timing::monotonic_ns;
 use crate::servo::SafetyGate;
 use agile_shared::kinematics::UR5E;
-use agile_vision::calib::{detect, solve, Board, HandEye, HandEyeError, View};
+use agile_vision::calib::{
+    detect, fit_table, solve, Board, HandEye, HandEyeError, TableError, TableFit, View,
+};
 use agile_vision::camera::MountedCamera;
 use agile_vision::image::RgbImage;
 use plan::{nominal_mount, plan_views, PlanError};
@@ -66,6 +69,9 @@ pub struct Outcome {
     pub used: usize,
     /// Why views were dropped.
     pub dropped: Vec<String>,
+    /// The table's plane in the base, fitted to the last view's depth through the solved
+    /// camera, or why not.
+    pub table: Result<TableFit, TableError>,
 }
 
 impl Outcome {
@@ -73,6 +79,7 @@ impl Outcome {
     pub fn camera(&self) -> MountedCamera {
         MountedCamera {
             world_from_camera: self.solution.base_from_camera,
+            table: self.table.as_ref().map_or(self.reported.table, |t| t.table),
             ..self.reported
         }
     }
@@ -161,7 +168,7 @@ where
     let arm = stream.finish();
     let stopped = arm.map(|mut a| a.stop());
     let camera_stopped = camera.stop();
-    let (views, planned, dropped) = shown?;
+    let (views, planned, dropped, depth) = shown?;
     if let Some(Err(e)) = stopped {
         return Err(e.into());
     }
@@ -174,14 +181,24 @@ where
         });
     }
     let solution = solve(&views, &settings.board, &reported.intrinsics)?;
+    let solved = MountedCamera {
+        world_from_camera: solution.base_from_camera,
+        ..reported
+    };
+    let table = fit_table(&depth, &solved);
     Ok(Outcome {
         solution,
         reported,
         planned,
         used: views.len(),
         dropped,
+        table,
     })
 }
+
+/// What the views gave: the views with the board, how many were planned, why the others were
+/// dropped, and the last frame's depth (for the table).
+type Shown = (Vec<View>, usize, Vec<String>, Vec<u16>);
 
 /// The views: the arm at each planned pose, the board's corners in a frame taken after it
 /// settled; then back to the start.
@@ -191,7 +208,7 @@ fn show_board<A: Arm + Send + 'static, C: Camera>(
     gate: &SafetyGate,
     reported: &MountedCamera,
     s: &Settings,
-) -> Result<(Vec<View>, usize, Vec<String>), CalibrateError> {
+) -> Result<Shown, CalibrateError> {
     let start = stream.status().state.q;
     let mount = nominal_mount(&s.board, s.mount_offset_m);
     let plan = plan_views(gate, reported, &s.board, &mount, &start, s.views, MIN_VIEWS)?;
@@ -200,7 +217,7 @@ fn show_board<A: Arm + Send + 'static, C: Camera>(
         Duration::from_secs_f64(s.move_timeout_s),
     );
     let intr = &reported.intrinsics;
-    let (mut views, mut dropped) = (Vec::new(), Vec::new());
+    let (mut views, mut dropped, mut depth) = (Vec::new(), Vec::new(), Vec::new());
     for (k, view) in plan.iter().enumerate() {
         let state = stream
             .move_to(view.q, settle, timeout)
@@ -211,10 +228,11 @@ fn show_board<A: Arm + Send + 'static, C: Camera>(
                 view: k,
                 waited_s: s.frame_timeout_s,
             })?;
+        depth = frame.depth;
         let img = RgbImage {
             width: intr.width,
             height: intr.height,
-            data: frame,
+            data: frame.rgb,
         };
         match detect(&img, &s.board) {
             Ok(corners_px) => {
@@ -233,11 +251,11 @@ fn show_board<A: Arm + Send + 'static, C: Camera>(
     stream
         .move_to(start, settle, timeout)
         .map_err(CalibrateError::Arm)?;
-    Ok((views, plan.len(), dropped))
+    Ok((views, plan.len(), dropped, depth))
 }
 
-/// The colour of the first frame exposed after `after_ns`, within `timeout_s`.
-fn next_frame<C: Camera>(camera: &mut C, after_ns: u64, timeout_s: f64) -> Option<Vec<u8>> {
+/// The first frame exposed after `after_ns`, within `timeout_s`.
+fn next_frame<C: Camera>(camera: &mut C, after_ns: u64, timeout_s: f64) -> Option<Capture> {
     let deadline = after_ns + (timeout_s * 1e9) as u64;
     loop {
         let now = monotonic_ns();
@@ -245,7 +263,7 @@ fn next_frame<C: Camera>(camera: &mut C, after_ns: u64, timeout_s: f64) -> Optio
             return None;
         }
         match camera.capture(now) {
-            Ok(Some(c)) if c.stamp_ns >= after_ns => return Some(c.rgb),
+            Ok(Some(c)) if c.stamp_ns >= after_ns => return Some(c),
             Ok(_) => {}
             Err(e) => tracing::warn!("calibration: camera: {e}"),
         }

@@ -1,11 +1,12 @@
 //! `agile-edge calibrate`: hand-eye calibration of the cell's camera (eye-to-hand) with a
 //! checkerboard on the tool; prints the camera's pose in the arm's base with its residuals,
-//! writes a report, and with `--write` puts the pose into the config's `[camera]`.
+//! writes a report, and with `--write` puts the pose and the fitted table into the config's
+//! `[camera]` and the table's height under the view's middle into `[primitives] table_z_m`.
 
 use agile_edge::calibrate::{calibrate, Outcome, Settings};
 use agile_edge::drivers::ServoSettings;
 use agile_edge::servo::SafetyGate;
-use agile_shared::config::{BackendKind, EdgeConfig, Override, PoseConfig};
+use agile_shared::config::{BackendKind, EdgeConfig, Override, PoseConfig, TableConfig};
 use agile_shared::kinematics::UR5E;
 use agile_shared::tool::TCP_OFFSET_M;
 use agile_vision::calib::Board;
@@ -97,7 +98,7 @@ pub fn run(a: &Args) -> Result<()> {
     if a.write {
         write_config(&a.config, &out)?;
         println!(
-            "wrote [camera] base_from_camera into {}; the agent uses it from its next start",
+            "wrote [camera] (and [primitives] table_z_m where the table was fitted) into {}; the agent uses them from its next start",
             a.config.display()
         );
     } else {
@@ -160,6 +161,31 @@ fn print_summary(out: &Outcome) {
     for d in &out.dropped {
         println!("dropped: {d}");
     }
+    match &out.table {
+        Ok(t) => {
+            let [x, y] = view_centre(out);
+            println!(
+                "table: {:.2} mm under the image centre ({x:.3}, {y:.3}) m, tilted {:.3}°, RMS {:.2} mm over {:.0} % of the depth",
+                t.table.z_at(x, y) * 1e3,
+                t.table.tilt_deg(),
+                t.rms_m * 1e3,
+                t.inlier_fraction * 100.0
+            );
+        }
+        Err(e) => println!("table: not fitted: {e}"),
+    }
+}
+
+/// Where the calibrated camera's optical axis meets the base's z = 0 plane (the middle of the
+/// workspace it sees): where `[primitives] table_z_m` is read off the fitted table.
+fn view_centre(out: &Outcome) -> [f64; 2] {
+    let cam = out.camera();
+    let (o, d) = cam.world_ray(&nalgebra::Point2::new(cam.intrinsics.cx, cam.intrinsics.cy));
+    if d.z.abs() < 1e-6 {
+        return [o.x, o.y];
+    }
+    let t = -o.z / d.z;
+    [o.x + d.x * t, o.y + d.y * t]
 }
 
 #[derive(serde::Serialize)]
@@ -171,6 +197,17 @@ struct Report<'a> {
 #[derive(serde::Serialize)]
 struct CameraSection {
     base_from_camera: PoseConfig,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    table: Option<TableConfig>,
+}
+
+/// The fitted table as the config holds it.
+fn table_config(out: &Outcome) -> Option<TableConfig> {
+    out.table.as_ref().ok().map(|t| TableConfig {
+        z0_m: t.table.z0_m,
+        dz_dx: t.table.dz_dx,
+        dz_dy: t.table.dz_dy,
+    })
 }
 
 #[derive(serde::Serialize)]
@@ -192,6 +229,7 @@ fn write_report(path: &Path, out: &Outcome, settings: &Settings) -> Result<()> {
     let report = Report {
         camera: CameraSection {
             base_from_camera: PoseConfig::from(&s.base_from_camera),
+            table: table_config(out),
         },
         calibration: Details {
             views_planned: out.planned,
@@ -245,6 +283,28 @@ fn write_config(path: &Path, out: &Outcome) -> Result<()> {
         "base_from_camera",
         toml_edit::Item::Value(toml_edit::Value::InlineTable(inline)),
     );
+    if let Some(t) = table_config(out) {
+        let mut plane = toml_edit::InlineTable::new();
+        plane.insert("z0_m", t.z0_m.into());
+        plane.insert("dz_dx", t.dz_dx.into());
+        plane.insert("dz_dy", t.dz_dy.into());
+        table.insert(
+            "table",
+            toml_edit::Item::Value(toml_edit::Value::InlineTable(plane)),
+        );
+        // The primitives plan to one height: the table's under the middle of the view.
+        let [x, y] = view_centre(out);
+        let primitives = doc
+            .entry("primitives")
+            .or_insert_with(|| toml_edit::Item::Table(toml_edit::Table::new()));
+        let Some(p) = primitives.as_table_like_mut() else {
+            bail!("{}: `primitives` is not a table", path.display());
+        };
+        p.insert(
+            "table_z_m",
+            toml_edit::value(t.dz_dx * x + t.dz_dy * y + t.z0_m),
+        );
+    }
     let new = doc.to_string();
     let tmp = path.with_extension("toml.calibrate-tmp");
     std::fs::write(&tmp, &new).with_context(|| format!("writing {}", tmp.display()))?;

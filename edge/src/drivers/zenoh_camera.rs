@@ -83,6 +83,8 @@ fn mounted(m: &RgbdFrameMeta) -> MountedCamera {
             depth_unit_m: m.depth_unit_m,
         },
         world_from_camera: m.base_from_camera.to_isometry(),
+        // The node knows its optics and pose, not the cell's table: the edge config's.
+        table: agile_vision::BaseTable::default(),
     }
 }
 
@@ -240,6 +242,7 @@ impl Camera for ZenohCamera {
             MountedCamera {
                 intrinsics: PinholeCamera::default(),
                 world_from_camera: nalgebra::Isometry3::identity(),
+                table: agile_vision::BaseTable::default(),
             },
             |c| c.0,
         )

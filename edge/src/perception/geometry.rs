@@ -249,7 +249,7 @@ fn outline_rim(
         .filter_map(|&px| {
             let (o, d) = cam.world_ray(&Point2::new(px[0], px[1]));
             (d.z.abs() > 1e-9).then(|| {
-                let s = (top_m - o.z) / d.z;
+                let s = (cam.table.z_at(centroid.x, centroid.y) + top_m - o.z) / d.z;
                 let xy = [o.x + s * d.x, o.y + s * d.y];
                 RimPoint {
                     id: px,

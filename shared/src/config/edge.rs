@@ -309,6 +309,22 @@ pub struct CellCameraConfig {
     /// The camera's pose in the arm's base frame (hand-eye calibration): position (m) and unit
     /// quaternion `[x, y, z, w]`. Absent: the driver's.
     pub base_from_camera: Option<PoseConfig>,
+    /// The table's top in the base frame, `z = dz_dx · x + dz_dy · y + z0_m` (from `agile-edge
+    /// calibrate`'s fit to the depth): part heights are measured from it. Absent: the base's
+    /// z = 0 plane.
+    pub table: Option<TableConfig>,
+}
+
+/// `[camera] table`: a plane in the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    /// Height where the plane crosses the base's z axis (m).
+    pub z0_m: f64,
+    /// Rise per metre along the base's x.
+    pub dz_dx: f64,
+    /// Rise per metre along the base's y.
+    pub dz_dy: f64,
 }
 
 /// A rigid pose in a config file: position (m) and unit quaternion `[x, y, z, w]`.
@@ -530,6 +546,12 @@ impl EdgeConfig {
         )?;
         self.deploy.trusted_keys()?;
         self.camera.base_from_camera()?;
+        if let Some(t) = &self.camera.table {
+            in_range("camera.table.z0_m", t.z0_m, -0.5, 0.5)?;
+            // tan 5°: a table tilted more than that is a calibration gone wrong.
+            in_range("camera.table.dz_dx", t.dz_dx, -0.0875, 0.0875)?;
+            in_range("camera.table.dz_dy", t.dz_dy, -0.0875, 0.0875)?;
+        }
         in_range(
             "deploy.max_model_mib",
             self.deploy.max_model_mib,

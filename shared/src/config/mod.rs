@@ -19,7 +19,7 @@ pub use backend::{
 };
 pub use edge::{
     CellCameraConfig, ControlConfig, DeployConfig, EdgeConfig, ExecutionProvider, FrontAnchor,
-    PerceptionConfig, PoseConfig, RimAnchor, SafetyConfig, TaskClock, TelemetryConfig,
+    PerceptionConfig, PoseConfig, RimAnchor, SafetyConfig, TableConfig, TaskClock, TelemetryConfig,
     WatchdogConfig, DEFAULT_FACE_VIEWS, MAX_FACE_VIEWS,
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
