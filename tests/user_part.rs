@@ -183,6 +183,17 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
             &cfg,
         );
         assert!(o.status.success(), "capture {i}: {}", text(&o));
+        // The cell's calibration came with the frames: the simulated cell's camera.
+        let cam = agile_learn::fewshot::shots_camera::folder_camera(&out)
+            .unwrap()
+            .expect("capture writes camera.json");
+        let sim = agile_sim::scene::cell_camera();
+        assert_eq!(cam.intrinsics, sim.intrinsics);
+        assert!(
+            (cam.world_from_camera.translation.vector - sim.world_from_camera.translation.vector)
+                .norm()
+                < 1e-9
+        );
         let (part, pose) = judge.part_at_rest().expect("the part rests on the table");
         assert_eq!((part.name(), pose.face), (PART, face));
         centres.push([pose.x_m, pose.y_m]);
@@ -209,6 +220,12 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
         .map(|(n, c, d, f, a)| (n.clone(), c, d, *f, *a))
         .collect();
     let labels = agile_learn::fewshot::shots::write(&dir.join("shots"), &list).unwrap();
+    // `adapt` reads the shots through the cell's camera, as a folder `capture` wrote would hold.
+    std::fs::copy(
+        dir.join("capture-0").join("camera.json"),
+        dir.join("shots").join("camera.json"),
+    )
+    .unwrap();
 
     let o = station(
         &[

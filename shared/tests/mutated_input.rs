@@ -58,6 +58,8 @@ fn wire_seeds() -> Vec<Vec<u8>> {
             encoding: "jpeg".into(),
             intrinsics: [615.0, 615.0, 320.0, 240.0],
             base_from_camera: Some(pose),
+            depth_unit_m: Some(0.001),
+            table: Some([0.0, 0.001, 0.0]),
         })
         .unwrap(),
         encode(&RgbdFrameMeta {

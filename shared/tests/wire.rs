@@ -130,6 +130,8 @@ fn camera_event_metrics_and_replies_round_trip() {
             position_m: [0.45, 0.0, 0.9],
             orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
         }),
+        depth_unit_m: Some(0.001),
+        table: Some([0.002, 0.001, -0.0005]),
     });
     // An older edge's frame, without extrinsics, still reads.
     let old = br#"{"schema":1,"stamp_ns":5,"seq":0,"width":640,"height":480,"encoding":"jpeg","intrinsics":[1.0,1.0,1.0,1.0]}"#;

@@ -239,6 +239,8 @@ pub async fn run_cell(
                 encoding: "jpeg".into(),
                 intrinsics: [615.0, 615.0, 320.0, 240.0],
                 base_from_camera: None,
+                depth_unit_m: None,
+                table: None,
             };
             let meta = wire::encode(&meta).map_err(enc)?;
             p_camera

@@ -90,6 +90,8 @@ fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
                     position_m: [0.45, 0.0, 0.9],
                     orientation_xyzw: [1.0, 0.0, 0.0, 0.0],
                 }),
+                depth_unit_m: None,
+                table: None,
             };
             let jpeg = [0xFF, 0xD8, 0xFF, 0xE0, 1, 2, 3, 0xFF, 0xD9];
             w.record(

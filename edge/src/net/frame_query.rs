@@ -53,6 +53,8 @@ pub async fn answer_frame(q: Query, shared: Arc<Shared>, camera: MountedCamera) 
         encoding: encoding.into(),
         intrinsics: [c.fx, c.fy, c.cx, c.cy],
         base_from_camera: Some(Pose::from(&camera.world_from_camera)),
+        depth_unit_m: Some(c.depth_unit_m),
+        table: table_of(&camera),
     };
     let depth: Vec<u8> = f.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
     for (payload, encoding) in [(f.rgb, "rgb8"), (depth, "mono16le")] {
@@ -72,4 +74,11 @@ pub async fn answer_frame(q: Query, shared: Arc<Shared>, camera: MountedCamera) 
             return;
         }
     }
+}
+
+/// The camera's table for frame metadata: `None` for the base's z = 0 (what an older station
+/// assumes anyway), else `[z0_m, dz_dx, dz_dy]`.
+pub fn table_of(camera: &MountedCamera) -> Option<[f64; 3]> {
+    let t = camera.table;
+    (t != agile_vision::BaseTable::default()).then_some([t.z0_m, t.dz_dx, t.dz_dy])
 }

@@ -13,4 +13,5 @@ pub mod head_adapt;
 pub mod report;
 pub mod settings;
 pub mod shots;
+pub mod shots_camera;
 pub mod unseen;

@@ -102,6 +102,14 @@ pub struct CameraFrameMeta {
     /// absent from older edges.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub base_from_camera: Option<Pose>,
+    /// Metres per depth unit of a `mono16le` payload; absent from older edges (1 mm, the
+    /// D435's default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_unit_m: Option<f64>,
+    /// The table's top in the base frame, `[z0_m, dz_dx, dz_dy]` (`z = dz_dx·x + dz_dy·y +
+    /// z0_m`), where the cell has one calibrated (`[camera] table`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table: Option<[f64; 3]>,
 }
 wire_message!(CameraFrameMeta, "camera/color", 1);
 

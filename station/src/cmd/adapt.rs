@@ -3,6 +3,7 @@
 
 use agile_learn::fewshot::cli::{adapt_with_progress, TuneArgs};
 use agile_learn::fewshot::shots;
+use agile_learn::fewshot::shots_camera::{folder_camera, CAMERA_FILE};
 use agile_learn::memory::keep_freed_memory;
 use agile_shared::config::StationConfig;
 use agile_station::registry::key::StationKey;
@@ -29,6 +30,22 @@ pub struct Args {
     tune: TuneArgs,
 }
 
+/// The camera the shots were taken with: their folder's `camera.json` (written by `capture`
+/// from the cell's frames), else the simulated cell's, said so.
+pub fn shots_camera(labels: &std::path::Path) -> Result<agile_vision::camera::MountedCamera> {
+    let dir = labels.parent().unwrap_or(std::path::Path::new("."));
+    Ok(match folder_camera(dir)? {
+        Some(c) => c,
+        None => {
+            tracing::info!(
+                "{} has no {CAMERA_FILE}: reading the shots with the simulated cell's camera",
+                dir.display()
+            );
+            agile_sim::scene::cell_camera()
+        }
+    })
+}
+
 pub fn run(a: &Args) -> Result<()> {
     keep_freed_memory();
     let cfg = StationConfig::load(&a.config)?;
@@ -44,7 +61,7 @@ pub fn run(a: &Args) -> Result<()> {
     }
     let base = reg.get(&a.base)?;
     let base_onnx = base.read_model()?;
-    let camera = agile_sim::scene::cell_camera();
+    let camera = shots_camera(&a.shots)?;
     let shots = shots::import(&a.shots, &camera)?;
     let adapted =
         adapt_with_progress(&base_onnx, &base.manifest, &shots, &a.out, &camera, &a.tune)?;

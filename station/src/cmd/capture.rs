@@ -1,8 +1,11 @@
 //! `agile-station capture`: full-resolution colour + depth frames from a robot's camera, saved
 //! as a shots folder to label (`X.png` + `X.depth.png`, and `unlabeled.json`: the COCO images
-//! list with the categories, no annotations yet — what CVAT or the labeling page starts from).
+//! list with the categories, no annotations yet — what CVAT or the labeling page starts from),
+//! and `camera.json`: the cell's calibration the frames came with, which `label` and `adapt`
+//! read them through.
 
 use agile_learn::fewshot::shots::{depth_name, Coco, CocoImage};
+use agile_learn::fewshot::shots_camera::ShotsCamera;
 use agile_shared::config::StationConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{self, CameraFrameMeta, Command};
@@ -81,6 +84,7 @@ pub fn run(a: &Args) -> Result<()> {
             .await
             .map_err(|e| anyhow::anyhow!("opening zenoh: {e}"))?;
         let mut images = Vec::new();
+        let mut camera_written = false;
         for i in 0..a.count {
             if let Some(part) = &a.part {
                 let face = a.faces.nth(i);
@@ -100,7 +104,19 @@ pub fn run(a: &Args) -> Result<()> {
             } else if i > 0 {
                 tokio::time::sleep(Duration::from_secs_f64(a.interval_s.max(0.0))).await;
             }
-            let (color, depth) = frame(&session, &robot).await?;
+            let (color, depth, meta) = frame(&session, &robot).await?;
+            if !camera_written {
+                match ShotsCamera::from_meta(&meta) {
+                    Some(c) => {
+                        c.write(&a.out)?;
+                        camera_written = true;
+                    }
+                    None => tracing::warn!(
+                        "{robot}'s frames carry no camera pose (an older edge): no camera.json, \
+                         `adapt` will assume the simulator's camera"
+                    ),
+                }
+            }
             let file = format!("frame-{i:03}.png");
             color
                 .save_png(&a.out.join(&file))
@@ -133,8 +149,11 @@ pub fn run(a: &Args) -> Result<()> {
     Ok(())
 }
 
-/// One colour + depth frame from `robot`'s `frame` queryable.
-async fn frame(session: &zenoh::Session, robot: &RobotId) -> Result<(RgbImage, DepthImage)> {
+/// One colour + depth frame from `robot`'s `frame` queryable, and the colour's metadata.
+async fn frame(
+    session: &zenoh::Session,
+    robot: &RobotId,
+) -> Result<(RgbImage, DepthImage, CameraFrameMeta)> {
     let key = robot.key(Topic::Frame);
     // Two replies on one key: without this, Zenoh keeps only the latest.
     let replies = session
@@ -143,7 +162,7 @@ async fn frame(session: &zenoh::Session, robot: &RobotId) -> Result<(RgbImage, D
         .timeout(Duration::from_secs(6))
         .await
         .map_err(|e| anyhow::anyhow!("querying {key}: {e}"))?;
-    let (mut color, mut depth) = (None, None);
+    let (mut color, mut depth, mut color_meta) = (None, None, None);
     while let Ok(r) = replies.recv_async().await {
         let sample = match r.into_result() {
             Ok(s) => s,
@@ -165,7 +184,8 @@ async fn frame(session: &zenoh::Session, robot: &RobotId) -> Result<(RgbImage, D
                     width: w,
                     height: h,
                     data: data.to_vec(),
-                })
+                });
+                color_meta = Some(meta);
             }
             "mono16le" if data.len() == px * 2 => {
                 depth = Some(DepthImage {
@@ -180,8 +200,8 @@ async fn frame(session: &zenoh::Session, robot: &RobotId) -> Result<(RgbImage, D
             other => bail!("{key}: a {other} reply of {} bytes for {w}×{h}", data.len()),
         }
     }
-    match (color, depth) {
-        (Some(c), Some(d)) => Ok((c, d)),
+    match (color, depth, color_meta) {
+        (Some(c), Some(d), Some(m)) => Ok((c, d, m)),
         _ => bail!(
             "no frame from {key} within 6 s: is robot {robot} running? (`agile-station status`)"
         ),

@@ -22,7 +22,8 @@ pub struct Args {
 
 pub fn run(a: &Args) -> Result<()> {
     // The camera `adapt` imports with, so the page warns of exactly what it will refuse.
-    let set = LabelSet::open(&a.dir, agile_sim::scene::cell_camera())?;
+    let camera = super::adapt::shots_camera(&a.dir.join(LABELS_FILE))?;
+    let set = LabelSet::open(&a.dir, camera)?;
     let (n, labeled) = (set.entries().len(), set.labeled());
     let mut server = LabelServer::bind(set, a.port)?;
     println!(

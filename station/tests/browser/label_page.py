@@ -1,8 +1,10 @@
 """Drives the labeling page in headless Debian Chromium (selenium + chromedriver) as a person
 would: for each image, set the face with `t` and click the anchor (before or after the click,
 alternately), go on with `n`; on the first image a click on the bare table comes first, and the
-page must warn that adapt would refuse it; on the last image clear the label with `x` and click
-it again.
+page must warn that adapt would refuse it; on the second, zoom in with `+`, pan by a drag (which
+must not label) and click the anchor again at the zoom; on the last image clear the label with
+`x` and click it again; then every thumbnail shows labeled and one goes back to its image. The
+rule shown follows the face.
 
 usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG
 TRUTH_JSON: [{"file": ..., "face": "front"|"back", "anchor_px": [x, y]}, ...] in page order.
@@ -11,6 +13,7 @@ Prints one JSON line per action; exits non-zero on any failure.
 import json
 import sys
 import tempfile
+import time
 
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
@@ -51,10 +54,18 @@ try:
     def click(px):
         w = int(canvas.get_attribute("width"))
         h = int(canvas.get_attribute("height"))
+        # Where the image pixel is on the canvas at the page's zoom and pan.
+        x, y = driver.execute_script("return toCanvas(arguments[0], arguments[1])", px[0], px[1])
         # Offsets are from the element's centre (W3C actions), in whole CSS pixels.
-        dx, dy = round(px[0] - w / 2), round(px[1] - h / 2)
+        dx, dy = round(x - w / 2), round(y - h / 2)
+        assert abs(dx) < w / 2 and abs(dy) < h / 2, (px, x, y)
         driver.execute_script("document.getElementById('status').className = ''")
         ActionChains(driver).move_to_element_with_offset(canvas, dx, dy).click().perform()
+
+    def rule_says(face):
+        text = driver.find_element(By.ID, "rule").text
+        assert ("centroid" in text and "Front" in text) if face == "front" else \
+            ("rim" in text and "Back" in text), (face, text)
 
     def warning():
         return driver.find_element(By.ID, "warning").text
@@ -82,7 +93,27 @@ try:
                 wait.until(lambda d: d.execute_script(
                     "return document.getElementById('status').className === 'saved'"))
             saved(t["file"], t["face"], i + 1)
+            if i == 1:  # zoom in around the label, pan by a drag (no label from it), click again
+                key("+")
+                key("+")
+                wait.until(lambda d: d.find_element(By.ID, "zoom").text == "zoom 2.3×")
+                label_before = driver.execute_script("return current().label.anchor_px")
+                before = driver.execute_script("return [cx, cy]")
+                # Drag toward the side with room to pan into.
+                step = 30 if before[0] > int(canvas.get_attribute("width")) / 2 else -30
+                ActionChains(driver).move_to_element(canvas).click_and_hold() \
+                    .move_by_offset(step, 0).move_by_offset(step, 0).release().perform()
+                after = driver.execute_script("return [cx, cy]")
+                assert abs(after[0] - before[0]) > 10, (before, after)
+                time.sleep(0.3)  # a save the drag wrongly sent would have come back by now
+                assert driver.execute_script("return current().label.anchor_px") == label_before
+                click(t["anchor_px"])
+                saved(t["file"], t["face"], i + 1)
+                print(json.dumps({"zoomed": t["file"], "view": after}), flush=True)
+                key("0")
+                wait.until(lambda d: d.find_element(By.ID, "zoom").text == "zoom 1×")
         wait.until(lambda d: warning() == "")
+        rule_says(t["face"])
         print(json.dumps({"labeled": t["file"], "face": face_shown()}), flush=True)
         if i + 1 < len(truth):
             key("n")
@@ -99,6 +130,10 @@ try:
     click(last["anchor_px"])
     saved(last["file"], last["face"], len(truth))
     print(json.dumps({"relabeled": last["file"]}), flush=True)
+    # The thumbnails: every image labeled; a click on the first goes back to it.
+    wait.until(lambda d: len(d.find_elements(By.CSS_SELECTOR, "#strip img.labeled")) == len(truth))
+    driver.find_elements(By.CSS_SELECTOR, "#strip img")[0].click()
+    wait.until(lambda d: d.find_element(By.ID, "file").text == truth[0]["file"])
     driver.save_screenshot(shot_path)
 finally:
     driver.quit()

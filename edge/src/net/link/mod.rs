@@ -8,6 +8,7 @@
 mod commands;
 
 use super::events::to_wire;
+use super::frame_query::table_of;
 use super::late_log::LateLog;
 use super::session::NetError;
 use crate::agent::realtime::AgentHandle;
@@ -471,6 +472,7 @@ impl Link {
             let c = &self.s.camera.intrinsics;
             let intrinsics = [c.fx, c.fy, c.cx, c.cy];
             let base_from_camera = Some(Pose::from(&self.s.camera.world_from_camera));
+            let table = table_of(&self.s.camera);
             self.put(
                 Topic::CameraColor,
                 f.capture_ns,
@@ -481,6 +483,8 @@ impl Link {
                     encoding: "jpeg".into(),
                     intrinsics,
                     base_from_camera,
+                    depth_unit_m: None,
+                    table,
                 },
                 Some(f.jpeg),
             )
