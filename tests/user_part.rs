@@ -86,9 +86,18 @@ impl Served {
     }
 }
 
-#[test]
-fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
-    let dir = std::env::temp_dir().join(format!("agile-user-part-{}", std::process::id()));
+/// A simulated cell serving the user's part file over loopback Zenoh, and a station config with
+/// a registry holding the shipped base.
+struct Cell {
+    dir: PathBuf,
+    cfg: PathBuf,
+    base_version: String,
+    served: Served,
+    judge: sim_edge::SimJudge,
+}
+
+fn cell(tag: &str, robot: &str) -> Cell {
+    let dir = std::env::temp_dir().join(format!("agile-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let parts = dir.join("parts");
     std::fs::create_dir_all(&parts).unwrap();
@@ -119,7 +128,7 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     let base_version = manifest["version"].as_str().unwrap().to_string();
 
     let mut edge_cfg = EdgeConfig {
-        robot_id: ROBOT.into(),
+        robot_id: robot.into(),
         zenoh: ZenohConfig {
             listen: vec![format!("tcp/127.0.0.1:{port}")],
             multicast_scouting: false,
@@ -134,6 +143,24 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     edge_cfg.validate().unwrap();
     let (edge, judge) = sim_edge::start_judged(&edge_cfg).unwrap();
     let served = Served::new(&edge_cfg, edge);
+    Cell {
+        dir,
+        cfg,
+        base_version,
+        served,
+        judge,
+    }
+}
+
+#[test]
+fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
+    let Cell {
+        dir,
+        cfg,
+        base_version,
+        served,
+        judge,
+    } = cell("user-part", ROBOT);
 
     // A part the cell does not know: the refusal lists the user's part beside the catalog.
     let start = Instant::now();
@@ -279,6 +306,152 @@ fn a_users_part_file_is_captured_labeled_adapted_deployed_and_judged() {
     );
     assert!(out.contains("ended: success"), "{out}");
 
+    served.shut_down();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// One HTTP/1.1 request to the labeling page; status and body.
+fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    let status = out
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    let body = out.split_once("\r\n\r\n").map_or("", |b| b.1).to_string();
+    (status, body)
+}
+
+#[test]
+fn the_fewshot_command_captures_waits_for_the_pages_labels_adapts_deploys_and_resumes() {
+    const ROBOT_F: &str = "fewshot-1";
+    let Cell {
+        dir,
+        cfg,
+        base_version,
+        served,
+        judge: _,
+    } = cell("fewshot-flow", ROBOT_F);
+    let start = Instant::now();
+    while !text(&station(&["status", "--listen-s", "1.5"], &cfg)).contains(ROBOT_F) {
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the edge never came up"
+        );
+    }
+    let shots = dir.join("shots");
+    let args = [
+        "fewshot",
+        "--robot",
+        ROBOT_F,
+        "--part",
+        PART,
+        "--place",
+        "--count",
+        "3",
+        "--interval-s",
+        "0.3",
+        "--port",
+        "0",
+        "--dir",
+        shots.to_str().unwrap(),
+        "--version",
+        "my-battery-f1",
+        "--base",
+        &base_version,
+        "--label-timeout-s",
+        "180",
+        "--epochs",
+        "3",
+        "--config",
+        cfg.to_str().unwrap(),
+    ];
+    let exe = Path::new(env!("CARGO_BIN_EXE_agile")).with_file_name("agile-station");
+    let mut child = common::Killed(
+        Command::new(&exe)
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::fs::File::create(dir.join("fewshot.log")).unwrap())
+            .spawn()
+            .unwrap(),
+    );
+    let mut lines =
+        std::io::BufRead::lines(std::io::BufReader::new(child.0.stdout.take().unwrap()));
+    let mut said = Vec::new();
+    let addr = loop {
+        let Some(Ok(line)) = lines.next() else {
+            panic!(
+                "fewshot ended before the page: {said:?}\n{}",
+                std::fs::read_to_string(dir.join("fewshot.log")).unwrap_or_default()
+            );
+        };
+        said.push(line.clone());
+        if let Some(url) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+            break url
+                .trim_start_matches("http://")
+                .trim_end_matches('/')
+                .to_string();
+        }
+    };
+    // The person at the page: accept the base model's proposal for each image.
+    let (status, body) = http(&addr, "GET", "/api/shots", "");
+    assert_eq!(status, 200, "{body}");
+    let state: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(state["proposes"], true);
+    let files: Vec<String> = state["shots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["file"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(files.len(), 3);
+    for f in &files {
+        let (status, body) = http(&addr, "GET", &format!("/api/proposal/{f}"), "");
+        assert_eq!(status, 200, "{body}");
+        let p: serde_json::Value = serde_json::from_str(&body).unwrap();
+        let label = serde_json::json!({"file": f, "face": p["face"], "anchor_px": p["anchor_px"]});
+        let (status, body) = http(&addr, "POST", "/api/label", &label.to_string());
+        assert_eq!(status, 200, "{body}");
+    }
+    for line in lines.by_ref() {
+        said.push(line.unwrap());
+    }
+    let status = child.0.wait().unwrap();
+    let log = std::fs::read_to_string(dir.join("fewshot.log")).unwrap_or_default();
+    let out = said.join("\n");
+    assert!(status.success(), "{out}\n{log}");
+    for step in [
+        "1/4 capture: 3 frames",
+        "3/4 adapt",
+        "4/4 deploy: my-battery-f1",
+        "accepted",
+    ] {
+        assert!(out.contains(step), "{step}: {out}\n{log}");
+    }
+    assert!(shots.join("camera.json").exists());
+
+    // Again: every step is found done.
+    let o = Command::new(&exe).args(args).output().unwrap();
+    let again = text(&o);
+    assert!(o.status.success(), "{again}");
+    for done in [
+        "1/4 capture: 3 frames already in",
+        "2/4 label: all 3 images labeled",
+        "3/4 adapt: my-battery-f1 is already in the registry",
+        "4/4 deploy: fewshot-1 already runs my-battery-f1",
+    ] {
+        assert!(again.contains(done), "{done}: {again}");
+    }
     served.shut_down();
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -76,8 +76,16 @@ enum Command {
     Capture(cmd::capture::Args),
     /// Serve a page on localhost to label captured shots: click the anchor, `t` toggles
     /// front/back; writes COCO `labels.json` into the folder on every change.
-    #[command(after_help = "Example:\n  agile-station label shots/part-a --port 8765")]
+    #[command(
+        after_help = "Examples:\n  agile-station label shots/part-a --port 8765\n  agile-station label shots/part-a --model models/anchor-base.onnx   # the model proposes each label"
+    )]
     Label(cmd::label::Args),
+    /// A new part in one command: capture frames, label them on the page (the base model
+    /// proposing), adapt into a signed version, deploy; each step skipped when already done.
+    #[command(
+        after_help = "Examples:\n  agile-station fewshot --robot cell-1 --part bracket-7 --base anchor-base-5   # move the part between frames\n  agile-station fewshot --robot sim-1 --part t-plate --place --no-deploy   # a simulated cell puts it down"
+    )]
+    Fewshot(cmd::fewshot::Args),
     /// Fine-tune a registry model on a few labeled shots of a new part into a new version.
     #[command(
         after_help = "Example:\n  agile-station adapt --base anchor-base-5 --shots shots/labels.json --out bracket-1"
@@ -135,6 +143,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Adapt(args) => cmd::adapt::run(&args),
         Command::Capture(args) => cmd::capture::run(&args),
         Command::Label(args) => cmd::label::run(&args),
+        Command::Fewshot(args) => cmd::fewshot::run(&args),
         Command::Certs(c) => cmd::certs::run(&c),
         Command::Task(args) => cmd::task::run(&args),
         Command::Cmd(args) => cmd::operate::run(&args),

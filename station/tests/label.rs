@@ -38,9 +38,14 @@ fn captured(dir: &Path, n: usize) -> Vec<(String, Face, [f64; 2])> {
         .collect()
 }
 
+fn model() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/anchor-base.onnx")
+}
+
 fn station_label(dir: &Path) -> (Proc, String) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_agile-station"))
-        .args(["label", dir.to_str().unwrap(), "--port", "0"])
+        .args(["label", dir.to_str().unwrap(), "--port", "0", "--model"])
+        .arg(model())
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -159,6 +164,14 @@ fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
         );
     }
     refused(&mut set, "GET", "/api/nothing", "", 404, "nothing at");
+    refused(
+        &mut set,
+        "GET",
+        &format!("/api/proposal/{file}"),
+        "",
+        404,
+        "start the page with `--model X.onnx`",
+    );
     refused(&mut set, "DELETE", "/api/label", "", 405, "not answered");
     let label = |file: &str, face: &str, x: f64, y: f64| {
         serde_json::json!({"file": file, "face": face, "anchor_px": [x, y]}).to_string()
@@ -247,10 +260,46 @@ fn the_api_refuses_bad_labels_and_serves_only_the_folders_images() {
     let v: serde_json::Value = serde_json::from_slice(&ok.body).unwrap();
     assert_eq!(v["labeled"], 1);
     assert_eq!(v["shots"][0]["label"]["face"], "back");
+    assert_eq!(v["proposes"], false);
     // The click on the part clears the warning.
     assert_eq!(v["refused"], 0);
     assert!(v["shots"][0]["warning"].is_null(), "{v}");
-    let _ = face;
+
+    // With a model, each image gets its reading: the face and an anchor on the image.
+    let proposer =
+        agile_learn::fewshot::propose::Proposer::new(&std::fs::read(model()).unwrap()).unwrap();
+    let mut with_model = LabelSet::open(&dir, cell_camera())
+        .unwrap()
+        .with_proposer(proposer);
+    let r = route(
+        &mut with_model,
+        "GET",
+        &format!("/api/proposal/{file}"),
+        b"",
+    );
+    assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+    let p: serde_json::Value = serde_json::from_slice(&r.body).unwrap();
+    assert_eq!(p["face"], serde_json::json!(face), "{p}");
+    let (x, y) = (
+        p["anchor_px"][0].as_f64().unwrap(),
+        p["anchor_px"][1].as_f64().unwrap(),
+    );
+    assert!(
+        (x - px[0]).hypot(y - px[1]) < 12.0,
+        "{p} vs the truth {px:?}"
+    );
+    assert!((0.0..=1.0).contains(&p["confidence"].as_f64().unwrap()));
+    refused(
+        &mut with_model,
+        "GET",
+        "/api/proposal/../truth.json",
+        "",
+        404,
+        "no image",
+    );
+    let state: serde_json::Value =
+        serde_json::from_slice(&route(&mut with_model, "GET", "/api/shots", b"").body).unwrap();
+    assert_eq!(state["proposes"], true);
 
     // Reopened, the folder goes on from labels.json.
     let again = LabelSet::open(&dir, cell_camera()).unwrap();

@@ -10,6 +10,7 @@ pub mod evaluate;
 pub mod face_adapt;
 pub mod face_memory;
 pub mod head_adapt;
+pub mod propose;
 pub mod report;
 pub mod settings;
 pub mod shots;

@@ -78,17 +78,10 @@ impl ShotsCamera {
             depth_unit_m: self.depth_unit_m,
         };
         intrinsics.validate().map_err(|e| e.to_string())?;
-        let q = self.base_from_camera.orientation_xyzw;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let t_ok = self
-            .base_from_camera
-            .position_m
-            .iter()
-            .all(|v| v.is_finite());
-        if !(t_ok && norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
+        if self.base_from_camera.check().is_err() {
             return Err(format!(
-                "base_from_camera {:?} / {q:?} is not a pose (a unit quaternion [x, y, z, w] and finite metres)",
-                self.base_from_camera.position_m
+                "base_from_camera {:?} / {:?} is not a pose (a unit quaternion [x, y, z, w] and finite metres)",
+                self.base_from_camera.position_m, self.base_from_camera.orientation_xyzw
             ));
         }
         let table = match self.table {

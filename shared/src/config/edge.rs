@@ -354,27 +354,24 @@ impl CellCameraConfig {
         let Some(p) = &self.base_from_camera else {
             return Ok(None);
         };
-        if let Some(v) = p.position_m.iter().find(|v| !v.is_finite()) {
-            return Err(Invalid::new(
+        let pose = crate::wire::Pose {
+            position_m: p.position_m,
+            orientation_xyzw: p.orientation_xyzw,
+        };
+        match pose.check() {
+            Ok(()) => Ok(Some(pose.to_isometry())),
+            Err(crate::wire::PoseProblem::Position) => Err(Invalid::new(
                 "camera.base_from_camera.position_m",
-                format!("must be finite metres (got {v})"),
-            ));
-        }
-        let q = p.orientation_xyzw;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
-            return Err(Invalid::new(
+                format!("must be finite metres (got {:?})", p.position_m),
+            )),
+            Err(crate::wire::PoseProblem::Rotation { norm }) => Err(Invalid::new(
                 "camera.base_from_camera.orientation_xyzw",
-                format!("{q:?} is not a rotation: a unit quaternion [x, y, z, w] has norm 1 (got {norm:.4})"),
-            ));
+                format!(
+                    "{:?} is not a rotation: a unit quaternion [x, y, z, w] has norm 1 (got {norm:.4})",
+                    p.orientation_xyzw
+                ),
+            )),
         }
-        Ok(Some(
-            crate::wire::Pose {
-                position_m: p.position_m,
-                orientation_xyzw: q,
-            }
-            .to_isometry(),
-        ))
     }
 }
 

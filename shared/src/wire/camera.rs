@@ -4,7 +4,7 @@
 //! subscriber needs nothing else.
 
 use super::codec::wire_message;
-use super::{Header, Pose};
+use super::{Header, Pose, PoseProblem};
 use crate::keyexpr::{KeyError, RobotId};
 use serde::{Deserialize, Serialize};
 
@@ -126,15 +126,14 @@ impl RgbdFrameMeta {
                 depth_unit_m: self.depth_unit_m,
             });
         }
-        let q = self.base_from_camera.orientation_xyzw;
-        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let t_ok = self
-            .base_from_camera
-            .position_m
-            .iter()
-            .all(|v| v.is_finite());
-        if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3 && t_ok) {
-            return Err(RgbdError::NotARotation { q, norm });
+        if let Err(p) = self.base_from_camera.check() {
+            return Err(RgbdError::NotARotation {
+                q: self.base_from_camera.orientation_xyzw,
+                norm: match p {
+                    PoseProblem::Rotation { norm } => norm,
+                    PoseProblem::Position => f64::NAN,
+                },
+            });
         }
         if payload_len != self.payload_len() {
             return Err(RgbdError::Payload {

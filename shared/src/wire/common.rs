@@ -55,6 +55,29 @@ impl From<&Isometry3<f64>> for Pose {
 }
 
 impl Pose {
+    /// How far a quaternion's norm may be from 1 and still count as a rotation (a pose rounded
+    /// to a few digits, or written by hand).
+    pub const UNIT_NORM_TOLERANCE: f64 = 1e-3;
+
+    /// Whether this is a rigid pose: finite metres and a quaternion of unit norm (within
+    /// [`Self::UNIT_NORM_TOLERANCE`]).
+    pub fn check(&self) -> Result<(), PoseProblem> {
+        if !self.position_m.iter().all(|v| v.is_finite()) {
+            return Err(PoseProblem::Position);
+        }
+        let norm = self
+            .orientation_xyzw
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
+        if norm.is_finite() && (norm - 1.0).abs() < Self::UNIT_NORM_TOLERANCE {
+            Ok(())
+        } else {
+            Err(PoseProblem::Rotation { norm })
+        }
+    }
+
     /// Converts to an isometry, normalising the quaternion.
     pub fn to_isometry(&self) -> Isometry3<f64> {
         let [x, y, z, w] = self.orientation_xyzw;
@@ -64,6 +87,18 @@ impl Pose {
             UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
         )
     }
+}
+
+/// Why a [`Pose`] is not a rigid pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PoseProblem {
+    /// A position coordinate is not finite.
+    Position,
+    /// The quaternion is not of unit norm (its norm).
+    Rotation {
+        /// The quaternion's norm.
+        norm: f64,
+    },
 }
 
 /// Force/torque at the tool flange, in the base frame.

@@ -14,7 +14,7 @@ mod station_to_edge;
 
 pub use cmd_check::{decode_cmd, CmdError, MAX_CMD_BYTES, MAX_GOAL_YAW_RAD, MAX_PART_NAME_BYTES};
 pub use codec::{decode, encode, WireError, WireMessage};
-pub use common::{Face, Header, Pose, Wrench};
+pub use common::{Face, Header, Pose, PoseProblem, Wrench};
 pub use edge_to_station::{
     AnchorDetection, AnchorMsg, CameraFrameMeta, CmdReply, ControlStats, EventKind, EventMsg,
     GripperState, Level, MetricsMsg, ModelReply, PerceptionStats, RobotMode, StateMsg,

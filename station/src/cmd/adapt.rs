@@ -16,18 +16,18 @@ use std::path::PathBuf;
 pub struct Args {
     /// The registry version to start from.
     #[arg(long)]
-    base: String,
+    pub(crate) base: String,
     /// The labeled shots (COCO keypoints JSON; images and `.depth.png` beside it).
     #[arg(long)]
-    shots: PathBuf,
+    pub(crate) shots: PathBuf,
     /// The new version's name.
     #[arg(long)]
-    out: String,
+    pub(crate) out: String,
     /// The station TOML file (`[registry]`).
     #[arg(long, default_value = "configs/station.toml")]
-    config: PathBuf,
+    pub(crate) config: PathBuf,
     #[command(flatten)]
-    tune: TuneArgs,
+    pub(crate) tune: TuneArgs,
 }
 
 /// The camera the shots were taken with: their folder's `camera.json` (written by `capture`

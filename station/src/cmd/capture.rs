@@ -22,32 +22,32 @@ use std::time::Duration;
 pub struct Args {
     /// The robot id.
     #[arg(long)]
-    robot: String,
+    pub(crate) robot: String,
     /// Frames to take.
     #[arg(long, default_value_t = 5)]
-    count: usize,
+    pub(crate) count: usize,
     /// Output folder (created).
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Seconds between frames (move the part between them).
     #[arg(long, default_value_t = 1.0)]
-    interval_s: f64,
+    pub(crate) interval_s: f64,
     /// Simulated cells: have the cell's operator put this part (a catalog part or one of the
     /// cell's `backend.parts` files) down afresh before each frame, as a person moves a real
     /// part between frames. A real cell refuses.
     #[arg(long)]
-    part: Option<String>,
+    pub(crate) part: Option<String>,
     /// With `--part`: the face to put up — `front`, `back`, or `alternate` (front first).
     #[arg(long, value_enum, default_value_t = Faces::Alternate, requires = "part")]
-    faces: Faces,
+    pub(crate) faces: Faces,
     /// The station TOML file (`[zenoh]`).
     #[arg(long, default_value = "configs/station.toml")]
-    config: PathBuf,
+    pub(crate) config: PathBuf,
 }
 
 /// Which face `--part` puts up.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum Faces {
+pub(crate) enum Faces {
     /// Front up in every frame.
     Front,
     /// Back up in every frame.

@@ -14,7 +14,7 @@ use std::time::Duration;
 pub struct DeployArgs {
     /// A registry version, or an .onnx file with its manifest beside it (registered first).
     #[arg(long)]
-    model: String,
+    pub(crate) model: String,
     /// The cells: one robot id, or several separated by commas (pushed at once, a verdict each).
     #[arg(
         long,
@@ -22,16 +22,16 @@ pub struct DeployArgs {
         required_unless_present = "all",
         conflicts_with = "all"
     )]
-    robot: Vec<String>,
+    pub(crate) robot: Vec<String>,
     /// Every cell alive now (their liveliness tokens, as `status` lists them).
     #[arg(long)]
-    all: bool,
+    pub(crate) all: bool,
     /// The station TOML file (`[zenoh]`, `[registry]`).
     #[arg(long, default_value = "configs/station.toml")]
-    config: PathBuf,
+    pub(crate) config: PathBuf,
     /// How long to wait for the robot's verdict (s).
     #[arg(long, default_value_t = 20.0)]
-    timeout_s: f64,
+    pub(crate) timeout_s: f64,
 }
 
 /// Arguments of `rollback`, and of any command to one robot that waits for its answer.

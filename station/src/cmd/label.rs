@@ -15,6 +15,10 @@ pub struct Args {
     /// Port on 127.0.0.1 (0: any free one; the URL is printed).
     #[arg(long, default_value_t = 8765)]
     port: u16,
+    /// A model (`.onnx`) whose reading of each image the page proposes: face and anchor with
+    /// its confidence, `a` to accept, a click to correct.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Stop after this many seconds (default: run until Ctrl-C).
     #[arg(long)]
     duration_s: Option<f64>,
@@ -23,7 +27,13 @@ pub struct Args {
 pub fn run(a: &Args) -> Result<()> {
     // The camera `adapt` imports with, so the page warns of exactly what it will refuse.
     let camera = super::adapt::shots_camera(&a.dir.join(LABELS_FILE))?;
-    let set = LabelSet::open(&a.dir, camera)?;
+    let mut set = LabelSet::open(&a.dir, camera)?;
+    if let Some(m) = &a.model {
+        let bytes = std::fs::read(m).with_context(|| format!("reading --model {}", m.display()))?;
+        let proposer = agile_learn::fewshot::propose::Proposer::new(&bytes)
+            .with_context(|| format!("--model {}", m.display()))?;
+        set = set.with_proposer(proposer);
+    }
     let (n, labeled) = (set.entries().len(), set.labeled());
     let mut server = LabelServer::bind(set, a.port)?;
     println!(

@@ -4,6 +4,7 @@ pub mod adapt;
 pub mod capture;
 pub mod certs;
 pub mod deploy;
+pub mod fewshot;
 pub mod label;
 pub mod operate;
 pub mod registry;

@@ -7,6 +7,7 @@
 
 pub mod server;
 
+use agile_learn::fewshot::propose::Proposer;
 use agile_learn::fewshot::shots::{depth_name, label_refusal, Coco, CocoImage};
 use agile_shared::Face;
 use agile_sim::render::{DepthImage, RgbImage};
@@ -67,6 +68,14 @@ pub enum LabelError {
         /// Height (px).
         h: u32,
     },
+    /// The model could not read an image.
+    #[error("no proposal for `{file}`: {detail}")]
+    Proposal {
+        /// Image.
+        file: String,
+        /// Why.
+        detail: String,
+    },
     /// The labels file could not be written.
     #[error("writing {path}: {source}")]
     Write {
@@ -101,14 +110,38 @@ pub struct Entry {
     pub warning: Option<String>,
 }
 
+/// A model's reading of an image, offered to accept or correct.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Proposal {
+    /// The face it reads.
+    pub face: Face,
+    /// Its anchor (px).
+    pub anchor_px: [f64; 2],
+    /// Its confidence (0..1).
+    pub confidence: f64,
+}
+
 /// A shots folder being labeled.
-#[derive(Debug)]
 pub struct LabelSet {
     dir: PathBuf,
     camera: MountedCamera,
     images: Vec<CocoImage>,
     labels: BTreeMap<u64, Label>,
     warnings: BTreeMap<u64, String>,
+    proposer: Option<Proposer>,
+    proposals: BTreeMap<u64, Result<Proposal, String>>,
+}
+
+impl std::fmt::Debug for LabelSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LabelSet")
+            .field("dir", &self.dir)
+            .field("images", &self.images.len())
+            .field("labeled", &self.labels.len())
+            .field("refused", &self.warnings.len())
+            .field("proposes", &self.proposer.is_some())
+            .finish()
+    }
 }
 
 impl LabelSet {
@@ -134,12 +167,62 @@ impl LabelSet {
             images,
             labels,
             warnings: BTreeMap::new(),
+            proposer: None,
+            proposals: BTreeMap::new(),
         };
         let labeled: Vec<u64> = set.labels.keys().copied().collect();
         for id in labeled {
             set.check(id);
         }
         Ok(set)
+    }
+
+    /// Proposes labels with `proposer` (the page draws them; one key accepts).
+    pub fn with_proposer(mut self, proposer: Proposer) -> Self {
+        self.proposer = Some(proposer);
+        self
+    }
+
+    /// Whether a model proposes labels.
+    pub fn proposes(&self) -> bool {
+        self.proposer.is_some()
+    }
+
+    /// The model's reading of image `file` (computed once, then kept); `Ok(None)` without a
+    /// model.
+    pub fn proposal(&mut self, file: &str) -> Result<Option<Proposal>, LabelError> {
+        let img = self.find(file)?;
+        let id = img.id;
+        let Some(proposer) = &self.proposer else {
+            return Ok(None);
+        };
+        if !self.proposals.contains_key(&id) {
+            let color_path = self.dir.join(&img.file_name);
+            let depth_path = self.dir.join(depth_name(&img.file_name));
+            let got = match (
+                RgbImage::load_png(&color_path),
+                DepthImage::load_png(&depth_path),
+            ) {
+                (Ok(c), Ok(d)) => proposer
+                    .propose(&c, &d, self.camera.intrinsics.depth_unit_m)
+                    .map(|a| Proposal {
+                        face: a.class,
+                        anchor_px: a.anchor_px,
+                        confidence: a.confidence,
+                    })
+                    .map_err(|e| e.to_string()),
+                (Err(e), _) => Err(format!("{}: {e}", color_path.display())),
+                (_, Err(e)) => Err(format!("its depth {}: {e}", depth_path.display())),
+            };
+            self.proposals.insert(id, got);
+        }
+        match &self.proposals[&id] {
+            Ok(p) => Ok(Some(*p)),
+            Err(detail) => Err(LabelError::Proposal {
+                file: file.into(),
+                detail: detail.clone(),
+            }),
+        }
     }
 
     /// The folder.

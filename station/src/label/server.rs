@@ -3,7 +3,7 @@
 //! `POST /api/label` `{file, face, anchor_px}` and `POST /api/clear` `{file}`, each answered with
 //! the saved state or `400 {"error": …}` naming what is wrong.
 
-use super::{Label, LabelSet};
+use super::{Label, LabelError, LabelSet};
 use serde::Deserialize;
 use std::io::Read;
 use std::net::SocketAddr;
@@ -144,6 +144,18 @@ pub fn route(set: &mut LabelSet, method: &str, url: &str, body: &[u8]) -> Reply 
             body: Vec::new(),
         },
         ("GET", p) if p.starts_with("/img/") => image(set, &p["/img/".len()..]),
+        ("GET", p) if p.starts_with("/api/proposal/") => {
+            let name = percent_decode(&p["/api/proposal/".len()..]);
+            match set.proposal(&name) {
+                Ok(Some(prop)) => Reply::json(200, &serde_json::json!(prop)),
+                Ok(None) => Reply::error(
+                    404,
+                    "no model proposes labels: start the page with `--model X.onnx`",
+                ),
+                Err(e @ LabelError::UnknownImage(_)) => Reply::error(404, e),
+                Err(e) => Reply::error(500, e),
+            }
+        }
         ("POST", "/api/label") => match serde_json::from_slice::<LabelBody>(body) {
             Err(e) => Reply::error(400, format!("expected {{file, face, anchor_px}}: {e}")),
             Ok(b) => match set.set(&b.file, b.label) {
@@ -173,6 +185,7 @@ fn state(set: &LabelSet) -> Reply {
             "labels_file": super::LABELS_FILE,
             "labeled": set.labeled(),
             "refused": set.refused(),
+            "proposes": set.proposes(),
             "shots": set.entries(),
         }),
     )

@@ -3,8 +3,8 @@ would: for each image, set the face with `t` and click the anchor (before or aft
 alternately), go on with `n`; on the first image a click on the bare table comes first, and the
 page must warn that adapt would refuse it; on the second, zoom in with `+`, pan by a drag (which
 must not label) and click the anchor again at the zoom; on the last image clear the label with
-`x` and click it again; then every thumbnail shows labeled and one goes back to its image. The
-rule shown follows the face.
+`x`, accept the model's proposal with `a`, then set the face and click it again; then every
+thumbnail shows labeled and one goes back to its image. The rule shown follows the face.
 
 usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG
 TRUTH_JSON: [{"file": ..., "face": "front"|"back", "anchor_px": [x, y]}, ...] in page order.
@@ -125,6 +125,21 @@ try:
         "return document.getElementById('status').className === 'saved'"
         " && shots.filter(t => t.label).length === arguments[0]", len(truth) - 1))
     print(json.dumps({"cleared": last["file"]}), flush=True)
+    # The model's proposal, accepted with `a`, becomes the label as it was proposed.
+    wait.until(lambda d: "a accepts" in d.find_element(By.ID, "proposal").text)
+    driver.execute_script("document.getElementById('status').className = ''")
+    key("a")
+    wait.until(lambda d: d.execute_script(
+        "const s = current(), p = proposals[s.file];"
+        "return document.getElementById('status').className === 'saved' && s.label && p"
+        " && s.label.face === p.face && s.label.anchor_px[0] === p.anchor_px[0]"
+        " && s.label.anchor_px[1] === p.anchor_px[1];"))
+    print(json.dumps({"accepted": last["file"],
+                      "proposal": driver.find_element(By.ID, "proposal").text}), flush=True)
+    driver.execute_script("document.getElementById('status').className = ''")
+    key("x")
+    wait.until(lambda d: d.execute_script(
+        "return document.getElementById('status').className === 'saved' && !current().label"))
     while face_shown() != last["face"]:
         key("t")
     click(last["anchor_px"])
