@@ -38,6 +38,7 @@ fn help_lists_only_existing_commands_with_an_example() {
             "deploy",
             "capture",
             "label",
+            "fewshot",
             "adapt",
             "certs",
             "router-config",
