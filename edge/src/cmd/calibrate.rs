@@ -254,6 +254,22 @@ fn write_report(path: &Path, out: &Outcome, settings: &Settings) -> Result<()> {
     std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
 }
 
+/// The config's `[name]` section, made when the file has none.
+fn section<'a>(
+    doc: &'a mut toml_edit::DocumentMut,
+    name: &str,
+    path: &Path,
+) -> Result<&'a mut dyn toml_edit::TableLike> {
+    match doc
+        .entry(name)
+        .or_insert_with(|| toml_edit::Item::Table(toml_edit::Table::new()))
+        .as_table_like_mut()
+    {
+        Some(t) => Ok(t),
+        None => bail!("{}: `{name}` is not a table", path.display()),
+    }
+}
+
 /// Sets `[camera] base_from_camera` in the config file, keeping everything else as written;
 /// the new file must load before it replaces the old one.
 fn write_config(path: &Path, out: &Outcome) -> Result<()> {
@@ -273,17 +289,13 @@ fn write_config(path: &Path, out: &Outcome) -> Result<()> {
     };
     inline.insert("position_m", arr(&pose.position_m));
     inline.insert("orientation_xyzw", arr(&pose.orientation_xyzw));
-    let camera = doc
-        .entry("camera")
-        .or_insert_with(|| toml_edit::Item::Table(toml_edit::Table::new()));
-    let Some(table) = camera.as_table_like_mut() else {
-        bail!("{}: `camera` is not a table", path.display());
-    };
+    let table = section(&mut doc, "camera", path)?;
     table.insert(
         "base_from_camera",
         toml_edit::Item::Value(toml_edit::Value::InlineTable(inline)),
     );
-    if let Some(t) = table_config(out) {
+    if let Ok(fit) = &out.table {
+        let t = fit.table;
         let mut plane = toml_edit::InlineTable::new();
         plane.insert("z0_m", t.z0_m.into());
         plane.insert("dz_dx", t.dz_dx.into());
@@ -294,16 +306,7 @@ fn write_config(path: &Path, out: &Outcome) -> Result<()> {
         );
         // The primitives plan to one height: the table's under the middle of the view.
         let [x, y] = view_centre(out);
-        let primitives = doc
-            .entry("primitives")
-            .or_insert_with(|| toml_edit::Item::Table(toml_edit::Table::new()));
-        let Some(p) = primitives.as_table_like_mut() else {
-            bail!("{}: `primitives` is not a table", path.display());
-        };
-        p.insert(
-            "table_z_m",
-            toml_edit::value(t.dz_dx * x + t.dz_dy * y + t.z0_m),
-        );
+        section(&mut doc, "primitives", path)?.insert("table_z_m", toml_edit::value(t.z_at(x, y)));
     }
     let new = doc.to_string();
     let tmp = path.with_extension("toml.calibrate-tmp");
