@@ -111,9 +111,11 @@ fn cell(tag: &str, robot: &str) -> Cell {
     std::fs::write(
         &cfg,
         format!(
-            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[registry]\ndir = \"{}\"\nkey_path = \"{}\"\n",
+            "[zenoh]\nconnect = [\"tcp/127.0.0.1:{port}\"]\n[registry]\ndir = \"{}\"\nkey_path = \"{}\"\n\
+             [recorder]\ndir = \"{}\"\n[rerun]\nmode = \"off\"\n",
             dir.join("registry").display(),
-            dir.join("keys/station.ed25519").display()
+            dir.join("keys/station.ed25519").display(),
+            dir.join("rec").display()
         ),
     )
     .unwrap();
@@ -140,6 +142,7 @@ fn cell(tag: &str, robot: &str) -> Cell {
     edge_cfg.backend.parts = vec![format!("{}/*.toml", parts.display())];
     edge_cfg.deploy.trusted_station_keys = vec![public];
     edge_cfg.control.lock_memory = false;
+    edge_cfg.deploy.shadow.frames = 20;
     edge_cfg.validate().unwrap();
     let (edge, judge) = sim_edge::start_judged(&edge_cfg).unwrap();
     let served = Served::new(&edge_cfg, edge);
@@ -333,7 +336,8 @@ fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, String) {
 }
 
 #[test]
-fn the_fewshot_command_captures_waits_for_the_pages_labels_adapts_deploys_and_resumes() {
+fn the_fewshot_command_captures_labels_adapts_and_promotes_from_shadow_a_bad_model_is_rolled_back()
+{
     const ROBOT_F: &str = "fewshot-1";
     let Cell {
         dir,
@@ -349,6 +353,16 @@ fn the_fewshot_command_captures_waits_for_the_pages_labels_adapts_deploys_and_re
             "the edge never came up"
         );
     }
+    // The station records: a shadow's evidence must be, or the robot drops it.
+    let exe = Path::new(env!("CARGO_BIN_EXE_agile")).with_file_name("agile-station");
+    let _recorder = common::Killed(
+        Command::new(&exe)
+            .args(["serve", "--duration-s", "900", "--config"])
+            .arg(&cfg)
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
     let shots = dir.join("shots");
     let args = [
         "fewshot",
@@ -376,7 +390,6 @@ fn the_fewshot_command_captures_waits_for_the_pages_labels_adapts_deploys_and_re
         "--config",
         cfg.to_str().unwrap(),
     ];
-    let exe = Path::new(env!("CARGO_BIN_EXE_agile")).with_file_name("agile-station");
     let mut child = common::Killed(
         Command::new(&exe)
             .args(args)
@@ -434,11 +447,65 @@ fn the_fewshot_command_captures_waits_for_the_pages_labels_adapts_deploys_and_re
         "1/4 capture: 3 frames",
         "3/4 adapt",
         "4/4 deploy: my-battery-f1",
-        "accepted",
+        "in shadow",
+        "my-battery-f1 promoted",
+        "with the shadow:",
     ] {
         assert!(out.contains(step), "{step}: {out}\n{log}");
     }
     assert!(shots.join("camera.json").exists());
+
+    // A deliberately bad candidate: the same shots with every face label turned over.
+    let bad = dir.join("shots-wrong");
+    std::fs::create_dir_all(&bad).unwrap();
+    for e in std::fs::read_dir(&shots).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, bad.join(p.file_name().unwrap())).unwrap();
+    }
+    let mut coco: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(bad.join("labels.json")).unwrap()).unwrap();
+    for a in coco["annotations"].as_array_mut().unwrap() {
+        let flipped = 3 - a["category_id"].as_u64().unwrap();
+        a["category_id"] = flipped.into();
+    }
+    std::fs::write(bad.join("labels.json"), coco.to_string()).unwrap();
+    let o = station(
+        &[
+            "adapt",
+            "--base",
+            &base_version,
+            "--shots",
+            bad.join("labels.json").to_str().unwrap(),
+            "--out",
+            "my-battery-wrong",
+            "--epochs",
+            "3",
+        ],
+        &cfg,
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = station(
+        &[
+            "deploy",
+            "--model",
+            "my-battery-wrong",
+            "--robot",
+            ROBOT_F,
+            "--shadow",
+            "--baseline-s",
+            "0",
+            "--verdict-timeout-s",
+            "120",
+        ],
+        &cfg,
+    );
+    let t = text(&o);
+    assert!(
+        !o.status.success(),
+        "the wrong-labels model was promoted: {t}"
+    );
+    assert!(t.contains("my-battery-wrong rolled back"), "{t}");
+    assert!(t.contains("my-battery-f1 keeps running"), "{t}");
 
     // Again: every step is found done.
     let o = Command::new(&exe).args(args).output().unwrap();

@@ -5,6 +5,7 @@
 
 use crate::agent::perception_stream::PerceptionStage;
 use crate::agent::realtime::{Agent, AgentError};
+use crate::deploy::shadow::ShadowSetup;
 use crate::deploy::Deployer;
 use crate::drivers::{Arm, Camera, CellOperator, CellRecovery, Gripper, Rig};
 use crate::net::LinkSettings;
@@ -115,7 +116,14 @@ where
         settings,
         shared.models.clone(),
         shared.ch.events.clone(),
-    );
+    )
+    .with_shadow(ShadowSetup {
+        camera: agent.camera(),
+        perception: cfg.perception.clone(),
+        rule: cfg.deploy.shadow.clone(),
+        feed: shared.shadow.clone(),
+        tasks: shared.tasks.clone(),
+    });
     let link = LinkSettings {
         robot,
         camera: agent.camera(),

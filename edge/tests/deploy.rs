@@ -66,6 +66,7 @@ fn push_granted(
         sha256: m.sha256.clone(),
         expires_ns: now_ns() + 60_000_000_000,
         nonce_hex: to_hex(&nonce),
+        shadow: false,
     };
     edit(&mut grant);
     let grant_json = serde_json::to_string(&grant).unwrap();
@@ -162,7 +163,7 @@ fn a_signed_model_is_swapped_in_between_frames_and_rolled_back() {
     let (d, events) = deployer(&stream.slot, vec![public(&key)]);
     let next = next_version(&m, "anchor-base-next");
 
-    let s = d.deploy(&onnx, &push(&next, &key)).unwrap();
+    let s = d.deploy(&onnx, &push(&next, &key)).unwrap().live().unwrap();
     assert_eq!(s.version, "anchor-base-next");
     assert_eq!(s.previous, m.version);
     assert_eq!(*stream.slot.running(), "anchor-base-next");
@@ -307,6 +308,20 @@ fn with_no_trusted_key_every_deployment_is_refused() {
 }
 
 #[test]
+fn a_shadow_push_to_a_deployer_without_a_shadow_setup_is_refused_and_nothing_changes() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let (d, events) = deployer(&stream.slot, vec![public(&key)]);
+    let p = push_granted(&next_version(&m, "x-2"), &key, &key, |g| g.shadow = true);
+    let e = d.deploy(&onnx, &p).unwrap_err();
+    assert_eq!(e.check, Check::Shadow);
+    assert_eq!(*stream.slot.running(), m.version);
+    assert!(events.pop().is_none());
+    assert_eq!(d.shadowing(), None);
+}
+
+#[test]
 fn a_stream_that_takes_no_model_times_out_and_keeps_the_old_one() {
     let (onnx, m) = base();
     // A slot nobody applies: the perception stream is not running.
@@ -334,4 +349,87 @@ fn a_stream_that_takes_no_model_times_out_and_keeps_the_old_one() {
     let model = AnchorModel::from_bytes(&onnx, SessionSettings::default()).unwrap();
     let mut p = Perception::new(model, agile_sim::scene::cell_camera(), 0.15);
     assert!(!slot.apply(&mut p));
+}
+
+/// A deployer, the events it reports on, and (with a shadow setup) the shadow's feed.
+type ShadowDeployer = (
+    Deployer,
+    Arc<DropOldest<(u64, TaskEvent)>>,
+    Arc<agile_edge::deploy::shadow::ShadowFeed>,
+);
+
+/// A deployer running shadows with `rule`, its feed and task gauge.
+fn shadow_deployer(
+    slot: &Arc<ModelSlot>,
+    trusted: Vec<PublicKey>,
+    rule: agile_shared::config::ShadowConfig,
+) -> ShadowDeployer {
+    let (d, events) = deployer(slot, trusted);
+    let feed = Arc::new(agile_edge::deploy::shadow::ShadowFeed::default());
+    let d = d.with_shadow(agile_edge::deploy::shadow::ShadowSetup {
+        camera: agile_sim::scene::cell_camera(),
+        perception: agile_shared::config::PerceptionConfig::default(),
+        rule,
+        feed: feed.clone(),
+        tasks: Arc::new(agile_edge::agent::realtime::TaskGauge::default()),
+    });
+    (d, events, feed)
+}
+
+/// The events until one ends `version`'s shadow (at most `secs`).
+fn shadow_end(events: &DropOldest<(u64, TaskEvent)>, version: &str, secs: f64) -> Vec<TaskEvent> {
+    let end = std::time::Instant::now() + Duration::from_secs_f64(secs);
+    let mut seen = Vec::new();
+    while std::time::Instant::now() < end {
+        while let Some((_, e)) = events.pop() {
+            let done = matches!(&e, TaskEvent::Shadow { version: v, status, .. }
+                if v == version && *status != agile_shared::wire::ShadowStatus::Started);
+            seen.push(e);
+            if done {
+                return seen;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("no verdict on {version} in {secs} s: {seen:?}");
+}
+
+#[test]
+fn a_shadow_nobody_records_is_dropped_again_and_again_and_the_live_model_stays() {
+    let (onnx, m) = base();
+    let stream = Stream::start(&m.version, &onnx);
+    let key = keypair();
+    let rule = agile_shared::config::ShadowConfig {
+        station_grace_s: 0.5,
+        ..Default::default()
+    };
+    let (d, events, feed) = shadow_deployer(&stream.slot, vec![public(&key)], rule);
+    for v in ["x-2", "x-3"] {
+        let p = push_granted(&next_version(&m, v), &key, &key, |g| g.shadow = true);
+        let r = d.deploy(&onnx, &p).unwrap();
+        assert_eq!(
+            r,
+            agile_edge::deploy::Deployed::Shadow {
+                version: v.into(),
+                live: m.version.clone()
+            }
+        );
+        assert!(feed.active());
+        assert_eq!(d.shadowing().as_deref(), Some(v));
+        let seen = shadow_end(&events, v, 5.0);
+        let Some(TaskEvent::Shadow { status, detail, .. }) = seen.last() else {
+            panic!("{seen:?}")
+        };
+        assert_eq!(
+            *status,
+            agile_shared::wire::ShadowStatus::Dropped,
+            "{detail}"
+        );
+        assert!(detail.contains("no station has recorded"), "{detail}");
+        assert!(!feed.active());
+        assert!(!seen
+            .iter()
+            .any(|e| matches!(e, TaskEvent::ModelSwapped { .. })));
+        assert_eq!(*stream.slot.running(), m.version);
+    }
 }

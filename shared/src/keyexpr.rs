@@ -115,11 +115,13 @@ pub enum Topic {
     /// The e-stop queryable: its own key so that an access list can let operators stop any
     /// robot without letting them command it (`cmd` is the station's).
     EStop,
+    /// A candidate model in shadow: both models' reading of each frame and their agreement.
+    Shadow,
 }
 
 impl Topic {
     /// Every topic, in protocol order.
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 11] = [
         Topic::State,
         Topic::Anchor,
         Topic::CameraColor,
@@ -130,6 +132,7 @@ impl Topic {
         Topic::Cmd,
         Topic::Frame,
         Topic::EStop,
+        Topic::Shadow,
     ];
 
     /// The key suffix after `agile/robot/<id>/`.
@@ -145,6 +148,7 @@ impl Topic {
             Topic::Cmd => "cmd",
             Topic::Frame => "frame",
             Topic::EStop => "estop",
+            Topic::Shadow => "shadow",
         }
     }
 }

@@ -60,7 +60,9 @@ pub struct ModelManifest {
     /// base's, so that rehearsal frames come from what the base saw and nothing else.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub training_parts: Option<TrainingParts>,
-    /// Measured metrics (name → value).
+    /// Measured metrics (name → value). One that is not a number (a median over no correct
+    /// prediction) is left out when written: JSON has no NaN, and a manifest must parse again.
+    #[serde(serialize_with = "finite_metrics")]
     pub metrics: BTreeMap<String, f64>,
     /// Where an adapted model came from (absent for base models).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -103,4 +105,11 @@ pub struct Lineage {
     pub shots: Vec<ShotRecord>,
     /// The adaptation settings, as the station wrote them.
     pub settings: serde_json::Value,
+}
+
+fn finite_metrics<S: serde::Serializer>(
+    m: &BTreeMap<String, f64>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    s.collect_map(m.iter().filter(|(_, v)| v.is_finite()))
 }

@@ -98,6 +98,11 @@ pub struct PushGrant {
     pub expires_ns: u64,
     /// 16 random bytes, hex: the same grant is accepted once.
     pub nonce_hex: String,
+    /// Run the model in shadow beside the live one (promoted or rolled back by the robot's
+    /// `[deploy.shadow]` rule), not in its place. Signed, so nobody on the way turns a shadow
+    /// push into a live one.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shadow: bool,
 }
 
 /// Length of a grant's nonce (bytes).

@@ -169,6 +169,12 @@ fn camera_event_metrics_and_replies_round_trip() {
             version: "b".into(),
             previous: "a".into(),
         },
+        EventKind::Shadow {
+            version: "part-1".into(),
+            live_version: "anchor-base-1".into(),
+            status: ShadowStatus::RolledBack,
+            detail: "face agreement 40 %".into(),
+        },
         EventKind::Shutdown {
             reason: "stopped".into(),
         },
@@ -203,10 +209,38 @@ fn camera_event_metrics_and_replies_round_trip() {
         },
         model_version: "anchor-base-1".into(),
         uptime_s: 100.0,
+        shadow: Some(ShadowProgress {
+            version: "part-1".into(),
+            live_version: "anchor-base-1".into(),
+            tally: tally(),
+        }),
+    });
+    roundtrip(ModelReply {
+        header: h(0),
+        accepted: true,
+        shadow: true,
+        running_version: "a".into(),
+        failed_check: None,
+        detail: "b runs in shadow".into(),
+    });
+    roundtrip(ShadowMsg {
+        header: h(7),
+        live_version: "anchor-base-1".into(),
+        candidate_version: "part-1".into(),
+        live: None,
+        candidate: None,
+        counted: false,
+        face_agrees: None,
+        anchor_px: None,
+        anchor_mm: Some(1.5),
+        candidate_confidence: 0.25,
+        candidate_t_inf_us: 4100,
+        tally: tally(),
     });
     roundtrip(ModelReply {
         header: h(0),
         accepted: false,
+        shadow: false,
         running_version: "a".into(),
         failed_check: Some("sha256".into()),
         detail: "sha256 mismatch".into(),
@@ -480,4 +514,36 @@ fn the_edge_takes_a_cmd_request_only_as_the_protocol_writes_it() {
     );
     // Malformed stays the codec's own error.
     assert!(refusal(b"{").starts_with("cmd message:"));
+}
+
+fn tally() -> ShadowTally {
+    ShadowTally {
+        frames: 12,
+        counted: 10,
+        counted_needed: 50,
+        face_agreement: 0.9,
+        anchor_median_px: Some(1.25),
+        anchor_median_mm: None,
+        tasks: 1,
+        tasks_needed: 0,
+    }
+}
+
+#[test]
+fn a_model_reply_without_the_shadow_field_still_decodes() {
+    // What an edge from before shadow deployment sends.
+    let old = r#"{"schema":1,"stamp_ns":1,"seq":0,"accepted":true,"running_version":"a","failed_check":null,"detail":"d"}"#;
+    let r: ModelReply = agile_shared::wire::decode(old.as_bytes()).unwrap();
+    assert!(r.accepted && !r.shadow);
+}
+
+#[test]
+fn a_metric_that_is_not_a_number_is_left_out_so_the_manifest_parses_again() {
+    let mut m = manifest();
+    m.metrics.insert("val_median_px".into(), f64::NAN);
+    m.metrics.insert("val_class_accuracy".into(), 0.0);
+    let json = serde_json::to_string(&m).unwrap();
+    let back: ModelManifest = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.metrics.get("val_class_accuracy"), Some(&0.0));
+    assert!(!back.metrics.contains_key("val_median_px"));
 }

@@ -31,6 +31,19 @@ pub enum DeployError {
         /// How long we waited.
         timeout_s: f64,
     },
+    /// A shadow gave no verdict in time.
+    #[error(
+        "robot {robot} gave no verdict on {version}'s shadow within {timeout_s:.0} s (it goes on \
+         judging it: `agile-station status`; does the part lie in the camera's view?)"
+    )]
+    NoVerdict {
+        /// Robot.
+        robot: String,
+        /// The candidate.
+        version: String,
+        /// How long we waited.
+        timeout_s: f64,
+    },
     /// The robot answered with an error or something unreadable.
     #[error("the reply on {key} is not usable: {detail}")]
     BadReply {
@@ -126,7 +139,8 @@ pub async fn deploy(
     key: &StationKey,
     timeout: Duration,
 ) -> Result<ModelReply, DeployError> {
-    let mut verdicts = deploy_to(cfg, std::slice::from_ref(robot), entry, key, timeout).await?;
+    let mut verdicts =
+        deploy_to(cfg, std::slice::from_ref(robot), entry, key, timeout, false).await?;
     match verdicts.pop() {
         Some(v) => v.result,
         // One robot asked, one verdict back (deploy_to keeps one per robot).
@@ -148,22 +162,40 @@ pub struct CellVerdict {
 }
 
 /// Pushes `entry` to every cell of `robots` at once over one session, each push with its own
-/// grant; one verdict per cell, in the order given. A cell that does not answer within
-/// `timeout` is reported as such and holds up no other.
+/// grant (asking for a shadow deployment when `shadow`); one verdict per cell, in the order
+/// given. A cell that does not answer within `timeout` is reported as such and holds up no
+/// other.
 pub async fn deploy_to(
     cfg: &ZenohConfig,
     robots: &[RobotId],
     entry: &Entry,
     key: &StationKey,
     timeout: Duration,
+    shadow: bool,
 ) -> Result<Vec<CellVerdict>, DeployError> {
-    let onnx = entry.read_model()?;
     let z = |e: zenoh::Error| DeployError::Zenoh(ServeError::Zenoh(e.to_string()));
     let session = zenoh::open(zenoh_config(cfg)?).await.map_err(z)?;
+    let out = deploy_on(&session, robots, entry, key, timeout, shadow).await;
+    if let Err(e) = session.close().await {
+        tracing::warn!("closing the zenoh session: {e}");
+    }
+    out
+}
+
+/// [`deploy_to`] on an open session.
+pub async fn deploy_on(
+    session: &zenoh::Session,
+    robots: &[RobotId],
+    entry: &Entry,
+    key: &StationKey,
+    timeout: Duration,
+    shadow: bool,
+) -> Result<Vec<CellVerdict>, DeployError> {
+    let onnx = entry.read_model()?;
     let mut pushes = tokio::task::JoinSet::new();
     for (i, robot) in robots.iter().enumerate() {
         let attachment = entry
-            .push_manifest(robot, key, now_ns())
+            .push_manifest_as(robot, key, now_ns(), shadow)
             .map_err(DeployError::from)
             .and_then(|push| {
                 wire::encode(&push).map_err(|e| DeployError::BadReply {
@@ -186,9 +218,6 @@ pub async fn deploy_to(
             Ok(v) => verdicts.push(v),
             Err(e) => tracing::error!("a push task ended abnormally: {e}"),
         }
-    }
-    if let Err(e) = session.close().await {
-        tracing::warn!("closing the zenoh session: {e}");
     }
     // Every cell gets a line, even one whose push task died.
     let mut out: Vec<Option<CellVerdict>> = robots.iter().map(|_| None).collect();

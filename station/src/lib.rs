@@ -11,6 +11,7 @@ pub mod loadgen;
 pub mod recorder;
 pub mod registry;
 pub mod serve;
+pub mod shadow;
 pub mod task;
 pub mod utc;
 pub mod viz;

@@ -136,6 +136,7 @@ fn metrics(seq: u64, uptime_s: f64, frames: u64) -> MetricsMsg {
         },
         model_version: "anchor-base-5".into(),
         uptime_s,
+        shadow: None,
     }
 }
 

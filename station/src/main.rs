@@ -64,9 +64,10 @@ enum Command {
     )]
     Registry(cmd::registry::RegistryCommand),
     /// Push a signed model to one cell or several; each checks and hot-swaps it, or refuses and
-    /// keeps its own, and each verdict is printed.
+    /// keeps its own, and each verdict is printed. With --shadow the model first runs beside the
+    /// live one without acting, and the robot's `[deploy.shadow]` rule promotes or rolls it back.
     #[command(
-        after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1,cell-2\n  agile-station deploy --model bracket-1 --all"
+        after_help = "Examples:\n  agile-station deploy --model anchor-base-5 --robot cell-1\n  agile-station deploy --model models/anchor-base.onnx --robot cell-1,cell-2\n  agile-station deploy --model bracket-1 --all\n  agile-station deploy --model bracket-2 --robot cell-1 --shadow   # promoted or rolled back by the rule"
     )]
     Deploy(cmd::deploy::DeployArgs),
     /// Save full-resolution colour + depth frames from a robot's camera, to label for `adapt`.
@@ -81,7 +82,8 @@ enum Command {
     )]
     Label(cmd::label::Args),
     /// A new part in one command: capture frames, label them on the page (the base model
-    /// proposing), adapt into a signed version, deploy; each step skipped when already done.
+    /// proposing), adapt into a signed version, deploy in shadow; each step skipped when
+    /// already done.
     #[command(
         after_help = "Examples:\n  agile-station fewshot --robot cell-1 --part bracket-7 --base anchor-base-5   # move the part between frames\n  agile-station fewshot --robot sim-1 --part t-plate --place --no-deploy   # a simulated cell puts it down"
     )]

@@ -10,121 +10,16 @@
 mod common;
 
 use agile_learn::fewshot::shots;
-use agile_learn::model::export::{node, tensor_f32, value_info, IR_VERSION, OPSET};
-use agile_learn::model::onnx_proto::{
-    self, attribute_type, AttributeProto, GraphProto, ModelProto, OperatorSetIdProto,
-};
-use agile_shared::manifest::ModelManifest;
-use agile_shared::signing::sha256_hex;
 use agile_shared::wire::{EventKind, EventMsg, MetricsMsg};
 use agile_sim::catalog::{did127, Split, DID127_SEED};
+use common::models::{base, model_file, probe_graph, station, text, wait_for_version};
 use common::{edge_binary, free_port, interrupt, test_dir, wait_exit, write, Proc};
 use std::os::unix::fs::PermissionsExt;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const ROBOT: &str = "cell-7";
-
-fn station(args: &[&str], config: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_agile-station"))
-        .args(args)
-        .arg("--config")
-        .arg(config)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn base() -> (Vec<u8>, ModelManifest) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
-    let onnx = std::fs::read(dir.join("anchor-base.onnx")).unwrap();
-    let m = serde_json::from_slice(&std::fs::read(dir.join("anchor-base.json")).unwrap()).unwrap();
-    (onnx, m)
-}
-
-/// Writes `X.onnx` and its manifest `X.json` (the base's, with a new version and sha256).
-fn model_file(dir: &Path, version: &str, onnx: &[u8], base: &ModelManifest) -> PathBuf {
-    let mut m = base.clone();
-    m.parent_version = Some(base.version.clone());
-    m.version = version.into();
-    m.sha256 = sha256_hex(onnx);
-    let p = dir.join(format!("{version}.onnx"));
-    std::fs::write(&p, onnx).unwrap();
-    std::fs::write(p.with_extension("json"), serde_json::to_vec(&m).unwrap()).unwrap();
-    p
-}
-
-/// `rgbd` max-pooled by `k` (so `[N, 4, 120/k, 160/k]`), times `scale`, as `anchor_maps`.
-fn probe_graph(k: i64, scale: f32) -> Vec<u8> {
-    let ints = |name: &str, v: &[i64]| AttributeProto {
-        name: name.into(),
-        ints: v.to_vec(),
-        r#type: attribute_type::INTS,
-        ..AttributeProto::default()
-    };
-    let graph = GraphProto {
-        node: vec![
-            node(
-                "MaxPool",
-                "pool".into(),
-                vec!["rgbd".into()],
-                "pooled".into(),
-                vec![ints("kernel_shape", &[k, k]), ints("strides", &[k, k])],
-            ),
-            node(
-                "Mul",
-                "scale".into(),
-                vec!["pooled".into(), "s".into()],
-                "anchor_maps".into(),
-                vec![],
-            ),
-        ],
-        name: "probe".into(),
-        initializer: vec![tensor_f32("s", &[1], &[scale])],
-        doc_string: String::new(),
-        input: vec![value_info("rgbd", &[None, Some(4), Some(120), Some(160)])],
-        output: vec![value_info(
-            "anchor_maps",
-            &[None, Some(4), Some(120 / k), Some(160 / k)],
-        )],
-    };
-    onnx_proto::encode(&ModelProto {
-        ir_version: IR_VERSION,
-        producer_name: "deploy-test".into(),
-        graph: Some(graph),
-        opset_import: vec![OperatorSetIdProto {
-            domain: String::new(),
-            version: OPSET,
-        }],
-        ..ModelProto::default()
-    })
-}
-
-/// Waits until `status` lists the robot running `version`.
-fn wait_for_version(cfg: &Path, version: &str, secs: u64) {
-    let end = Instant::now() + Duration::from_secs(secs);
-    loop {
-        let o = station(&["status", "--listen-s", "1.5"], cfg);
-        let t = text(&o);
-        if t.lines()
-            .any(|l| l.starts_with(ROBOT) && l.contains(version))
-        {
-            return;
-        }
-        assert!(
-            Instant::now() < end,
-            "{ROBOT} never reported {version}:\n{t}"
-        );
-    }
-}
 
 fn refused(cfg: &Path, model: &Path, check: &str) {
     let o = station(
@@ -217,7 +112,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
             .spawn()
             .unwrap(),
     );
-    wait_for_version(&cfg, "anchor-base-5", 60);
+    wait_for_version(&cfg, ROBOT, "anchor-base-5", 60);
 
     let (onnx, m) = base();
     let models = dir.join("models");
@@ -255,7 +150,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
         assert!(o.status.success(), "round {round}: {}", text(&o));
         assert!(text(&o).contains("accepted"), "{}", text(&o));
         if round == 0 {
-            wait_for_version(&cfg, "anchor-base-5b", 10);
+            wait_for_version(&cfg, ROBOT, "anchor-base-5b", 10);
         }
         let o = station(&["rollback", "--robot", ROBOT], &cfg);
         assert!(o.status.success(), "round {round}: {}", text(&o));
@@ -294,7 +189,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
     let o = station(&["deploy", "--model", "part-a-1", "--robot", ROBOT], &cfg);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("accepted"), "{}", text(&o));
-    wait_for_version(&cfg, "part-a-1", 10);
+    wait_for_version(&cfg, ROBOT, "part-a-1", 10);
     let o = station(&["rollback", "--robot", ROBOT], &cfg);
     assert!(
         text(&o).contains("rolled back to anchor-base-5 "),
@@ -305,7 +200,7 @@ fn models_are_checked_swapped_reported_and_rolled_back() {
     // The registry holds what was pushed, verified.
     let list = text(&station(&["registry", "list"], &cfg));
     assert!(list.contains("anchor-base-5b"), "{list}");
-    wait_for_version(&cfg, "anchor-base-5", 10);
+    wait_for_version(&cfg, ROBOT, "anchor-base-5", 10);
 
     interrupt(&edge);
     assert!(

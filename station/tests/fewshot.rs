@@ -11,9 +11,9 @@ use agile_shared::signing::sha256_hex;
 use agile_sim::catalog::{did127, Split, DID127_SEED};
 use agile_sim::scene::cell_camera;
 use agile_station::registry::Registry;
+use common::models::station;
 use common::{test_dir, write};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// `n` rendered shots of a held-out part, labeled with the renderer's truth, as a COCO folder.
 fn shot_folder(dir: &Path, n: usize) -> PathBuf {
@@ -95,15 +95,6 @@ fn bad_labels_are_each_named_by_image_and_field() {
         shots::import(&junk, &cell_camera()),
         Err(ShotsError::Json { .. })
     ));
-}
-
-fn station(args: &[&str], config: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_agile-station"))
-        .args(args)
-        .arg("--config")
-        .arg(config)
-        .output()
-        .unwrap()
 }
 
 #[test]

@@ -8,7 +8,8 @@
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
     self, AnchorMsg, CameraFrameMeta, ControlStats, EventKind, EventMsg, GripperState, Header,
-    Level, MetricsMsg, PerceptionStats, Pose, RobotMode, StateMsg, WireMessage, Wrench,
+    Level, MetricsMsg, PerceptionStats, Pose, RobotMode, ShadowMsg, ShadowTally, StateMsg,
+    WireMessage, Wrench,
 };
 use agile_station::recorder::inspect::inspect;
 use agile_station::recorder::{
@@ -56,7 +57,7 @@ fn state(seq: u64, t: u64) -> Vec<u8> {
 }
 
 /// Records `secs` of a session: state at 50 Hz (seq 40..=42 lost on the way), anchors at
-/// 10 Hz, a JPEG frame and an event every 500 ms, metrics at 1 Hz. Returns the messages written
+/// 10 Hz, a JPEG frame and an event every 500 ms, metrics and a shadow report at 1 Hz. Returns the messages written
 /// per wire topic.
 fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
     let mut sent = BTreeMap::new();
@@ -135,10 +136,37 @@ fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
                 },
                 model_version: "anchor-base-1".into(),
                 uptime_s: (k + 1) as f64 * 0.02,
+                shadow: None,
             };
             w.record(Topic::Metrics, &wire::encode(&m).unwrap(), None, recv)
                 .unwrap();
             count("metrics");
+            let m = ShadowMsg {
+                header: header::<ShadowMsg>(k / 50, t),
+                live_version: "anchor-base-1".into(),
+                candidate_version: "part-1".into(),
+                live: None,
+                candidate: None,
+                counted: false,
+                face_agrees: None,
+                anchor_px: None,
+                anchor_mm: None,
+                candidate_confidence: 0.1,
+                candidate_t_inf_us: 4000,
+                tally: ShadowTally {
+                    frames: k / 50 + 1,
+                    counted: 0,
+                    counted_needed: 50,
+                    face_agreement: 0.0,
+                    anchor_median_px: None,
+                    anchor_median_mm: None,
+                    tasks: 0,
+                    tasks_needed: 0,
+                },
+            };
+            w.record(Topic::Shadow, &wire::encode(&m).unwrap(), None, recv)
+                .unwrap();
+            count("shadow");
         }
     }
     sent
@@ -195,6 +223,7 @@ fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
         ("event", "agile.Event", sent["event"]),
         ("log", "foxglove.Log", sent["event"]),
         ("metrics", "agile.Metrics", sent["metrics"]),
+        ("shadow", "agile.Shadow", sent["shadow"]),
     ];
     for (suffix, schema, n) in expect {
         let topic = format!("/robot/cell-1/{suffix}");

@@ -19,8 +19,9 @@
 use super::perception_stream::PerceptionStage;
 use super::plan::ThreadPlanner;
 use super::sync::{StateHistory, StateSample};
-pub use super::telemetry::{encode_jpeg, AnchorOut, JpegFrame, LoopStats};
+pub use super::telemetry::{encode_jpeg, AnchorOut, JpegFrame, LoopStats, TaskGauge};
 use super::{Channels, Controller};
+use crate::deploy::shadow::{ShadowFeed, ShadowJob};
 use crate::deploy::slot::ModelSlot;
 use crate::drivers::{stop_logged, Arm, Camera, Capture, DriverError, Gripper, Lifecycle, Rig};
 use crate::servo::timing::{
@@ -88,6 +89,10 @@ pub struct Shared {
     stop_errors: Mutex<Vec<DriverError>>,
     /// The perception model and its hot-swap handoff.
     pub models: Arc<ModelSlot>,
+    /// Frames for a model in shadow, and its reports.
+    pub shadow: Arc<ShadowFeed>,
+    /// Whether a task runs, and how many ended (the control thread stores it every cycle).
+    pub tasks: Arc<TaskGauge>,
     /// Set to end every thread (the control thread first: [`Agent::shutdown`]).
     pub shutdown: AtomicBool,
     /// Set once the control thread has stopped the arm and gripper: perception ends after it,
@@ -216,6 +221,9 @@ impl<A: Arm, G: Gripper, C: Camera> Cycle for ControlBody<A, G, C> {
             }
         }
         self.ctrl.cycle(now, &mut self.arm, &mut self.gripper);
+        // The task kept after its end has an outcome: only one without runs.
+        let running = self.ctrl.task().is_some_and(|t| t.outcome().is_none());
+        self.shared.tasks.store(running);
         !self.shared.shutdown.load(Ordering::Relaxed)
     }
 }
@@ -295,6 +303,8 @@ impl Agent {
             control_total: Mutex::new(None),
             stop_errors: Mutex::new(Vec::new()),
             models: Arc::new(ModelSlot::new(model_version)),
+            shadow: Arc::new(ShadowFeed::default()),
+            tasks: Arc::new(TaskGauge::default()),
             shutdown: AtomicBool::new(false),
             perception_stop: AtomicBool::new(false),
             start_ns: monotonic_ns(),
@@ -519,7 +529,9 @@ impl<C: Camera> PerceptionLoop<C> {
 
     fn frame(&mut self, t_ns: u64, k: u64) {
         // A deployed model goes in between frames: a pointer swap, nothing that waits.
-        self.shared.models.apply(self.stage.perception_mut());
+        self.shared
+            .models
+            .apply_unless_in_task(self.stage.perception_mut(), self.shared.tasks.running());
         let frame = match self.camera.capture(t_ns) {
             Ok(Some(f)) => f,
             // The part is in the fingers: nothing to see.
@@ -545,13 +557,22 @@ impl<C: Camera> PerceptionLoop<C> {
                     w.sync_rejections += u64::from(r.sync_rejected);
                     w.provider = Some(self.stage.perception().model().runs_on());
                 }
+                let model_version = self.shared.models.running();
                 self.shared.anchors.push(AnchorOut {
                     capture_ns: frame.stamp_ns,
                     detection: r.perceived.detection.clone(),
                     t_inf_us: r.perceived.t_inf_us,
-                    model_version: self.shared.models.running(),
+                    model_version: model_version.clone(),
                 });
                 self.shared.ch.observations.publish(r.observation);
+                if self.shared.shadow.active() {
+                    // After the live result is out: the copy costs the control stream nothing.
+                    self.shared.shadow.offer(ShadowJob {
+                        capture: frame.clone(),
+                        live: r.perceived.detection,
+                        live_version: model_version,
+                    });
+                }
             }
             Err(e) => tracing::warn!("perception: {e}"),
         }

@@ -145,4 +145,16 @@ pub enum TaskEvent {
         /// Version replaced.
         previous: String,
     },
+    /// A model pushed in shadow began beside the live one, or its shadow ended (not a task's
+    /// event either).
+    Shadow {
+        /// The candidate's version.
+        version: String,
+        /// The live model's version.
+        live_version: String,
+        /// Began, promoted, rolled back, dropped.
+        status: agile_shared::wire::ShadowStatus,
+        /// Why, with the figures.
+        detail: String,
+    },
 }

@@ -81,3 +81,31 @@ pub fn encode_jpeg(rgb: &[u8], width: u32, height: u32, quality: u8) -> Result<V
         .map_err(|e| e.to_string())?;
     Ok(out)
 }
+
+/// Whether a task runs and how many have ended, as the control thread last stored them (a
+/// shadow deployment waits for a task's end before it promotes, and may count tasks).
+#[derive(Debug, Default)]
+pub struct TaskGauge {
+    running: std::sync::atomic::AtomicBool,
+    ended: AtomicU64,
+}
+
+impl TaskGauge {
+    /// Stores whether a task runs now; a task that was running and is not counts as ended.
+    pub fn store(&self, running: bool) {
+        let was = self.running.swap(running, Ordering::AcqRel);
+        if was && !running {
+            self.ended.fetch_add(1, Ordering::AcqRel);
+        }
+    }
+
+    /// Whether a task runs.
+    pub fn running(&self) -> bool {
+        self.running.load(Ordering::Acquire)
+    }
+
+    /// Tasks ended since start.
+    pub fn ended(&self) -> u64 {
+        self.ended.load(Ordering::Acquire)
+    }
+}

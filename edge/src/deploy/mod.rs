@@ -3,10 +3,17 @@
 //! outputs — before it goes in between two perception frames. Any failed check leaves the
 //! running model untouched and names itself; the replaced model is kept for one rollback.
 //!
-//! All of it runs on the caller's thread (the Zenoh handler's blocking pool), never on the
-//! control or perception threads: they only see [`slot::ModelSlot::apply`].
+//! A push whose signed grant asks for a shadow goes through the same checks, then runs beside
+//! the live model without acting until `[deploy.shadow]`'s rule promotes or rolls it back
+//! ([`shadow`]).
+//!
+//! All of it runs on the caller's thread (the Zenoh handler's blocking pool) or the shadow's
+//! own, never on the control or perception threads: they only see [`slot::ModelSlot::apply`]
+//! and, while a shadow runs, [`shadow::ShadowFeed::offer`].
 
+pub mod shadow;
 pub mod slot;
+pub mod swap;
 
 use crate::agent::TaskEvent;
 use crate::perception::{AnchorModel, ModelError, SessionSettings};
@@ -18,10 +25,12 @@ use agile_shared::manifest::ModelManifest;
 use agile_shared::signing::{self, PublicKey};
 use agile_shared::wire::ModelPushManifest;
 use agile_vision::CheckAnchorContract;
+use shadow::{Candidate, Running, ShadowSetup};
 use slot::{Loaded, ModelSlot};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use swap::Swapper;
 
 /// The furthest ahead a grant may expire (ns): a station grants a push for about a minute, so
 /// a much later expiry is a wrong clock or a grant minted to be replayed.
@@ -52,6 +61,8 @@ pub enum Check {
     Swap,
     /// Rollback asked with no previous model kept.
     NoPrevious,
+    /// A shadow was asked of a robot that cannot run one, or its thread did not start.
+    Shadow,
 }
 
 impl Check {
@@ -69,6 +80,7 @@ impl Check {
             Check::Version => "version",
             Check::Swap => "swap",
             Check::NoPrevious => "no_previous",
+            Check::Shadow => "shadow",
         }
     }
 }
@@ -83,7 +95,7 @@ pub struct DeployError {
     pub detail: String,
 }
 
-fn refuse(check: Check, detail: impl Into<String>) -> DeployError {
+pub(crate) fn refuse(check: Check, detail: impl Into<String>) -> DeployError {
     DeployError {
         check,
         detail: detail.into(),
@@ -101,9 +113,33 @@ pub struct Swapped {
     pub took_ms: f64,
 }
 
-/// Checks pushed models and hands them to the perception stream.
+/// What a deployment did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Deployed {
+    /// The model now runs.
+    Live(Swapped),
+    /// The model runs in shadow beside `live`, not acting.
+    Shadow {
+        /// The candidate's version.
+        version: String,
+        /// The live model's version.
+        live: String,
+    },
+}
+
+impl Deployed {
+    /// The swap, for a live deployment.
+    pub fn live(self) -> Option<Swapped> {
+        match self {
+            Deployed::Live(s) => Some(s),
+            Deployed::Shadow { .. } => None,
+        }
+    }
+}
+
+/// Checks pushed models and hands them to the perception stream, or to a shadow.
 pub struct Deployer {
-    slot: Arc<ModelSlot>,
+    swapper: Arc<Swapper>,
     robot: RobotId,
     trusted: Vec<PublicKey>,
     /// Nonces of the grants accepted, with their expiry (ns since the epoch): a push is
@@ -111,10 +147,11 @@ pub struct Deployer {
     seen: Mutex<HashMap<String, u64>>,
     max_bytes: usize,
     settings: SessionSettings,
-    swap_timeout: Duration,
-    /// The model the last swap replaced; the lock also serialises deployments.
-    previous: Mutex<Option<Loaded>>,
     events: Arc<DropOldest<(u64, TaskEvent)>>,
+    /// What a shadow needs; `None`: shadow pushes are refused.
+    shadow_setup: Option<ShadowSetup>,
+    /// The shadow running, if any.
+    shadow: Mutex<Option<Running>>,
 }
 
 impl Deployer {
@@ -130,29 +167,47 @@ impl Deployer {
         events: Arc<DropOldest<(u64, TaskEvent)>>,
     ) -> Self {
         Self {
-            slot,
+            swapper: Arc::new(Swapper::new(
+                slot,
+                Duration::from_millis(cfg.swap_timeout_ms),
+                events.clone(),
+            )),
             robot,
             trusted,
             seen: Mutex::new(HashMap::new()),
             max_bytes: (cfg.max_model_mib * 1024.0 * 1024.0) as usize,
             settings,
-            swap_timeout: Duration::from_millis(cfg.swap_timeout_ms),
-            previous: Mutex::new(None),
             events,
+            shadow_setup: None,
+            shadow: Mutex::new(None),
         }
+    }
+
+    /// The same deployer running shadow pushes with `setup` (without it they are refused).
+    pub fn with_shadow(mut self, setup: ShadowSetup) -> Self {
+        self.shadow_setup = Some(setup);
+        self
     }
 
     /// The version running now.
     pub fn running(&self) -> String {
-        self.slot.running().to_string()
+        self.swapper.running().to_string()
     }
 
-    /// Checks `onnx` against the signed `push` and swaps it in.
-    pub fn deploy(&self, onnx: &[u8], push: &ModelPushManifest) -> Result<Swapped, DeployError> {
+    /// The candidate running in shadow now, if any.
+    pub fn shadowing(&self) -> Option<String> {
+        let s = self.shadow.lock().unwrap_or_else(|p| p.into_inner());
+        s.as_ref()
+            .filter(|r| !r.finished())
+            .map(|r| r.version.clone())
+    }
+
+    /// Checks `onnx` against the signed `push` and swaps it in, or (the grant asking for it)
+    /// starts it in shadow.
+    pub fn deploy(&self, onnx: &[u8], push: &ModelPushManifest) -> Result<Deployed, DeployError> {
         let t0 = Instant::now();
-        let manifest = self.check(onnx, push)?;
-        let mut previous = self.previous.lock().unwrap_or_else(|p| p.into_inner());
-        if *self.slot.running() == manifest.version {
+        let (manifest, shadow) = self.check(onnx, push)?;
+        if *self.swapper.running() == manifest.version {
             return Err(refuse(
                 Check::Version,
                 format!(
@@ -161,47 +216,120 @@ impl Deployer {
                 ),
             ));
         }
-        let mut model =
-            AnchorModel::from_bytes(onnx, self.settings.clone()).map_err(|e| match e {
-                ModelError::Interface(d) => refuse(Check::Shape, format!("the graph: {d}")),
-                other => refuse(Check::Load, other.to_string()),
-            })?;
+        let settings = if shadow {
+            // The shadow's session keeps to one thread: it takes what CPU the live stream
+            // leaves (promotion loads the model again with the stream's own settings).
+            SessionSettings {
+                threads: 1,
+                ..self.settings.clone()
+            }
+        } else {
+            self.settings.clone()
+        };
+        let mut model = AnchorModel::from_bytes(onnx, settings).map_err(|e| match e {
+            ModelError::Interface(d) => refuse(Check::Shape, format!("the graph: {d}")),
+            other => refuse(Check::Load, other.to_string()),
+        })?;
         model
             .self_test()
             .map_err(|e| refuse(Check::SelfTest, e.to_string()))?;
-        let replaced = self
-            .swap(Loaded {
-                version: Arc::new(manifest.version),
-                model,
-            })
-            .map_err(|(e, _)| e)?;
-        Ok(self.swapped(&mut previous, replaced, t0))
+        let loaded = Loaded {
+            version: Arc::new(manifest.version),
+            model,
+        };
+        if shadow {
+            return self.start_shadow(onnx, loaded);
+        }
+        // The shadow was judged against the model this replaces.
+        self.end_shadow(&format!("{} was deployed live", loaded.version));
+        self.swapper
+            .swap_in(loaded, t0, false)
+            .map(Deployed::Live)
+            .map_err(|(e, _)| e)
     }
 
     /// Swaps the model the last deployment replaced back in (the current one is kept in turn).
     pub fn rollback(&self) -> Result<Swapped, DeployError> {
-        let t0 = Instant::now();
-        let mut previous = self.previous.lock().unwrap_or_else(|p| p.into_inner());
-        let Some(back) = previous.take() else {
-            return Err(refuse(
-                Check::NoPrevious,
-                format!(
-                    "no previous model is kept: {} has run since start",
-                    self.slot.running()
-                ),
-            ));
-        };
-        match self.swap(back) {
-            Ok(replaced) => Ok(self.swapped(&mut previous, replaced, t0)),
-            Err((e, back)) => {
-                *previous = Some(back);
-                Err(e)
-            }
+        self.end_shadow("the live model was rolled back");
+        self.swapper.rollback()
+    }
+
+    /// Drops the running shadow, if any, for `why` (nothing happens to the live model).
+    pub fn end_shadow(&self, why: &str) {
+        let running = self.shadow.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some(r) = running {
+            r.end(why);
         }
     }
 
-    /// Every check that needs no session: size, signature, declared interface, sha256, grant.
-    fn check(&self, onnx: &[u8], push: &ModelPushManifest) -> Result<ModelManifest, DeployError> {
+    fn start_shadow(&self, onnx: &[u8], loaded: Loaded) -> Result<Deployed, DeployError> {
+        let Some(setup) = &self.shadow_setup else {
+            return Err(refuse(
+                Check::Shadow,
+                "this robot runs no shadows (its deployer was made without a shadow setup)",
+            ));
+        };
+        let version = loaded.version.to_string();
+        let mut slot = self.shadow.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(r) = slot.take() {
+            r.end(&format!("replaced by {version}"));
+        }
+        let live = self.swapper.running();
+        let candidate = Candidate {
+            onnx: onnx.to_vec(),
+            loaded,
+            settings: self.settings.clone(),
+        };
+        let events = self.events.clone();
+        let running = shadow::start(
+            setup,
+            candidate,
+            live.clone(),
+            self.swapper.clone(),
+            events.clone(),
+        )
+        .map_err(|e| refuse(Check::Shadow, format!("starting its thread: {e}")))?;
+        *slot = Some(running);
+        let r = &setup.rule;
+        tracing::info!(
+            "model {version} runs in shadow beside {live}: promoted after {} confident frames if \
+             the faces agree on {:.0} % and the anchors within {:.1} px (median)",
+            r.frames,
+            r.min_face_agreement * 100.0,
+            r.max_anchor_median_px
+        );
+        events.push((
+            monotonic_ns(),
+            TaskEvent::Shadow {
+                version: version.clone(),
+                live_version: live.to_string(),
+                status: agile_shared::wire::ShadowStatus::Started,
+                detail: format!(
+                    "{} confident frames{} to judge: face agreement ≥ {:.0} %, anchor median ≤ {:.1} px",
+                    r.frames,
+                    if r.tasks > 0 {
+                        format!(" and {} tasks", r.tasks)
+                    } else {
+                        String::new()
+                    },
+                    r.min_face_agreement * 100.0,
+                    r.max_anchor_median_px
+                ),
+            },
+        ));
+        Ok(Deployed::Shadow {
+            version,
+            live: live.to_string(),
+        })
+    }
+
+    /// Every check that needs no session: size, signature, declared interface, sha256, grant;
+    /// returns the manifest and whether the grant asks for a shadow.
+    fn check(
+        &self,
+        onnx: &[u8],
+        push: &ModelPushManifest,
+    ) -> Result<(ModelManifest, bool), DeployError> {
         if onnx.is_empty() {
             return Err(refuse(Check::Size, "the payload (the .onnx file) is empty"));
         }
@@ -239,19 +367,19 @@ impl Deployer {
             ));
         }
         // Last: a push refused for another reason does not use up its grant.
-        self.check_grant(push, &manifest, epoch_ns())?;
-        Ok(manifest)
+        let shadow = self.check_grant(push, &manifest, epoch_ns())?;
+        Ok((manifest, shadow))
     }
 
     /// The push's grant: signed by the key that signed the manifest, for this robot and this
     /// model, not expired (nor expiring implausibly far ahead), its nonce not seen before.
-    /// `now_ns` is the Unix-epoch clock.
+    /// `now_ns` is the Unix-epoch clock. Returns whether it asks for a shadow.
     fn check_grant(
         &self,
         push: &ModelPushManifest,
         manifest: &ModelManifest,
         now_ns: u64,
-    ) -> Result<(), DeployError> {
+    ) -> Result<bool, DeployError> {
         let g = signing::verify_grant(
             &push.grant_json,
             &push.grant_signature_hex,
@@ -310,59 +438,12 @@ impl Deployer {
             ));
         }
         seen.insert(g.nonce_hex, g.expires_ns);
-        Ok(())
+        Ok(g.shadow)
     }
+}
 
-    /// Offers `m` and waits for the stream to take it; returns the model it replaced, or the
-    /// error with `m` back when the stream did not take it.
-    fn swap(&self, m: Loaded) -> Result<Loaded, (DeployError, Loaded)> {
-        if let Err(m) = self.slot.offer(m) {
-            // Deployments are serialised, so only a crashed earlier one leaves a model waiting.
-            return Err((refuse(Check::Swap, "another model is waiting to go in"), m));
-        }
-        let deadline = Instant::now() + self.swap_timeout;
-        loop {
-            if let Some(old) = self.slot.take_replaced() {
-                return Ok(old);
-            }
-            if Instant::now() >= deadline {
-                if let Some(m) = self.slot.withdraw() {
-                    let ms = self.swap_timeout.as_millis();
-                    return Err((
-                        refuse(
-                            Check::Swap,
-                            format!("the perception stream did not take the model within {ms} ms (is it running?)"),
-                        ),
-                        m,
-                    ));
-                }
-                // Taken just now: the replaced model is on its way.
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-    }
-
-    fn swapped(&self, previous: &mut Option<Loaded>, replaced: Loaded, t0: Instant) -> Swapped {
-        let s = Swapped {
-            version: self.running(),
-            previous: replaced.version.to_string(),
-            took_ms: t0.elapsed().as_secs_f64() * 1e3,
-        };
-        tracing::info!(
-            "model {} now runs (was {}, kept for rollback; {:.0} ms)",
-            s.version,
-            s.previous,
-            s.took_ms
-        );
-        self.events.push((
-            monotonic_ns(),
-            TaskEvent::ModelSwapped {
-                version: s.version.clone(),
-                previous: s.previous.clone(),
-            },
-        ));
-        // The model replaced before is dropped here, on this thread.
-        *previous = Some(replaced);
-        s
+impl Drop for Deployer {
+    fn drop(&mut self) {
+        self.end_shadow("the edge is stopping");
     }
 }

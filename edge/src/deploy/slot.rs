@@ -7,6 +7,7 @@
 use crate::perception::{AnchorModel, Perception};
 use arc_swap::ArcSwap;
 use crossbeam_queue::ArrayQueue;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// A loaded, checked model and its version.
@@ -23,6 +24,8 @@ pub struct ModelSlot {
     incoming: ArrayQueue<Loaded>,
     outgoing: ArrayQueue<Loaded>,
     running: ArcSwap<String>,
+    /// The waiting model goes in only between tasks (a shadow's promotion).
+    between_tasks: AtomicBool,
 }
 
 impl ModelSlot {
@@ -32,6 +35,7 @@ impl ModelSlot {
             incoming: ArrayQueue::new(1),
             outgoing: ArrayQueue::new(1),
             running: ArcSwap::from_pointee(version.into()),
+            between_tasks: AtomicBool::new(false),
         }
     }
 
@@ -54,8 +58,19 @@ impl ModelSlot {
         true
     }
 
-    /// Offers `m` to the stream; gives it back if another is already waiting.
-    pub(crate) fn offer(&self, m: Loaded) -> Result<(), Loaded> {
+    /// [`ModelSlot::apply`], except that a model offered for between tasks waits while
+    /// `task_running`.
+    pub fn apply_unless_in_task(&self, perception: &mut Perception, task_running: bool) -> bool {
+        if task_running && self.between_tasks.load(Ordering::Acquire) {
+            return false;
+        }
+        self.apply(perception)
+    }
+
+    /// Offers `m` to the stream (to go in only between tasks when `between_tasks`); gives it
+    /// back if another is already waiting.
+    pub(crate) fn offer(&self, m: Loaded, between_tasks: bool) -> Result<(), Loaded> {
+        self.between_tasks.store(between_tasks, Ordering::Release);
         self.incoming.push(m)
     }
 

@@ -1,7 +1,7 @@
 //! Task events as the wire's event messages.
 
 use crate::agent::TaskEvent;
-use agile_shared::wire::{EventKind, Level};
+use agile_shared::wire::{EventKind, Level, ShadowStatus};
 
 /// The wire form of `e`, for task `task_id` started at `started_ns` (same clock as `at_ns`).
 pub fn to_wire(
@@ -72,6 +72,23 @@ pub fn to_wire(
             EventKind::ModelSwapped {
                 version: version.clone(),
                 previous: previous.clone(),
+            },
+        )],
+        TaskEvent::Shadow {
+            version,
+            live_version,
+            status,
+            detail,
+        } => vec![(
+            match status {
+                ShadowStatus::Started | ShadowStatus::Promoted => Level::Info,
+                ShadowStatus::RolledBack | ShadowStatus::Dropped => Level::Warn,
+            },
+            EventKind::Shadow {
+                version: version.clone(),
+                live_version: live_version.clone(),
+                status: *status,
+                detail: detail.clone(),
             },
         )],
         TaskEvent::Relocating { flip, shift_m } => vec![(

@@ -2,7 +2,7 @@
 //! [`ModelPushManifest`]) and the `rollback_model` command, answered on tokio's blocking pool
 //! so that loading a session never holds up telemetry.
 
-use crate::deploy::{Check, DeployError, Deployer, Swapped};
+use crate::deploy::{Check, DeployError, Deployed, Deployer, Swapped};
 use agile_shared::wire::{self, CmdReply, Header, ModelPushManifest, ModelReply, WireMessage};
 use std::sync::Arc;
 use zenoh::query::Query;
@@ -27,9 +27,9 @@ async fn reply<T: WireMessage>(q: &Query, msg: &T) {
 }
 
 /// Runs `f` on the blocking pool; a panic there is reported as a failed swap, not propagated.
-async fn blocking(
-    f: impl FnOnce() -> Result<Swapped, DeployError> + Send + 'static,
-) -> Result<Swapped, DeployError> {
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, DeployError> + Send + 'static,
+) -> Result<T, DeployError> {
     tokio::task::spawn_blocking(f).await.unwrap_or_else(|e| {
         Err(DeployError {
             check: Check::Swap,
@@ -61,9 +61,10 @@ pub async fn answer_deploy(q: Query, deployer: Arc<Deployer>) {
     };
     let running_version = deployer.running();
     let msg = match result {
-        Ok(s) => ModelReply {
+        Ok(Deployed::Live(s)) => ModelReply {
             header: header::<ModelReply>(),
             accepted: true,
+            shadow: false,
             running_version,
             failed_check: None,
             detail: format!(
@@ -71,11 +72,23 @@ pub async fn answer_deploy(q: Query, deployer: Arc<Deployer>) {
                 s.version, s.previous, s.took_ms
             ),
         },
+        Ok(Deployed::Shadow { version, live }) => ModelReply {
+            header: header::<ModelReply>(),
+            accepted: true,
+            shadow: true,
+            running_version,
+            failed_check: None,
+            detail: format!(
+                "{version} runs in shadow beside {live}, not acting; the robot's \
+                 [deploy.shadow] rule promotes or rolls it back (an event says which)"
+            ),
+        },
         Err(e) => {
             tracing::warn!("deployment refused: {e}; {running_version} keeps running");
             ModelReply {
                 header: header::<ModelReply>(),
                 accepted: false,
+                shadow: false,
                 running_version,
                 failed_check: Some(e.check.name().into()),
                 detail: e.detail,
@@ -89,7 +102,7 @@ pub async fn answer_deploy(q: Query, deployer: Arc<Deployer>) {
 pub async fn answer_rollback(q: Query, deployer: Arc<Deployer>) {
     let d = deployer.clone();
     let (ok, detail) = match blocking(move || d.rollback()).await {
-        Ok(s) => (
+        Ok::<Swapped, _>(s) => (
             true,
             format!(
                 "rolled back to {} ({} kept for rollback)",

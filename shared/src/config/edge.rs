@@ -386,6 +386,8 @@ pub struct DeployConfig {
     pub max_model_mib: f64,
     /// How long a deployment waits for the perception stream to take the new model (ms).
     pub swap_timeout_ms: u64,
+    /// `[deploy.shadow]`: the rule a model pushed in shadow is promoted or rolled back by.
+    pub shadow: super::ShadowConfig,
 }
 
 impl Default for DeployConfig {
@@ -394,6 +396,7 @@ impl Default for DeployConfig {
             trusted_station_keys: Vec::new(),
             max_model_mib: 64.0,
             swap_timeout_ms: 3000,
+            shadow: super::ShadowConfig::default(),
         }
     }
 }
@@ -561,6 +564,7 @@ impl EdgeConfig {
             10.0,
             60_000.0,
         )?;
+        self.deploy.shadow.validate()?;
         self.backend.validate()?;
         self.zenoh.validate("zenoh")
     }

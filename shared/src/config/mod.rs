@@ -9,6 +9,7 @@ mod backend;
 mod edge;
 mod overrides;
 mod router;
+mod shadow;
 mod station;
 mod task;
 mod zenoh;
@@ -24,6 +25,7 @@ pub use edge::{
 };
 pub use overrides::{apply as apply_overrides, Override, OverrideError};
 pub use router::RouterSpec;
+pub use shadow::ShadowConfig;
 pub use station::{
     RecorderConfig, RegistryConfig, RerunConfig, RerunMode, SessionSplit, StationConfig,
 };

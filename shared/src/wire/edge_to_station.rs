@@ -168,6 +168,17 @@ pub enum EventKind {
         /// Previous version.
         previous: String,
     },
+    /// A model pushed in shadow began running beside the live one, or its shadow ended.
+    Shadow {
+        /// The candidate's version.
+        version: String,
+        /// The live model's version it is compared with.
+        live_version: String,
+        /// Began, promoted, rolled back, dropped.
+        status: super::shadow::ShadowStatus,
+        /// Why, with the tally, for a person.
+        detail: String,
+    },
     /// A command the robot accepted (and so carries out), with the key it was asked on: `cmd`
     /// is the stations' alone, `estop` also operators' (Zenoh does not tell the robot which
     /// identity asked; the access list decides who may ask where).
@@ -208,6 +219,16 @@ impl std::fmt::Display for EventKind {
             EventKind::ModelSwapped { version, previous } => {
                 write!(f, "model {version} swapped in (was {previous})")
             }
+            EventKind::Shadow {
+                version,
+                live_version,
+                status,
+                detail,
+            } => write!(
+                f,
+                "shadow of {version} beside {live_version} {}: {detail}",
+                status.name()
+            ),
             EventKind::Command {
                 command,
                 via,
@@ -279,6 +300,9 @@ pub struct MetricsMsg {
     pub model_version: String,
     /// Seconds since the agent started.
     pub uptime_s: f64,
+    /// The model in shadow and its tally, while one runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shadow: Option<super::shadow::ShadowProgress>,
 }
 wire_message!(MetricsMsg, "metrics", 1);
 
@@ -288,8 +312,12 @@ pub struct ModelReply {
     /// Header.
     #[serde(flatten)]
     pub header: Header,
-    /// Whether the model now runs.
+    /// Whether the model was taken: it now runs, or (`shadow`) runs in shadow.
     pub accepted: bool,
+    /// The model was taken in shadow: it runs beside the live one without acting until the
+    /// robot's rule promotes or rolls it back (an `event` of kind `shadow` tells which).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shadow: bool,
     /// Version now running (the new one if accepted, else the old one).
     pub running_version: String,
     /// The check that failed (`signature`, `sha256`, `shape`, `self_test`, ...), if any.

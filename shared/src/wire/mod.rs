@@ -10,6 +10,7 @@ mod cmd_check;
 mod codec;
 mod common;
 mod edge_to_station;
+mod shadow;
 mod station_to_edge;
 
 pub use cmd_check::{decode_cmd, CmdError, MAX_CMD_BYTES, MAX_GOAL_YAW_RAD, MAX_PART_NAME_BYTES};
@@ -19,4 +20,5 @@ pub use edge_to_station::{
     AnchorDetection, AnchorMsg, CameraFrameMeta, CmdReply, ControlStats, EventKind, EventMsg,
     GripperState, Level, MetricsMsg, ModelReply, PerceptionStats, RobotMode, StateMsg,
 };
+pub use shadow::{ShadowMsg, ShadowProgress, ShadowStatus, ShadowTally};
 pub use station_to_edge::{CmdRequest, Command, ModelPushManifest, RecoverAction};

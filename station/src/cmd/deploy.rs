@@ -2,9 +2,11 @@
 
 use agile_shared::config::StationConfig;
 use agile_shared::keyexpr::RobotId;
+use agile_shared::wire::ShadowStatus;
 use agile_station::deploy;
 use agile_station::registry::key::StationKey;
 use agile_station::registry::Registry;
+use agile_station::shadow::ShadowWatch;
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 use std::time::Duration;
@@ -32,6 +34,21 @@ pub struct DeployArgs {
     /// How long to wait for the robot's verdict (s).
     #[arg(long, default_value_t = 20.0)]
     pub(crate) timeout_s: f64,
+    /// Deploy in shadow: the model runs beside the live one on the same frames without acting,
+    /// and the robot's `[deploy.shadow]` rule promotes or rolls it back; waits for that verdict
+    /// (one robot; `agile-station serve` must be recording, or the robot drops the shadow).
+    #[arg(long, conflicts_with = "all")]
+    pub(crate) shadow: bool,
+    /// With --shadow: return once the robot took the model in shadow, without its verdict.
+    #[arg(long, requires = "shadow")]
+    pub(crate) no_wait: bool,
+    /// With --shadow: how long to wait for the verdict (s).
+    #[arg(long, default_value_t = 900.0, requires = "shadow")]
+    pub(crate) verdict_timeout_s: f64,
+    /// With --shadow: read the robot's metrics this long before the push, to print its
+    /// deadline misses and inference time without the shadow beside those with it (0: skip).
+    #[arg(long, default_value_t = 5.0, requires = "shadow")]
+    pub(crate) baseline_s: f64,
 }
 
 /// Arguments of `rollback`, and of any command to one robot that waits for its answer.
@@ -87,6 +104,12 @@ pub fn run_deploy(a: &DeployArgs) -> Result<()> {
     } else {
         a.robot.iter().map(|r| robot(r)).collect::<Result<_>>()?
     };
+    if a.shadow {
+        let [robot] = &robots[..] else {
+            bail!("--shadow deploys to one robot at a time (its verdict is its own)");
+        };
+        return rt.block_on(shadow(a, &cfg, robot, &entry, &key));
+    }
     let version = &entry.manifest.version;
     println!(
         "pushing {version} ({} bytes) to {} …",
@@ -103,6 +126,7 @@ pub fn run_deploy(a: &DeployArgs) -> Result<()> {
         &entry,
         &key,
         timeout(a.timeout_s),
+        false,
     ))?;
     let mut failed = Vec::new();
     for v in &verdicts {
@@ -142,6 +166,115 @@ pub fn run_deploy(a: &DeployArgs) -> Result<()> {
                 .map(|v| v.robot.as_str())
                 .collect::<Vec<_>>()
                 .join(", ")
+        ),
+    }
+}
+
+/// Pushes in shadow and waits for the verdict: promoted is success, rolled back or dropped an
+/// error naming the rule's figures.
+async fn shadow(
+    a: &DeployArgs,
+    cfg: &StationConfig,
+    robot: &RobotId,
+    entry: &agile_station::registry::Entry,
+    key: &StationKey,
+) -> Result<()> {
+    let version = entry.manifest.version.clone();
+    let session = zenoh::open(agile_station::serve::zenoh_config(&cfg.zenoh)?)
+        .await
+        .map_err(|e| anyhow::anyhow!("joining zenoh: {e}"))?;
+    // Before the push: the verdict can come quickly.
+    let watch = ShadowWatch::declare(&session, robot).await?;
+    let before = if a.baseline_s > 0.0 && !a.no_wait {
+        println!(
+            "reading {robot}'s metrics for {:.0} s before the push …",
+            a.baseline_s
+        );
+        Some(
+            watch
+                .load_over(Duration::from_secs_f64(a.baseline_s.min(600.0)))
+                .await,
+        )
+    } else {
+        None
+    };
+    println!("pushing {version} to {robot} in shadow …");
+    let mut verdicts = deploy::deploy_on(
+        &session,
+        std::slice::from_ref(robot),
+        entry,
+        key,
+        timeout(a.timeout_s),
+        true,
+    )
+    .await?;
+    let reply = match verdicts.pop().map(|v| v.result) {
+        Some(Ok(r)) => r,
+        Some(Err(e)) => bail!(
+            "{robot}: no verdict: {}",
+            agile_shared::error_chain::one_line(&e)
+        ),
+        None => bail!("{robot}: no verdict"),
+    };
+    if !reply.accepted {
+        bail!(
+            "{robot} refused {version}: {} check failed: {} ({} keeps running)",
+            reply.failed_check.as_deref().unwrap_or("?"),
+            reply.detail,
+            reply.running_version
+        );
+    }
+    if !reply.shadow {
+        bail!(
+            "{robot} took {version} live, not in shadow: is its edge older than shadow deployment?"
+        );
+    }
+    println!("{robot}: accepted — {}", reply.detail);
+    if a.no_wait {
+        return Ok(());
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "shadow {msg} {bar:30} {pos}/{len} confident frames",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let verdict = watch
+        .verdict(
+            &version,
+            Duration::from_secs_f64(a.verdict_timeout_s.clamp(1.0, 86_400.0)),
+            |t| {
+                bar.set_length(t.counted_needed);
+                bar.set_position(t.counted);
+                bar.set_message(format!(
+                    "faces agree {:.0} %, anchors {}",
+                    t.face_agreement * 100.0,
+                    t.anchor_median_px
+                        .map_or("—".into(), |m| format!("{m:.1} px"))
+                ));
+            },
+        )
+        .await;
+    bar.finish_and_clear();
+    if let Err(e) = session.close().await {
+        tracing::warn!("closing the zenoh session: {e}");
+    }
+    let v = verdict?;
+    if let Some(before) = before {
+        println!("{robot} without the shadow: {before}");
+    }
+    println!("{robot} with the shadow:    {}", v.during);
+    match v.status {
+        ShadowStatus::Promoted => {
+            println!("{robot}: {version} promoted — {}", v.detail);
+            Ok(())
+        }
+        s => bail!(
+            "{robot}: {version} {} — {} ({} keeps running)",
+            s.name().replace('_', " "),
+            v.detail,
+            reply.running_version
         ),
     }
 }

@@ -1,6 +1,6 @@
 //! `agile-station fewshot`: a new part in one command — capture frames from the robot, label
 //! them on the page (the base model proposing each label), adapt the base into a signed registry
-//! version, deploy it. Each step is skipped when its result is already there (the frames, a
+//! version, deploy it in shadow (the robot's rule promotes it or rolls it back). Each step is skipped when its result is already there (the frames, a
 //! complete set of labels, the version in the registry), so the command resumes where it
 //! stopped; the single-step commands stay for scripts.
 
@@ -54,6 +54,13 @@ pub struct Args {
     /// Stop after adapting: register the version, do not deploy it.
     #[arg(long)]
     no_deploy: bool,
+    /// Deploy the new version live at once instead of in shadow (where it runs beside the live
+    /// model until the robot's `[deploy.shadow]` rule promotes or rolls it back).
+    #[arg(long, conflicts_with = "no_deploy")]
+    live: bool,
+    /// How long to wait for the shadow's verdict (s).
+    #[arg(long, default_value_t = 900.0)]
+    verdict_timeout_s: f64,
     /// The station TOML file (`[zenoh]`, `[registry]`).
     #[arg(long, default_value = "configs/station.toml")]
     config: PathBuf,
@@ -143,13 +150,25 @@ pub fn run(a: &Args) -> Result<()> {
         println!("4/4 deploy: {} already runs {version}", a.robot);
         return Ok(());
     }
-    println!("4/4 deploy: {version} to {}", a.robot);
+    println!(
+        "4/4 deploy: {version} to {}{}",
+        a.robot,
+        if a.live {
+            " (live)"
+        } else {
+            " in shadow, beside the model it runs"
+        }
+    );
     deploy::run_deploy(&deploy::DeployArgs {
         model: version,
         robot: vec![a.robot.clone()],
         all: false,
         config: a.config.clone(),
         timeout_s: 20.0,
+        shadow: !a.live,
+        no_wait: false,
+        verdict_timeout_s: a.verdict_timeout_s,
+        baseline_s: 5.0,
     })
 }
 

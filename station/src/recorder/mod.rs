@@ -25,8 +25,8 @@ pub use end::SessionEnd;
 use agile_shared::config::RecorderConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, EventKind, EventMsg, Level, MetricsMsg, Pose, StateMsg,
-    WireMessage,
+    self, AnchorMsg, CameraFrameMeta, EventKind, EventMsg, Level, MetricsMsg, Pose, ShadowMsg,
+    StateMsg, WireMessage,
 };
 use base64::Engine;
 use schemas::ChannelSchema;
@@ -133,10 +133,11 @@ enum Channel {
     Event,
     Log,
     Metrics,
+    Shadow,
 }
 
 impl Channel {
-    const ALL: [Channel; 10] = [
+    const ALL: [Channel; 11] = [
         Channel::State,
         Channel::Tcp,
         Channel::Anchor,
@@ -147,6 +148,7 @@ impl Channel {
         Channel::Event,
         Channel::Log,
         Channel::Metrics,
+        Channel::Shadow,
     ];
 
     fn suffix(self) -> &'static str {
@@ -161,6 +163,7 @@ impl Channel {
             Channel::Event => "event",
             Channel::Log => "log",
             Channel::Metrics => "metrics",
+            Channel::Shadow => "shadow",
         }
     }
 
@@ -176,6 +179,7 @@ impl Channel {
             Channel::Event => schemas::event(),
             Channel::Log => schemas::log(),
             Channel::Metrics => schemas::metrics(),
+            Channel::Shadow => schemas::shadow(),
         }
     }
 }
@@ -445,6 +449,11 @@ impl SessionWriter {
                 let m: MetricsMsg = self.decode(payload)?;
                 self.track("metrics", m.header.seq, log_time_ns);
                 self.write(Channel::Metrics, payload, log_time_ns, m.header.stamp_ns)?;
+            }
+            Topic::Shadow => {
+                let m: ShadowMsg = self.decode(payload)?;
+                self.track("shadow", m.header.seq, log_time_ns);
+                self.write(Channel::Shadow, payload, log_time_ns, m.header.stamp_ns)?;
             }
             Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame | Topic::EStop => return Ok(()),
         }

@@ -85,6 +85,7 @@ fn seq_topic(schema: &str) -> Option<&'static str> {
         "agile.CameraFrameMeta" => "camera/color",
         "agile.Event" => "event",
         "agile.Metrics" => "metrics",
+        "agile.Shadow" => "shadow",
         _ => return None,
     })
 }
@@ -261,6 +262,7 @@ mod tests {
             "agile.CameraFrameMeta",
             "agile.Event",
             "agile.Metrics",
+            "agile.Shadow",
         ]
         .into_iter()
         .filter_map(seq_topic)

@@ -230,6 +230,27 @@ pub fn metrics() -> ChannelSchema {
     )
 }
 
+/// `agile.Shadow`: a candidate model in shadow beside the live one, frame by frame.
+pub fn shadow() -> ChannelSchema {
+    ours(
+        "agile.Shadow",
+        "Shadow deployment: the live and the candidate model's detections of one frame, their agreement (face, anchor px and mm) and the tally the promote rule reads",
+        json!({
+            "live_version": {"type": "string"},
+            "candidate_version": {"type": "string"},
+            "live": {"type": ["object", "null"]},
+            "candidate": {"type": ["object", "null"]},
+            "counted": {"type": "boolean"},
+            "face_agrees": {"type": ["boolean", "null"]},
+            "anchor_px": {"type": ["number", "null"]},
+            "anchor_mm": {"type": ["number", "null"]},
+            "candidate_confidence": {"type": "number"},
+            "candidate_t_inf_us": {"type": "integer"},
+            "tally": {"type": "object"}
+        }),
+    )
+}
+
 /// `agile.CameraFrameMeta`: the colour frames' metadata (the image itself is on the
 /// `foxglove.CompressedImage` channel).
 pub fn camera_meta() -> ChannelSchema {

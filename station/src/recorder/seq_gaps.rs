@@ -3,7 +3,14 @@
 use std::collections::BTreeMap;
 
 /// The wire topics whose `seq` is counted, by their metadata names.
-pub const TOPICS: [&str; 5] = ["state", "anchor", "camera/color", "event", "metrics"];
+pub const TOPICS: [&str; 6] = [
+    "state",
+    "anchor",
+    "camera/color",
+    "event",
+    "metrics",
+    "shadow",
+];
 
 /// A sequence going back this often within [`DUPLICATE_WINDOW_NS`] is two publishers, not a
 /// restart (an edge restarts once; two edges under one id interleave two sequences, stepping

@@ -155,6 +155,18 @@ impl Entry {
         key: &StationKey,
         now_ns: u64,
     ) -> Result<ModelPushManifest, RegistryError> {
+        self.push_manifest_as(robot, key, now_ns, false)
+    }
+
+    /// [`Entry::push_manifest`], the grant asking for a shadow deployment when `shadow` (the
+    /// robot runs the model beside its live one, judged by its `[deploy.shadow]` rule).
+    pub fn push_manifest_as(
+        &self,
+        robot: &RobotId,
+        key: &StationKey,
+        now_ns: u64,
+        shadow: bool,
+    ) -> Result<ModelPushManifest, RegistryError> {
         let version = self.manifest.version.clone();
         let grant_err = |detail: String| RegistryError::Grant {
             version: version.clone(),
@@ -176,6 +188,7 @@ impl Entry {
             sha256: self.manifest.sha256.to_ascii_lowercase(),
             expires_ns: now_ns + GRANT_NS,
             nonce_hex: signing::to_hex(&nonce),
+            shadow,
         };
         let grant_json =
             serde_json::to_string(&grant).map_err(|e| grant_err(format!("encoding: {e}")))?;

@@ -472,7 +472,12 @@ impl Visualizer {
                 Some(m) => self.metrics(&m).map(|()| true),
                 None => Ok(false),
             },
-            Topic::Alive | Topic::Model | Topic::Cmd | Topic::Frame | Topic::EStop => Ok(false),
+            Topic::Alive
+            | Topic::Model
+            | Topic::Cmd
+            | Topic::Frame
+            | Topic::EStop
+            | Topic::Shadow => Ok(false),
         }
     }
 
@@ -501,6 +506,8 @@ pub fn event_text(e: &EventKind) -> String {
         EventKind::ModelSwapped { version, previous } => {
             format!("model {version} swapped in (was {previous})")
         }
-        EventKind::Shutdown { .. } | EventKind::Command { .. } => e.to_string(),
+        EventKind::Shutdown { .. } | EventKind::Command { .. } | EventKind::Shadow { .. } => {
+            e.to_string()
+        }
     }
 }

@@ -19,8 +19,8 @@ use crate::servo::timing::{epoch_ns, monotonic_ns};
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, EventMsg, GripperState, Header, MetricsMsg, Pose, StateMsg,
-    WireMessage, Wrench,
+    self, AnchorMsg, CameraFrameMeta, EventMsg, GripperState, Header, MetricsMsg, Pose, ShadowMsg,
+    StateMsg, WireMessage, Wrench,
 };
 use agile_vision::camera::MountedCamera;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -68,6 +68,7 @@ struct Publishers {
     camera: Publisher<'static>,
     event: Publisher<'static>,
     metrics: Publisher<'static>,
+    shadow: Publisher<'static>,
 }
 
 struct Link {
@@ -92,6 +93,8 @@ struct Link {
     interrupted: Option<super::journal::InFlight>,
     /// Tells, until then, whether another process subscribes to this robot's events.
     remote_probe: Option<Publisher<'static>>,
+    /// Whether a remote subscriber took the shadow's reports at the last flush.
+    shadow_recorded: bool,
 }
 
 /// How long an interrupted task's report waits for a subscriber before it is published anyway.
@@ -136,6 +139,17 @@ pub async fn serve(
         camera: publisher(Topic::CameraColor).await?,
         event: publisher(Topic::Event).await?,
         metrics: publisher(Topic::Metrics).await?,
+        // Remote subscribers only: whether one matches tells a shadow that a station records
+        // its reports, and this process's own subscribers (the run's log) record nothing.
+        shadow: {
+            let key = s.robot.key(Topic::Shadow);
+            session
+                .declare_publisher(key.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .allowed_destination(zenoh::sample::Locality::Remote)
+                .await
+                .map_err(declare("publisher", &key))?
+        },
     };
     let alive = s.robot.key(Topic::Alive);
     let _token = session
@@ -172,6 +186,7 @@ pub async fn serve(
         late: LateLog::default(),
         interrupted: None,
         remote_probe: None,
+        shadow_recorded: false,
     };
     tracing::info!("serving {} on zenoh", link.s.robot);
     link.interrupted = link.s.journal.take().unwrap_or_else(|e| {
@@ -390,6 +405,7 @@ impl Link {
             Topic::Anchor => &self.pubs.anchor,
             Topic::CameraColor => &self.pubs.camera,
             Topic::Event => &self.pubs.event,
+            Topic::Shadow => &self.pubs.shadow,
             _ => &self.pubs.metrics,
         };
         let r = match jpeg {
@@ -465,6 +481,7 @@ impl Link {
             )
             .await;
         }
+        self.flush_shadow().await;
         for _ in 0..shared.frames.len() {
             let Some(f) = shared.frames.pop() else {
                 break;
@@ -492,6 +509,41 @@ impl Link {
         }
     }
 
+    /// Publishes a shadow's reports, and tells it whether a station listens to them.
+    async fn flush_shadow(&mut self) {
+        let feed = self.handle.shared().shadow.clone();
+        if feed.active() {
+            let recorded = self
+                .pubs
+                .shadow
+                .matching_status()
+                .await
+                .is_ok_and(|m| m.matching());
+            if recorded {
+                feed.heard(monotonic_ns());
+            }
+            if recorded != self.shadow_recorded {
+                if recorded {
+                    tracing::info!("a station records the shadow's reports");
+                } else {
+                    tracing::warn!("no station records the shadow's reports");
+                }
+                self.shadow_recorded = recorded;
+            }
+        } else {
+            self.shadow_recorded = false;
+        }
+        for _ in 0..feed.reports_waiting() {
+            let Some(r) = feed.pop_report() else {
+                break;
+            };
+            // The shadow stamps a report with its frame's capture time (monotonic).
+            let at = r.header.stamp_ns;
+            self.put(Topic::Shadow, at, |header| ShadowMsg { header, ..r }, None)
+                .await;
+        }
+    }
+
     async fn metrics(&mut self) {
         let shared = self.handle.shared().clone();
         let now = monotonic_ns();
@@ -500,6 +552,7 @@ impl Link {
         let perception = shared.take_perception_stats();
         let model_version = shared.model_version();
         let uptime_s = now.saturating_sub(shared.start_ns) as f64 / 1e9;
+        let shadow = shared.shadow.progress();
         self.put(
             Topic::Metrics,
             now,
@@ -509,6 +562,7 @@ impl Link {
                 perception,
                 model_version,
                 uptime_s,
+                shadow,
             },
             None,
         )
