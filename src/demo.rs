@@ -95,6 +95,9 @@ pub fn run(a: &Args) -> Result<()> {
     edge_cfg.backend.parts = a.part_files.clone();
     // One process holds the station too: its memory need not be pinned.
     edge_cfg.control.lock_memory = false;
+    // Depth beside each colour frame, so that the recording replays through another model
+    // (`agile-station replay F.mcap --model V`).
+    edge_cfg.telemetry.camera_depth = true;
     edge_cfg
         .validate()
         .map_err(|e| anyhow::anyhow!("edge config {}: {}", e.key, e.message))?;

@@ -100,6 +100,8 @@ pub enum Topic {
     Anchor,
     /// JPEG colour frames.
     CameraColor,
+    /// 16-bit PNG depth frames, each beside the colour frame of the same capture.
+    CameraDepth,
     /// Task, phase, outcome and fault events.
     Event,
     /// 1 Hz loop and inference metrics.
@@ -121,7 +123,7 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic, in protocol order.
-    pub const ALL: [Topic; 11] = [
+    pub const ALL: [Topic; 12] = [
         Topic::State,
         Topic::Anchor,
         Topic::CameraColor,
@@ -133,6 +135,7 @@ impl Topic {
         Topic::Frame,
         Topic::EStop,
         Topic::Shadow,
+        Topic::CameraDepth,
     ];
 
     /// The key suffix after `agile/robot/<id>/`.
@@ -141,6 +144,7 @@ impl Topic {
             Topic::State => "state",
             Topic::Anchor => "anchor",
             Topic::CameraColor => "camera/color",
+            Topic::CameraDepth => "camera/depth",
             Topic::Event => "event",
             Topic::Metrics => "metrics",
             Topic::Alive => "alive",

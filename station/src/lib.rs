@@ -10,6 +10,7 @@ pub mod label;
 pub mod loadgen;
 pub mod recorder;
 pub mod registry;
+pub mod regression;
 pub mod serve;
 pub mod shadow;
 pub mod task;

@@ -49,9 +49,10 @@ enum Command {
     /// List the robots alive now (liveliness tokens) with model version and loop metrics.
     #[command(after_help = "Example:\n  agile-station status --config configs/station.toml")]
     Status(cmd::status::Args),
-    /// Draw a recorded session (MCAP) into the Rerun dashboard, saved as .rrd.
+    /// Draw a recorded session (MCAP) into the Rerun dashboard, saved as .rrd; or run its frames
+    /// through a registry model against what was recorded (replay regression).
     #[command(
-        after_help = "Example:\n  agile-station replay recordings/cell-1-1797000000000.mcap --rrd cell-1.rrd"
+        after_help = "Examples:\n  agile-station replay recordings/cell-1-1797000000000.mcap --rrd cell-1.rrd\n  agile-station replay recordings/cell-1-1797000000000.mcap --model part-a-2 --edge-config configs/edge.toml"
     )]
     Replay(cmd::replay::Args),
     /// Print the station's ed25519 public key (creating the key, 0600, on first use).

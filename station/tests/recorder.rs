@@ -57,7 +57,7 @@ fn state(seq: u64, t: u64) -> Vec<u8> {
 }
 
 /// Records `secs` of a session: state at 50 Hz (seq 40..=42 lost on the way), anchors at
-/// 10 Hz, a JPEG frame and an event every 500 ms, metrics and a shadow report at 1 Hz. Returns the messages written
+/// 10 Hz, a JPEG frame, its depth frame and an event every 500 ms, metrics and a shadow report at 1 Hz. Returns the messages written
 /// per wire topic.
 fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
     let mut sent = BTreeMap::new();
@@ -103,6 +103,20 @@ fn record(w: &mut SessionWriter, secs: u64) -> BTreeMap<&'static str, u64> {
             )
             .unwrap();
             count("camera/color");
+            let depth_meta = CameraFrameMeta {
+                encoding: "png16".into(),
+                depth_unit_m: Some(0.001),
+                ..meta
+            };
+            let png = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
+            w.record(
+                Topic::CameraDepth,
+                &png,
+                Some(&wire::encode(&depth_meta).unwrap()),
+                recv,
+            )
+            .unwrap();
+            count("camera/depth");
             let e = EventMsg {
                 header: header::<EventMsg>(k / 25, t),
                 level: Level::Info,
@@ -220,6 +234,16 @@ fn a_session_reads_back_with_schemas_times_sequences_and_gaps() {
             sent["camera/color"],
         ),
         ("tf/camera", "foxglove.FrameTransform", sent["camera/color"]),
+        (
+            "camera/depth/meta",
+            "agile.DepthFrameMeta",
+            sent["camera/depth"],
+        ),
+        (
+            "camera/depth",
+            "foxglove.CompressedImage",
+            sent["camera/depth"],
+        ),
         ("event", "agile.Event", sent["event"]),
         ("log", "foxglove.Log", sent["event"]),
         ("metrics", "agile.Metrics", sent["metrics"]),

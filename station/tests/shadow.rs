@@ -3,7 +3,8 @@
 //! candidate (a graph with the anchor interface that reads nothing like the live model) is
 //! rolled back by the robot's rule without ever acting; a candidate whose station stops
 //! recording mid-shadow is dropped; a good one is promoted — after the running task ended —
-//! and the recording holds every frame's comparison and every verdict. The deadline misses
+//! and the recording holds every frame's comparison and every verdict; the recording, replayed
+//! through the promoted model and through the bad one, tells them apart. The deadline misses
 //! and inference time with and without the shadow are printed (a measurement, not asserted).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may panic
@@ -96,7 +97,8 @@ fn a_shadow_is_refused_rolled_back_dropped_or_promoted_by_the_rule_without_actin
             "robot_id = \"{ROBOT}\"\n[perception]\nmodel = \"{model}\"\n\
              [zenoh]\nlisten = [\"tcp/127.0.0.1:{port}\"]\n\
              [deploy]\ntrusted_station_keys = [\"{public}\"]\n\
-             [deploy.shadow]\nframes = 40\nstation_grace_s = 2.0\n"
+             [deploy.shadow]\nframes = 40\nstation_grace_s = 2.0\n\
+             [telemetry]\ncamera_depth = true\n"
         ),
     );
     let mut edge = Proc(
@@ -246,4 +248,38 @@ fn a_shadow_is_refused_rolled_back_dropped_or_promoted_by_the_rule_without_actin
         matches!(last_task_event, Some(EventKind::Outcome { .. }) | None),
         "swapped in during a task: {last_task_event:?}"
     );
+
+    // Replay regression: the largest session's frames through the promoted model agree with
+    // what was recorded; through the bad candidate they do not, and the command says so.
+    let session = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .max_by_key(|p| std::fs::metadata(p).unwrap().len())
+        .unwrap();
+    let replay = |model: &str| {
+        station(
+            &[
+                "replay",
+                session.to_str().unwrap(),
+                "--model",
+                model,
+                "--frames",
+                "5",
+                "--edge-config",
+                dir.join("edge.toml").to_str().unwrap(),
+            ],
+            &cfg,
+        )
+    };
+    let o = replay("anchor-base-5t");
+    let t = text(&o);
+    println!("{t}");
+    assert!(o.status.success(), "{t}");
+    assert!(t.contains("the shadow rule would promote anchor-base-5t"), "{t}");
+    let o = replay("probe-1");
+    let t = text(&o);
+    println!("{t}");
+    assert!(!o.status.success(), "{t}");
+    assert!(t.contains("would roll probe-1 back"), "{t}");
 }

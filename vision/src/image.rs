@@ -137,9 +137,34 @@ impl DepthImage {
         )
     }
 
+    /// The image as a 16-bit grayscale PNG file's bytes (what the edge publishes as a depth
+    /// frame).
+    pub fn to_png_bytes(&self) -> Result<Vec<u8>, ImageError> {
+        let bytes: Vec<u8> = self.data.iter().flat_map(|d| d.to_be_bytes()).collect();
+        encode_png(
+            "depth frame",
+            self.width,
+            self.height,
+            png::ColorType::Grayscale,
+            png::BitDepth::Sixteen,
+            &bytes,
+        )
+    }
+
     /// Reads a 16-bit grayscale PNG.
     pub fn load_png(path: &Path) -> Result<Self, ImageError> {
-        let (info, buf) = read_png(path)?;
+        let p = path.display().to_string();
+        let file = std::fs::read(path).map_err(|source| ImageError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        Self::from_png_bytes(&p, &file)
+    }
+
+    /// Reads a 16-bit grayscale PNG from its bytes (`what` names it in errors).
+    pub fn from_png_bytes(what: &str, bytes: &[u8]) -> Result<Self, ImageError> {
+        let path = Path::new(what);
+        let (info, buf) = decode_png(what, bytes)?;
         if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen
         {
             return Err(ImageError::Png {
@@ -216,14 +241,27 @@ fn write_png(
     data: &[u8],
 ) -> Result<(), ImageError> {
     let p = path.display().to_string();
+    // Encoded in memory and written in one call, so that a full disk is an error here rather
+    // than lost in a buffered writer's drop.
+    let bytes = encode_png(&p, width, height, color, depth, data)?;
+    std::fs::write(path, &bytes).map_err(|source| ImageError::Io { path: p, source })
+}
+
+fn encode_png(
+    what: &str,
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+) -> Result<Vec<u8>, ImageError> {
     let png_err = |e: png::EncodingError| ImageError::Png {
-        path: p.clone(),
+        path: what.to_string(),
         message: e.to_string(),
     };
-    // Encoded in memory and written in one call, so that a full disk is an error here rather
-    // than lost in a buffered writer's drop. `finish` writes IEND and nothing else: turning the
-    // writer into a stream writer after the image data (as this once did) appended empty APNG
-    // `fdAT` chunks that strict readers (Pillow, CVAT's) refuse.
+    // `finish` writes IEND and nothing else: turning the writer into a stream writer after
+    // the image data (as this once did) appended empty APNG `fdAT` chunks that strict readers
+    // (Pillow, CVAT's) refuse.
     let mut bytes = Vec::with_capacity(data.len() / 2 + 1024);
     let mut enc = png::Encoder::new(&mut bytes, width, height);
     enc.set_color(color);
@@ -231,20 +269,24 @@ fn write_png(
     let mut writer = enc.write_header().map_err(png_err)?;
     writer.write_image_data(data).map_err(png_err)?;
     writer.finish().map_err(png_err)?;
-    std::fs::write(path, &bytes).map_err(|source| ImageError::Io { path: p, source })
+    Ok(bytes)
 }
 
 fn read_png(path: &Path) -> Result<(png::OutputInfo, Vec<u8>), ImageError> {
     let p = path.display().to_string();
-    let file = std::fs::File::open(path).map_err(|source| ImageError::Io {
+    let file = std::fs::read(path).map_err(|source| ImageError::Io {
         path: p.clone(),
         source,
     })?;
+    decode_png(&p, &file)
+}
+
+fn decode_png(what: &str, bytes: &[u8]) -> Result<(png::OutputInfo, Vec<u8>), ImageError> {
     let png_err = |message: String| ImageError::Png {
-        path: p.clone(),
+        path: what.to_string(),
         message,
     };
-    let mut dec = png::Decoder::new(std::io::BufReader::new(file));
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::IDENTITY);
     let mut reader = dec.read_info().map_err(|e| png_err(e.to_string()))?;
     let mut buf = vec![0; reader.output_buffer_size()];

@@ -324,6 +324,7 @@ impl Agent {
             period_ns: (1e9 / cfg.perception.rate_hz).round() as u64,
             jpeg_every: jpeg_divider(cfg.perception.rate_hz, cfg.telemetry.camera_jpeg_hz),
             jpeg_quality: cfg.telemetry.jpeg_quality,
+            with_depth: cfg.telemetry.camera_depth,
             size: (camera.intrinsics.width, camera.intrinsics.height),
         };
         let (perception, inline) = if cfg.control.synchronous {
@@ -507,6 +508,8 @@ struct PerceptionLoop<C> {
     period_ns: u64,
     jpeg_every: u64,
     jpeg_quality: u8,
+    /// Each JPEG frame's depth goes out too (`telemetry.camera_depth`).
+    with_depth: bool,
     size: (u32, u32),
 }
 
@@ -578,12 +581,26 @@ impl<C: Camera> PerceptionLoop<C> {
         }
         if self.jpeg_every > 0 && k.is_multiple_of(self.jpeg_every) {
             let (w, h) = self.size;
+            let depth_png = self
+                .with_depth
+                .then(|| {
+                    agile_vision::image::DepthImage {
+                        width: w,
+                        height: h,
+                        data: frame.depth.clone(),
+                    }
+                    .to_png_bytes()
+                    .map_err(|e| tracing::warn!("depth png: {e}"))
+                    .ok()
+                })
+                .flatten();
             match encode_jpeg(&frame.rgb, w, h, self.jpeg_quality) {
                 Ok(jpeg) => self.shared.frames.push(JpegFrame {
                     capture_ns: frame.stamp_ns,
                     width: w,
                     height: h,
                     jpeg,
+                    depth_png,
                 }),
                 Err(e) => tracing::warn!("jpeg: {e}"),
             }

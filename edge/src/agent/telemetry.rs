@@ -68,6 +68,8 @@ pub struct JpegFrame {
     pub height: u32,
     /// The JPEG file.
     pub jpeg: Vec<u8>,
+    /// The same capture's depth as a 16-bit PNG file (`telemetry.camera_depth`).
+    pub depth_png: Option<Vec<u8>>,
 }
 
 /// Encodes an RGB8 image as JPEG.

@@ -285,6 +285,10 @@ pub struct TelemetryConfig {
     pub camera_jpeg_hz: f64,
     /// JPEG quality 1..=100.
     pub jpeg_quality: u8,
+    /// With each JPEG colour frame, publish its depth frame too (16-bit PNG on
+    /// `camera/depth`), so that a recording can be replayed through another model
+    /// (`agile-station replay F.mcap --model V`). Off by default: ~0.1–0.3 MB per frame.
+    pub camera_depth: bool,
     /// Every how many control cycles a state is published (1 = every cycle). At 500 Hz a
     /// station that only watches may want 10 (50 Hz); MCAP then records what was published.
     pub state_decimation: u32,
@@ -295,6 +299,7 @@ impl Default for TelemetryConfig {
         Self {
             camera_jpeg_hz: 2.0,
             jpeg_quality: 80,
+            camera_depth: false,
             state_decimation: 1,
         }
     }

@@ -130,6 +130,8 @@ enum Channel {
     CameraImage,
     CameraCalibration,
     CameraPose,
+    DepthMeta,
+    DepthImage,
     Event,
     Log,
     Metrics,
@@ -137,7 +139,7 @@ enum Channel {
 }
 
 impl Channel {
-    const ALL: [Channel; 11] = [
+    const ALL: [Channel; 13] = [
         Channel::State,
         Channel::Tcp,
         Channel::Anchor,
@@ -145,6 +147,8 @@ impl Channel {
         Channel::CameraImage,
         Channel::CameraCalibration,
         Channel::CameraPose,
+        Channel::DepthMeta,
+        Channel::DepthImage,
         Channel::Event,
         Channel::Log,
         Channel::Metrics,
@@ -160,6 +164,8 @@ impl Channel {
             Channel::CameraImage => "camera/color",
             Channel::CameraCalibration => "camera/calibration",
             Channel::CameraPose => "tf/camera",
+            Channel::DepthMeta => "camera/depth/meta",
+            Channel::DepthImage => "camera/depth",
             Channel::Event => "event",
             Channel::Log => "log",
             Channel::Metrics => "metrics",
@@ -176,6 +182,8 @@ impl Channel {
             Channel::CameraImage => schemas::compressed_image(),
             Channel::CameraCalibration => schemas::camera_calibration(),
             Channel::CameraPose => schemas::frame_transform(),
+            Channel::DepthMeta => schemas::depth_meta(),
+            Channel::DepthImage => schemas::compressed_image(),
             Channel::Event => schemas::event(),
             Channel::Log => schemas::log(),
             Channel::Metrics => schemas::metrics(),
@@ -421,6 +429,26 @@ impl SessionWriter {
                         t,
                     )?;
                 }
+            }
+            Topic::CameraDepth => {
+                let Some(att) = attachment else {
+                    self.rejected += 1;
+                    return Err(RecordError::Malformed {
+                        topic: "camera/depth",
+                        detail: "a depth frame without its metadata attachment".into(),
+                    });
+                };
+                let m: CameraFrameMeta = self.decode(att)?;
+                self.track("camera/depth", m.header.seq, log_time_ns);
+                let t = m.header.stamp_ns;
+                self.write(Channel::DepthMeta, att, log_time_ns, t)?;
+                let img = json!({
+                    "timestamp": foxglove_time(t),
+                    "frame_id": "camera",
+                    "data": base64::engine::general_purpose::STANDARD.encode(payload),
+                    "format": "png",
+                });
+                self.write(Channel::DepthImage, img.to_string().as_bytes(), log_time_ns, t)?;
             }
             Topic::Event => {
                 let m: EventMsg = self.decode(payload)?;

@@ -251,6 +251,24 @@ pub fn shadow() -> ChannelSchema {
     )
 }
 
+/// `agile.DepthFrameMeta`: the depth frames' metadata (a `CameraFrameMeta` with
+/// `depth_unit_m`; the 16-bit PNG is on the `foxglove.CompressedImage` channel beside it).
+pub fn depth_meta() -> ChannelSchema {
+    ours(
+        "agile.DepthFrameMeta",
+        "Depth frame metadata: size, encoding (png16), intrinsics [fx, fy, cx, cy], metres per depth unit, the camera's pose and the table's plane in the base frame",
+        json!({
+            "width": {"type": "integer"},
+            "height": {"type": "integer"},
+            "encoding": {"type": "string"},
+            "intrinsics": {"type": "array", "items": {"type": "number"}},
+            "depth_unit_m": {"type": "number"},
+            "base_from_camera": {"type": ["object", "null"]},
+            "table": {"type": ["array", "null"], "items": {"type": "number"}}
+        }),
+    )
+}
+
 /// `agile.CameraFrameMeta`: the colour frames' metadata (the image itself is on the
 /// `foxglove.CompressedImage` channel).
 pub fn camera_meta() -> ChannelSchema {

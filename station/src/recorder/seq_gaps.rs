@@ -3,10 +3,11 @@
 use std::collections::BTreeMap;
 
 /// The wire topics whose `seq` is counted, by their metadata names.
-pub const TOPICS: [&str; 6] = [
+pub const TOPICS: [&str; 7] = [
     "state",
     "anchor",
     "camera/color",
+    "camera/depth",
     "event",
     "metrics",
     "shadow",

@@ -473,6 +473,7 @@ impl Visualizer {
                 None => Ok(false),
             },
             Topic::Alive
+            | Topic::CameraDepth
             | Topic::Model
             | Topic::Cmd
             | Topic::Frame

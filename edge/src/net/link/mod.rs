@@ -6,9 +6,9 @@
 //! as gaps by the receiver through `seq`), never a control deadline.
 
 mod commands;
+mod frames;
 
 use super::events::to_wire;
-use super::frame_query::table_of;
 use super::late_log::LateLog;
 use super::session::NetError;
 use crate::agent::realtime::AgentHandle;
@@ -19,8 +19,8 @@ use crate::servo::timing::{epoch_ns, monotonic_ns};
 use agile_shared::config::SafetyConfig;
 use agile_shared::keyexpr::{RobotId, Topic};
 use agile_shared::wire::{
-    self, AnchorMsg, CameraFrameMeta, EventMsg, GripperState, Header, MetricsMsg, Pose, ShadowMsg,
-    StateMsg, WireMessage, Wrench,
+    self, AnchorMsg, EventMsg, GripperState, Header, MetricsMsg, Pose, StateMsg, WireMessage,
+    Wrench,
 };
 use agile_vision::camera::MountedCamera;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -66,6 +66,7 @@ struct Publishers {
     state: Publisher<'static>,
     anchor: Publisher<'static>,
     camera: Publisher<'static>,
+    depth: Publisher<'static>,
     event: Publisher<'static>,
     metrics: Publisher<'static>,
     shadow: Publisher<'static>,
@@ -137,6 +138,7 @@ pub async fn serve(
         state: publisher(Topic::State).await?,
         anchor: publisher(Topic::Anchor).await?,
         camera: publisher(Topic::CameraColor).await?,
+        depth: publisher(Topic::CameraDepth).await?,
         event: publisher(Topic::Event).await?,
         metrics: publisher(Topic::Metrics).await?,
         // Remote subscribers only: whether one matches tells a shadow that a station records
@@ -383,14 +385,14 @@ impl Link {
         .await;
     }
 
-    /// Publishes the message `make` builds on `topic`; for a camera frame `jpeg` is the payload
-    /// and the message travels as the attachment.
+    /// Publishes the message `make` builds on `topic`; for a camera frame `payload` is the
+    /// image file and the message travels as the attachment.
     async fn put<T: WireMessage>(
         &mut self,
         topic: Topic,
         mono_ns: u64,
         make: impl FnOnce(Header) -> T,
-        jpeg: Option<Vec<u8>>,
+        payload: Option<Vec<u8>>,
     ) {
         let msg = make(self.header::<T>(topic, mono_ns));
         let bytes = match wire::encode(&msg) {
@@ -404,12 +406,13 @@ impl Link {
             Topic::State => &self.pubs.state,
             Topic::Anchor => &self.pubs.anchor,
             Topic::CameraColor => &self.pubs.camera,
+            Topic::CameraDepth => &self.pubs.depth,
             Topic::Event => &self.pubs.event,
             Topic::Shadow => &self.pubs.shadow,
             _ => &self.pubs.metrics,
         };
-        let r = match jpeg {
-            Some(jpeg) => p.put(jpeg).attachment(bytes).await,
+        let r = match payload {
+            Some(image) => p.put(image).attachment(bytes).await,
             None => p.put(bytes).await,
         };
         if let Err(e) = r {
@@ -482,66 +485,7 @@ impl Link {
             .await;
         }
         self.flush_shadow().await;
-        for _ in 0..shared.frames.len() {
-            let Some(f) = shared.frames.pop() else {
-                break;
-            };
-            let c = &self.s.camera.intrinsics;
-            let intrinsics = [c.fx, c.fy, c.cx, c.cy];
-            let base_from_camera = Some(Pose::from(&self.s.camera.world_from_camera));
-            let table = table_of(&self.s.camera);
-            self.put(
-                Topic::CameraColor,
-                f.capture_ns,
-                |header| CameraFrameMeta {
-                    header,
-                    width: f.width,
-                    height: f.height,
-                    encoding: "jpeg".into(),
-                    intrinsics,
-                    base_from_camera,
-                    depth_unit_m: None,
-                    table,
-                },
-                Some(f.jpeg),
-            )
-            .await;
-        }
-    }
-
-    /// Publishes a shadow's reports, and tells it whether a station listens to them.
-    async fn flush_shadow(&mut self) {
-        let feed = self.handle.shared().shadow.clone();
-        if feed.active() {
-            let recorded = self
-                .pubs
-                .shadow
-                .matching_status()
-                .await
-                .is_ok_and(|m| m.matching());
-            if recorded {
-                feed.heard(monotonic_ns());
-            }
-            if recorded != self.shadow_recorded {
-                if recorded {
-                    tracing::info!("a station records the shadow's reports");
-                } else {
-                    tracing::warn!("no station records the shadow's reports");
-                }
-                self.shadow_recorded = recorded;
-            }
-        } else {
-            self.shadow_recorded = false;
-        }
-        for _ in 0..feed.reports_waiting() {
-            let Some(r) = feed.pop_report() else {
-                break;
-            };
-            // The shadow stamps a report with its frame's capture time (monotonic).
-            let at = r.header.stamp_ns;
-            self.put(Topic::Shadow, at, |header| ShadowMsg { header, ..r }, None)
-                .await;
-        }
+        self.flush_frames().await;
     }
 
     async fn metrics(&mut self) {
