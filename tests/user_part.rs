@@ -336,8 +336,8 @@ fn http(addr: &str, method: &str, path: &str, body: &str) -> (u16, String) {
 }
 
 #[test]
-fn the_fewshot_command_captures_labels_adapts_and_promotes_from_shadow_a_bad_model_is_rolled_back()
-{
+fn the_fewshot_command_captures_takes_the_browsers_labels_adapts_and_promotes_from_shadow_a_bad_model_is_rolled_back(
+) {
     const ROBOT_F: &str = "fewshot-1";
     let Cell {
         dir,
@@ -416,7 +416,8 @@ fn the_fewshot_command_captures_labels_adapts_and_promotes_from_shadow_a_bad_mod
                 .to_string();
         }
     };
-    // The person at the page: accept the base model's proposal for each image.
+    // The person at the page, in headless Chromium: where the base model proposes, they agree,
+    // and set each face and click each anchor by hand (a slip onto the bare table first).
     let (status, body) = http(&addr, "GET", "/api/shots", "");
     assert_eq!(status, 200, "{body}");
     let state: serde_json::Value = serde_json::from_str(&body).unwrap();
@@ -428,14 +429,31 @@ fn the_fewshot_command_captures_labels_adapts_and_promotes_from_shadow_a_bad_mod
         .map(|s| s["file"].as_str().unwrap().to_string())
         .collect();
     assert_eq!(files.len(), 3);
-    for f in &files {
-        let (status, body) = http(&addr, "GET", &format!("/api/proposal/{f}"), "");
-        assert_eq!(status, 200, "{body}");
-        let p: serde_json::Value = serde_json::from_str(&body).unwrap();
-        let label = serde_json::json!({"file": f, "face": p["face"], "anchor_px": p["anchor_px"]});
-        let (status, body) = http(&addr, "POST", "/api/label", &label.to_string());
-        assert_eq!(status, 200, "{body}");
-    }
+    let truth: Vec<serde_json::Value> = files
+        .iter()
+        .map(|f| {
+            let (status, body) = http(&addr, "GET", &format!("/api/proposal/{f}"), "");
+            assert_eq!(status, 200, "{body}");
+            let p: serde_json::Value = serde_json::from_str(&body).unwrap();
+            serde_json::json!({"file": f, "face": p["face"], "anchor_px": p["anchor_px"]})
+        })
+        .collect();
+    let truth_path = dir.join("truth.json");
+    std::fs::write(&truth_path, serde_json::to_vec(&truth).unwrap()).unwrap();
+    let browser = Command::new(env!("AGILE_VENV_PYTHON"))
+        .arg(repo("station/tests/browser/label_page.py"))
+        .arg(format!("http://{addr}/"))
+        .arg(&truth_path)
+        .arg(dir.join("page.png"))
+        .arg("--label-only")
+        .output()
+        .unwrap();
+    assert!(
+        browser.status.success(),
+        "browser: {}{}",
+        String::from_utf8_lossy(&browser.stdout),
+        String::from_utf8_lossy(&browser.stderr)
+    );
     for line in lines.by_ref() {
         said.push(line.unwrap());
     }

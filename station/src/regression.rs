@@ -3,8 +3,8 @@
 //! what the recording's model read — the figures a shadow deployment reports, judged by the same
 //! rule — so that a model is checked against yesterday's production before it is pushed.
 //!
-//! Colour comes back from the recording's JPEG (lossy), so the recording's own model replayed
-//! agrees with itself a little under 100 %: that is the floor a candidate is read against.
+//! Colour comes back from the recording's JPEG (lossy), depth from its lossless PNG: replaying
+//! the recording's own model is the check that the round trip changes no reading.
 
 use agile_edge::deploy::shadow::rule::{compare, Tally, Verdict};
 use agile_edge::perception::{AnchorModel, ModelError, Perception, SessionSettings};

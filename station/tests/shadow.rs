@@ -276,7 +276,10 @@ fn a_shadow_is_refused_rolled_back_dropped_or_promoted_by_the_rule_without_actin
     let t = text(&o);
     println!("{t}");
     assert!(o.status.success(), "{t}");
-    assert!(t.contains("the shadow rule would promote anchor-base-5t"), "{t}");
+    assert!(
+        t.contains("the shadow rule would promote anchor-base-5t"),
+        "{t}"
+    );
     let o = replay("probe-1");
     let t = text(&o);
     println!("{t}");

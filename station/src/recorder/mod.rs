@@ -215,6 +215,16 @@ fn foxglove_time(ns: u64) -> serde_json::Value {
     json!({"sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000})
 }
 
+/// A `foxglove.CompressedImage` of the camera's frame at `t`: the image file, base64.
+fn compressed_image(t: u64, payload: &[u8], format: &str) -> serde_json::Value {
+    json!({
+        "timestamp": foxglove_time(t),
+        "frame_id": "camera",
+        "data": base64::engine::general_purpose::STANDARD.encode(payload),
+        "format": format,
+    })
+}
+
 /// The `foxglove.FrameTransform` placing frame `child` at `p` in the base frame at `t`.
 fn base_to(t: u64, child: &str, p: &Pose) -> serde_json::Value {
     let [x, y, z] = p.position_m;
@@ -388,12 +398,7 @@ impl SessionWriter {
                 self.track("camera/color", m.header.seq, log_time_ns);
                 let t = m.header.stamp_ns;
                 self.write(Channel::CameraMeta, att, log_time_ns, t)?;
-                let img = json!({
-                    "timestamp": foxglove_time(t),
-                    "frame_id": "camera",
-                    "data": base64::engine::general_purpose::STANDARD.encode(payload),
-                    "format": m.encoding,
-                });
+                let img = compressed_image(t, payload, &m.encoding);
                 self.write(
                     Channel::CameraImage,
                     img.to_string().as_bytes(),
@@ -442,13 +447,13 @@ impl SessionWriter {
                 self.track("camera/depth", m.header.seq, log_time_ns);
                 let t = m.header.stamp_ns;
                 self.write(Channel::DepthMeta, att, log_time_ns, t)?;
-                let img = json!({
-                    "timestamp": foxglove_time(t),
-                    "frame_id": "camera",
-                    "data": base64::engine::general_purpose::STANDARD.encode(payload),
-                    "format": "png",
-                });
-                self.write(Channel::DepthImage, img.to_string().as_bytes(), log_time_ns, t)?;
+                let img = compressed_image(t, payload, "png");
+                self.write(
+                    Channel::DepthImage,
+                    img.to_string().as_bytes(),
+                    log_time_ns,
+                    t,
+                )?;
             }
             Topic::Event => {
                 let m: EventMsg = self.decode(payload)?;

@@ -6,7 +6,9 @@ must not label) and click the anchor again at the zoom; on the last image clear 
 `x`, accept the model's proposal with `a`, then set the face and click it again; then every
 thumbnail shows labeled and one goes back to its image. The rule shown follows the face.
 
-usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG
+usage: label_page.py URL TRUTH_JSON SCREENSHOT_PNG [--label-only]
+--label-only: stop once every image is labeled (a server that ends when the labels are complete,
+as `agile-station fewshot`'s does, is gone for the clearing and accepting that follow).
 TRUTH_JSON: [{"file": ..., "face": "front"|"back", "anchor_px": [x, y]}, ...] in page order.
 Prints one JSON line per action; exits non-zero on any failure.
 """
@@ -22,6 +24,7 @@ from selenium.webdriver.common.by import By
 from selenium.webdriver.support.ui import WebDriverWait
 
 url, truth_path, shot_path = sys.argv[1], sys.argv[2], sys.argv[3]
+label_only = sys.argv[4:] == ["--label-only"]
 truth = json.load(open(truth_path))
 
 opts = webdriver.ChromeOptions()
@@ -118,6 +121,9 @@ try:
         if i + 1 < len(truth):
             key("n")
 
+    if label_only:
+        driver.save_screenshot(shot_path)
+        sys.exit(0)
     last = truth[-1]
     driver.execute_script("document.getElementById('status').className = ''")
     key("x")
