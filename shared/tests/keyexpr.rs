@@ -21,6 +21,8 @@ fn builds_every_topic_key() {
             "agile/robot/cell-3/cmd",
             "agile/robot/cell-3/frame",
             "agile/robot/cell-3/estop",
+            "agile/robot/cell-3/shadow",
+            "agile/robot/cell-3/camera/depth",
         ]
     );
     assert_eq!(all_robots(), "agile/robot/**");

@@ -215,21 +215,27 @@ impl Visualizer {
             &rerun::LineStrips3D::new([rect]).with_colors([rerun::Color::from_rgb(90, 160, 90)]),
         )
         .map_err(rr_err)?;
-        let t = camera.world_from_camera.translation.vector;
-        let q = camera.world_from_camera.rotation.quaternion();
-        r.log_static(
-            paths::CAMERA,
-            &rerun::Transform3D::from_translation_rotation(
-                [t.x as f32, t.y as f32, t.z as f32],
-                rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
-            ),
-        )
-        .map_err(rr_err)?;
+        self.camera_pose(&camera.world_from_camera)?;
         self.pinhole(
             [camera.intrinsics.fx, camera.intrinsics.fy],
             [camera.intrinsics.cx, camera.intrinsics.cy],
             [camera.intrinsics.width, camera.intrinsics.height],
         )
+    }
+
+    /// The camera's pose in the base frame (static: a later one replaces it).
+    fn camera_pose(&self, world_from_camera: &nalgebra::Isometry3<f64>) -> Result<(), VizError> {
+        let t = world_from_camera.translation.vector;
+        let q = world_from_camera.rotation.quaternion();
+        self.rec
+            .log_static(
+                paths::CAMERA,
+                &rerun::Transform3D::from_translation_rotation(
+                    [t.x as f32, t.y as f32, t.z as f32],
+                    rerun::Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32]),
+                ),
+            )
+            .map_err(rr_err)
     }
 
     fn pinhole(&self, f: [f64; 2], c: [f64; 2], size: [u32; 2]) -> Result<(), VizError> {
@@ -394,8 +400,12 @@ impl Visualizer {
     pub fn frame(&mut self, meta: &CameraFrameMeta, jpeg: &[u8]) -> Result<(), VizError> {
         self.counts.frames += 1;
         if self.counts.frames == 1 {
+            // The cell's own calibration, as the edge reports it, over the dashboard's guess.
             let [fx, fy, cx, cy] = meta.intrinsics;
             self.pinhole([fx, fy], [cx, cy], [meta.width, meta.height])?;
+            if let Some(p) = meta.base_from_camera.as_ref().filter(|p| p.check().is_ok()) {
+                self.camera_pose(&p.to_isometry())?;
+            }
         }
         self.at(meta.header.stamp_ns);
         self.rec

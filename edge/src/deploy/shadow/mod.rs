@@ -6,7 +6,8 @@
 //! unrecorded), out of time, or when the live model changes, it is dropped undecided.
 //!
 //! The perception thread only clones the frame it has just read into a one-place queue while
-//! a shadow runs; the control thread is not involved at all.
+//! a shadow runs, after the live result is out; the control thread is not involved (except in
+//! the synchronous ablation, where it runs perception itself and so also makes that copy).
 
 pub mod rule;
 
