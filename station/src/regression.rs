@@ -26,6 +26,14 @@ pub enum RegressionError {
         /// Why.
         source: std::io::Error,
     },
+    /// The file is not an MCAP recording.
+    #[error("{path} is not an MCAP recording: {detail}")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+        /// What the reader said.
+        detail: String,
+    },
     /// The recording holds no frame to replay.
     #[error(
         "{path}: no frame with colour, depth and the recorded anchor ({colour} colour, {depth} \
@@ -99,22 +107,27 @@ pub fn read(path: &Path) -> Result<Recording, RegressionError> {
     })?;
     let mut p = Pieces::default();
     let mut truncated = false;
-    let stream = match mcap::MessageStream::new(&bytes) {
-        Ok(s) => s,
-        Err(_) => {
-            return Err(RegressionError::NoFrames {
-                path: path.to_path_buf(),
-                colour: 0,
-                depth: 0,
-                anchors: 0,
-            })
-        }
-    };
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| RegressionError::NotMcap {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    })?;
+    let mut any = false;
     for m in stream {
-        let Ok(m) = m else {
-            truncated = true;
-            break;
+        let m = match m {
+            Ok(m) => m,
+            // Nothing read: not a recording at all (bad magic, not MCAP).
+            Err(e) if !any => {
+                return Err(RegressionError::NotMcap {
+                    path: path.to_path_buf(),
+                    detail: e.to_string(),
+                })
+            }
+            Err(_) => {
+                truncated = true;
+                break;
+            }
         };
+        any = true;
         let topic = m.channel.topic.as_str();
         let json = || serde_json::from_slice::<serde_json::Value>(&m.data).ok();
         if topic.ends_with("/camera/color") {
@@ -260,4 +273,68 @@ pub fn replay_through(
         tally: tally.to_wire(rule),
         verdict: tally.judge(rule),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recorder::{RecorderOptions, SessionEnd, SessionWriter};
+    use agile_shared::keyexpr::{RobotId, Topic};
+    use agile_shared::wire::{Header, WireMessage};
+
+    fn tmp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("agile-regression-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join(name)
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_recording_is_named_as_such() {
+        let p = tmp("not.mcap");
+        std::fs::write(&p, b"hello").unwrap();
+        assert!(matches!(read(&p), Err(RegressionError::NotMcap { .. })));
+        assert!(matches!(
+            read(&tmp("missing.mcap")),
+            Err(RegressionError::Io { .. })
+        ));
+    }
+
+    #[test]
+    fn a_recording_without_depth_says_how_to_record_one() {
+        let p = tmp("no-depth.mcap");
+        let opts = RecorderOptions {
+            chunk_bytes: 64 * 1024,
+            flush_ms: 1000,
+        };
+        let mut w = SessionWriter::create(&p, RobotId::new("cell-1").unwrap(), opts).unwrap();
+        for seq in 0..3u64 {
+            let a = AnchorMsg {
+                header: Header {
+                    schema: AnchorMsg::SCHEMA,
+                    stamp_ns: 1_800_000_000_000_000_000 + seq * 100_000_000,
+                    seq,
+                },
+                detection: None,
+                t_inf_us: 4000,
+                model_version: "anchor-base-5".into(),
+            };
+            let bytes = agile_shared::wire::encode(&a).unwrap();
+            w.record(Topic::Anchor, &bytes, None, a.header.stamp_ns)
+                .unwrap();
+        }
+        w.finish(SessionEnd::StationStopped).unwrap();
+        let e = read(&p).err().unwrap();
+        assert!(
+            matches!(
+                e,
+                RegressionError::NoFrames {
+                    anchors: 3,
+                    depth: 0,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains("camera_depth = true"), "{e}");
+    }
 }
